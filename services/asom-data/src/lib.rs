@@ -1,0 +1,4 @@
+//! # asom-data
+//!
+//! Skeleton sequences for the model: a seeded synthetic action generator.
+pub mod synth;

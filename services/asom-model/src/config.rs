@@ -1,0 +1,349 @@
+//! The pipeline's hyperparameters. `Default` is the paper's Table 1; every choice the paper
+//! leaves open is a field here, with the choice we made as its default and the alternative one
+//! setting away. Configs are TOML files; unknown keys are rejected so that a typo is an error.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{invalid_config, ModelError, Result};
+use crate::schedule::{DecayEvery, DecayRule, Schedule};
+
+/// Which map reads the preprocessed frames.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Architecture {
+    /// The paper's architecture: an A-SOM fed back its own activity, able to simulate.
+    #[default]
+    Asom,
+    /// The baseline ("SOM" row of Table 2): a plain SOM first layer, no simulation.
+    Som,
+}
+
+/// Body-size normalisation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Scaling {
+    /// Divide by the frame's centre-to-neck length, then multiply by `scale_units`.
+    #[default]
+    BodyLength,
+    /// Keep the input units (multiplied by `scale_units`).
+    None,
+}
+
+/// Which joints enter the A-SOM.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Attention {
+    /// The `attention_joints` joints with the highest mean speed over the training set.
+    #[default]
+    TopK,
+    /// Every joint except the centre (which is the origin and never moves).
+    All,
+}
+
+/// First- and second-order dynamics appended to each frame vector.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Dynamics {
+    #[default]
+    None,
+    Velocity,
+    VelocityAcceleration,
+}
+
+/// What to do with a frame whose body axes are undefined (hips on top of each other, or the
+/// centre on the hip line).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum DegenerateFrame {
+    /// Reuse the last good body frame of the sequence (skip if there is none yet).
+    #[default]
+    KeepLast,
+    /// Drop the frame.
+    Skip,
+}
+
+/// Layer 1: preprocessing.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PreprocessConfig {
+    pub scaling: Scaling,
+    /// Units per body length after scaling. 1000 puts a posture's squared distances in the
+    /// range where Table 1's sigma = 1e6 gives a peaked activity.
+    pub scale_units: f32,
+    pub attention: Attention,
+    pub attention_joints: usize,
+    pub dynamics: Dynamics,
+    pub degenerate: DegenerateFrame,
+}
+
+impl Default for PreprocessConfig {
+    fn default() -> Self {
+        PreprocessConfig {
+            scaling: Scaling::BodyLength,
+            scale_units: 1000.0,
+            attention: Attention::TopK,
+            attention_joints: 4,
+            dynamics: Dynamics::None,
+            degenerate: DegenerateFrame::KeepLast,
+        }
+    }
+}
+
+/// The external activity of eq. 4.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ExternalActivity {
+    /// The original A-SOM's dot product with the unit-length external input: eq. 8 is then an
+    /// exact normalised least-mean-squares step towards the native activity.
+    #[default]
+    Cosine,
+    /// Eq. 4 as printed: `exp(-||x^e - w^e||^2 / external_sigma)`.
+    Euclidean,
+}
+
+/// How the A-SOM runs when native input is absent (internal simulation).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum SimulationMode {
+    /// The total activity is the external activity alone, standing in for the missing native one.
+    #[default]
+    ExternalOnly,
+    /// The paper's literal wording: the native input is a zero vector and eqs. 2-5 run as usual.
+    ZeroPadding,
+}
+
+/// Layer 2: the A-SOM (eqs. 1-8), or the plain first-layer SOM of the baseline.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AsomConfig {
+    pub rows: usize,
+    pub cols: usize,
+    /// sigma of eqs. 3 and 4.
+    pub sigma: f32,
+    /// s_exp of eq. 3.
+    pub s_exp: f32,
+    pub alpha: Schedule,
+    pub rho: Schedule,
+    pub beta: Schedule,
+    pub epochs: usize,
+    pub external: ExternalActivity,
+    /// sigma of eq. 4 in the Euclidean variant (the paper uses one sigma for both).
+    pub external_sigma: f32,
+    /// Entries of the fed-back total activity below this fraction of its maximum are dropped.
+    /// The external weights are 900 x 900: a sparse feedback is what makes a step cheap.
+    pub feedback_threshold: f32,
+    pub simulation: SimulationMode,
+}
+
+impl Default for AsomConfig {
+    fn default() -> Self {
+        AsomConfig {
+            rows: 30,
+            cols: 30,
+            sigma: 1e6,
+            s_exp: 10.0,
+            alpha: Schedule::new(0.1, 0.99, 0.01),
+            rho: Schedule::new(30.0, 0.999, 1.0),
+            beta: Schedule::new(0.35, 1.0, 0.01),
+            epochs: 300,
+            external: ExternalActivity::Cosine,
+            external_sigma: 1e6,
+            feedback_threshold: 1e-3,
+            simulation: SimulationMode::ExternalOnly,
+        }
+    }
+}
+
+/// The SOM layer's net input: the paper's text says `||x - w||` for this layer (eq. 2 squares it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum SomDistance {
+    #[default]
+    Euclidean,
+    SquaredEuclidean,
+}
+
+/// Layer 4: the SOM layer.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SomConfig {
+    pub rows: usize,
+    pub cols: usize,
+    pub sigma: f32,
+    pub s_exp: f32,
+    pub alpha: Schedule,
+    pub rho: Schedule,
+    pub epochs: usize,
+    pub distance: SomDistance,
+}
+
+impl Default for SomConfig {
+    fn default() -> Self {
+        SomConfig {
+            rows: 40,
+            cols: 40,
+            sigma: 1e3,
+            s_exp: 10.0,
+            alpha: Schedule::new(0.1, 0.99, 0.01),
+            rho: Schedule::new(30.0, 0.999, 1.0),
+            epochs: 1500,
+            distance: SomDistance::Euclidean,
+        }
+    }
+}
+
+/// Layer 3: the ordered vector representation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct OrderedConfig {
+    /// K_max; learned on the training set when absent.
+    pub k_max: Option<usize>,
+}
+
+/// Layer 5: the supervised output layer.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputConfig {
+    /// gamma of eq. 10.
+    pub gamma: f32,
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        OutputConfig { gamma: 0.35 }
+    }
+}
+
+/// How the schedules of Table 1 are applied.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct DecayConfig {
+    pub rule: DecayRule,
+    pub every: DecayEvery,
+}
+
+/// Everything that defines a pipeline before it sees data.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct PipelineConfig {
+    pub architecture: Architecture,
+    pub preprocess: PreprocessConfig,
+    pub asom: AsomConfig,
+    pub ordered: OrderedConfig,
+    pub som: SomConfig,
+    pub output: OutputConfig,
+    pub decay: DecayConfig,
+}
+
+fn positive(field: &str, value: f32) -> Result<()> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid_config(field, format!("{value} must be a positive finite number")))
+    }
+}
+
+fn grid(field: &str, rows: usize, cols: usize) -> Result<()> {
+    if rows == 0 || cols == 0 || rows * cols > 250_000 {
+        return Err(invalid_config(field, format!("{rows} x {cols} must be between 1 and 250000 neurons")));
+    }
+    Ok(())
+}
+
+impl PipelineConfig {
+    /// Parses a TOML config; missing keys take their defaults, unknown keys are an error.
+    pub fn from_toml(text: &str) -> Result<Self> {
+        let config: PipelineConfig = toml::from_str(text).map_err(|e| ModelError::InvalidConfig {
+            field: "toml".into(),
+            reason: e.to_string(),
+        })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a PipelineConfig always serialises to TOML")
+    }
+
+    /// Checks every value's range; `fit` calls this before it touches data.
+    pub fn validate(&self) -> Result<()> {
+        let p = &self.preprocess;
+        positive("preprocess.scale_units", p.scale_units)?;
+        if p.attention == Attention::TopK && p.attention_joints == 0 {
+            return Err(invalid_config("preprocess.attention_joints", "must be at least 1"));
+        }
+        let a = &self.asom;
+        grid("asom.rows/cols", a.rows, a.cols)?;
+        positive("asom.sigma", a.sigma)?;
+        positive("asom.s_exp", a.s_exp)?;
+        positive("asom.external_sigma", a.external_sigma)?;
+        a.alpha.validate("asom.alpha", Some(1.0))?;
+        a.rho.validate("asom.rho", None)?;
+        a.beta.validate("asom.beta", Some(2.0))?;
+        if a.epochs == 0 {
+            return Err(invalid_config("asom.epochs", "must be at least 1"));
+        }
+        if !(0.0..1.0).contains(&a.feedback_threshold) {
+            return Err(invalid_config("asom.feedback_threshold", "must be within [0, 1)"));
+        }
+        if let Some(k) = self.ordered.k_max {
+            if !(2..=10_000).contains(&k) {
+                return Err(invalid_config("ordered.k_max", format!("{k} must be within 2..=10000")));
+            }
+        }
+        let s = &self.som;
+        grid("som.rows/cols", s.rows, s.cols)?;
+        positive("som.sigma", s.sigma)?;
+        positive("som.s_exp", s.s_exp)?;
+        s.alpha.validate("som.alpha", Some(1.0))?;
+        s.rho.validate("som.rho", None)?;
+        if s.epochs == 0 {
+            return Err(invalid_config("som.epochs", "must be at least 1"));
+        }
+        positive("output.gamma", self.output.gamma)?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_table_1() {
+        let c = PipelineConfig::default();
+        assert_eq!((c.asom.rows * c.asom.cols, c.som.rows * c.som.cols), (900, 1600));
+        assert_eq!((c.asom.sigma, c.som.sigma), (1e6, 1e3));
+        assert_eq!((c.asom.s_exp, c.som.s_exp), (10.0, 10.0));
+        assert_eq!(c.asom.alpha, Schedule::new(0.1, 0.99, 0.01));
+        assert_eq!(c.asom.rho, Schedule::new(30.0, 0.999, 1.0));
+        assert_eq!(c.asom.beta, Schedule::new(0.35, 1.0, 0.01));
+        assert_eq!((c.asom.epochs, c.som.epochs), (300, 1500));
+        assert_eq!(c.output.gamma, 0.35);
+        c.validate().unwrap();
+    }
+
+    #[test]
+    fn toml_round_trips_and_partial_files_take_defaults() {
+        let c = PipelineConfig::default();
+        assert_eq!(PipelineConfig::from_toml(&c.to_toml()).unwrap(), c);
+        let partial = PipelineConfig::from_toml("architecture = \"som\"\n[asom]\nepochs = 5\n").unwrap();
+        assert_eq!(partial.architecture, Architecture::Som);
+        assert_eq!(partial.asom.epochs, 5);
+        assert_eq!(partial.asom.rows, 30);
+    }
+
+    #[test]
+    fn bad_configs_name_the_field() {
+        let e = PipelineConfig::from_toml("[asom]\nepochz = 5\n").unwrap_err().to_string();
+        assert!(e.contains("epochz"), "{e}");
+        let e = PipelineConfig::from_toml("[som]\nsigma = -1.0\n").unwrap_err().to_string();
+        assert!(e.contains("som.sigma"), "{e}");
+        let e = PipelineConfig::from_toml("[asom.alpha]\ninitial = 0.1\ndecay = 3.0\nfinal = 0.01\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("asom.alpha"), "{e}");
+        let e = PipelineConfig::from_toml("[asom]\nexternal = \"manhattan\"\n").unwrap_err().to_string();
+        assert!(e.contains("manhattan"), "{e}");
+    }
+}

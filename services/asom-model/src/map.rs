@@ -1,0 +1,181 @@
+//! What the A-SOM and the SOM layer share: the neuron grid, the contrast activity of eq. 3, the
+//! winner of eq. 6 and the Gaussian neighbourhood of eq. 7.
+
+use serde::{Deserialize, Serialize};
+
+/// An I x J grid of neurons, numbered row-major.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Grid {
+    pub rows: usize,
+    pub cols: usize,
+}
+
+impl Grid {
+    pub fn new(rows: usize, cols: usize) -> Self {
+        Grid { rows, cols }
+    }
+
+    pub fn neurons(&self) -> usize {
+        self.rows * self.cols
+    }
+
+    /// The location vector d_n of a neuron as (x = column, y = row).
+    pub fn position(&self, neuron: usize) -> [f32; 2] {
+        [(neuron % self.cols) as f32, (neuron / self.cols) as f32]
+    }
+
+    /// Fills `factors` with the neighbourhood `G_ijw = exp(-||d_w - d_ij||^2 / (2 rho^2))` of
+    /// eq. 7. The Gaussian of a squared grid distance separates into a row and a column factor,
+    /// so 30 + 30 exponentials replace 900.
+    pub fn neighbourhood(&self, winner: usize, rho: f32, row_factor: &mut Vec<f32>, col_factor: &mut Vec<f32>) {
+        let (wr, wc) = ((winner / self.cols) as f32, (winner % self.cols) as f32);
+        let inv = -1.0 / (2.0 * rho * rho);
+        row_factor.clear();
+        row_factor.extend((0..self.rows).map(|r| ((r as f32 - wr).powi(2) * inv).exp()));
+        col_factor.clear();
+        col_factor.extend((0..self.cols).map(|c| ((c as f32 - wc).powi(2) * inv).exp()));
+    }
+}
+
+/// Eq. 3: `y = z_e^s / max_k z_e^s` with `z_e = exp(-z / sigma)`.
+///
+/// Computed as `exp(-s (z - z_min) / sigma)`, which is the same value without the underflow of
+/// the raw exponentials when z is large against sigma. Exponents past f32's range are written
+/// as exact zeros without calling `exp`, which keeps a peaked activity cheap.
+pub fn contrast_activity(net_input: &[f32], sigma: f32, s_exp: f32, out: &mut [f32]) {
+    let z_min = net_input.iter().copied().fold(f32::INFINITY, f32::min);
+    let scale = s_exp / sigma;
+    for (y, &z) in out.iter_mut().zip(net_input) {
+        let exponent = (z - z_min) * scale;
+        *y = if exponent > 104.0 { 0.0 } else { (-exponent).exp() };
+    }
+}
+
+/// Eq. 6: the neuron with the largest activity (the first one on ties).
+pub fn argmax(values: &[f32]) -> usize {
+    let mut best = 0;
+    let mut best_value = f32::NEG_INFINITY;
+    for (i, &v) in values.iter().enumerate() {
+        if v > best_value {
+            best = i;
+            best_value = v;
+        }
+    }
+    best
+}
+
+/// The index of the smallest value (the first one on ties): the nearest neuron.
+pub fn argmin(values: &[f32]) -> usize {
+    let mut best = 0;
+    let mut best_value = f32::INFINITY;
+    for (i, &v) in values.iter().enumerate() {
+        if v < best_value {
+            best = i;
+            best_value = v;
+        }
+    }
+    best
+}
+
+/// Squared Euclidean distance of `x` to every row of a row-major weight matrix (eq. 2).
+pub fn squared_distances(weights: &[f32], x: &[f32], out: &mut [f32]) {
+    let dim = x.len();
+    for (z, w) in out.iter_mut().zip(weights.chunks_exact(dim)) {
+        *z = squared_distance(w, x);
+    }
+}
+
+/// `||a - b||^2` with eight independent accumulators, so the loop vectorises.
+pub fn squared_distance(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let chunks = a.len() / 8;
+    for c in 0..chunks {
+        for k in 0..8 {
+            let d = a[c * 8 + k] - b[c * 8 + k];
+            acc[k] += d * d;
+        }
+    }
+    let mut tail = 0.0;
+    for i in chunks * 8..a.len() {
+        let d = a[i] - b[i];
+        tail += d * d;
+    }
+    acc.iter().sum::<f32>() + tail
+}
+
+/// Eq. 7 for a whole weight matrix: `w += alpha G (x - w)`, skipping neurons whose update
+/// would be below f32 resolution anyway.
+pub fn pull_towards(weights: &mut [f32], x: &[f32], alpha: f32, row_factor: &[f32], col_factor: &[f32]) {
+    let dim = x.len();
+    let cols = col_factor.len();
+    for (n, w) in weights.chunks_exact_mut(dim).enumerate() {
+        let rate = alpha * row_factor[n / cols] * col_factor[n % cols];
+        if rate < 1e-12 {
+            continue;
+        }
+        for (wi, &xi) in w.iter_mut().zip(x) {
+            *wi += rate * (xi - *wi);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn contrast_activity_matches_eq3_on_a_hand_computed_case() {
+        // z = [1, 2, 4], sigma = 2, s = 3: z_e = exp(-z/2); y = (z_e / max z_e)^3.
+        let z = [1.0f32, 2.0, 4.0];
+        let mut y = [0.0f32; 3];
+        contrast_activity(&z, 2.0, 3.0, &mut y);
+        let ze: Vec<f64> = z.iter().map(|&v| (-(v as f64) / 2.0).exp()).collect();
+        for i in 0..3 {
+            let expected = (ze[i] / ze[0]).powi(3);
+            assert!((y[i] as f64 - expected).abs() < 1e-6, "{i}: {} vs {expected}", y[i]);
+        }
+        assert_eq!(y[0], 1.0);
+    }
+
+    #[test]
+    fn contrast_activity_is_exactly_zero_far_away() {
+        let z = [0.0f32, 1e9];
+        let mut y = [1.0f32; 2];
+        contrast_activity(&z, 1.0, 10.0, &mut y);
+        assert_eq!(y, [1.0, 0.0]);
+    }
+
+    #[test]
+    fn neighbourhood_is_the_gaussian_of_grid_distance() {
+        let grid = Grid::new(3, 4);
+        let (mut r, mut c) = (Vec::new(), Vec::new());
+        grid.neighbourhood(5, 1.5, &mut r, &mut c); // winner at row 1, col 1
+        for n in 0..grid.neurons() {
+            let [x, y] = grid.position(n);
+            let d2 = (x - 1.0).powi(2) + (y - 1.0).powi(2);
+            let expected = (-d2 / (2.0 * 1.5 * 1.5)).exp();
+            assert!((r[n / 4] * c[n % 4] - expected).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn squared_distance_matches_the_naive_sum() {
+        let a: Vec<f32> = (0..19).map(|i| i as f32 * 0.5).collect();
+        let b: Vec<f32> = (0..19).map(|i| (i as f32).sin()).collect();
+        let naive: f32 = a.iter().zip(&b).map(|(x, y)| (x - y) * (x - y)).sum();
+        assert!((squared_distance(&a, &b) - naive).abs() < 1e-3);
+    }
+
+    #[test]
+    fn pull_towards_moves_the_winner_by_alpha() {
+        // One neuron, G = 1: w = 0 + 0.25 (4 - 0) = 1 (eq. 7).
+        let mut w = vec![0.0f32, 8.0];
+        pull_towards(&mut w, &[4.0, 4.0], 0.25, &[1.0], &[1.0]);
+        assert_eq!(w, vec![1.0, 7.0]);
+    }
+
+    #[test]
+    fn argmax_takes_the_first_maximum() {
+        assert_eq!(argmax(&[0.1, 0.7, 0.7, 0.2]), 1);
+    }
+}

@@ -1,0 +1,107 @@
+//! Layer 5: the supervised output layer (section 2.5): one neuron per class, unit-length
+//! weights, cosine activity (eq. 9) and the delta rule (eq. 10).
+//!
+//! Erratum: eq. 10 prints `(y - d)`, which would move the weights away from the target; the
+//! learning rule is `(d - y)`, as in the author's code. Weights are renormalised after every
+//! update, also as in her code.
+
+use serde::{Deserialize, Serialize};
+
+use crate::rng::Rng;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OutputLayer {
+    classes: usize,
+    dim: usize,
+    /// Class-major, each row of unit length.
+    weights: Vec<f32>,
+}
+
+fn normalise(v: &mut [f32]) {
+    let norm = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+    if norm > 0.0 {
+        for x in v.iter_mut() {
+            *x /= norm;
+        }
+    }
+}
+
+impl OutputLayer {
+    /// Weights drawn uniformly from [0, 1), then turned into unit vectors.
+    pub fn new(classes: usize, dim: usize, rng: &mut Rng) -> Self {
+        let mut weights: Vec<f32> = (0..classes * dim).map(|_| rng.next_f32()).collect();
+        for row in weights.chunks_exact_mut(dim) {
+            normalise(row);
+        }
+        OutputLayer { classes, dim, weights }
+    }
+
+    pub fn classes(&self) -> usize {
+        self.classes
+    }
+
+    pub(crate) fn check(&self) -> Result<(), String> {
+        if self.classes == 0 || self.dim == 0 || self.weights.len() != self.classes * self.dim {
+            return Err(format!("output layer: {} weights for {} x {}", self.weights.len(), self.classes, self.dim));
+        }
+        if self.weights.iter().any(|w| !w.is_finite()) {
+            return Err("output layer: weights contain NaN or infinity".into());
+        }
+        Ok(())
+    }
+
+    /// Eq. 9: `y_i = x . w_i / (||x|| ||w_i||)` for every class.
+    pub fn activity(&self, x: &[f32]) -> Vec<f32> {
+        let x_norm = x.iter().map(|v| v * v).sum::<f32>().sqrt();
+        self.weights
+            .chunks_exact(self.dim)
+            .map(|w| {
+                let w_norm = w.iter().map(|v| v * v).sum::<f32>().sqrt();
+                let dot: f32 = w.iter().zip(x).map(|(a, b)| a * b).sum();
+                if x_norm > 0.0 && w_norm > 0.0 { dot / (x_norm * w_norm) } else { 0.0 }
+            })
+            .collect()
+    }
+
+    /// Eq. 10 with the sign fixed: `w_i += gamma x (d_i - y_i)`, then renormalise.
+    pub fn train_step(&mut self, x: &[f32], target: usize, gamma: f32) {
+        let y = self.activity(x);
+        for (i, w) in self.weights.chunks_exact_mut(self.dim).enumerate() {
+            let desired = if i == target { 1.0 } else { 0.0 };
+            let rate = gamma * (desired - y[i]);
+            for (wi, &xi) in w.iter_mut().zip(x) {
+                *wi += rate * xi;
+            }
+            normalise(w);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn activity_is_the_cosine_eq_9() {
+        let mut layer = OutputLayer::new(2, 2, &mut Rng::new(0));
+        layer.weights = vec![1.0, 0.0, 0.6, 0.8];
+        let y = layer.activity(&[3.0, 4.0]);
+        assert!((y[0] - 0.6).abs() < 1e-6 && (y[1] - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_delta_rule_moves_towards_the_target_eq_10_corrected() {
+        let mut layer = OutputLayer::new(2, 2, &mut Rng::new(0));
+        layer.weights = vec![1.0, 0.0, 0.0, 1.0];
+        let x = [0.6f32, 0.8];
+        let before = layer.activity(&x);
+        layer.train_step(&x, 0, 0.35);
+        let after = layer.activity(&x);
+        assert!(after[0] > before[0], "target class activity rises");
+        assert!(after[1] < before[1], "other class activity falls");
+        // Hand computed for class 0: w = (1, 0) + 0.35 (1 - 0.6) (0.6, 0.8) = (1.084, 0.112),
+        // renormalised.
+        let n = (1.084f32 * 1.084 + 0.112 * 0.112).sqrt();
+        assert!((layer.weights[0] - 1.084 / n).abs() < 1e-5 && (layer.weights[1] - 0.112 / n).abs() < 1e-5);
+    }
+}

@@ -1,0 +1,396 @@
+//! The whole architecture: configured, fitted on labelled sequences, then used.
+//!
+//! `PipelineConfig::fit` runs the paper's two training phases: phase I trains the first layer
+//! (A-SOM, or the baseline's SOM) on every training frame; phase II turns each training
+//! sequence into its ordered vector and trains the SOM layer and the output layer together, in
+//! one epoch loop, as the author's code does. The fitted [`Pipeline`] recognises sequences and
+//! predicts the intended action from a prefix with the rest internally simulated.
+
+use serde::{Deserialize, Serialize};
+
+use crate::asom::{Asom, Trajectory};
+use crate::config::{Architecture, PipelineConfig, SomDistance};
+use crate::error::{ModelError, Result};
+use crate::map::Grid;
+use crate::metrics::Evaluation;
+use crate::ordered;
+use crate::output::OutputLayer;
+use crate::preprocess::Preprocessor;
+use crate::rng::Rng;
+use crate::schedule::{DecayEvery, Decaying};
+use crate::sequence::{Dataset, LabelledSequence, Sequence};
+use crate::som::{Som, SomScratch};
+
+/// Independent random streams, so that e.g. changing the SOM layer's size does not change the
+/// A-SOM's initial weights.
+const STREAM_FIRST_LAYER_INIT: u64 = 1;
+const STREAM_FIRST_LAYER_ORDER: u64 = 2;
+const STREAM_SOM_INIT: u64 = 3;
+const STREAM_OUTPUT_INIT: u64 = 4;
+const STREAM_SOM_ORDER: u64 = 5;
+
+/// The map that reads preprocessed frames.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum FirstLayer {
+    Asom(Asom),
+    Som(Som),
+}
+
+/// Which training phase a progress report is about.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// Phase I: the A-SOM (or the baseline's first SOM) on frames.
+    FirstLayer,
+    /// Phase II: the SOM layer and the output layer on ordered vectors.
+    SomAndOutput,
+}
+
+/// Reported after every epoch of training.
+#[derive(Clone, Copy, Debug)]
+pub struct Progress {
+    pub phase: Phase,
+    pub epoch: usize,
+    pub epochs: usize,
+}
+
+/// A decision and the output layer's score for every class (eq. 9 activities).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Recognition {
+    pub class: usize,
+    pub scores: Vec<f32>,
+}
+
+/// A recognition from a partly observed sequence, with the trajectory it was made from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Prediction {
+    pub recognition: Recognition,
+    pub trajectory: Trajectory,
+}
+
+/// A fitted model: every layer's weights plus what is needed to use and describe them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pipeline {
+    config: PipelineConfig,
+    class_names: Vec<String>,
+    preprocessor: Preprocessor,
+    first_layer: FirstLayer,
+    k_max: usize,
+    som: Som,
+    output: OutputLayer,
+    /// Mean number of usable frames of a training sequence: a live stream's default horizon.
+    mean_training_frames: f32,
+}
+
+struct Rates {
+    alpha: Decaying,
+    rho: Decaying,
+    beta: Option<Decaying>,
+    every: DecayEvery,
+}
+
+impl Rates {
+    fn tick(&mut self, unit: DecayEvery) {
+        if unit == self.every {
+            self.alpha.advance();
+            self.rho.advance();
+            if let Some(b) = &mut self.beta {
+                b.advance();
+            }
+        }
+    }
+}
+
+impl PipelineConfig {
+    /// Fits every layer on a labelled dataset. Deterministic: the same config, data and seed
+    /// give the same model, bit for bit.
+    pub fn fit(&self, data: &Dataset, seed: u64, progress: &mut dyn FnMut(Progress)) -> Result<Pipeline> {
+        self.validate()?;
+        check_training_data(data)?;
+        let sequences: Vec<&Sequence> = data.sequences.iter().map(|s| &s.sequence).collect();
+        let preprocessor = Preprocessor::fit(&self.preprocess, &data.layout, &sequences)?;
+        let encoded: Vec<Vec<Vec<f32>>> =
+            sequences.iter().map(|s| preprocessor.encode(s)).collect::<Result<_>>()?;
+        let dim = preprocessor.dim();
+
+        // Phase I.
+        let first_layer = self.fit_first_layer(&encoded, dim, seed, progress);
+        let trajectories: Vec<Vec<usize>> = encoded.iter().map(|frames| first_layer_winners(&first_layer, frames, 0)).collect();
+        let k_max = self.ordered.k_max.unwrap_or_else(|| ordered::k_max(trajectories.iter().map(|t| t.as_slice())));
+        let first_grid = Grid::new(self.asom.rows, self.asom.cols);
+        let vectors: Vec<Vec<f32>> = trajectories.iter().map(|t| ordered::ordered_vector(first_grid, t, k_max)).collect();
+
+        // Phase II.
+        let s = &self.som;
+        let som_grid = Grid::new(s.rows, s.cols);
+        let mut som = Som::new(som_grid, 2 * k_max, s.sigma, s.s_exp, s.distance, &mut Rng::derive(seed, STREAM_SOM_INIT));
+        let mut output = OutputLayer::new(data.class_names.len(), som_grid.neurons(), &mut Rng::derive(seed, STREAM_OUTPUT_INIT));
+        let mut rates = Rates {
+            alpha: Decaying::new(s.alpha, self.decay.rule),
+            rho: Decaying::new(s.rho, self.decay.rule),
+            beta: None,
+            every: self.decay.every,
+        };
+        let mut order: Vec<usize> = (0..vectors.len()).collect();
+        let mut rng = Rng::derive(seed, STREAM_SOM_ORDER);
+        let mut scratch = SomScratch::default();
+        let mut activity = vec![0.0; som_grid.neurons()];
+        for epoch in 0..s.epochs {
+            rng.shuffle(&mut order);
+            for &i in &order {
+                som.train_step(&vectors[i], rates.alpha.value(), rates.rho.value(), &mut scratch);
+                som.activity(&vectors[i], &mut scratch, &mut activity);
+                unit_length(&mut activity);
+                output.train_step(&activity, data.sequences[i].label, self.output.gamma);
+                rates.tick(DecayEvery::Step);
+            }
+            rates.tick(DecayEvery::Epoch);
+            progress(Progress { phase: Phase::SomAndOutput, epoch: epoch + 1, epochs: s.epochs });
+        }
+
+        let mean_training_frames = encoded.iter().map(|e| e.len()).sum::<usize>() as f32 / encoded.len() as f32;
+        Ok(Pipeline {
+            config: self.clone(),
+            class_names: data.class_names.clone(),
+            preprocessor,
+            first_layer,
+            k_max,
+            som,
+            output,
+            mean_training_frames,
+        })
+    }
+
+    fn fit_first_layer(&self, encoded: &[Vec<Vec<f32>>], dim: usize, seed: u64, progress: &mut dyn FnMut(Progress)) -> FirstLayer {
+        let a = &self.asom;
+        let mut init = Rng::derive(seed, STREAM_FIRST_LAYER_INIT);
+        let mut order_rng = Rng::derive(seed, STREAM_FIRST_LAYER_ORDER);
+        let mut order: Vec<usize> = (0..encoded.len()).collect();
+        let mut rates = Rates {
+            alpha: Decaying::new(a.alpha, self.decay.rule),
+            rho: Decaying::new(a.rho, self.decay.rule),
+            beta: Some(Decaying::new(a.beta, self.decay.rule)),
+            every: self.decay.every,
+        };
+        let mut report = |epoch: usize| progress(Progress { phase: Phase::FirstLayer, epoch: epoch + 1, epochs: a.epochs });
+        match self.architecture {
+            Architecture::Asom => {
+                let mut asom = Asom::new(a, dim, &mut init);
+                let mut state = asom.start();
+                for epoch in 0..a.epochs {
+                    order_rng.shuffle(&mut order);
+                    for &i in &order {
+                        state.reset();
+                        for x in &encoded[i] {
+                            let beta = rates.beta.as_ref().map_or(0.0, |b| b.value());
+                            asom.train_step(&mut state, x, rates.alpha.value(), rates.rho.value(), beta);
+                            rates.tick(DecayEvery::Step);
+                        }
+                        asom.end_of_sequence();
+                    }
+                    rates.tick(DecayEvery::Epoch);
+                    report(epoch);
+                }
+                FirstLayer::Asom(asom)
+            }
+            Architecture::Som => {
+                // The baseline's first layer: eq. 2's squared distance on frames, Table 1's A-SOM column.
+                let grid = Grid::new(a.rows, a.cols);
+                let mut som = Som::new(grid, dim, a.sigma, a.s_exp, SomDistance::SquaredEuclidean, &mut init);
+                let mut scratch = SomScratch::default();
+                for epoch in 0..a.epochs {
+                    order_rng.shuffle(&mut order);
+                    for &i in &order {
+                        for x in &encoded[i] {
+                            som.train_step(x, rates.alpha.value(), rates.rho.value(), &mut scratch);
+                            rates.tick(DecayEvery::Step);
+                        }
+                    }
+                    rates.tick(DecayEvery::Epoch);
+                    report(epoch);
+                }
+                FirstLayer::Som(som)
+            }
+        }
+    }
+}
+
+fn check_training_data(data: &Dataset) -> Result<()> {
+    if data.sequences.is_empty() {
+        return Err(ModelError::InvalidTrainingData("no training sequences".into()));
+    }
+    if data.class_names.is_empty() {
+        return Err(ModelError::InvalidTrainingData("no class names".into()));
+    }
+    if let Some(s) = data.sequences.iter().find(|s| s.label >= data.class_names.len()) {
+        return Err(ModelError::InvalidTrainingData(format!(
+            "sequence {} has label {} but there are {} classes",
+            s.sequence.id,
+            s.label,
+            data.class_names.len()
+        )));
+    }
+    Ok(())
+}
+
+fn unit_length(v: &mut [f32]) {
+    let norm = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+    if norm > 0.0 {
+        for x in v.iter_mut() {
+            *x /= norm;
+        }
+    }
+}
+
+fn first_layer_winners(layer: &FirstLayer, frames: &[Vec<f32>], simulate_steps: usize) -> Vec<usize> {
+    match layer {
+        FirstLayer::Asom(asom) => asom.run(frames, simulate_steps, false).winners,
+        FirstLayer::Som(som) => {
+            let mut scratch = SomScratch::default();
+            frames.iter().map(|x| som.winner(x, &mut scratch)).collect()
+        }
+    }
+}
+
+impl Pipeline {
+    pub fn config(&self) -> &PipelineConfig {
+        &self.config
+    }
+
+    pub fn class_names(&self) -> &[String] {
+        &self.class_names
+    }
+
+    pub fn preprocessor(&self) -> &Preprocessor {
+        &self.preprocessor
+    }
+
+    pub fn first_layer(&self) -> &FirstLayer {
+        &self.first_layer
+    }
+
+    pub fn k_max(&self) -> usize {
+        self.k_max
+    }
+
+    pub fn mean_training_frames(&self) -> f32 {
+        self.mean_training_frames
+    }
+
+    /// The A-SOM, when the architecture has one.
+    pub fn asom(&self) -> Option<&Asom> {
+        match &self.first_layer {
+            FirstLayer::Asom(a) => Some(a),
+            FirstLayer::Som(_) => None,
+        }
+    }
+
+    /// Layers 3-5 on a first-layer winner trajectory.
+    pub fn classify_trajectory(&self, winners: &[usize]) -> Recognition {
+        let grid = Grid::new(self.config.asom.rows, self.config.asom.cols);
+        let vector = ordered::ordered_vector(grid, winners, self.k_max);
+        let mut activity = vec![0.0; self.som.grid().neurons()];
+        self.som.activity(&vector, &mut SomScratch::default(), &mut activity);
+        unit_length(&mut activity);
+        let scores = self.output.activity(&activity);
+        let class = crate::map::argmax(&scores);
+        Recognition { class, scores }
+    }
+
+    /// Recognises a whole observed sequence.
+    pub fn recognise(&self, sequence: &Sequence) -> Result<Recognition> {
+        let frames = self.preprocessor.encode(sequence)?;
+        Ok(self.classify_trajectory(&first_layer_winners(&self.first_layer, &frames, 0)))
+    }
+
+    /// Predicts the intended action from the first `observed` usable frames of a sequence,
+    /// simulating `simulate_steps` more steps internally. Needs the A-SOM architecture.
+    pub fn predict_from_prefix(&self, sequence: &Sequence, observed: usize, simulate_steps: usize) -> Result<Prediction> {
+        let asom = self
+            .asom()
+            .ok_or_else(|| ModelError::Unsupported("internal simulation (the SOM baseline has no feedback)".into()))?;
+        let frames = self.preprocessor.encode(sequence)?;
+        let observed = observed.clamp(1, frames.len());
+        let trajectory = asom.run(&frames[..observed], simulate_steps, false);
+        let recognition = self.classify_trajectory(&trajectory.winners);
+        Ok(Prediction { recognition, trajectory })
+    }
+
+    /// Table 3's experiment on one sequence: the last `fraction` of its usable frames is
+    /// internally simulated instead of observed (at least one frame stays observed).
+    pub fn predict_with_simulated_fraction(&self, sequence: &Sequence, fraction: f32) -> Result<Prediction> {
+        if !(0.0..=1.0).contains(&fraction) {
+            return Err(ModelError::InvalidConfig {
+                field: "simulated fraction".into(),
+                reason: format!("{fraction} is outside [0, 1]"),
+            });
+        }
+        let frames = self.preprocessor.encode(sequence)?;
+        let simulated = ((fraction * frames.len() as f32).round() as usize).min(frames.len() - 1);
+        let observed = frames.len() - simulated;
+        match &self.first_layer {
+            FirstLayer::Asom(asom) => {
+                let trajectory = asom.run(&frames[..observed], simulated, false);
+                Ok(Prediction { recognition: self.classify_trajectory(&trajectory.winners), trajectory })
+            }
+            FirstLayer::Som(_) if simulated == 0 => {
+                let winners = first_layer_winners(&self.first_layer, &frames, 0);
+                let trajectory = Trajectory { observed: winners.len(), winners, activities: Vec::new() };
+                Ok(Prediction { recognition: self.classify_trajectory(&trajectory.winners), trajectory })
+            }
+            FirstLayer::Som(_) => Err(ModelError::Unsupported("internal simulation (the SOM baseline has no feedback)".into())),
+        }
+    }
+
+    /// Scores the pipeline on labelled sequences with `fraction` of each internally simulated.
+    pub fn evaluate(&self, sequences: &[LabelledSequence], fraction: f32) -> Result<Evaluation> {
+        let mut decisions = Vec::with_capacity(sequences.len());
+        for s in sequences {
+            if s.label >= self.class_names.len() {
+                return Err(ModelError::InvalidSequence {
+                    sequence: s.sequence.id.clone(),
+                    reason: format!("label {} but the model knows {} classes", s.label, self.class_names.len()),
+                });
+            }
+            let p = self.predict_with_simulated_fraction(&s.sequence, fraction)?;
+            decisions.push((s.label, p.recognition.class));
+        }
+        Ok(Evaluation::from_decisions(&self.class_names, &decisions, fraction))
+    }
+
+    /// Checks that a decoded pipeline is internally consistent; rebuilds derived data.
+    pub(crate) fn check_and_refresh(&mut self) -> std::result::Result<(), String> {
+        self.config.validate().map_err(|e| e.to_string())?;
+        self.preprocessor.layout().validate().map_err(|e| e.to_string())?;
+        let dim = self.preprocessor.dim();
+        if dim == 0 || self.preprocessor.selected_joints().iter().any(|&j| j >= self.preprocessor.layout().joint_count()) {
+            return Err("preprocessor selects joints outside its layout".into());
+        }
+        let first_grid = Grid::new(self.config.asom.rows, self.config.asom.cols);
+        match &mut self.first_layer {
+            FirstLayer::Asom(a) => {
+                a.check_and_refresh()?;
+                if a.native_dim() != dim || a.grid() != first_grid {
+                    return Err("A-SOM size does not match the preprocessing or the config".into());
+                }
+            }
+            FirstLayer::Som(s) => {
+                s.check("first-layer SOM")?;
+                if s.dim() != dim || s.grid() != first_grid {
+                    return Err("first-layer SOM size does not match the preprocessing or the config".into());
+                }
+            }
+        }
+        self.som.check("SOM layer")?;
+        if self.k_max < 2 || self.som.dim() != 2 * self.k_max {
+            return Err(format!("SOM layer input {} does not match K_max {}", self.som.dim(), self.k_max));
+        }
+        self.output.check()?;
+        if self.output.classes() != self.class_names.len() {
+            return Err(format!("{} output neurons for {} class names", self.output.classes(), self.class_names.len()));
+        }
+        if !(self.mean_training_frames.is_finite() && self.mean_training_frames > 0.0) {
+            return Err("mean training length is not a positive number".into());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,134 @@
+//! Layer 4: the self-organizing map (section 2.4): eqs. 2-3 for the activity, eq. 6 for the
+//! winner, eq. 7 for learning. It is also the first layer of the SOM baseline architecture.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::SomDistance;
+use crate::map::{argmin, contrast_activity, pull_towards, squared_distances, Grid};
+use crate::rng::Rng;
+
+/// A SOM's weights and the settings its activity depends on.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Som {
+    grid: Grid,
+    dim: usize,
+    sigma: f32,
+    s_exp: f32,
+    distance: SomDistance,
+    /// Neuron-major: `weights[n * dim + d]`.
+    weights: Vec<f32>,
+}
+
+/// Reusable buffers for a SOM's steps.
+#[derive(Clone, Debug, Default)]
+pub struct SomScratch {
+    net_input: Vec<f32>,
+    row_factor: Vec<f32>,
+    col_factor: Vec<f32>,
+}
+
+impl Som {
+    /// A map with weights drawn uniformly from [0, 1).
+    pub fn new(grid: Grid, dim: usize, sigma: f32, s_exp: f32, distance: SomDistance, rng: &mut Rng) -> Self {
+        let weights = (0..grid.neurons() * dim).map(|_| rng.next_f32()).collect();
+        Som { grid, dim, sigma, s_exp, distance, weights }
+    }
+
+    pub fn grid(&self) -> Grid {
+        self.grid
+    }
+
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    pub fn weights(&self) -> &[f32] {
+        &self.weights
+    }
+
+    pub(crate) fn check(&self, what: &str) -> Result<(), String> {
+        if self.grid.neurons() == 0 || self.dim == 0 {
+            return Err(format!("{what}: empty grid or zero input dimension"));
+        }
+        if self.weights.len() != self.grid.neurons() * self.dim {
+            return Err(format!("{what}: {} weights for {} x {}", self.weights.len(), self.grid.neurons(), self.dim));
+        }
+        if self.weights.iter().any(|w| !w.is_finite()) {
+            return Err(format!("{what}: weights contain NaN or infinity"));
+        }
+        Ok(())
+    }
+
+    /// The net input z of every neuron: `||x - w||` as the SOM layer's text says, or its
+    /// square as in eq. 2.
+    fn net_input(&self, x: &[f32], out: &mut Vec<f32>) {
+        out.resize(self.grid.neurons(), 0.0);
+        squared_distances(&self.weights, x, out);
+        if self.distance == SomDistance::Euclidean {
+            for z in out.iter_mut() {
+                *z = z.sqrt();
+            }
+        }
+    }
+
+    /// Eq. 3: the activity of every neuron.
+    pub fn activity(&self, x: &[f32], scratch: &mut SomScratch, out: &mut [f32]) {
+        self.net_input(x, &mut scratch.net_input);
+        contrast_activity(&scratch.net_input, self.sigma, self.s_exp, out);
+    }
+
+    /// Eq. 6: the neuron with the largest activity, i.e. the nearest weight vector.
+    pub fn winner(&self, x: &[f32], scratch: &mut SomScratch) -> usize {
+        self.net_input(x, &mut scratch.net_input);
+        argmin(&scratch.net_input)
+    }
+
+    /// One step of eq. 7; returns the winner.
+    pub fn train_step(&mut self, x: &[f32], alpha: f32, rho: f32, scratch: &mut SomScratch) -> usize {
+        let winner = self.winner(x, scratch);
+        self.grid.neighbourhood(winner, rho, &mut scratch.row_factor, &mut scratch.col_factor);
+        pull_towards(&mut self.weights, x, alpha, &scratch.row_factor, &scratch.col_factor);
+        winner
+    }
+
+    /// Mean distance of each input to its nearest weight vector.
+    pub fn quantization_error(&self, inputs: &[Vec<f32>]) -> f32 {
+        let mut d = vec![0.0; self.grid.neurons()];
+        let total: f64 = inputs
+            .iter()
+            .map(|x| {
+                squared_distances(&self.weights, x, &mut d);
+                d.iter().copied().fold(f32::INFINITY, f32::min).sqrt() as f64
+            })
+            .sum();
+        (total / inputs.len().max(1) as f64) as f32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn winner_is_the_nearest_weight_vector() {
+        let mut som = Som::new(Grid::new(1, 3), 2, 10.0, 1.0, SomDistance::Euclidean, &mut Rng::new(0));
+        som.weights = vec![0.0, 0.0, 5.0, 5.0, 10.0, 0.0];
+        let mut s = SomScratch::default();
+        assert_eq!(som.winner(&[4.0, 4.0], &mut s), 1);
+        assert_eq!(som.winner(&[9.0, 1.0], &mut s), 2);
+    }
+
+    #[test]
+    fn activity_uses_the_unsquared_distance_by_default() {
+        let mut som = Som::new(Grid::new(1, 2), 1, 2.0, 1.0, SomDistance::Euclidean, &mut Rng::new(0));
+        som.weights = vec![0.0, 3.0];
+        let mut out = [0.0; 2];
+        som.activity(&[1.0], &mut SomScratch::default(), &mut out);
+        // z = [1, 2]: y = exp(-(z - 1) / 2).
+        assert!((out[0] - 1.0).abs() < 1e-7 && (out[1] - (-0.5f32).exp()).abs() < 1e-6);
+        som.distance = SomDistance::SquaredEuclidean;
+        som.activity(&[1.0], &mut SomScratch::default(), &mut out);
+        // z = [1, 4]: y = exp(-(z - 1) / 2).
+        assert!((out[1] - (-1.5f32).exp()).abs() < 1e-6);
+    }
+}
