@@ -9,7 +9,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{AsomConfig, ExternalActivity, SimulationMode};
+use crate::config::{AsomConfig, ExternalActivity, SimulationMode, TrainingWinner};
 use crate::map::{argmax, contrast_activity, pull_towards, squared_distances, Grid};
 use crate::rng::Rng;
 
@@ -34,14 +34,27 @@ impl Feedback {
         self.indices.is_empty()
     }
 
-    /// Keeps the entries of `total` above `threshold` times its maximum (and above zero).
-    fn set_from(&mut self, total: &[f32], threshold: f32) {
+    /// Keeps the entries of `total` above `threshold` times its maximum (and above zero), at
+    /// most `max_entries` of them (the largest; ties go to the lower index), in index order.
+    fn set_from(&mut self, total: &[f32], threshold: f32, max_entries: usize) {
         self.clear();
         let max = total.iter().copied().fold(0.0f32, f32::max);
         let cut = (threshold * max).max(0.0);
         for (i, &v) in total.iter().enumerate() {
             if v > cut {
                 self.indices.push(i as u32);
+                self.values.push(v);
+            }
+        }
+        if self.indices.len() > max_entries {
+            let mut ranked: Vec<(f32, u32)> = self.values.iter().copied().zip(self.indices.iter().copied()).collect();
+            let by_value = |a: &(f32, u32), b: &(f32, u32)| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1));
+            ranked.select_nth_unstable_by(max_entries - 1, by_value);
+            ranked.truncate(max_entries);
+            ranked.sort_unstable_by_key(|&(_, i)| i);
+            self.clear();
+            for (v, i) in ranked {
+                self.indices.push(i);
                 self.values.push(v);
             }
         }
@@ -81,7 +94,9 @@ pub struct Asom {
     external: ExternalActivity,
     external_sigma: f32,
     feedback_threshold: f32,
+    feedback_max_entries: usize,
     simulation: SimulationMode,
+    training_winner: TrainingWinner,
     /// w^n, neuron-major: `native_weights[n * native_dim + d]`.
     native_weights: Vec<f32>,
     /// w^e, input-major: `external_weights[q * neurons + n]`.
@@ -115,7 +130,9 @@ impl Asom {
             external: config.external,
             external_sigma: config.external_sigma,
             feedback_threshold: config.feedback_threshold,
+            feedback_max_entries: config.feedback_max_entries,
             simulation: config.simulation,
+            training_winner: config.training_winner,
             native_weights,
             external_weights,
             external_sq_norms: Vec::new(),
@@ -247,7 +264,7 @@ impl Asom {
     /// Eq. 6, and the total activity becomes the next step's external input.
     fn finish_step(&self, state: &mut AsomState) -> usize {
         let winner = argmax(&state.total);
-        state.feedback.set_from(&state.total, self.feedback_threshold);
+        state.feedback.set_from(&state.total, self.feedback_threshold, self.feedback_max_entries);
         winner
     }
 
@@ -282,7 +299,10 @@ impl Asom {
         self.native_activity(native_input, state);
         self.external_activity(state);
         Self::combine(state);
-        let winner = argmax(&state.total);
+        let winner = match self.training_winner {
+            TrainingWinner::Native => argmax(&state.native),
+            TrainingWinner::Total => argmax(&state.total),
+        };
         // Eq. 7.
         self.grid.neighbourhood(winner, rho, &mut state.row_factor, &mut state.col_factor);
         pull_towards(&mut self.native_weights, native_input, alpha, &state.row_factor, &state.col_factor);
@@ -308,7 +328,7 @@ impl Asom {
                 }
             }
         }
-        state.feedback.set_from(&state.total, self.feedback_threshold);
+        state.feedback.set_from(&state.total, self.feedback_threshold, self.feedback_max_entries);
         winner
     }
 
@@ -367,6 +387,7 @@ mod tests {
             external,
             external_sigma: 2.0,
             feedback_threshold: 0.0,
+            feedback_max_entries: 4,
             ..Default::default()
         };
         let mut asom = Asom::new(&config, 2, &mut Rng::new(1));
@@ -471,9 +492,12 @@ mod tests {
     #[test]
     fn feedback_keeps_only_entries_above_the_threshold() {
         let mut f = Feedback::default();
-        f.set_from(&[0.5, 0.001, 1.0, 0.0, -0.2], 0.01);
+        f.set_from(&[0.5, 0.001, 1.0, 0.0, -0.2], 0.01, 900);
         assert_eq!(f.indices, vec![0, 2]);
-        f.set_from(&[0.5, 0.001, 1.0, 0.0, -0.2], 0.0);
+        f.set_from(&[0.5, 0.001, 1.0, 0.0, -0.2], 0.0, 900);
         assert_eq!(f.indices, vec![0, 1, 2]);
+        // Capped: the two largest, in index order; the tie at 0.5 goes to the lower index.
+        f.set_from(&[0.5, 0.001, 1.0, 0.5, -0.2], 0.0, 2);
+        assert_eq!((f.indices.clone(), f.values.clone()), (vec![0, 2], vec![0.5, 1.0]));
     }
 }

@@ -112,6 +112,18 @@ pub enum SimulationMode {
     ZeroPadding,
 }
 
+/// Which activity picks the neuron whose neighbourhood learns (eq. 7) during training.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrainingWinner {
+    /// The native activity alone, as in the original A-SOM: the map organises on the frames,
+    /// undisturbed by external weights that have not learned yet.
+    #[default]
+    Native,
+    /// The total activity of eq. 5, a literal reading of eq. 6.
+    Total,
+}
+
 /// Layer 2: the A-SOM (eqs. 1-8), or the plain first-layer SOM of the baseline.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -130,9 +142,14 @@ pub struct AsomConfig {
     /// sigma of eq. 4 in the Euclidean variant (the paper uses one sigma for both).
     pub external_sigma: f32,
     /// Entries of the fed-back total activity below this fraction of its maximum are dropped.
-    /// The external weights are 900 x 900: a sparse feedback is what makes a step cheap.
+    /// The external weights are 900 x 900: a sparse feedback is what makes a step cheap. 0
+    /// keeps every positive entry (exact); docs/performance.md shows 0.05 decides the same.
     pub feedback_threshold: f32,
+    /// At most this many fed-back entries (the largest): bounds the cost of a step whatever
+    /// the data. The number of neurons keeps every entry.
+    pub feedback_max_entries: usize,
     pub simulation: SimulationMode,
+    pub training_winner: TrainingWinner,
 }
 
 impl Default for AsomConfig {
@@ -148,18 +165,25 @@ impl Default for AsomConfig {
             epochs: 300,
             external: ExternalActivity::Cosine,
             external_sigma: 1e6,
-            feedback_threshold: 1e-3,
+            feedback_threshold: 0.05,
+            feedback_max_entries: 64,
             simulation: SimulationMode::ExternalOnly,
+            training_winner: TrainingWinner::Native,
         }
     }
 }
 
-/// The SOM layer's net input: the paper's text says `||x - w||` for this layer (eq. 2 squares it).
+/// The SOM layer's net input. The paper's text says `||x - w||` for this layer, eq. 2 squares
+/// it. With sigma = 1e3 on grid coordinates the unsquared distance gives an almost flat activity
+/// map and the output layer learns nothing (chance level on synthetic data, docs/model.md);
+/// the squared one is the default.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum SomDistance {
-    #[default]
+    /// `||x - w||`, as the SOM layer's text prints it.
     Euclidean,
+    /// `||x - w||^2`, as eq. 2.
+    #[default]
     SquaredEuclidean,
 }
 
@@ -187,7 +211,7 @@ impl Default for SomConfig {
             alpha: Schedule::new(0.1, 0.99, 0.01),
             rho: Schedule::new(30.0, 0.999, 1.0),
             epochs: 1500,
-            distance: SomDistance::Euclidean,
+            distance: SomDistance::SquaredEuclidean,
         }
     }
 }
@@ -274,6 +298,10 @@ impl PipelineConfig {
         }
         let a = &self.asom;
         grid("asom.rows/cols", a.rows, a.cols)?;
+        if a.rows * a.cols > 6400 {
+            // The external weights grow with the square of the map: 6400 neurons is 164 MB.
+            return Err(invalid_config("asom.rows/cols", "the A-SOM can have at most 6400 neurons"));
+        }
         positive("asom.sigma", a.sigma)?;
         positive("asom.s_exp", a.s_exp)?;
         positive("asom.external_sigma", a.external_sigma)?;
@@ -285,6 +313,9 @@ impl PipelineConfig {
         }
         if !(0.0..1.0).contains(&a.feedback_threshold) {
             return Err(invalid_config("asom.feedback_threshold", "must be within [0, 1)"));
+        }
+        if a.feedback_max_entries == 0 {
+            return Err(invalid_config("asom.feedback_max_entries", "must be at least 1"));
         }
         if let Some(k) = self.ordered.k_max {
             if !(2..=10_000).contains(&k) {
