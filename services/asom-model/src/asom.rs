@@ -101,7 +101,8 @@ pub struct Asom {
     native_weights: Vec<f32>,
     /// w^e, input-major: `external_weights[q * neurons + n]`.
     external_weights: Vec<f32>,
-    /// ||w^e_n||^2 per neuron, for the Euclidean variant; derived, so not stored in files.
+    /// ||w^e_n||^2 per neuron, kept for the Euclidean variant only (empty otherwise); derived,
+    /// so not stored in files.
     #[serde(skip)]
     external_sq_norms: Vec<f32>,
 }
@@ -173,6 +174,10 @@ impl Asom {
     }
 
     fn refresh_derived(&mut self) {
+        if self.external != ExternalActivity::Euclidean {
+            self.external_sq_norms.clear();
+            return;
+        }
         let n = self.grid.neurons();
         let mut norms = vec![0.0f32; n];
         for row in self.external_weights.chunks_exact(n) {
