@@ -27,7 +27,15 @@ pub enum ModelError {
     Io { path: String, reason: String },
 
     #[error("model file: {0}")]
-    ModelFile(#[from] ModelFileError),
+    ModelFile(ModelFileError),
+}
+
+// Not `#[from]`: that would also make the file error the source, and a context chain would
+// print it twice.
+impl From<ModelFileError> for ModelError {
+    fn from(e: ModelFileError) -> Self {
+        ModelError::ModelFile(e)
+    }
 }
 
 /// Why a model file could not be read.

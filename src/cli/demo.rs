@@ -1,0 +1,133 @@
+//! `asom demo`: the main job on an embedded default. Trains the A-SOM architecture and the SOM
+//! baseline on the built-in synthetic actions, scores both on held-out subjects, predicts the
+//! intended action with part of each test sequence internally simulated, and checks that the
+//! saved model file reloads to the same decisions.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{ensure, Context, Result};
+use asom_model::config::Architecture;
+use asom_model::metrics::Evaluation;
+use asom_model::Pipeline;
+use clap::Args;
+use indicatif::MultiProgress;
+use serde::Serialize;
+use tracing::info;
+
+use super::source::SyntheticArgs;
+use super::train::{evaluate_parallel, fit_with_progress};
+
+/// The demo's built-in pipeline config.
+pub const DEMO_CONFIG: &str = include_str!("../../configs/demo.toml");
+
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// Pipeline config (TOML) instead of the built-in configs/demo.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Seed of the weight initialisation and the training order.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Folder for the trained model file.
+    #[arg(long, default_value = "out/demo")]
+    pub out_dir: PathBuf,
+    #[command(flatten)]
+    pub synthetic: SyntheticArgs,
+    /// Print the results as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Serialize)]
+struct DemoResult {
+    training_sequences: usize,
+    test_sequences: usize,
+    classes: Vec<String>,
+    asom: Vec<Evaluation>,
+    som_baseline: Evaluation,
+    model_file: String,
+    model_bytes: u64,
+    seconds: f64,
+}
+
+const SIMULATED_PERCENT: [u32; 6] = [0, 10, 20, 30, 40, 50];
+
+pub fn run(args: &DemoArgs) -> Result<()> {
+    let started = Instant::now();
+    let config = super::read_config(args.config.as_deref(), DEMO_CONFIG)?;
+    let (training, test) = args.synthetic.split();
+    ensure!(!training.sequences.is_empty() && !test.sequences.is_empty(), "the split leaves no training or no test subjects");
+    info!(training = training.sequences.len(), test = test.sequences.len(), "synthetic actions generated");
+
+    // The two architectures train side by side, one per core.
+    let bars = MultiProgress::new();
+    let (asom, som) = std::thread::scope(|scope| {
+        let som = scope.spawn(|| {
+            fit_with_progress(&with_architecture(&config, Architecture::Som), &training, args.seed, "SOM baseline", &bars)
+        });
+        let asom = fit_with_progress(&with_architecture(&config, Architecture::Asom), &training, args.seed, "A-SOM", &bars);
+        (asom, som.join().expect("SOM training thread panicked"))
+    });
+    let (asom, som) = (asom?, som?);
+
+    let mut asom_results = Vec::new();
+    for percent in SIMULATED_PERCENT {
+        asom_results.push(evaluate_parallel(&asom, &test.sequences, percent as f32 / 100.0)?);
+    }
+    let som_result = evaluate_parallel(&som, &test.sequences, 0.0)?;
+
+    std::fs::create_dir_all(&args.out_dir).with_context(|| format!("creating {}", args.out_dir.display()))?;
+    let model_path = args.out_dir.join("asom-synthetic.asom");
+    asom.save(&model_path).with_context(|| format!("saving {}", model_path.display()))?;
+    let reloaded = Pipeline::load(&model_path).with_context(|| format!("reloading {}", model_path.display()))?;
+    let again = evaluate_parallel(&reloaded, &test.sequences, 0.0)?;
+    ensure!(again == asom_results[0], "the reloaded model decides differently from the trained one");
+    let model_bytes = std::fs::metadata(&model_path)?.len();
+
+    let result = DemoResult {
+        training_sequences: training.sequences.len(),
+        test_sequences: test.sequences.len(),
+        classes: training.class_names.clone(),
+        asom: asom_results,
+        som_baseline: som_result,
+        model_file: model_path.display().to_string(),
+        model_bytes,
+        seconds: started.elapsed().as_secs_f64(),
+    };
+    if args.json {
+        return super::print_json(&result);
+    }
+    print_report(&result);
+    Ok(())
+}
+
+fn with_architecture(base: &asom_model::PipelineConfig, architecture: Architecture) -> asom_model::PipelineConfig {
+    asom_model::PipelineConfig { architecture, ..base.clone() }
+}
+
+fn print_report(r: &DemoResult) {
+    println!("asom demo: {} synthetic actions ({})", r.classes.len(), r.classes.join(", "));
+    println!(
+        "trained on {} sequences of subjects seen in training, tested on {} sequences of new subjects\n",
+        r.training_sequences, r.test_sequences
+    );
+    println!("recognition of whole test sequences");
+    println!("  A-SOM architecture  {:6.2} %", 100.0 * r.asom[0].accuracy);
+    println!("  SOM baseline        {:6.2} %\n", 100.0 * r.som_baseline.accuracy);
+    println!("intended action predicted with the end of each sequence internally simulated (A-SOM)");
+    for e in &r.asom {
+        println!(
+            "  {:>3} % simulated     {:6.2} %  ({} of {})",
+            (e.simulated_fraction * 100.0).round(),
+            100.0 * e.accuracy,
+            e.correct,
+            e.sequences
+        );
+    }
+    println!("\nper-class recall, whole sequences (A-SOM)");
+    for c in &r.asom[0].per_class {
+        println!("  {:<16} {:6.2} %  ({} of {})", c.name, 100.0 * c.recall, c.correct, c.support);
+    }
+    println!("\nmodel file {} ({} bytes) reloads to the same decisions; {:.1} s in all", r.model_file, r.model_bytes, r.seconds);
+}

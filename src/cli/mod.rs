@@ -1,0 +1,28 @@
+//! The `asom` command line: one module per subcommand.
+
+pub mod demo;
+pub mod progress;
+pub mod source;
+pub mod train;
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use asom_model::PipelineConfig;
+
+/// Reads a pipeline config file (TOML), or the given built-in default when there is none.
+pub fn read_config(path: Option<&Path>, builtin: &str) -> Result<PipelineConfig> {
+    match path {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading config {}", path.display()))?;
+            PipelineConfig::from_toml(&text).with_context(|| format!("in config {}", path.display()))
+        }
+        None => PipelineConfig::from_toml(builtin).context("in the built-in config"),
+    }
+}
+
+/// Prints a value as pretty JSON on stdout.
+pub fn print_json<T: serde::Serialize>(value: &T) -> Result<()> {
+    println!("{}", serde_json::to_string_pretty(value)?);
+    Ok(())
+}

@@ -1,0 +1,224 @@
+//! `asom train`, `asom eval`, `asom info`: fit a model, score it, describe it.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use asom_model::config::Architecture;
+use asom_model::metrics::Evaluation;
+use asom_model::pipeline::FirstLayer;
+use asom_model::{Dataset, LabelledSequence, Pipeline, PipelineConfig};
+use clap::{Args, ValueEnum};
+use indicatif::MultiProgress;
+use serde::Serialize;
+use tracing::info;
+
+use super::progress::TrainingBars;
+use super::source::SyntheticArgs;
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ArchitectureArg {
+    Asom,
+    Som,
+}
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Where to write the model file.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Pipeline config (TOML); missing keys take Table 1's values. `asom config` prints one.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Overrides the config's architecture.
+    #[arg(long, value_enum)]
+    pub architecture: Option<ArchitectureArg>,
+    /// Seed of the weight initialisation and the training order.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[command(flatten)]
+    pub synthetic: SyntheticArgs,
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// The model file to score.
+    #[arg(long, short)]
+    pub model: PathBuf,
+    /// Percentages of each test sequence to simulate internally (A-SOM models only).
+    #[arg(long, value_delimiter = ',', default_value = "0")]
+    pub simulated: Vec<u32>,
+    #[command(flatten)]
+    pub synthetic: SyntheticArgs,
+    /// Print the evaluations as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    /// The model file to describe.
+    pub model: PathBuf,
+    /// Print as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Fits a pipeline with a progress bar and a log line.
+pub fn fit_with_progress(config: &PipelineConfig, data: &Dataset, seed: u64, label: &str, bars: &MultiProgress) -> Result<Pipeline> {
+    let started = Instant::now();
+    let mut bars = TrainingBars::new(label, bars);
+    let pipeline = config.fit(data, seed, &mut |p| bars.update(p)).with_context(|| format!("training {label}"))?;
+    drop(bars);
+    info!(
+        model = label,
+        sequences = data.sequences.len(),
+        frames = data.frame_count(),
+        k_max = pipeline.k_max(),
+        seconds = started.elapsed().as_secs_f64(),
+        "trained"
+    );
+    Ok(pipeline)
+}
+
+/// Scores a pipeline on every sequence, spreading the work over the machine's cores.
+pub fn evaluate_parallel(pipeline: &Pipeline, sequences: &[LabelledSequence], fraction: f32) -> Result<Evaluation> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(sequences.len().max(1));
+    let chunk = sequences.len().div_ceil(threads).max(1);
+    let decisions: Vec<(usize, usize)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = sequences
+            .chunks(chunk)
+            .map(|part| {
+                scope.spawn(move || -> Result<Vec<(usize, usize)>> {
+                    part.iter()
+                        .map(|s| {
+                            let p = pipeline
+                                .predict_with_simulated_fraction(&s.sequence, fraction)
+                                .with_context(|| format!("predicting {}", s.sequence.id))?;
+                            Ok((s.label, p.recognition.class))
+                        })
+                        .collect()
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().expect("evaluation thread panicked")).collect::<Result<Vec<_>>>()
+    })?
+    .into_iter()
+    .flatten()
+    .collect();
+    Ok(Evaluation::from_decisions(pipeline.class_names(), &decisions, fraction))
+}
+
+#[derive(Serialize)]
+struct TrainSummary {
+    model: String,
+    architecture: String,
+    seed: u64,
+    training_sequences: usize,
+    k_max: usize,
+    training_accuracy: f64,
+    seconds: f64,
+}
+
+pub fn train(args: &TrainArgs) -> Result<()> {
+    let mut config = super::read_config(args.config.as_deref(), "")?;
+    if let Some(a) = args.architecture {
+        config.architecture = match a {
+            ArchitectureArg::Asom => Architecture::Asom,
+            ArchitectureArg::Som => Architecture::Som,
+        };
+    }
+    let (training, _) = args.synthetic.split();
+    let started = Instant::now();
+    let pipeline = fit_with_progress(&config, &training, args.seed, "model", &MultiProgress::new())?;
+    pipeline.save(&args.out).with_context(|| format!("saving the model to {}", args.out.display()))?;
+    let accuracy = evaluate_parallel(&pipeline, &training.sequences, 0.0)?.accuracy;
+    let summary = TrainSummary {
+        model: args.out.display().to_string(),
+        architecture: format!("{:?}", config.architecture).to_lowercase(),
+        seed: args.seed,
+        training_sequences: training.sequences.len(),
+        k_max: pipeline.k_max(),
+        training_accuracy: accuracy,
+        seconds: started.elapsed().as_secs_f64(),
+    };
+    if args.json {
+        super::print_json(&summary)
+    } else {
+        println!(
+            "wrote {} ({} architecture, seed {}, {} training sequences, K_max {}, training accuracy {:.2} %, {:.1} s)",
+            summary.model, summary.architecture, summary.seed, summary.training_sequences, summary.k_max,
+            100.0 * accuracy, summary.seconds
+        );
+        Ok(())
+    }
+}
+
+pub fn eval(args: &EvalArgs) -> Result<()> {
+    let pipeline = Pipeline::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
+    let (_, test) = args.synthetic.split();
+    let mut results = Vec::new();
+    for &percent in &args.simulated {
+        anyhow::ensure!(percent <= 100, "--simulated {percent}: a percentage is at most 100");
+        results.push(evaluate_parallel(&pipeline, &test.sequences, percent as f32 / 100.0)?);
+    }
+    if args.json {
+        return super::print_json(&results);
+    }
+    println!("{} test sequences from {}", test.sequences.len(), test.name);
+    for e in &results {
+        println!(
+            "simulated {:>3} %: accuracy {:6.2} % ({} of {})",
+            (e.simulated_fraction * 100.0).round(),
+            100.0 * e.accuracy,
+            e.correct,
+            e.sequences
+        );
+    }
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct ModelInfo {
+    architecture: String,
+    layout: String,
+    joints: usize,
+    selected_joints: Vec<String>,
+    classes: Vec<String>,
+    first_layer: String,
+    k_max: usize,
+    config_toml: String,
+}
+
+pub fn info(args: &InfoArgs) -> Result<()> {
+    let p = Pipeline::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
+    let layout = p.preprocessor().layout();
+    let first_layer = match p.first_layer() {
+        FirstLayer::Asom(a) => format!("A-SOM {} x {}, {} native dims", a.grid().rows, a.grid().cols, a.native_dim()),
+        FirstLayer::Som(s) => format!("SOM {} x {}, {} dims", s.grid().rows, s.grid().cols, s.dim()),
+    };
+    let info = ModelInfo {
+        architecture: format!("{:?}", p.config().architecture).to_lowercase(),
+        layout: layout.name.clone(),
+        joints: layout.joint_count(),
+        selected_joints: p.preprocessor().selected_joints().iter().map(|&j| layout.joints[j].clone()).collect(),
+        classes: p.class_names().to_vec(),
+        first_layer,
+        k_max: p.k_max(),
+        config_toml: p.config().to_toml(),
+    };
+    if args.json {
+        return super::print_json(&info);
+    }
+    println!("architecture  {}", info.architecture);
+    println!("layout        {} ({} joints)", info.layout, info.joints);
+    println!("attention     {}", info.selected_joints.join(", "));
+    println!("classes       {}", info.classes.join(", "));
+    println!("first layer   {}", info.first_layer);
+    println!("K_max         {}", info.k_max);
+    println!("\n{}", info.config_toml);
+    Ok(())
+}

@@ -1,0 +1,113 @@
+//! The `asom` binary end to end: help, configs, demo, train / eval / info, and bad input.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn asom(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_asom")).args(args).output().expect("asom runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+const SMALL: &str = "[preprocess]\nattention = \"all\"\n[asom]\nrows = 16\ncols = 16\nepochs = 6\n[som]\nrows = 20\ncols = 20\nepochs = 80\n";
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path.display().to_string()
+}
+
+#[test]
+fn help_names_every_subcommand() {
+    let o = asom(&["--help"]);
+    assert!(o.status.success());
+    for sub in ["demo", "train", "eval", "info", "config"] {
+        assert!(stdout(&o).contains(sub), "--help does not mention {sub}");
+    }
+}
+
+#[test]
+fn config_prints_table_1_as_toml() {
+    let o = asom(&["config"]);
+    assert!(o.status.success());
+    let parsed = asom_model::PipelineConfig::from_toml(&stdout(&o)).expect("asom config prints a valid config");
+    assert_eq!(parsed, asom_model::PipelineConfig::default());
+}
+
+#[test]
+fn the_demo_trains_scores_and_reloads() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write(dir.path(), "small.toml", SMALL);
+    let out = dir.path().join("out");
+    let o = asom(&[
+        "demo", "--config", &config, "--subjects", "4", "--train-subjects", "3", "--repetitions", "2",
+        "--out-dir", out.to_str().unwrap(), "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let result: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON on stdout");
+    assert_eq!(result["test_sequences"], 16);
+    let asom = result["asom"].as_array().unwrap();
+    assert_eq!(asom.len(), 6);
+    // Eight classes: chance is 12.5 %. Measured with this small config, seed 1: A-SOM 0.69,
+    // SOM 0.75 (seeds 2 and 3: 0.75 / 0.63 and 0.75 / 0.94).
+    let whole = asom[0]["accuracy"].as_f64().unwrap();
+    assert!(whole >= 0.5, "A-SOM accuracy {whole}");
+    let som = result["som_baseline"]["accuracy"].as_f64().unwrap();
+    assert!(som >= 0.5, "SOM accuracy {som}");
+    assert!(out.join("asom-synthetic.asom").exists());
+}
+
+#[test]
+fn train_eval_and_info_work_on_one_model_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write(dir.path(), "small.toml", SMALL);
+    let model = dir.path().join("m.asom").display().to_string();
+    let data = ["--subjects", "3", "--train-subjects", "2", "--repetitions", "1"];
+    let mut train = vec!["train", "--config", &config, "--out", &model, "--seed", "3", "--json"];
+    train.extend(data);
+    let o = asom(&train);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(summary["training_sequences"], 16);
+
+    let mut eval = vec!["eval", "--model", &model, "--simulated", "0,25", "--json"];
+    eval.extend(data);
+    let o = asom(&eval);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let results: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(results.as_array().unwrap().len(), 2);
+    assert_eq!(results[1]["simulated_fraction"], 0.25);
+
+    let o = asom(&["info", &model]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("A-SOM 16 x 16"), "{}", stdout(&o));
+}
+
+#[test]
+fn a_bad_config_names_the_file_and_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write(dir.path(), "bad.toml", "[asom]\nsigma = -3.0\n");
+    let o = asom(&["demo", "--config", &config]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.contains("bad.toml") && e.contains("asom.sigma"), "{e}");
+}
+
+#[test]
+fn a_corrupt_model_file_is_refused_with_its_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = write(dir.path(), "corrupt.asom", "ASOMMODL\x01\x00");
+    let o = asom(&["eval", "--model", &model]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.contains("corrupt.asom") && e.contains("truncated"), "{e}");
+    let o = asom(&["info", "/nonexistent/model.asom"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("/nonexistent/model.asom"));
+}
