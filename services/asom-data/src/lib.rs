@@ -1,4 +1,37 @@
 //! # asom-data
 //!
-//! Skeleton sequences for the model: a seeded synthetic action generator.
+//! Skeleton sequences for the model: loaders for MSR Action3D, Florence 3D and a generic
+//! CSV / JSON Lines format, each counting what it dropped or repaired, and a seeded synthetic
+//! action generator. No model code here: loaders produce `asom_model::Dataset`s.
+
+pub mod florence;
+pub mod generic;
+pub mod msr;
+pub mod report;
 pub mod synth;
+
+use std::path::Path;
+
+use thiserror::Error;
+
+/// Why a dataset could not be loaded.
+#[derive(Debug, Error)]
+pub enum LoadError {
+    #[error("{path}: {reason}")]
+    Io { path: String, reason: String },
+    #[error("{0}")]
+    Missing(String),
+    #[error("{location}: {reason}")]
+    Malformed { location: String, reason: String },
+}
+
+impl LoadError {
+    pub(crate) fn io(path: &Path, e: std::io::Error) -> Self {
+        LoadError::Io { path: path.display().to_string(), reason: e.to_string() }
+    }
+}
+
+/// The dataset folder: `--data-dir` if given, else `ASOM_DATA_DIR`.
+pub fn data_dir(flag: Option<&Path>) -> Option<std::path::PathBuf> {
+    flag.map(Path::to_path_buf).or_else(|| std::env::var_os("ASOM_DATA_DIR").map(Into::into))
+}

@@ -1,0 +1,216 @@
+//! The generic format for users' own recordings: one frame per row, in CSV or JSON Lines.
+//!
+//! Every row names its sequence, label, subject and joint layout; rows of a sequence appear
+//! in frame order (sequences may interleave). Positions are metres in any right-handed
+//! camera space with y up. See docs/data-formats.md.
+//!
+//! JSON Lines: `{"sequence": "rec-01", "label": "wave", "subject": 3, "layout": "kinect-v1",
+//! "joints": [[x, y, z], ...]}`. CSV: a header `sequence,label,subject,layout,x0,y0,z0,...`
+//! with three columns per joint; lines starting with `#` are comments.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+use asom_model::sequence::{Dataset, LabelledSequence, Sequence};
+use asom_model::JointLayout;
+use glam::Vec3;
+use serde::Deserialize;
+
+use crate::report::LoadReport;
+use crate::LoadError;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JsonFrame {
+    sequence: String,
+    label: String,
+    #[serde(default)]
+    subject: u32,
+    layout: String,
+    joints: Vec<[f32; 3]>,
+}
+
+struct Row {
+    sequence: String,
+    label: String,
+    subject: u32,
+    layout: String,
+    joints: Vec<Vec3>,
+}
+
+/// Parses JSON Lines text; `source` names the file in errors.
+pub fn parse_jsonl(text: &str, source: &str) -> Result<(Dataset, LoadReport), LoadError> {
+    let mut rows = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f: JsonFrame = serde_json::from_str(line).map_err(|e| LoadError::Malformed {
+            location: format!("{source}:{}", i + 1),
+            reason: e.to_string(),
+        })?;
+        rows.push((i + 1, Row {
+            sequence: f.sequence,
+            label: f.label,
+            subject: f.subject,
+            layout: f.layout,
+            joints: f.joints.iter().map(|&[x, y, z]| Vec3::new(x, y, z)).collect(),
+        }));
+    }
+    assemble(rows, source)
+}
+
+/// Parses CSV text with a header row; `source` names the file in errors.
+pub fn parse_csv(text: &str, source: &str) -> Result<(Dataset, LoadReport), LoadError> {
+    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
+    let malformed = |line: usize, reason: String| LoadError::Malformed { location: format!("{source}:{line}"), reason };
+    let Some((header_index, header)) = lines.next() else {
+        return Err(malformed(1, "empty file: expected a header row".into()));
+    };
+    let columns: Vec<&str> = header.split(',').map(str::trim).collect();
+    if columns.len() < 7 || columns[..4] != ["sequence", "label", "subject", "layout"] || (columns.len() - 4) % 3 != 0 {
+        return Err(malformed(
+            header_index + 1,
+            "header must be sequence,label,subject,layout then x,y,z columns per joint".into(),
+        ));
+    }
+    let joints = (columns.len() - 4) / 3;
+    let mut rows = Vec::new();
+    for (i, line) in lines {
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        if cells.len() != columns.len() {
+            return Err(malformed(i + 1, format!("{} cells, the header has {}", cells.len(), columns.len())));
+        }
+        let subject = cells[2].parse::<u32>().map_err(|_| malformed(i + 1, format!("subject {:?} is not a whole number", cells[2])))?;
+        let mut positions = Vec::with_capacity(joints);
+        for j in 0..joints {
+            let value = |k: usize| -> Result<f32, LoadError> {
+                let cell = cells[4 + 3 * j + k];
+                cell.parse::<f32>().map_err(|_| malformed(i + 1, format!("column {} ({:?}) is not a number", columns[4 + 3 * j + k], cell)))
+            };
+            positions.push(Vec3::new(value(0)?, value(1)?, value(2)?));
+        }
+        rows.push((i + 1, Row {
+            sequence: cells[0].to_string(),
+            label: cells[1].to_string(),
+            subject,
+            layout: cells[3].to_string(),
+            joints: positions,
+        }));
+    }
+    assemble(rows, source)
+}
+
+fn assemble(rows: Vec<(usize, Row)>, source: &str) -> Result<(Dataset, LoadReport), LoadError> {
+    let malformed = |line: usize, reason: String| LoadError::Malformed { location: format!("{source}:{line}"), reason };
+    let Some((_, first)) = rows.first() else {
+        return Err(LoadError::Malformed { location: source.to_string(), reason: "no frames".into() });
+    };
+    let layout = JointLayout::builtin(&first.layout)
+        .ok_or_else(|| malformed(rows[0].0, format!("unknown layout {:?} (known: kinect-v1, florence)", first.layout)))?;
+    let class_names: Vec<String> = rows.iter().map(|(_, r)| r.label.clone()).collect::<BTreeSet<_>>().into_iter().collect();
+    let mut report = LoadReport { files_read: 1, ..Default::default() };
+    let mut order: Vec<String> = Vec::new();
+    let mut by_id: BTreeMap<String, LabelledSequence> = BTreeMap::new();
+    for (line, row) in rows {
+        if row.layout != layout.name {
+            return Err(malformed(line, format!("layout {:?}, earlier rows use {:?}", row.layout, layout.name)));
+        }
+        if row.joints.len() != layout.joint_count() {
+            return Err(malformed(line, format!("{} joints, layout {} has {}", row.joints.len(), layout.name, layout.joint_count())));
+        }
+        if let Some(j) = row.joints.iter().position(|p| !p.is_finite()) {
+            return Err(malformed(line, format!("joint {j} is not finite")));
+        }
+        let label = class_names.iter().position(|c| *c == row.label).expect("collected above");
+        let entry = by_id.entry(row.sequence.clone()).or_insert_with(|| {
+            order.push(row.sequence.clone());
+            LabelledSequence { sequence: Sequence { id: row.sequence.clone(), frames: Vec::new() }, label, subject: row.subject }
+        });
+        if entry.label != label || entry.subject != row.subject {
+            return Err(malformed(line, format!("sequence {:?} changes label or subject", row.sequence)));
+        }
+        if row.joints.iter().all(|p| *p == Vec3::ZERO) {
+            report.zero_frames_dropped += 1;
+        } else {
+            entry.sequence.frames.push(row.joints);
+        }
+    }
+    let mut sequences = Vec::new();
+    for id in order {
+        let s = by_id.remove(&id).expect("inserted above");
+        if s.sequence.frames.is_empty() {
+            report.empty_sequences_excluded += 1;
+            report.issue(source, format!("sequence {id:?} has no tracked frame; excluded"));
+        } else {
+            report.sequences_kept += 1;
+            report.frames_kept += s.sequence.frames.len();
+            sequences.push(s);
+        }
+    }
+    let name = Path::new(source).file_stem().map_or("recordings".into(), |s| s.to_string_lossy().into_owned());
+    Ok((Dataset { name, layout, class_names, sequences }, report))
+}
+
+/// Loads a `.csv` or `.jsonl` file.
+pub fn load(path: &Path) -> Result<(Dataset, LoadReport), LoadError> {
+    let text = std::fs::read_to_string(path).map_err(|e| LoadError::io(path, e))?;
+    let source = path.display().to_string();
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("csv") => parse_csv(&text, &source),
+        Some("jsonl") | Some("ndjson") => parse_jsonl(&text, &source),
+        _ => Err(LoadError::Malformed { location: source, reason: "expected a .csv or .jsonl file".into() }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn florence_joints(offset: f32) -> String {
+        (0..15).map(|j| format!("[{}, {}, 2.5]", j as f32 * 0.1 + offset, j as f32 * 0.05)).collect::<Vec<_>>().join(", ")
+    }
+
+    #[test]
+    fn json_lines_group_frames_by_sequence() {
+        let text = format!(
+            "{{\"sequence\": \"a\", \"label\": \"wave\", \"subject\": 1, \"layout\": \"florence\", \"joints\": [{}]}}\n\
+             {{\"sequence\": \"b\", \"label\": \"bow\", \"subject\": 2, \"layout\": \"florence\", \"joints\": [{}]}}\n\
+             {{\"sequence\": \"a\", \"label\": \"wave\", \"subject\": 1, \"layout\": \"florence\", \"joints\": [{}]}}\n",
+            florence_joints(0.0), florence_joints(0.1), florence_joints(0.2)
+        );
+        let (data, report) = parse_jsonl(&text, "r.jsonl").unwrap();
+        assert_eq!(data.class_names, vec!["bow", "wave"]);
+        assert_eq!(data.sequences.len(), 2);
+        assert_eq!((data.sequences[0].sequence.id.as_str(), data.sequences[0].sequence.frames.len()), ("a", 2));
+        assert_eq!(data.sequences[0].label, 1);
+        assert_eq!(report.frames_kept, 3);
+    }
+
+    #[test]
+    fn json_errors_name_file_and_line() {
+        let e = parse_jsonl("\n{\"sequence\": 1}\n", "r.jsonl").unwrap_err().to_string();
+        assert!(e.contains("r.jsonl:2"), "{e}");
+        let wrong = format!("{{\"sequence\": \"a\", \"label\": \"x\", \"layout\": \"kinect-v1\", \"joints\": [{}]}}", florence_joints(0.0));
+        let e = parse_jsonl(&wrong, "r.jsonl").unwrap_err().to_string();
+        assert!(e.contains("15 joints") && e.contains("20"), "{e}");
+        let unknown = "{\"sequence\": \"a\", \"label\": \"x\", \"layout\": \"mocap-9\", \"joints\": [[0, 0, 0]]}";
+        assert!(parse_jsonl(unknown, "r.jsonl").unwrap_err().to_string().contains("mocap-9"));
+    }
+
+    #[test]
+    fn csv_reads_and_reports_bad_cells() {
+        let header = format!("sequence,label,subject,layout,{}", (0..15).map(|j| format!("x{j},y{j},z{j}")).collect::<Vec<_>>().join(","));
+        let row = |seq: &str, v: f32| format!("{seq},clap,4,florence,{}", (0..45).map(|k| format!("{}", v + k as f32)).collect::<Vec<_>>().join(","));
+        let text = format!("# recorded in the lab\n{header}\n{}\n{}\n", row("s1", 0.0), row("s1", 1.0));
+        let (data, _) = parse_csv(&text, "r.csv").unwrap();
+        assert_eq!(data.sequences[0].sequence.frames.len(), 2);
+        assert_eq!(data.sequences[0].subject, 4);
+        let bad = format!("{header}\n{}\n", row("s1", 0.0).replacen(",0,", ",zero,", 1));
+        let e = parse_csv(&bad, "r.csv").unwrap_err().to_string();
+        assert!(e.contains("r.csv:2") && e.contains("zero"), "{e}");
+        let short = format!("{header}\ns1,clap,4,florence,1,2\n");
+        assert!(parse_csv(&short, "r.csv").unwrap_err().to_string().contains("cells"));
+        assert!(parse_csv("a,b\n", "r.csv").unwrap_err().to_string().contains("header"));
+    }
+}
