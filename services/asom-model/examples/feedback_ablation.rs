@@ -1,6 +1,6 @@
 //! Does the sparse, capped feedback change what the model decides? Trains the demo pipeline on
 //! the synthetic actions with the exact feedback (every positive entry of the total activity)
-//! and with the default shortcut (entries above 5 % of the maximum, at most 64), for several
+//! and with the default shortcut (entries above 20 % of the maximum, at most 256), for several
 //! seeds, and prints a markdown table of held-out accuracy. Run:
 //!
 //! ```sh

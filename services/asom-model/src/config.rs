@@ -143,7 +143,7 @@ pub struct AsomConfig {
     pub external_sigma: f32,
     /// Entries of the fed-back total activity below this fraction of its maximum are dropped.
     /// The external weights are 900 x 900: a sparse feedback is what makes a step cheap. 0
-    /// keeps every positive entry (exact); docs/performance.md shows 0.05 decides the same.
+    /// keeps every positive entry (exact); docs/performance.md compares 0.2 with exact.
     pub feedback_threshold: f32,
     /// At most this many fed-back entries (the largest): bounds the cost of a step whatever
     /// the data. The number of neurons keeps every entry.
@@ -165,8 +165,8 @@ impl Default for AsomConfig {
             epochs: 300,
             external: ExternalActivity::Cosine,
             external_sigma: 1e6,
-            feedback_threshold: 0.05,
-            feedback_max_entries: 64,
+            feedback_threshold: 0.2,
+            feedback_max_entries: 256,
             simulation: SimulationMode::ExternalOnly,
             training_winner: TrainingWinner::Native,
         }
