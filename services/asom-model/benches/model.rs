@@ -1,23 +1,44 @@
 //! Speed of the model at the paper's sizes: A-SOM 30 x 30 with 12 native dimensions (4
 //! attention joints) plus 900 external ones, SOM layer 40 x 40. Figures go to
-//! docs/performance.md; rerun with `cargo bench -p asom-model --bench model`.
+//! docs/performance.md; rerun with
+//! `ASOM_DATA_DIR=$PWD/../shared/data cargo bench -p asom-model --bench model`.
 
 use std::hint::black_box;
 
+use asom_data::msr::{self, Coordinates, Subset};
 use asom_data::synth::{dataset, SynthConfig};
 use asom_model::asom::Asom;
 use asom_model::config::PipelineConfig;
 use asom_model::{Dataset, Pipeline};
 use criterion::{criterion_group, criterion_main, Criterion};
 
-/// A pipeline at the paper's sizes, trained briefly on synthetic data so that its activity is
-/// as peaked (and its feedback as sparse) as a trained map's.
+/// The paper's MSR(1) (Real3D) when `ASOM_DATA_DIR` holds it, else synthetic actions.
+fn benchmark_data() -> Dataset {
+    let root = std::env::var_os("ASOM_DATA_DIR").map(std::path::PathBuf::from);
+    let workspace = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let msr = root.and_then(|r| [r.clone(), workspace.join(r)].into_iter().find(|d| d.join("msr-action3d").is_dir()));
+    match msr {
+        Some(dir) => {
+            let (data, _) = msr::load(&dir.join("msr-action3d"), Subset::Msr1, Coordinates::Real3d).expect("MSR(1) loads");
+            eprintln!("benchmark data: MSR(1) Real3D, {} sequences", data.sequences.len());
+            data
+        }
+        None => {
+            eprintln!("benchmark data: synthetic actions (set ASOM_DATA_DIR for MSR(1))");
+            dataset(&SynthConfig { subjects: 4, repetitions: 2, ..Default::default() })
+        }
+    }
+}
+
+/// A pipeline at the paper's sizes (defaults: Table 1, top-4 attention = 12 native dims),
+/// trained briefly so that its activity is as peaked (and its feedback as sparse) as a
+/// trained map's.
 fn trained() -> (Pipeline, Dataset) {
-    let data = dataset(&SynthConfig { subjects: 4, repetitions: 2, ..Default::default() });
+    let data = benchmark_data();
     let mut config = PipelineConfig::default();
     config.asom.epochs = 8;
     config.som.epochs = 20;
-    let pipeline = config.fit(&data, 1, &mut |_| {}).expect("synthetic data fits");
+    let pipeline = config.fit(&data, 1, &mut |_| {}).expect("the data fits");
     (pipeline, data)
 }
 
