@@ -54,8 +54,8 @@ fn the_demo_trains_scores_and_reloads() {
     assert_eq!(result["test_sequences"], 16);
     let asom = result["asom"].as_array().unwrap();
     assert_eq!(asom.len(), 6);
-    // Eight classes: chance is 12.5 %. Measured with this small config, seed 1: A-SOM 0.69,
-    // SOM 0.75 (seeds 2 and 3: 0.75 / 0.63 and 0.75 / 0.94).
+    // Eight classes: chance is 12.5 %. Measured with this small config, seed 1: A-SOM 0.63,
+    // SOM 0.75 (seeds 2 and 3: 0.75 / 0.63 and 0.69 / 0.94).
     let whole = asom[0]["accuracy"].as_f64().unwrap();
     assert!(whole >= 0.5, "A-SOM accuracy {whole}");
     let som = result["som_baseline"]["accuracy"].as_f64().unwrap();
