@@ -4,6 +4,7 @@ use asom_model::asom::Asom;
 use asom_model::config::{AsomConfig, ExternalActivity, SimulationMode};
 use asom_model::rng::Rng;
 use asom_model::schedule::{DecayRule, Decaying};
+use proptest::prelude::*;
 
 /// A cycle through `period` well-separated points on a circle, with a little noise.
 fn periodic(period: usize, length: usize, phase: usize, rng: &mut Rng) -> Vec<Vec<f32>> {
@@ -54,6 +55,10 @@ fn phase_of(asom: &Asom, neuron: usize, period: usize) -> usize {
 /// really at. Noise spreads each point over a few neurons, so winners are compared by the
 /// point they stand for, not by identity.
 fn continues_the_cycle(external: ExternalActivity, simulation: SimulationMode) -> f64 {
+    continues_a_cycle(external, simulation, 6, 5)
+}
+
+fn continues_a_cycle(external: ExternalActivity, simulation: SimulationMode, period: usize, seed: u64) -> f64 {
     let config = AsomConfig {
         rows: 12,
         cols: 12,
@@ -64,8 +69,7 @@ fn continues_the_cycle(external: ExternalActivity, simulation: SimulationMode) -
         simulation,
         ..Default::default()
     };
-    let mut rng = Rng::new(5);
-    let period = 6;
+    let mut rng = Rng::new(seed);
     let training: Vec<Vec<Vec<f32>>> = (0..12).map(|i| periodic(period, 36, i % period, &mut rng)).collect();
     let asom = train(&config, &training);
     let (mut agree, mut total) = (0, 0);
@@ -81,10 +85,13 @@ fn continues_the_cycle(external: ExternalActivity, simulation: SimulationMode) -
     agree as f64 / total as f64
 }
 
-#[test]
-fn cosine_external_activity_continues_a_periodic_sequence() {
-    let agreement = continues_the_cycle(ExternalActivity::Cosine, SimulationMode::ExternalOnly);
-    assert!(agreement >= 0.9, "simulated winners are at the right cycle point {agreement:.2} of the time");
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(12))]
+    #[test]
+    fn cosine_external_activity_continues_a_periodic_sequence(period in 3usize..=8, seed in any::<u64>()) {
+        let agreement = continues_a_cycle(ExternalActivity::Cosine, SimulationMode::ExternalOnly, period, seed);
+        prop_assert!(agreement >= 0.9, "period {}: simulated winners at the right cycle point {:.2} of the time", period, agreement);
+    }
 }
 
 #[test]
