@@ -367,15 +367,7 @@ impl Asom {
 
     /// Mean distance of each input to its best-matching native weight vector.
     pub fn quantization_error(&self, inputs: &[Vec<f32>]) -> f32 {
-        let mut d = vec![0.0; self.grid.neurons()];
-        let total: f64 = inputs
-            .iter()
-            .map(|x| {
-                squared_distances(&self.native_weights, x, &mut d);
-                d.iter().copied().fold(f32::INFINITY, f32::min).sqrt() as f64
-            })
-            .sum();
-        (total / inputs.len().max(1) as f64) as f32
+        crate::map::quantization_error(&self.native_weights, inputs)
     }
 }
 

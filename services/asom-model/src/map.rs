@@ -85,6 +85,20 @@ pub fn squared_distances(weights: &[f32], x: &[f32], out: &mut [f32]) {
     }
 }
 
+/// Mean distance of each input to its nearest row of a row-major weight matrix.
+pub fn quantization_error(weights: &[f32], inputs: &[Vec<f32>]) -> f32 {
+    let Some(dim) = inputs.first().map(Vec::len) else { return 0.0 };
+    let mut d = vec![0.0; weights.len() / dim];
+    let total: f64 = inputs
+        .iter()
+        .map(|x| {
+            squared_distances(weights, x, &mut d);
+            d.iter().copied().fold(f32::INFINITY, f32::min).sqrt() as f64
+        })
+        .sum();
+    (total / inputs.len() as f64) as f32
+}
+
 /// `||a - b||^2` with eight independent accumulators, so the loop vectorises.
 pub fn squared_distance(a: &[f32], b: &[f32]) -> f32 {
     let mut acc = [0.0f32; 8];

@@ -93,15 +93,7 @@ impl Som {
 
     /// Mean distance of each input to its nearest weight vector.
     pub fn quantization_error(&self, inputs: &[Vec<f32>]) -> f32 {
-        let mut d = vec![0.0; self.grid.neurons()];
-        let total: f64 = inputs
-            .iter()
-            .map(|x| {
-                squared_distances(&self.weights, x, &mut d);
-                d.iter().copied().fold(f32::INFINITY, f32::min).sqrt() as f64
-            })
-            .sum();
-        (total / inputs.len().max(1) as f64) as f32
+        crate::map::quantization_error(&self.weights, inputs)
     }
 }
 
