@@ -74,6 +74,9 @@ pub struct PreprocessConfig {
     pub attention_joints: usize,
     pub dynamics: Dynamics,
     pub degenerate: DegenerateFrame,
+    /// Causal moving average over this many frames of the selected joints' positions (1 = off):
+    /// damps tracker jitter that would make the winner jump across the map.
+    pub smoothing_frames: usize,
 }
 
 impl Default for PreprocessConfig {
@@ -85,6 +88,7 @@ impl Default for PreprocessConfig {
             attention_joints: 4,
             dynamics: Dynamics::None,
             degenerate: DegenerateFrame::KeepLast,
+            smoothing_frames: 1,
         }
     }
 }
@@ -293,6 +297,9 @@ impl PipelineConfig {
     pub fn validate(&self) -> Result<()> {
         let p = &self.preprocess;
         positive("preprocess.scale_units", p.scale_units)?;
+        if !(1..=100).contains(&p.smoothing_frames) {
+            return Err(invalid_config("preprocess.smoothing_frames", "must be within 1..=100"));
+        }
         if p.attention == Attention::TopK && p.attention_joints == 0 {
             return Err(invalid_config("preprocess.attention_joints", "must be at least 1"));
         }

@@ -150,7 +150,7 @@ impl Preprocessor {
 
     /// A streaming encoder, with the state a sequence carries from frame to frame.
     pub fn encoder(&self) -> FrameEncoder<'_> {
-        FrameEncoder { pre: self, last_body: None, previous: None, previous_velocity: None }
+        FrameEncoder { pre: self, last_body: None, recent: Vec::new(), previous: None, previous_velocity: None }
     }
 
     /// Encodes a whole sequence. Frames that cannot be used (degenerate axes before any good
@@ -185,6 +185,8 @@ impl Preprocessor {
 pub struct FrameEncoder<'a> {
     pre: &'a Preprocessor,
     last_body: Option<BodyFrame>,
+    /// The last `smoothing_frames` raw position vectors, oldest first.
+    recent: Vec<Vec<f32>>,
     previous: Option<Vec<f32>>,
     previous_velocity: Option<Vec<f32>>,
 }
@@ -202,10 +204,20 @@ impl FrameEncoder<'_> {
             },
         };
         self.last_body = Some(body);
-        let mut position = Vec::with_capacity(pre.dim());
+        let mut raw = Vec::with_capacity(3 * pre.selected_joints.len());
         for &j in &pre.selected_joints {
-            position.extend_from_slice(&body.apply(frame[j]).to_array());
+            raw.extend_from_slice(&body.apply(frame[j]).to_array());
         }
+        let position = if pre.config.smoothing_frames > 1 {
+            if self.recent.len() == pre.config.smoothing_frames {
+                self.recent.remove(0);
+            }
+            self.recent.push(raw);
+            let n = self.recent.len() as f32;
+            (0..self.recent[0].len()).map(|k| self.recent.iter().map(|r| r[k]).sum::<f32>() / n).collect()
+        } else {
+            raw
+        };
         let difference = |now: &[f32], before: &Option<Vec<f32>>| -> Vec<f32> {
             match before {
                 Some(b) => now.iter().zip(b).map(|(n, b)| n - b).collect(),
@@ -363,6 +375,23 @@ mod tests {
         for k in 0..d {
             assert!((v[1][d + k] - (v[1][k] - v[0][k])).abs() < 1e-3);
             assert!((v[2][2 * d + k] - (v[2][d + k] - v[1][d + k])).abs() < 1e-3);
+        }
+    }
+
+    #[test]
+    fn smoothing_averages_the_last_frames() {
+        let l = JointLayout::kinect_v1();
+        let mut moved = posture();
+        moved[0].y += 0.3;
+        let seq = Sequence { id: "s".into(), frames: vec![posture(), moved.clone(), moved] };
+        let plain = PreprocessConfig { attention: Attention::All, ..Default::default() };
+        let smooth = PreprocessConfig { smoothing_frames: 2, ..plain.clone() };
+        let raw = Preprocessor::fit(&plain, &l, &[&seq]).unwrap().encode(&seq).unwrap();
+        let avg = Preprocessor::fit(&smooth, &l, &[&seq]).unwrap().encode(&seq).unwrap();
+        for k in 0..raw[0].len() {
+            assert_eq!(avg[0][k], raw[0][k]);
+            assert!((avg[1][k] - 0.5 * (raw[0][k] + raw[1][k])).abs() < 1e-3);
+            assert!((avg[2][k] - 0.5 * (raw[1][k] + raw[2][k])).abs() < 1e-3);
         }
     }
 
