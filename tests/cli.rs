@@ -68,7 +68,7 @@ fn train_eval_and_info_work_on_one_model_file() {
     let dir = tempfile::tempdir().unwrap();
     let config = write(dir.path(), "small.toml", SMALL);
     let model = dir.path().join("m.asom").display().to_string();
-    let data = ["--subjects", "3", "--train-subjects", "2", "--repetitions", "1"];
+    let data = ["--subjects", "3", "--test-subjects", "3", "--repetitions", "1"];
     let mut train = vec!["train", "--config", &config, "--out", &model, "--seed", "3", "--json"];
     train.extend(data);
     let o = asom(&train);

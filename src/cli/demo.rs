@@ -15,6 +15,8 @@ use indicatif::MultiProgress;
 use serde::Serialize;
 use tracing::info;
 
+use asom_data::protocol;
+
 use super::source::SyntheticArgs;
 use super::train::{evaluate_parallel, fit_with_progress};
 
@@ -34,6 +36,9 @@ pub struct DemoArgs {
     pub out_dir: PathBuf,
     #[command(flatten)]
     pub synthetic: SyntheticArgs,
+    /// Subjects with an id above this are held out for testing.
+    #[arg(long, default_value_t = 7)]
+    pub train_subjects: u32,
     /// Print the results as JSON on stdout.
     #[arg(long)]
     pub json: bool,
@@ -56,7 +61,9 @@ const SIMULATED_PERCENT: [u32; 6] = [0, 10, 20, 30, 40, 50];
 pub fn run(args: &DemoArgs) -> Result<()> {
     let started = Instant::now();
     let config = super::read_config(args.config.as_deref(), DEMO_CONFIG)?;
-    let (training, test) = args.synthetic.split();
+    let data = asom_data::synth::dataset(&args.synthetic.config());
+    let split = protocol::subjects_up_to(&data, args.train_subjects);
+    let (training, test) = (data.subset(&split.train), data.subset(&split.test));
     ensure!(!training.sequences.is_empty() && !test.sequences.is_empty(), "the split leaves no training or no test subjects");
     info!(training = training.sequences.len(), test = test.sequences.len(), "synthetic actions generated");
 

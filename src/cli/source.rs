@@ -1,8 +1,61 @@
 //! Where labelled sequences come from, and how they split into training and test sets.
 
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use asom_data::msr::{self, Coordinates, Subset};
+use asom_data::protocol::{self, Split};
+use asom_data::report::LoadReport;
 use asom_data::synth::{self, SynthConfig};
+use asom_data::{florence, generic};
 use asom_model::Dataset;
-use clap::Args;
+use clap::{Args, ValueEnum};
+use tracing::{info, warn};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum CoordinatesArg {
+    /// MSRAction3DSkeletonReal3D: metres (preferred).
+    Real3d,
+    /// MSRAction3DSkeleton(20joints): screen pixels and depth, back-projected to metres.
+    Screen,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SplitArg {
+    /// Test on subjects never seen in training (MSR: even subjects; otherwise --test-subjects,
+    /// by default the highest 30 % of subject ids).
+    CrossSubject,
+    /// The paper's: a random, class-stratified 25 % test set (seeded by --split-seed).
+    Paper,
+    /// Train and test on everything (a training-set score, not a generalisation one).
+    All,
+}
+
+/// Which sequences to use.
+#[derive(Args, Clone, Debug)]
+pub struct DataArgs {
+    /// synthetic, msr1, msr2, msr-cvpr12, florence, or a .csv / .jsonl file of your own
+    /// recordings (docs/data-formats.md).
+    #[arg(long, default_value = "synthetic")]
+    pub dataset: String,
+    /// Folder holding msr-action3d/ and florence3d/.
+    #[arg(long, env = "ASOM_DATA_DIR")]
+    pub data_dir: Option<PathBuf>,
+    /// Which MSR Action3D coordinate files to read.
+    #[arg(long, value_enum, default_value = "real3d")]
+    pub coordinates: CoordinatesArg,
+    /// How to split the sequences into training and test sets.
+    #[arg(long, value_enum, default_value = "cross-subject")]
+    pub split: SplitArg,
+    /// Seed of the paper split's random test set.
+    #[arg(long, default_value_t = 1)]
+    pub split_seed: u64,
+    /// Subjects to test on with --split cross-subject (comma separated).
+    #[arg(long, value_delimiter = ',')]
+    pub test_subjects: Vec<u32>,
+    #[command(flatten)]
+    pub synthetic: SyntheticArgs,
+}
 
 /// The built-in synthetic actions (seeded, no files needed).
 #[derive(Args, Clone, Debug)]
@@ -16,26 +69,103 @@ pub struct SyntheticArgs {
     /// Repetitions of each action per subject.
     #[arg(long, default_value_t = 3)]
     pub repetitions: u32,
-    /// Subjects with an id above this are held out for testing (cross-subject split).
-    #[arg(long, default_value_t = 7)]
-    pub train_subjects: u32,
 }
 
 impl SyntheticArgs {
-    pub fn dataset(&self) -> Dataset {
-        synth::dataset(&SynthConfig {
-            seed: self.data_seed,
-            subjects: self.subjects,
-            repetitions: self.repetitions,
-            ..Default::default()
-        })
+    pub fn config(&self) -> SynthConfig {
+        SynthConfig { seed: self.data_seed, subjects: self.subjects, repetitions: self.repetitions, ..Default::default() }
+    }
+}
+
+fn subset_of(name: &str) -> Option<Subset> {
+    match name {
+        "msr1" => Some(Subset::Msr1),
+        "msr2" => Some(Subset::Msr2),
+        "msr-cvpr12" => Some(Subset::Cvpr12),
+        _ => None,
+    }
+}
+
+impl DataArgs {
+    fn data_dir(&self) -> Result<&Path> {
+        self.data_dir.as_deref().context("this dataset needs --data-dir or ASOM_DATA_DIR (the folder holding msr-action3d/ and florence3d/)")
     }
 
-    /// (training, test): subjects 1..=train_subjects train, the others test.
-    pub fn split(&self) -> (Dataset, Dataset) {
-        let data = self.dataset();
-        let (train, test): (Vec<usize>, Vec<usize>) =
-            (0..data.sequences.len()).partition(|&i| data.sequences[i].subject <= self.train_subjects);
-        (data.subset(&train), data.subset(&test))
+    /// Loads the dataset, logging what the loader dropped or repaired.
+    pub fn load(&self) -> Result<(Dataset, Option<LoadReport>, Option<usize>)> {
+        let (data, report, published) = match self.dataset.as_str() {
+            "synthetic" => (synth::dataset(&self.synthetic.config()), None, None),
+            name if subset_of(name).is_some() => {
+                let subset = subset_of(name).expect("checked");
+                let coordinates = match self.coordinates {
+                    CoordinatesArg::Real3d => Coordinates::Real3d,
+                    CoordinatesArg::Screen => Coordinates::Screen,
+                };
+                let root = self.data_dir()?.join("msr-action3d");
+                let (data, report) = msr::load(&root, subset, coordinates).with_context(|| format!("loading {name}"))?;
+                (data, Some(report), Some(subset.published_count()))
+            }
+            "florence" => {
+                let root = self.data_dir()?.join("florence3d");
+                let (data, report) = florence::load(&root).context("loading florence")?;
+                (data, Some(report), Some(florence::PUBLISHED_COUNT))
+            }
+            file if file.ends_with(".csv") || file.ends_with(".jsonl") || file.ends_with(".ndjson") => {
+                let (data, report) = generic::load(Path::new(file)).with_context(|| format!("loading {file}"))?;
+                (data, Some(report), None)
+            }
+            other => bail!("unknown dataset {other:?}: use synthetic, msr1, msr2, msr-cvpr12, florence, or a .csv / .jsonl file"),
+        };
+        // What was kept and excluded always goes to stderr, beside the paper's count.
+        if let Some(r) = &report {
+            let paper = published.map_or(String::new(), |p| format!(" (the paper: {p})"));
+            eprintln!("{}: {} sequences{paper}; {}", data.name, data.sequences.len(), r.summary_lines().join("; "));
+            for issue in &r.issues {
+                warn!(dataset = %data.name, location = %issue.location, "{}", issue.what);
+            }
+        }
+        info!(dataset = %data.name, sequences = data.sequences.len(), classes = data.class_names.len(), "loaded");
+        if data.sequences.is_empty() {
+            bail!("dataset {} has no usable sequence", data.name);
+        }
+        Ok((data, report, published))
     }
+
+    /// The split of the loaded dataset the flags ask for.
+    pub fn split_of(&self, data: &Dataset) -> Split {
+        match self.split {
+            SplitArg::All => {
+                let all: Vec<usize> = (0..data.sequences.len()).collect();
+                Split { train: all.clone(), test: all }
+            }
+            SplitArg::Paper => protocol::stratified_holdout(data, 0.25, self.split_seed),
+            SplitArg::CrossSubject => {
+                if self.test_subjects.is_empty() && subset_of(&self.dataset).is_some() {
+                    return protocol::odd_even_subjects(data);
+                }
+                let test_subjects = if self.test_subjects.is_empty() { upper_subjects(data) } else { self.test_subjects.clone() };
+                let (test, train) = (0..data.sequences.len()).partition(|&i| test_subjects.contains(&data.sequences[i].subject));
+                Split { train, test }
+            }
+        }
+    }
+
+    /// (training, test) datasets.
+    pub fn train_test(&self) -> Result<(Dataset, Dataset)> {
+        let (data, _, _) = self.load()?;
+        let split = self.split_of(&data);
+        if split.train.is_empty() {
+            bail!("the split leaves no training sequence");
+        }
+        Ok((data.subset(&split.train), data.subset(&split.test)))
+    }
+}
+
+/// The highest 30 % of the subject ids (at least one).
+fn upper_subjects(data: &Dataset) -> Vec<u32> {
+    let mut subjects: Vec<u32> = data.sequences.iter().map(|s| s.subject).collect();
+    subjects.sort_unstable();
+    subjects.dedup();
+    let n = ((subjects.len() as f64 * 0.3).ceil() as usize).clamp(1, subjects.len());
+    subjects[subjects.len() - n..].to_vec()
 }

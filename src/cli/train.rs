@@ -14,7 +14,7 @@ use serde::Serialize;
 use tracing::info;
 
 use super::progress::TrainingBars;
-use super::source::SyntheticArgs;
+use super::source::DataArgs;
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum ArchitectureArg {
@@ -37,7 +37,7 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     #[command(flatten)]
-    pub synthetic: SyntheticArgs,
+    pub data: DataArgs,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     pub json: bool,
@@ -52,7 +52,7 @@ pub struct EvalArgs {
     #[arg(long, value_delimiter = ',', default_value = "0")]
     pub simulated: Vec<u32>,
     #[command(flatten)]
-    pub synthetic: SyntheticArgs,
+    pub data: DataArgs,
     /// Print the evaluations as JSON on stdout.
     #[arg(long)]
     pub json: bool,
@@ -131,7 +131,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             ArchitectureArg::Som => Architecture::Som,
         };
     }
-    let (training, _) = args.synthetic.split();
+    let (training, _) = args.data.train_test()?;
     let started = Instant::now();
     let pipeline = fit_with_progress(&config, &training, args.seed, "model", &MultiProgress::new())?;
     pipeline.save(&args.out).with_context(|| format!("saving the model to {}", args.out.display()))?;
@@ -159,7 +159,15 @@ pub fn train(args: &TrainArgs) -> Result<()> {
 
 pub fn eval(args: &EvalArgs) -> Result<()> {
     let pipeline = Pipeline::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
-    let (_, test) = args.synthetic.split();
+    let (_, test) = args.data.train_test()?;
+    anyhow::ensure!(!test.sequences.is_empty(), "the split leaves no test sequence");
+    anyhow::ensure!(
+        test.class_names == pipeline.class_names(),
+        "the model knows classes {:?}, dataset {} has {:?}",
+        pipeline.class_names(),
+        test.name,
+        test.class_names
+    );
     let mut results = Vec::new();
     for &percent in &args.simulated {
         anyhow::ensure!(percent <= 100, "--simulated {percent}: a percentage is at most 100");

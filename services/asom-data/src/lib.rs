@@ -7,6 +7,7 @@
 pub mod florence;
 pub mod generic;
 pub mod msr;
+pub mod protocol;
 pub mod report;
 pub mod synth;
 
