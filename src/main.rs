@@ -28,6 +28,8 @@ enum Command {
     Train(cli::train::TrainArgs),
     /// Score a model file, optionally with part of each sequence internally simulated.
     Eval(cli::train::EvalArgs),
+    /// Run the paper's experiments (Tables 2 and 3) on the real datasets.
+    Reproduce(cli::reproduce::ReproduceArgs),
     /// Describe a model file.
     Info(cli::train::InfoArgs),
     /// Print the default pipeline config (the paper's Table 1) as TOML.
@@ -48,6 +50,7 @@ fn main() -> ExitCode {
         Command::Train(args) => cli::train::train(args),
         Command::Eval(args) => cli::train::eval(args),
         Command::Info(args) => cli::train::info(args),
+        Command::Reproduce(args) => cli::reproduce::run(args),
         Command::Config => {
             print!("{}", asom_model::PipelineConfig::default().to_toml());
             Ok(())

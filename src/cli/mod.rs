@@ -2,6 +2,7 @@
 
 pub mod demo;
 pub mod progress;
+pub mod reproduce;
 pub mod source;
 pub mod train;
 

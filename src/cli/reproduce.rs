@@ -1,0 +1,342 @@
+//! `asom reproduce`: the paper's experiments (Tables 2 and 3) on the real datasets, under the
+//! paper's protocol and the cross-subject one, over several seeds, folds in parallel.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use asom_data::protocol::{self, Split};
+use asom_model::config::Architecture;
+use asom_model::metrics::Evaluation;
+use asom_model::{Dataset, Pipeline, PipelineConfig};
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+use tracing::info;
+
+use super::source::{CoordinatesArg, DataArgs, SplitArg, SyntheticArgs};
+use super::train::evaluate_parallel;
+
+pub const REPRODUCE_CONFIG: &str = include_str!("../../configs/reproduce.toml");
+
+/// The paper's Table 2 (SOM, A-SOM) and Table 3, per dataset.
+const PAPER_TABLE_2: [(&str, f64, f64); 3] = [("msr1", 86.00, 86.50), ("msr2", 59.61, 72.22), ("florence", 72.22, 74.10)];
+const PAPER_TABLE_3: [(&str, [f64; 11]); 3] = [
+    ("msr1", [86.50, 80.41, 79.87, 78.24, 79.19, 79.60, 78.24, 78.11, 73.65, 72.16, 70.41]),
+    ("msr2", [72.22, 63.81, 63.35, 61.34, 61.50, 62.11, 61.96, 60.57, 59.57, 57.95, 54.32]),
+    ("florence", [74.10, 72.22, 70.74, 70.74, 68.89, 69.63, 64.26, 62.59, 54.81, 49.63, 45.37]),
+];
+const SIMULATED_PERCENT: [u32; 11] = [0, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50];
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ProtocolArg {
+    /// 25 % stratified test set, 10 folds of the rest, the best model on validation tested once.
+    Paper,
+    /// MSR: odd subjects train, even test. Florence: leave one actor out.
+    CrossSubject,
+}
+
+#[derive(Args, Debug)]
+pub struct ReproduceArgs {
+    /// Datasets to run.
+    #[arg(long, value_delimiter = ',', default_value = "msr1,msr2,florence")]
+    pub datasets: Vec<String>,
+    /// Architectures to run.
+    #[arg(long, value_delimiter = ',', default_value = "asom,som")]
+    pub architectures: Vec<String>,
+    /// Protocols to run.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "paper")]
+    pub protocols: Vec<ProtocolArg>,
+    /// Seeds: each one draws its own split, folds, weights and training order.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3,4,5")]
+    pub seeds: Vec<u64>,
+    /// Validation folds of the paper protocol.
+    #[arg(long, default_value_t = 10)]
+    pub folds: usize,
+    /// Pipeline config (TOML) instead of the built-in configs/reproduce.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Folder for results.json and results.md.
+    #[arg(long, default_value = "out/reproduce")]
+    pub out_dir: PathBuf,
+    /// Folder holding msr-action3d/ and florence3d/.
+    #[arg(long, env = "ASOM_DATA_DIR")]
+    pub data_dir: Option<PathBuf>,
+    /// Print results.json on stdout as well.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One (dataset, protocol, architecture, seed) run.
+#[derive(Serialize)]
+pub struct Run {
+    pub dataset: String,
+    pub protocol: ProtocolArg,
+    pub architecture: String,
+    pub seed: u64,
+    pub training_sequences: usize,
+    pub test_sequences: usize,
+    /// Validation accuracy of each fold's model (paper protocol).
+    pub validation_accuracy: Vec<f64>,
+    pub chosen_fold: Option<usize>,
+    /// Test accuracy with 0, 5, ..., 50 % simulated (A-SOM), or just 0 % (SOM).
+    pub test: Vec<Evaluation>,
+    pub fit_seconds: f64,
+}
+
+/// A model to fit: which sequences train it, and which score it.
+struct Job {
+    run: usize,
+    config: PipelineConfig,
+    seed: u64,
+    split: Split,
+}
+
+/// Runs `f` over `items` on every core, results in item order.
+fn parallel_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(items.len().max(1));
+    let next = AtomicUsize::new(0);
+    let mut results: Vec<Option<R>> = (0..items.len()).map(|_| None).collect();
+    let slots: Vec<std::sync::Mutex<&mut Option<R>>> = results.iter_mut().map(std::sync::Mutex::new).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= items.len() {
+                    break;
+                }
+                let r = f(&items[i]);
+                **slots[i].lock().expect("no panics while holding a slot") = Some(r);
+            });
+        }
+    });
+    drop(slots);
+    results.into_iter().map(|r| r.expect("every item ran")).collect()
+}
+
+fn architecture(name: &str) -> Result<Architecture> {
+    match name {
+        "asom" => Ok(Architecture::Asom),
+        "som" => Ok(Architecture::Som),
+        other => anyhow::bail!("unknown architecture {other:?}: use asom or som"),
+    }
+}
+
+fn load(args: &ReproduceArgs, name: &str) -> Result<Dataset> {
+    let data = DataArgs {
+        dataset: name.to_string(),
+        data_dir: args.data_dir.clone(),
+        coordinates: CoordinatesArg::Real3d,
+        split: SplitArg::All,
+        split_seed: 1,
+        test_subjects: Vec::new(),
+        synthetic: SyntheticArgs { data_seed: 7, subjects: 10, repetitions: 3 },
+    };
+    Ok(data.load()?.0)
+}
+
+pub fn run(args: &ReproduceArgs) -> Result<()> {
+    let started = Instant::now();
+    let base = super::read_config(args.config.as_deref(), REPRODUCE_CONFIG)?;
+    let datasets: Vec<Dataset> = args.datasets.iter().map(|d| load(args, d)).collect::<Result<_>>()?;
+    let architectures: Vec<(String, Architecture)> =
+        args.architectures.iter().map(|a| Ok((a.clone(), architecture(a)?))).collect::<Result<_>>()?;
+
+    // Every model to fit, across runs, goes into one queue so both cores stay busy.
+    let mut runs: Vec<(usize, ProtocolArg, String, u64, Split, Vec<Split>)> = Vec::new();
+    let mut jobs: Vec<Job> = Vec::new();
+    for (d, data) in datasets.iter().enumerate() {
+        for &protocol in &args.protocols {
+            for (arch_name, arch) in &architectures {
+                for &seed in &args.seeds {
+                    let config = PipelineConfig { architecture: *arch, ..base.clone() };
+                    let (test_split, fits) = match protocol {
+                        ProtocolArg::Paper => {
+                            let holdout = protocol::stratified_holdout(data, 0.25, seed);
+                            let folds = protocol::stratified_folds(data, &holdout.train, args.folds, seed);
+                            (holdout, protocol::fold_splits(&folds))
+                        }
+                        ProtocolArg::CrossSubject if data.name.starts_with("msr") => {
+                            let split = protocol::odd_even_subjects(data);
+                            (split.clone(), vec![split])
+                        }
+                        ProtocolArg::CrossSubject => {
+                            let splits: Vec<Split> = protocol::leave_one_subject_out(data).into_iter().map(|(_, s)| s).collect();
+                            let all: Vec<usize> = (0..data.sequences.len()).collect();
+                            (Split { train: all.clone(), test: all }, splits)
+                        }
+                    };
+                    let run = runs.len();
+                    for split in &fits {
+                        jobs.push(Job { run, config: config.clone(), seed, split: split.clone() });
+                    }
+                    runs.push((d, protocol, arch_name.clone(), seed, test_split, fits));
+                }
+            }
+        }
+    }
+    info!(runs = runs.len(), models = jobs.len(), "reproduction planned");
+    let bar = ProgressBar::new(jobs.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix:>12} [{bar:30}] {pos}/{len} models  {elapsed} (eta {eta})")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix("reproduce");
+    let fitted: Vec<Result<(Pipeline, f64, f64)>> = parallel_map(&jobs, |job| {
+        let (d, ..) = &runs[job.run];
+        let data = &datasets[*d];
+        let fit_started = Instant::now();
+        let train = data.subset(&job.split.train);
+        let model = job.config.fit(&train, job.seed, &mut |_| {}).with_context(|| format!("fitting on {}", data.name))?;
+        let seconds = fit_started.elapsed().as_secs_f64();
+        let validation = data.subset(&job.split.test);
+        let accuracy = model.evaluate(&validation.sequences, 0.0)?.accuracy;
+        bar.inc(1);
+        Ok((model, accuracy, seconds))
+    });
+    bar.finish_and_clear();
+    let mut fitted = fitted.into_iter();
+
+    let mut results = Vec::new();
+    for (d, protocol, arch_name, seed, test_split, fits) in &runs {
+        let data = &datasets[*d];
+        let models: Vec<(Pipeline, f64, f64)> = fits.iter().map(|_| fitted.next().expect("one result per job")).collect::<Result<_>>()?;
+        let fit_seconds = models.iter().map(|m| m.2).sum();
+        let percents: &[u32] = if arch_name == "asom" { &SIMULATED_PERCENT } else { &SIMULATED_PERCENT[..1] };
+        let (test, chosen_fold, validation_accuracy) = match protocol {
+            ProtocolArg::Paper => {
+                // The best model on validation (the first of equals) is tested once.
+                let best = (0..models.len()).fold(0, |b, i| if models[i].1 > models[b].1 { i } else { b });
+                let test_set = data.subset(&test_split.test);
+                let test = percents
+                    .iter()
+                    .map(|&p| evaluate_parallel(&models[best].0, &test_set.sequences, p as f32 / 100.0))
+                    .collect::<Result<Vec<_>>>()?;
+                (test, Some(best), models.iter().map(|m| m.1).collect())
+            }
+            ProtocolArg::CrossSubject => {
+                // Each split's model scores its own held-out subjects; decisions are pooled.
+                let mut test = Vec::new();
+                for &p in percents {
+                    let mut decisions = Vec::new();
+                    for ((model, ..), split) in models.iter().zip(fits) {
+                        for &i in &split.test {
+                            let s = &data.sequences[i];
+                            let prediction = model.predict_with_simulated_fraction(&s.sequence, p as f32 / 100.0)?;
+                            decisions.push((s.label, prediction.recognition.class));
+                        }
+                    }
+                    test.push(Evaluation::from_decisions(&data.class_names, &decisions, p as f32 / 100.0));
+                }
+                (test, None, Vec::new())
+            }
+        };
+        results.push(Run {
+            dataset: data.name.clone(),
+            protocol: *protocol,
+            architecture: arch_name.clone(),
+            seed: *seed,
+            training_sequences: fits.first().map_or(0, |s| s.train.len()),
+            test_sequences: test[0].sequences as usize,
+            validation_accuracy,
+            chosen_fold,
+            test,
+            fit_seconds,
+        });
+    }
+
+    let wall = started.elapsed().as_secs_f64();
+    std::fs::create_dir_all(&args.out_dir).with_context(|| format!("creating {}", args.out_dir.display()))?;
+    let report = Report { command: std::env::args().collect::<Vec<_>>().join(" "), folds: args.folds, wall_seconds: wall, config_toml: base.to_toml(), runs: results };
+    let json = serde_json::to_string_pretty(&report)?;
+    std::fs::write(args.out_dir.join("results.json"), &json)?;
+    let md = markdown(&report);
+    std::fs::write(args.out_dir.join("results.md"), &md)?;
+    if args.json {
+        println!("{json}");
+    } else {
+        print!("{md}");
+        println!("\nwrote {} and results.md ({:.0} s)", args.out_dir.join("results.json").display(), wall);
+    }
+    Ok(())
+}
+
+#[derive(Serialize)]
+pub struct Report {
+    pub command: String,
+    pub folds: usize,
+    pub wall_seconds: f64,
+    pub config_toml: String,
+    pub runs: Vec<Run>,
+}
+
+fn mean_std(values: &[f64]) -> (f64, f64) {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = if values.len() > 1 { values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+    (mean, var.sqrt())
+}
+
+/// Table 2 and Table 3 with the paper's numbers beside ours (mean +- sample std over seeds).
+pub fn markdown(report: &Report) -> String {
+    let mut out = String::new();
+    let mut datasets: Vec<&str> = report.runs.iter().map(|r| r.dataset.as_str()).collect();
+    datasets.dedup();
+    let mut protocols: Vec<ProtocolArg> = report.runs.iter().map(|r| r.protocol).collect();
+    protocols.dedup();
+    protocols.sort_by_key(|p| *p as u8);
+    protocols.dedup();
+    let cell = |dataset: &str, protocol: ProtocolArg, arch: &str, k: usize| -> Option<(f64, f64, usize)> {
+        let values: Vec<f64> = report
+            .runs
+            .iter()
+            .filter(|r| r.dataset == dataset && r.protocol == protocol && r.architecture == arch)
+            .filter_map(|r| r.test.get(k).map(|e| 100.0 * e.accuracy))
+            .collect();
+        (!values.is_empty()).then(|| {
+            let (m, s) = mean_std(&values);
+            (m, s, values.len())
+        })
+    };
+    let show = |c: Option<(f64, f64, usize)>| c.map_or("-".to_string(), |(m, s, _)| format!("{m:.2} ± {s:.2}"));
+    for protocol in protocols {
+        let name = match protocol {
+            ProtocolArg::Paper => format!("paper protocol (25 % stratified test set, best of {} folds on validation)", report.folds),
+            ProtocolArg::CrossSubject => "cross-subject protocol (MSR: odd subjects train; Florence: leave one actor out)".to_string(),
+        };
+        let seeds = report.runs.iter().filter(|r| r.protocol == protocol).map(|r| r.seed).collect::<std::collections::BTreeSet<_>>();
+        let _ = writeln!(out, "## Table 2, {name}\n\nTest accuracy in %, mean ± standard deviation over seeds {seeds:?}; the paper's single figures beside.\n");
+        let _ = writeln!(out, "| dataset | SOM (ours) | SOM (paper) | A-SOM (ours) | A-SOM (paper) |\n|---|---|---|---|---|");
+        for d in &datasets {
+            let paper = PAPER_TABLE_2.iter().find(|(n, ..)| n == d);
+            let _ = writeln!(
+                out,
+                "| {d} | {} | {} | {} | {} |",
+                show(cell(d, protocol, "som", 0)),
+                paper.map_or("-".into(), |p| format!("{:.2}", p.1)),
+                show(cell(d, protocol, "asom", 0)),
+                paper.map_or("-".into(), |p| format!("{:.2}", p.2)),
+            );
+        }
+        if report.runs.iter().any(|r| r.protocol == protocol && r.architecture == "asom") {
+            let _ = writeln!(out, "\n## Table 3, {name}\n\nA-SOM test accuracy in % with the last p % of each test sequence internally simulated; each dataset's second row is the paper's.\n");
+            let header: Vec<String> = SIMULATED_PERCENT.iter().map(|p| p.to_string()).collect();
+            let _ = writeln!(out, "| dataset | {} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()));
+            for d in &datasets {
+                let ours: Vec<String> = (0..SIMULATED_PERCENT.len()).map(|k| cell(d, protocol, "asom", k).map_or("-".into(), |(m, _, _)| format!("{m:.2}"))).collect();
+                let _ = writeln!(out, "| {d} (ours) | {} |", ours.join(" | "));
+                if let Some((_, row)) = PAPER_TABLE_3.iter().find(|(n, _)| n == d) {
+                    let paper: Vec<String> = row.iter().map(|v| format!("{v:.2}")).collect();
+                    let _ = writeln!(out, "| {d} (paper) | {} |", paper.join(" | "));
+                }
+            }
+        }
+        out.push('\n');
+    }
+    let _ = writeln!(out, "Wall time {:.0} s. Command: `{}`", report.wall_seconds, report.command);
+    out
+}
