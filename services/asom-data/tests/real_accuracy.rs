@@ -1,0 +1,81 @@
+//! A reduced real-data run: the A-SOM pipeline, trained briefly, recognises the held-out
+//! subjects of every dataset far above chance. The thresholds sit well below the figures
+//! measured with exactly this config (see each test); the full runs are `asom reproduce`'s,
+//! in docs/results.md. Without `ASOM_DATA_DIR` the tests say they were skipped and pass.
+
+use std::path::PathBuf;
+
+use asom_data::msr::{self, Coordinates, Subset};
+use asom_data::{data_dir, florence, protocol};
+use asom_model::{Dataset, PipelineConfig};
+
+fn data() -> Option<PathBuf> {
+    let dir = data_dir(None)?;
+    let workspace = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    [dir.clone(), workspace.join(&dir)].into_iter().find(|d| d.join("msr-action3d").is_dir())
+}
+
+/// Table 1 with all joints, few epochs.
+fn reduced() -> PipelineConfig {
+    PipelineConfig::from_toml("[preprocess]\nattention = \"all\"\n[asom]\nepochs = 5\n[som]\nepochs = 60\n").unwrap()
+}
+
+/// (accuracy on held-out subjects, chance level = the largest class share of the test set).
+fn held_out_accuracy(data: &Dataset, split: &protocol::Split, simulated: f32) -> (f64, f64) {
+    let (train, test) = (data.subset(&split.train), data.subset(&split.test));
+    let model = reduced().fit(&train, 1, &mut |_| {}).unwrap();
+    let accuracy = model.evaluate(&test.sequences, simulated).unwrap().accuracy;
+    let largest = (0..data.class_names.len()).map(|c| test.sequences.iter().filter(|s| s.label == c).count()).max().unwrap();
+    (accuracy, largest as f64 / test.sequences.len() as f64)
+}
+
+macro_rules! require_data {
+    () => {
+        match data() {
+            Some(d) => d,
+            None => {
+                eprintln!("skipped: ASOM_DATA_DIR is not set");
+                return;
+            }
+        }
+    };
+}
+
+#[test]
+fn msr1_cross_subject_far_above_chance() {
+    let root = require_data!();
+    let (data, _) = msr::load(&root.join("msr-action3d"), Subset::Msr1, Coordinates::Real3d).unwrap();
+    let (accuracy, chance) = held_out_accuracy(&data, &protocol::odd_even_subjects(&data), 0.0);
+    eprintln!("msr1 cross-subject: {accuracy:.3} (chance {chance:.3})");
+    assert!(accuracy >= THRESHOLD_MSR1, "{accuracy}");
+}
+
+#[test]
+fn msr2_cross_subject_far_above_chance() {
+    let root = require_data!();
+    let (data, _) = msr::load(&root.join("msr-action3d"), Subset::Msr2, Coordinates::Real3d).unwrap();
+    let (accuracy, chance) = held_out_accuracy(&data, &protocol::odd_even_subjects(&data), 0.0);
+    eprintln!("msr2 cross-subject: {accuracy:.3} (chance {chance:.3})");
+    assert!(accuracy >= THRESHOLD_MSR2, "{accuracy}");
+}
+
+#[test]
+fn florence_held_out_actors_far_above_chance_also_when_simulating() {
+    let root = require_data!();
+    let (data, _) = florence::load(&root.join("florence3d")).unwrap();
+    let split = protocol::subjects_up_to(&data, 7);
+    let (accuracy, chance) = held_out_accuracy(&data, &split, 0.0);
+    eprintln!("florence actors 8-10: {accuracy:.3} (chance {chance:.3})");
+    assert!(accuracy >= THRESHOLD_FLORENCE, "{accuracy}");
+    let (simulated, _) = held_out_accuracy(&data, &split, 0.3);
+    eprintln!("florence actors 8-10, 30 % simulated: {simulated:.3}");
+    assert!(simulated >= THRESHOLD_FLORENCE_SIMULATED, "{simulated}");
+}
+
+// Measured with `reduced()` and seed 1 (2026-12-13): MSR(1) 0.500 (chance 0.103), MSR(2)
+// 0.240 (0.055), Florence actors 8-10 0.552 (0.194) and 0.328 with 30 % simulated. The
+// thresholds are about three times chance and leave room below the measured figures.
+const THRESHOLD_MSR1: f64 = 0.35;
+const THRESHOLD_MSR2: f64 = 0.15;
+const THRESHOLD_FLORENCE: f64 = 0.40;
+const THRESHOLD_FLORENCE_SIMULATED: f64 = 0.25;
