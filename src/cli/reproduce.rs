@@ -196,6 +196,7 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         let validation = data.subset(&job.split.test);
         let accuracy = model.evaluate(&validation.sequences, 0.0)?.accuracy;
         bar.inc(1);
+        info!(done = bar.position(), of = bar.length().unwrap_or(0), dataset = %data.name, architecture = ?job.config.architecture, seed = job.seed, seconds, "model fitted");
         Ok((model, accuracy, seconds))
     });
     bar.finish_and_clear();

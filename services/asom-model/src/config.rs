@@ -73,6 +73,9 @@ pub struct PreprocessConfig {
     pub attention: Attention,
     pub attention_joints: usize,
     pub dynamics: Dynamics,
+    /// Multiplies the appended velocity and acceleration: a frame-to-frame difference is an
+    /// order of magnitude smaller than a position and would barely count otherwise.
+    pub dynamics_gain: f32,
     pub degenerate: DegenerateFrame,
     /// Causal moving average over this many frames of the selected joints' positions (1 = off):
     /// damps tracker jitter that would make the winner jump across the map.
@@ -87,6 +90,7 @@ impl Default for PreprocessConfig {
             attention: Attention::TopK,
             attention_joints: 4,
             dynamics: Dynamics::None,
+            dynamics_gain: 1.0,
             degenerate: DegenerateFrame::KeepLast,
             smoothing_frames: 1,
         }
@@ -297,6 +301,7 @@ impl PipelineConfig {
     pub fn validate(&self) -> Result<()> {
         let p = &self.preprocess;
         positive("preprocess.scale_units", p.scale_units)?;
+        positive("preprocess.dynamics_gain", p.dynamics_gain)?;
         if !(1..=100).contains(&p.smoothing_frames) {
             return Err(invalid_config("preprocess.smoothing_frames", "must be within 1..=100"));
         }

@@ -226,10 +226,11 @@ impl FrameEncoder<'_> {
         };
         let mut out = position.clone();
         if pre.config.dynamics != Dynamics::None {
+            let gain = pre.config.dynamics_gain;
             let velocity = difference(&position, &self.previous);
-            out.extend_from_slice(&velocity);
+            out.extend(velocity.iter().map(|v| v * gain));
             if pre.config.dynamics == Dynamics::VelocityAcceleration {
-                out.extend(difference(&velocity, &self.previous_velocity));
+                out.extend(difference(&velocity, &self.previous_velocity).iter().map(|a| a * gain));
             }
             self.previous_velocity = Some(velocity);
         }
@@ -375,6 +376,13 @@ mod tests {
         for k in 0..d {
             assert!((v[1][d + k] - (v[1][k] - v[0][k])).abs() < 1e-3);
             assert!((v[2][2 * d + k] - (v[2][d + k] - v[1][d + k])).abs() < 1e-3);
+        }
+        // The gain scales the appended differences, not the positions.
+        let gained = PreprocessConfig { dynamics_gain: 2.0, ..config };
+        let g = Preprocessor::fit(&gained, &l, &[&seq]).unwrap().encode(&seq).unwrap();
+        for k in 0..d {
+            assert_eq!(g[1][k], v[1][k]);
+            assert!((g[1][d + k] - 2.0 * v[1][d + k]).abs() < 1e-3);
         }
     }
 
