@@ -32,6 +32,14 @@ impl LoadError {
     }
 }
 
+/// `ASOM_DATA_DIR` if it names a folder holding `msr-action3d/`: as given from the current
+/// folder, else relative to `base` (tests and benchmarks run in their package's folder, while
+/// a relative `ASOM_DATA_DIR` is meant from the workspace root).
+pub fn data_dir_from_env(base: &Path) -> Option<std::path::PathBuf> {
+    let dir = data_dir(None)?;
+    [dir.clone(), base.join(&dir)].into_iter().find(|d| d.join("msr-action3d").is_dir())
+}
+
 /// The dataset folder: `--data-dir` if given, else `ASOM_DATA_DIR`.
 pub fn data_dir(flag: Option<&Path>) -> Option<std::path::PathBuf> {
     flag.map(Path::to_path_buf).or_else(|| std::env::var_os("ASOM_DATA_DIR").map(Into::into))

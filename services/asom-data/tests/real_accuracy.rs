@@ -3,17 +3,11 @@
 //! measured with exactly this config (see each test); the full runs are `asom reproduce`'s,
 //! in docs/results.md. Without `ASOM_DATA_DIR` the tests say they were skipped and pass.
 
-use std::path::PathBuf;
+mod common;
 
 use asom_data::msr::{self, Coordinates, Subset};
-use asom_data::{data_dir, florence, protocol};
+use asom_data::{florence, protocol};
 use asom_model::{Dataset, PipelineConfig};
-
-fn data() -> Option<PathBuf> {
-    let dir = data_dir(None)?;
-    let workspace = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    [dir.clone(), workspace.join(&dir)].into_iter().find(|d| d.join("msr-action3d").is_dir())
-}
 
 /// Table 1 with all joints, few epochs.
 fn reduced() -> PipelineConfig {
@@ -27,18 +21,6 @@ fn held_out_accuracy(data: &Dataset, split: &protocol::Split, simulated: f32) ->
     let accuracy = model.evaluate(&test.sequences, simulated).unwrap().accuracy;
     let largest = (0..data.class_names.len()).map(|c| test.sequences.iter().filter(|s| s.label == c).count()).max().unwrap();
     (accuracy, largest as f64 / test.sequences.len() as f64)
-}
-
-macro_rules! require_data {
-    () => {
-        match data() {
-            Some(d) => d,
-            None => {
-                eprintln!("skipped: ASOM_DATA_DIR is not set");
-                return;
-            }
-        }
-    };
 }
 
 #[test]

@@ -1,31 +1,10 @@
 //! The loaders on the real datasets in `ASOM_DATA_DIR`: counts and anomalies as the datasets'
 //! READMEs document them. Without the data these tests say they were skipped and pass.
 
-use std::path::PathBuf;
+mod common;
 
 use asom_data::msr::{self, Coordinates, Subset};
-use asom_data::{data_dir, florence};
-
-/// The data folder; a relative `ASOM_DATA_DIR` is taken from the workspace root if it does not
-/// exist from the package folder cargo runs tests in.
-fn data() -> Option<PathBuf> {
-    let dir = data_dir(None)?;
-    let workspace = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    [dir.clone(), workspace.join(&dir)].into_iter().find(|d| d.join("msr-action3d").is_dir())
-        .or_else(|| panic!("ASOM_DATA_DIR={} holds no msr-action3d folder", dir.display()))
-}
-
-macro_rules! require_data {
-    () => {
-        match data() {
-            Some(d) => d,
-            None => {
-                eprintln!("skipped: ASOM_DATA_DIR is not set");
-                return;
-            }
-        }
-    };
-}
+use asom_data::florence;
 
 #[test]
 fn msr1_real3d_counts_and_anomalies() {

@@ -14,10 +14,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 
 /// The paper's MSR(1) (Real3D) when `ASOM_DATA_DIR` holds it, else synthetic actions.
 fn benchmark_data() -> Dataset {
-    let root = std::env::var_os("ASOM_DATA_DIR").map(std::path::PathBuf::from);
     let workspace = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let msr = root.and_then(|r| [r.clone(), workspace.join(r)].into_iter().find(|d| d.join("msr-action3d").is_dir()));
-    match msr {
+    match asom_data::data_dir_from_env(&workspace) {
         Some(dir) => {
             let (data, _) = msr::load(&dir.join("msr-action3d"), Subset::Msr1, Coordinates::Real3d).expect("MSR(1) loads");
             eprintln!("benchmark data: MSR(1) Real3D, {} sequences", data.sequences.len());
