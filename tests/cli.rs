@@ -111,3 +111,30 @@ fn a_corrupt_model_file_is_refused_with_its_name() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("/nonexistent/model.asom"));
 }
+
+#[test]
+fn reproduce_writes_results_for_every_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write(dir.path(), "small.toml", SMALL);
+    let out = dir.path().join("rep");
+    let o = asom(&[
+        "reproduce", "--datasets", "synthetic", "--seeds", "1,2", "--folds", "2", "--protocols", "paper,cross-subject",
+        "--subjects", "3", "--repetitions", "2", "--config", &config, "--out-dir", out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let results: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let runs = results["runs"].as_array().unwrap();
+    // 2 protocols x 2 architectures x 2 seeds.
+    assert_eq!(runs.len(), 8);
+    for run in runs {
+        let tests = run["test"].as_array().unwrap();
+        let expected = if run["architecture"] == "asom" { 11 } else { 1 };
+        assert_eq!(tests.len(), expected, "{run}");
+        if run["protocol"] == "paper" {
+            assert_eq!(run["validation_accuracy"].as_array().unwrap().len(), 2);
+        }
+    }
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(md.contains("## Table 2, paper protocol") && md.contains("## Table 3, cross-subject protocol"), "{md}");
+    assert!(md.contains("| synthetic |"), "{md}");
+}

@@ -65,6 +65,9 @@ pub struct ReproduceArgs {
     /// Folder holding msr-action3d/ and florence3d/.
     #[arg(long, env = "ASOM_DATA_DIR")]
     pub data_dir: Option<PathBuf>,
+    /// The synthetic actions, when `synthetic` is one of the datasets.
+    #[command(flatten)]
+    pub synthetic: SyntheticArgs,
     /// Print results.json on stdout as well.
     #[arg(long)]
     pub json: bool,
@@ -133,7 +136,7 @@ fn load(args: &ReproduceArgs, name: &str) -> Result<Dataset> {
         split: SplitArg::All,
         split_seed: 1,
         test_subjects: Vec::new(),
-        synthetic: SyntheticArgs { data_seed: 7, subjects: 10, repetitions: 3 },
+        synthetic: args.synthetic.clone(),
     };
     Ok(data.load()?.0)
 }
