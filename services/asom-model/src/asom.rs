@@ -75,6 +75,8 @@ pub struct AsomState {
     row_factor: Vec<f32>,
     col_factor: Vec<f32>,
     delta: Vec<f32>,
+    /// The native input of the zero-padding simulation.
+    zero_input: Vec<f32>,
 }
 
 impl AsomState {
@@ -200,6 +202,7 @@ impl Asom {
             row_factor: Vec::with_capacity(self.grid.rows),
             col_factor: Vec::with_capacity(self.grid.cols),
             delta: vec![0.0; n],
+            zero_input: vec![0.0; self.native_dim],
         }
     }
 
@@ -292,8 +295,10 @@ impl Asom {
                 self.finish_step(state)
             }
             SimulationMode::ZeroPadding => {
-                let zeros = vec![0.0; self.native_dim];
-                self.observe(state, &zeros)
+                let zeros = std::mem::take(&mut state.zero_input);
+                let winner = self.observe(state, &zeros);
+                state.zero_input = zeros;
+                winner
             }
         }
     }
