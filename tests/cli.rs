@@ -134,6 +134,17 @@ fn reproduce_writes_results_for_every_run() {
             assert_eq!(run["validation_accuracy"].as_array().unwrap().len(), 2);
         }
     }
+    // Every fitted model is checkpointed; --resume fits nothing again and reports the same runs.
+    let checkpoints = std::fs::read_to_string(out.join("progress.jsonl")).unwrap();
+    assert_eq!(checkpoints.lines().count(), 2 * 2 * 2 + 2 * 2 * 3, "2 folds or 3 subjects per run");
+    let again = asom(&[
+        "reproduce", "--datasets", "synthetic", "--seeds", "1,2", "--folds", "2", "--protocols", "paper,cross-subject",
+        "--subjects", "3", "--repetitions", "2", "--config", &config, "--out-dir", out.to_str().unwrap(), "--resume", "-v",
+    ]);
+    assert!(again.status.success(), "{}", stderr(&again));
+    assert!(stderr(&again).contains("resumed=20"), "{}", stderr(&again));
+    let resumed: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(resumed["runs"], results["runs"]);
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();
     assert!(md.contains("## Table 2, paper protocol") && md.contains("## Table 3, cross-subject protocol"), "{md}");
     assert!(md.contains("| synthetic |"), "{md}");

@@ -10,14 +10,13 @@ use anyhow::{Context, Result};
 use asom_data::protocol::{self, Split};
 use asom_model::config::Architecture;
 use asom_model::metrics::Evaluation;
-use asom_model::{Dataset, Pipeline, PipelineConfig};
+use asom_model::{Dataset, PipelineConfig};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use tracing::info;
 
 use super::source::{CoordinatesArg, DataArgs, SplitArg, SyntheticArgs};
-use super::train::evaluate_parallel;
 
 pub const REPRODUCE_CONFIG: &str = include_str!("../../configs/reproduce.toml");
 
@@ -68,6 +67,10 @@ pub struct ReproduceArgs {
     /// The synthetic actions, when `synthetic` is one of the datasets.
     #[command(flatten)]
     pub synthetic: SyntheticArgs,
+    /// Keep the models already in the output folder's progress.jsonl (same config and folds)
+    /// and fit only the rest.
+    #[arg(long)]
+    pub resume: bool,
     /// Print results.json on stdout as well.
     #[arg(long)]
     pub json: bool,
@@ -90,12 +93,31 @@ pub struct Run {
     pub fit_seconds: f64,
 }
 
-/// A model to fit: which sequences train it, and which score it.
+/// A model to fit: which sequences train it, validate it (paper protocol) and test it.
 struct Job {
     run: usize,
+    fold: usize,
     config: PipelineConfig,
     seed: u64,
     split: Split,
+    validation: Option<Vec<usize>>,
+    test: Vec<usize>,
+}
+
+/// What a fitted model contributes to its run.
+#[derive(Clone, Serialize, serde::Deserialize)]
+struct JobResult {
+    validation_accuracy: Option<f64>,
+    /// (true, predicted) labels of the test sequences, one list per simulated percentage.
+    decisions: Vec<Vec<(usize, usize)>>,
+    fit_seconds: f64,
+}
+
+/// One line of progress.jsonl.
+#[derive(Serialize, serde::Deserialize)]
+struct Checkpoint {
+    key: String,
+    result: JobResult,
 }
 
 /// Runs `f` over `items` on every core, results in item order.
@@ -173,72 +195,118 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
                         }
                     };
                     let run = runs.len();
-                    for split in &fits {
-                        jobs.push(Job { run, config: config.clone(), seed, split: split.clone() });
+                    for (fold, split) in fits.iter().enumerate() {
+                        let (validation, test) = match protocol {
+                            ProtocolArg::Paper => (Some(split.test.clone()), test_split.test.clone()),
+                            ProtocolArg::CrossSubject => (None, split.test.clone()),
+                        };
+                        jobs.push(Job { run, fold, config: config.clone(), seed, split: split.clone(), validation, test });
                     }
                     runs.push((d, protocol, arch_name.clone(), seed, test_split, fits));
                 }
             }
         }
     }
-    info!(runs = runs.len(), models = jobs.len(), "reproduction planned");
-    let bar = ProgressBar::new(jobs.len() as u64);
+    // Finished models are checkpointed one JSON line each; --resume skips what is there.
+    std::fs::create_dir_all(&args.out_dir).with_context(|| format!("creating {}", args.out_dir.display()))?;
+    let checkpoint_path = args.out_dir.join("progress.jsonl");
+    let config_id = format!("{:08x}", crc32fast::hash(format!("{}{}", base.to_toml(), args.folds).as_bytes()));
+    let key = |job: &Job| {
+        let (d, protocol, arch, seed, ..) = &runs[job.run];
+        format!("{config_id}/{}/{protocol:?}/{arch}/{seed}/{}", datasets[*d].name, job.fold)
+    };
+    let mut done: std::collections::HashMap<String, JobResult> = std::collections::HashMap::new();
+    if args.resume {
+        if let Ok(text) = std::fs::read_to_string(&checkpoint_path) {
+            for (n, line) in text.lines().enumerate() {
+                match serde_json::from_str::<Checkpoint>(line) {
+                    Ok(c) => {
+                        done.insert(c.key, c.result);
+                    }
+                    Err(e) => tracing::warn!(file = %checkpoint_path.display(), line = n + 1, "ignoring an unreadable checkpoint line: {e}"),
+                }
+            }
+        }
+    } else {
+        std::fs::write(&checkpoint_path, "").with_context(|| format!("creating {}", checkpoint_path.display()))?;
+    }
+    let todo: Vec<&Job> = jobs.iter().filter(|j| !done.contains_key(&key(j))).collect();
+    info!(runs = runs.len(), models = jobs.len(), resumed = jobs.len() - todo.len(), "reproduction planned");
+    let bar = ProgressBar::new(todo.len() as u64);
     bar.set_style(
         ProgressStyle::with_template("{prefix:>12} [{bar:30}] {pos}/{len} models  {elapsed} (eta {eta})")
             .expect("valid template")
             .progress_chars("=> "),
     );
     bar.set_prefix("reproduce");
-    let fitted: Vec<Result<(Pipeline, f64, f64)>> = parallel_map(&jobs, |job| {
-        let (d, ..) = &runs[job.run];
+    let checkpoint = std::sync::Mutex::new(
+        std::fs::OpenOptions::new().append(true).create(true).open(&checkpoint_path).with_context(|| format!("opening {}", checkpoint_path.display()))?,
+    );
+    let fitted: Vec<Result<(String, JobResult)>> = parallel_map(&todo, |job| {
+        let (d, _, arch, ..) = &runs[job.run];
         let data = &datasets[*d];
         let fit_started = Instant::now();
-        let train = data.subset(&job.split.train);
-        let model = job.config.fit(&train, job.seed, &mut |_| {}).with_context(|| format!("fitting on {}", data.name))?;
-        let seconds = fit_started.elapsed().as_secs_f64();
-        let validation = data.subset(&job.split.test);
-        let accuracy = model.evaluate(&validation.sequences, 0.0)?.accuracy;
+        let model = job.config.fit(&data.subset(&job.split.train), job.seed, &mut |_| {}).with_context(|| format!("fitting on {}", data.name))?;
+        let fit_seconds = fit_started.elapsed().as_secs_f64();
+        let validation_accuracy = match job.validation.as_ref() {
+            Some(v) => Some(model.evaluate(&data.subset(v).sequences, 0.0)?.accuracy),
+            None => None,
+        };
+        // Every fold model's test decisions are kept (cheap next to fitting), so a checkpoint
+        // holds all a run needs; only the model chosen on validation is reported.
+        let percents: &[u32] = if arch == "asom" { &SIMULATED_PERCENT } else { &SIMULATED_PERCENT[..1] };
+        let mut decisions = Vec::new();
+        for &p in percents {
+            let mut at_p = Vec::with_capacity(job.test.len());
+            for &i in &job.test {
+                let s = &data.sequences[i];
+                let prediction = model.predict_with_simulated_fraction(&s.sequence, p as f32 / 100.0)?;
+                at_p.push((s.label, prediction.recognition.class));
+            }
+            decisions.push(at_p);
+        }
+        let result = JobResult { validation_accuracy, decisions, fit_seconds };
+        let k = key(job);
+        let line = serde_json::to_string(&Checkpoint { key: k.clone(), result: result.clone() })?;
+        {
+            use std::io::Write as _;
+            let mut file = checkpoint.lock().expect("no panics while writing a checkpoint");
+            writeln!(file, "{line}").with_context(|| format!("writing {}", checkpoint_path.display()))?;
+        }
         bar.inc(1);
-        info!(done = bar.position(), of = bar.length().unwrap_or(0), dataset = %data.name, architecture = ?job.config.architecture, seed = job.seed, seconds, "model fitted");
-        Ok((model, accuracy, seconds))
+        info!(done = bar.position(), of = bar.length().unwrap_or(0), dataset = %data.name, architecture = %arch, seed = job.seed, fit_seconds, "model fitted");
+        Ok((k, result))
     });
     bar.finish_and_clear();
-    let mut fitted = fitted.into_iter();
+    for r in fitted {
+        let (k, result) = r?;
+        done.insert(k, result);
+    }
 
     let mut results = Vec::new();
-    for (d, protocol, arch_name, seed, test_split, fits) in &runs {
+    for (run_index, (d, protocol, arch_name, seed, _, fits)) in runs.iter().enumerate() {
         let data = &datasets[*d];
-        let models: Vec<(Pipeline, f64, f64)> = fits.iter().map(|_| fitted.next().expect("one result per job")).collect::<Result<_>>()?;
-        let fit_seconds = models.iter().map(|m| m.2).sum();
+        let parts: Vec<&JobResult> = jobs.iter().filter(|j| j.run == run_index).map(|j| &done[&key(j)]).collect();
+        let fit_seconds = parts.iter().map(|p| p.fit_seconds).sum();
         let percents: &[u32] = if arch_name == "asom" { &SIMULATED_PERCENT } else { &SIMULATED_PERCENT[..1] };
-        let (test, chosen_fold, validation_accuracy) = match protocol {
+        let (chosen, pooled): (Option<usize>, Vec<Vec<(usize, usize)>>) = match protocol {
             ProtocolArg::Paper => {
                 // The best model on validation (the first of equals) is tested once.
-                let best = (0..models.len()).fold(0, |b, i| if models[i].1 > models[b].1 { i } else { b });
-                let test_set = data.subset(&test_split.test);
-                let test = percents
-                    .iter()
-                    .map(|&p| evaluate_parallel(&models[best].0, &test_set.sequences, p as f32 / 100.0))
-                    .collect::<Result<Vec<_>>>()?;
-                (test, Some(best), models.iter().map(|m| m.1).collect())
+                let accuracy = |i: usize| parts[i].validation_accuracy.unwrap_or(0.0);
+                let best = (0..parts.len()).fold(0, |b, i| if accuracy(i) > accuracy(b) { i } else { b });
+                (Some(best), parts[best].decisions.clone())
             }
             ProtocolArg::CrossSubject => {
                 // Each split's model scores its own held-out subjects; decisions are pooled.
-                let mut test = Vec::new();
-                for &p in percents {
-                    let mut decisions = Vec::new();
-                    for ((model, ..), split) in models.iter().zip(fits) {
-                        for &i in &split.test {
-                            let s = &data.sequences[i];
-                            let prediction = model.predict_with_simulated_fraction(&s.sequence, p as f32 / 100.0)?;
-                            decisions.push((s.label, prediction.recognition.class));
-                        }
-                    }
-                    test.push(Evaluation::from_decisions(&data.class_names, &decisions, p as f32 / 100.0));
-                }
-                (test, None, Vec::new())
+                let pooled = (0..percents.len()).map(|k| parts.iter().flat_map(|p| p.decisions[k].iter().copied()).collect()).collect();
+                (None, pooled)
             }
         };
+        let test: Vec<Evaluation> = pooled
+            .iter()
+            .zip(percents)
+            .map(|(decisions, &p)| Evaluation::from_decisions(&data.class_names, decisions, p as f32 / 100.0))
+            .collect();
         results.push(Run {
             dataset: data.name.clone(),
             protocol: *protocol,
@@ -246,15 +314,14 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
             seed: *seed,
             training_sequences: fits.first().map_or(0, |s| s.train.len()),
             test_sequences: test[0].sequences as usize,
-            validation_accuracy,
-            chosen_fold,
+            validation_accuracy: parts.iter().filter_map(|p| p.validation_accuracy).collect(),
+            chosen_fold: chosen,
             test,
             fit_seconds,
         });
     }
 
     let wall = started.elapsed().as_secs_f64();
-    std::fs::create_dir_all(&args.out_dir).with_context(|| format!("creating {}", args.out_dir.display()))?;
     let report = Report { command: std::env::args().collect::<Vec<_>>().join(" "), folds: args.folds, wall_seconds: wall, config_toml: base.to_toml(), runs: results };
     let json = serde_json::to_string_pretty(&report)?;
     std::fs::write(args.out_dir.join("results.json"), &json)?;
