@@ -93,14 +93,14 @@ pub struct Run {
     pub fit_seconds: f64,
 }
 
-/// A model to fit: which sequences train it, validate it (paper protocol) and test it.
+/// A model to fit: `split.train` trains it; under the paper protocol `split.test` is its
+/// validation fold, otherwise its test set; `test` is what it is scored on.
 struct Job {
     run: usize,
     fold: usize,
     config: PipelineConfig,
     seed: u64,
     split: Split,
-    validation: Option<Vec<usize>>,
     test: Vec<usize>,
 }
 
@@ -196,11 +196,11 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
                     };
                     let run = runs.len();
                     for (fold, split) in fits.iter().enumerate() {
-                        let (validation, test) = match protocol {
-                            ProtocolArg::Paper => (Some(split.test.clone()), test_split.test.clone()),
-                            ProtocolArg::CrossSubject => (None, split.test.clone()),
+                        let test = match protocol {
+                            ProtocolArg::Paper => test_split.test.clone(),
+                            ProtocolArg::CrossSubject => split.test.clone(),
                         };
-                        jobs.push(Job { run, fold, config: config.clone(), seed, split: split.clone(), validation, test });
+                        jobs.push(Job { run, fold, config: config.clone(), seed, split: split.clone(), test });
                     }
                     runs.push((d, protocol, arch_name.clone(), seed, test_split, fits));
                 }
@@ -243,14 +243,14 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         std::fs::OpenOptions::new().append(true).create(true).open(&checkpoint_path).with_context(|| format!("opening {}", checkpoint_path.display()))?,
     );
     let fitted: Vec<Result<(String, JobResult)>> = parallel_map(&todo, |job| {
-        let (d, _, arch, ..) = &runs[job.run];
+        let (d, protocol, arch, ..) = &runs[job.run];
         let data = &datasets[*d];
         let fit_started = Instant::now();
         let model = job.config.fit(&data.subset(&job.split.train), job.seed, &mut |_| {}).with_context(|| format!("fitting on {}", data.name))?;
         let fit_seconds = fit_started.elapsed().as_secs_f64();
-        let validation_accuracy = match job.validation.as_ref() {
-            Some(v) => Some(model.evaluate(&data.subset(v).sequences, 0.0)?.accuracy),
-            None => None,
+        let validation_accuracy = match protocol {
+            ProtocolArg::Paper => Some(model.evaluate(&data.subset(&job.split.test).sequences, 0.0)?.accuracy),
+            ProtocolArg::CrossSubject => None,
         };
         // Every fold model's test decisions are kept (cheap next to fitting), so a checkpoint
         // holds all a run needs; only the model chosen on validation is reported.
