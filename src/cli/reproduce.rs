@@ -171,7 +171,7 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         args.architectures.iter().map(|a| Ok((a.clone(), architecture(a)?))).collect::<Result<_>>()?;
 
     // Every model to fit, across runs, goes into one queue so both cores stay busy.
-    let mut runs: Vec<(usize, ProtocolArg, String, u64, Split, Vec<Split>)> = Vec::new();
+    let mut runs: Vec<(usize, ProtocolArg, String, u64, Vec<Split>)> = Vec::new();
     let mut jobs: Vec<Job> = Vec::new();
     for (d, data) in datasets.iter().enumerate() {
         for &protocol in &args.protocols {
@@ -202,7 +202,7 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
                         };
                         jobs.push(Job { run, fold, config: config.clone(), seed, split: split.clone(), test });
                     }
-                    runs.push((d, protocol, arch_name.clone(), seed, test_split, fits));
+                    runs.push((d, protocol, arch_name.clone(), seed, fits));
                 }
             }
         }
@@ -284,7 +284,7 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
     }
 
     let mut results = Vec::new();
-    for (run_index, (d, protocol, arch_name, seed, _, fits)) in runs.iter().enumerate() {
+    for (run_index, (d, protocol, arch_name, seed, fits)) in runs.iter().enumerate() {
         let data = &datasets[*d];
         let parts: Vec<&JobResult> = jobs.iter().filter(|j| j.run == run_index).map(|j| &done[&key(j)]).collect();
         let fit_seconds = parts.iter().map(|p| p.fit_seconds).sum();
