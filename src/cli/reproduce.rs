@@ -380,7 +380,11 @@ pub fn markdown(report: &Report) -> String {
             ProtocolArg::CrossSubject => "cross-subject protocol (MSR: odd subjects train; Florence: leave one actor out)".to_string(),
         };
         let seeds = report.runs.iter().filter(|r| r.protocol == protocol).map(|r| r.seed).collect::<std::collections::BTreeSet<_>>();
-        let _ = writeln!(out, "## Table 2, {name}\n\nTest accuracy in %, mean ± standard deviation over seeds {seeds:?}; the paper's single figures beside.\n");
+        let beside = match protocol {
+            ProtocolArg::Paper => "the paper's single figures beside",
+            ProtocolArg::CrossSubject => "the paper's figures (from its own protocol: for scale only) beside",
+        };
+        let _ = writeln!(out, "## Table 2, {name}\n\nTest accuracy in %, mean ± standard deviation over seeds {seeds:?}; {beside}.\n");
         let _ = writeln!(out, "| dataset | SOM (ours) | SOM (paper) | A-SOM (ours) | A-SOM (paper) |\n|---|---|---|---|---|");
         for d in &datasets {
             let paper = PAPER_TABLE_2.iter().find(|(n, ..)| n == d);
