@@ -160,7 +160,7 @@ fn load(args: &ReproduceArgs, name: &str) -> Result<Dataset> {
         test_subjects: Vec::new(),
         synthetic: args.synthetic.clone(),
     };
-    Ok(data.load()?.0)
+    data.load()
 }
 
 pub fn run(args: &ReproduceArgs) -> Result<()> {
@@ -255,16 +255,8 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         // Every fold model's test decisions are kept (cheap next to fitting), so a checkpoint
         // holds all a run needs; only the model chosen on validation is reported.
         let percents: &[u32] = if arch == "asom" { &SIMULATED_PERCENT } else { &SIMULATED_PERCENT[..1] };
-        let mut decisions = Vec::new();
-        for &p in percents {
-            let mut at_p = Vec::with_capacity(job.test.len());
-            for &i in &job.test {
-                let s = &data.sequences[i];
-                let prediction = model.predict_with_simulated_fraction(&s.sequence, p as f32 / 100.0)?;
-                at_p.push((s.label, prediction.recognition.class));
-            }
-            decisions.push(at_p);
-        }
+        let test = data.subset(&job.test);
+        let decisions = percents.iter().map(|&p| model.decide(&test.sequences, p as f32 / 100.0)).collect::<Result<Vec<_>, _>>()?;
         let result = JobResult { validation_accuracy, decisions, fit_seconds };
         let k = key(job);
         let line = serde_json::to_string(&Checkpoint { key: k.clone(), result: result.clone() })?;

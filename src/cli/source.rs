@@ -5,7 +5,6 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use asom_data::msr::{self, Coordinates, Subset};
 use asom_data::protocol::{self, Split};
-use asom_data::report::LoadReport;
 use asom_data::synth::{self, SynthConfig};
 use asom_data::{florence, generic};
 use asom_model::Dataset;
@@ -92,7 +91,7 @@ impl DataArgs {
     }
 
     /// Loads the dataset, logging what the loader dropped or repaired.
-    pub fn load(&self) -> Result<(Dataset, Option<LoadReport>, Option<usize>)> {
+    pub fn load(&self) -> Result<Dataset> {
         let (data, report, published) = match self.dataset.as_str() {
             "synthetic" => (synth::dataset(&self.synthetic.config()), None, None),
             name if subset_of(name).is_some() => {
@@ -128,7 +127,7 @@ impl DataArgs {
         if data.sequences.is_empty() {
             bail!("dataset {} has no usable sequence", data.name);
         }
-        Ok((data, report, published))
+        Ok(data)
     }
 
     /// The split of the loaded dataset the flags ask for.
@@ -152,7 +151,7 @@ impl DataArgs {
 
     /// (training, test) datasets.
     pub fn train_test(&self) -> Result<(Dataset, Dataset)> {
-        let (data, _, _) = self.load()?;
+        let data = self.load()?;
         let split = self.split_of(&data);
         if split.train.is_empty() {
             bail!("the split leaves no training sequence");

@@ -92,16 +92,7 @@ pub fn evaluate_parallel(pipeline: &Pipeline, sequences: &[LabelledSequence], fr
         let handles: Vec<_> = sequences
             .chunks(chunk)
             .map(|part| {
-                scope.spawn(move || -> Result<Vec<(usize, usize)>> {
-                    part.iter()
-                        .map(|s| {
-                            let p = pipeline
-                                .predict_with_simulated_fraction(&s.sequence, fraction)
-                                .with_context(|| format!("predicting {}", s.sequence.id))?;
-                            Ok((s.label, p.recognition.class))
-                        })
-                        .collect()
-                })
+                scope.spawn(move || pipeline.decide(part, fraction).context("predicting a test sequence"))
             })
             .collect();
         handles.into_iter().map(|h| h.join().expect("evaluation thread panicked")).collect::<Result<Vec<_>>>()

@@ -343,6 +343,13 @@ impl Pipeline {
 
     /// Scores the pipeline on labelled sequences with `fraction` of each internally simulated.
     pub fn evaluate(&self, sequences: &[LabelledSequence], fraction: f32) -> Result<Evaluation> {
+        let decisions = self.decide(sequences, fraction)?;
+        Ok(Evaluation::from_decisions(&self.class_names, &decisions, fraction))
+    }
+
+    /// (true label, predicted class) of every sequence with `fraction` of it simulated: what
+    /// an [`Evaluation`] is made of, for callers that pool or split the work.
+    pub fn decide(&self, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<(usize, usize)>> {
         let mut decisions = Vec::with_capacity(sequences.len());
         for s in sequences {
             if s.label >= self.class_names.len() {
@@ -354,7 +361,7 @@ impl Pipeline {
             let p = self.predict_with_simulated_fraction(&s.sequence, fraction)?;
             decisions.push((s.label, p.recognition.class));
         }
-        Ok(Evaluation::from_decisions(&self.class_names, &decisions, fraction))
+        Ok(decisions)
     }
 
     /// Checks that a decoded pipeline is internally consistent; rebuilds derived data.
