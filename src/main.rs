@@ -1,7 +1,8 @@
 //! `asom`: intention prediction from skeleton streams with an associative self-organizing map.
 //!
-//! Subcommands train and score models and run the demo; the model itself lives in the
-//! `asom-model` crate, the synthetic actions in `asom-data`.
+//! Subcommands train and score models, run the streaming processes (recognizer, ingest) and
+//! their consumers (watch, record), and the demo that puts them together. The model lives in
+//! `asom-model`, datasets in `asom-data`, the wire types in `asom-proto`.
 
 mod cli;
 
@@ -34,11 +35,22 @@ enum Command {
     Info(cli::train::InfoArgs),
     /// Print the default pipeline config (the paper's Table 1) as TOML.
     Config,
+    /// Run the recognizer daemon (frames in over iceoryx2 / Zenoh, predictions out over Zenoh).
+    Recognizer(asom_recognizer::RecognizerArgs),
+    /// Run the capture-ingest process (replay, synthetic streams or JSON Lines on stdin).
+    Ingest(asom_ingest::IngestArgs),
+    /// A live terminal view of the recognizers, streams and predictions.
+    Watch(cli::consumers::WatchArgs),
+    /// Write predictions (and optionally traces) as JSON Lines.
+    Record(cli::consumers::RecordArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // The daemons say what they are doing at info; the offline commands only warn.
+    let daemon = matches!(cli.command, Command::Recognizer(_) | Command::Ingest(_));
     let level = match cli.verbose {
+        0 if daemon => "info",
         0 => "warn",
         1 => "info",
         _ => "debug",
@@ -53,6 +65,10 @@ fn main() -> ExitCode {
         Command::Eval(args) => cli::train::eval(args),
         Command::Info(args) => cli::train::info(args),
         Command::Reproduce(args) => cli::reproduce::run(args),
+        Command::Recognizer(args) => asom_recognizer::run(args.clone()),
+        Command::Ingest(args) => asom_ingest::run(args.clone()),
+        Command::Watch(args) => cli::consumers::watch(args),
+        Command::Record(args) => cli::consumers::record(args),
         Command::Config => {
             print!("{}", asom_model::PipelineConfig::default().to_toml());
             Ok(())

@@ -1,7 +1,10 @@
-//! `asom demo`: the main job on an embedded default. Trains the A-SOM architecture and the SOM
-//! baseline on the built-in synthetic actions, scores both on held-out subjects, predicts the
-//! intended action with part of each test sequence internally simulated, and checks that the
-//! saved model file reloads to the same decisions.
+//! `asom demo`: the main job on an embedded default. Trains (or reuses) the A-SOM architecture
+//! and the SOM baseline on the built-in synthetic actions, scores both on held-out subjects,
+//! predicts the intended action with part of each test sequence internally simulated, and
+//! checks that the saved model file reloads to the same decisions. Then the live part: the
+//! recognizer, a synthetic capture ingest and a watch start as real processes on loopback
+//! (iceoryx2 between ingest and recognizer, Zenoh to the watch), stream new subjects'
+//! actions, show the predictions as they come, and shut down cleanly.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -17,7 +20,7 @@ use tracing::info;
 
 use asom_data::protocol;
 
-use super::source::SyntheticArgs;
+use asom_data::select::SyntheticArgs;
 use super::train::{evaluate_parallel, fit_with_progress};
 
 /// The demo's built-in pipeline config.
@@ -42,6 +45,21 @@ pub struct DemoArgs {
     /// Print the results as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Train again even if the out-dir holds models trained with the same config.
+    #[arg(long)]
+    pub retrain: bool,
+    /// Offline part only: do not start the streaming processes.
+    #[arg(long)]
+    pub no_live: bool,
+    /// Live part: concurrent synthetic streams.
+    #[arg(long, default_value_t = 4)]
+    pub streams: usize,
+    /// Live part: seconds of streaming.
+    #[arg(long, default_value_t = 8.0)]
+    pub live_seconds: f64,
+    /// Live part: the loopback TCP port of the recognizer's Zenoh endpoint.
+    #[arg(long, default_value_t = 7447)]
+    pub port: u16,
 }
 
 #[derive(Serialize)]
@@ -67,16 +85,33 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     ensure!(!training.sequences.is_empty() && !test.sequences.is_empty(), "the split leaves no training or no test subjects");
     info!(training = training.sequences.len(), test = test.sequences.len(), "synthetic actions generated");
 
-    // The two architectures train side by side, one per core.
-    let bars = MultiProgress::new();
-    let (asom, som) = std::thread::scope(|scope| {
-        let som = scope.spawn(|| {
-            fit_with_progress(&with_architecture(&config, Architecture::Som), &training, args.seed, "SOM baseline", &bars)
-        });
-        let asom = fit_with_progress(&with_architecture(&config, Architecture::Asom), &training, args.seed, "A-SOM", &bars);
-        (asom, som.join().expect("SOM training thread panicked"))
-    });
-    let (asom, som) = (asom?, som?);
+    std::fs::create_dir_all(&args.out_dir).with_context(|| format!("creating {}", args.out_dir.display()))?;
+    let model_path = args.out_dir.join("asom-synthetic.asom");
+    let som_path = args.out_dir.join("som-synthetic.asom");
+    let asom_config = with_architecture(&config, Architecture::Asom);
+    let som_config = with_architecture(&config, Architecture::Som);
+    let reusable = |path: &std::path::Path, wanted: &asom_model::PipelineConfig| -> Option<Pipeline> {
+        let p = Pipeline::load(path).ok()?;
+        (p.config() == wanted && p.class_names() == training.class_names.as_slice()).then_some(p)
+    };
+    let (asom, som) = match (args.retrain, reusable(&model_path, &asom_config), reusable(&som_path, &som_config)) {
+        (false, Some(a), Some(s)) => {
+            info!(model = %model_path.display(), "reusing the models trained with this config (--retrain to train again)");
+            (a, s)
+        }
+        _ => {
+            // The two architectures train side by side, one per core.
+            let bars = MultiProgress::new();
+            let (asom, som) = std::thread::scope(|scope| {
+                let som = scope.spawn(|| fit_with_progress(&som_config, &training, args.seed, "SOM baseline", &bars));
+                let asom = fit_with_progress(&asom_config, &training, args.seed, "A-SOM", &bars);
+                (asom, som.join().expect("SOM training thread panicked"))
+            });
+            let (asom, som) = (asom?, som?);
+            som.save(&som_path).with_context(|| format!("saving {}", som_path.display()))?;
+            (asom, som)
+        }
+    };
 
     let mut asom_results = Vec::new();
     for percent in SIMULATED_PERCENT {
@@ -84,8 +119,6 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     }
     let som_result = evaluate_parallel(&som, &test.sequences, 0.0)?;
 
-    std::fs::create_dir_all(&args.out_dir).with_context(|| format!("creating {}", args.out_dir.display()))?;
-    let model_path = args.out_dir.join("asom-synthetic.asom");
     asom.save(&model_path).with_context(|| format!("saving {}", model_path.display()))?;
     let reloaded = Pipeline::load(&model_path).with_context(|| format!("reloading {}", model_path.display()))?;
     let again = evaluate_parallel(&reloaded, &test.sequences, 0.0)?;
@@ -103,10 +136,22 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         seconds: started.elapsed().as_secs_f64(),
     };
     if args.json {
-        return super::print_json(&result);
+        super::print_json(&result)?;
+    } else {
+        print_report(&result);
     }
-    print_report(&result);
-    Ok(())
+    if args.no_live {
+        return Ok(());
+    }
+    super::live::run(&super::live::LivePlan {
+        model: model_path,
+        out_dir: args.out_dir.clone(),
+        streams: args.streams,
+        seconds: args.live_seconds,
+        port: args.port,
+        synthetic: args.synthetic.clone(),
+        quiet: args.json,
+    })
 }
 
 fn with_architecture(base: &asom_model::PipelineConfig, architecture: Architecture) -> asom_model::PipelineConfig {

@@ -1,9 +1,10 @@
 //! The `asom` command line: one module per subcommand.
 
+pub mod consumers;
 pub mod demo;
+pub mod live;
 pub mod progress;
 pub mod reproduce;
-pub mod source;
 pub mod train;
 
 use std::path::Path;

@@ -16,7 +16,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use tracing::info;
 
-use super::source::{CoordinatesArg, DataArgs, SplitArg, SyntheticArgs};
+use asom_data::select::{CoordinatesArg, DataArgs, SplitArg, SyntheticArgs};
 
 pub const REPRODUCE_CONFIG: &str = include_str!("../../configs/reproduce.toml");
 
@@ -160,7 +160,7 @@ fn load(args: &ReproduceArgs, name: &str) -> Result<Dataset> {
         test_subjects: Vec::new(),
         synthetic: args.synthetic.clone(),
     };
-    data.load()
+    Ok(data.load()?)
 }
 
 pub fn run(args: &ReproduceArgs) -> Result<()> {

@@ -14,7 +14,7 @@ use serde::Serialize;
 use tracing::info;
 
 use super::progress::TrainingBars;
-use super::source::DataArgs;
+use asom_data::select::DataArgs;
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum ArchitectureArg {

@@ -9,6 +9,7 @@ pub mod generic;
 pub mod msr;
 pub mod protocol;
 pub mod report;
+pub mod select;
 pub mod synth;
 
 use std::path::Path;

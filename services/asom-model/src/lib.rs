@@ -35,3 +35,5 @@ pub use error::{ModelError, ModelFileError};
 pub use layout::JointLayout;
 pub use pipeline::{Pipeline, Prediction, Recognition};
 pub use sequence::{Dataset, Frame, LabelledSequence, Sequence};
+/// The 3-vector joints are carried in (re-exported so callers need no glam of their own).
+pub use glam::Vec3;

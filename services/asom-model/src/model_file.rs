@@ -98,12 +98,29 @@ impl Pipeline {
 
     /// Reads a model file, refusing files larger than the format allows before reading them.
     pub fn load(path: &Path) -> Result<Pipeline> {
+        Ok(Self::load_with_id(path)?.0)
+    }
+
+    /// [`Pipeline::load`], also returning the file's [`model_id`].
+    pub fn load_with_id(path: &Path) -> Result<(Pipeline, u64)> {
         let io = |e: std::io::Error| ModelError::Io { path: path.display().to_string(), reason: e.to_string() };
         let size = std::fs::metadata(path).map_err(io)?.len();
         if size > MAX_PAYLOAD + HEADER_LEN as u64 {
             return Err(ModelFileError::TooLarge { declared: size, limit: MAX_PAYLOAD }.into());
         }
         let bytes = std::fs::read(path).map_err(io)?;
-        Ok(Pipeline::from_bytes(&bytes)?)
+        let pipeline = Pipeline::from_bytes(&bytes)?;
+        Ok((pipeline, model_id(&bytes)))
     }
+}
+
+/// A model file's identity on the wire: its payload CRC-32 (high 32 bits) and payload length
+/// (low 32 bits), both read from the header. Two files with the same id hold the same model.
+pub fn model_id(file: &[u8]) -> u64 {
+    if file.len() < HEADER_LEN {
+        return 0;
+    }
+    let length = u64::from_le_bytes(file[12..20].try_into().expect("8 bytes"));
+    let crc = u32::from_le_bytes(file[20..24].try_into().expect("4 bytes"));
+    (u64::from(crc) << 32) | (length & 0xffff_ffff)
 }

@@ -1,15 +1,33 @@
-//! Where labelled sequences come from, and how they split into training and test sets.
+//! Which labelled sequences a command works on, and how they split into training and test
+//! sets: the `--dataset`, `--split` ... flags shared by `asom train`, `asom eval` and the ingest
+//! service's replay, so that a replay streams exactly the sequences `asom eval` scores.
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
-use asom_data::msr::{self, Coordinates, Subset};
-use asom_data::protocol::{self, Split};
-use asom_data::synth::{self, SynthConfig};
-use asom_data::{florence, generic};
+use crate::msr::{self, Coordinates, Subset};
+use crate::protocol::{self, Split};
+use crate::synth::{self, SynthConfig};
+use crate::{florence, generic, LoadError};
 use asom_model::Dataset;
 use clap::{Args, ValueEnum};
 use tracing::{info, warn};
+
+/// Why a selection could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum SelectError {
+    #[error("dataset {dataset} needs --data-dir or ASOM_DATA_DIR (the folder holding msr-action3d/ and florence3d/)")]
+    NoDataDir { dataset: String },
+    #[error("unknown dataset {0:?}: use synthetic, msr1, msr2, msr-cvpr12, florence, or a .csv / .jsonl file")]
+    UnknownDataset(String),
+    #[error("loading {dataset}: {source}")]
+    Load { dataset: String, source: LoadError },
+    #[error("dataset {0} has no usable sequence")]
+    Empty(String),
+    #[error("the split leaves no training sequence")]
+    NoTraining,
+}
+
+type Result<T> = std::result::Result<T, SelectError>;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum CoordinatesArg {
@@ -87,11 +105,13 @@ fn subset_of(name: &str) -> Option<Subset> {
 
 impl DataArgs {
     fn data_dir(&self) -> Result<&Path> {
-        self.data_dir.as_deref().context("this dataset needs --data-dir or ASOM_DATA_DIR (the folder holding msr-action3d/ and florence3d/)")
+        self.data_dir.as_deref().ok_or_else(|| SelectError::NoDataDir { dataset: self.dataset.clone() })
     }
 
-    /// Loads the dataset, logging what the loader dropped or repaired.
+    /// Loads the dataset, logging what the loader dropped or repaired. The kept and excluded
+    /// counts, beside the paper's, go to stderr: users compare them with the paper's table.
     pub fn load(&self) -> Result<Dataset> {
+        let failed = |source| SelectError::Load { dataset: self.dataset.clone(), source };
         let (data, report, published) = match self.dataset.as_str() {
             "synthetic" => (synth::dataset(&self.synthetic.config()), None, None),
             name if subset_of(name).is_some() => {
@@ -101,19 +121,19 @@ impl DataArgs {
                     CoordinatesArg::Screen => Coordinates::Screen,
                 };
                 let root = self.data_dir()?.join("msr-action3d");
-                let (data, report) = msr::load(&root, subset, coordinates).with_context(|| format!("loading {name}"))?;
+                let (data, report) = msr::load(&root, subset, coordinates).map_err(failed)?;
                 (data, Some(report), Some(subset.published_count()))
             }
             "florence" => {
                 let root = self.data_dir()?.join("florence3d");
-                let (data, report) = florence::load(&root).context("loading florence")?;
+                let (data, report) = florence::load(&root).map_err(failed)?;
                 (data, Some(report), Some(florence::PUBLISHED_COUNT))
             }
             file if file.ends_with(".csv") || file.ends_with(".jsonl") || file.ends_with(".ndjson") => {
-                let (data, report) = generic::load(Path::new(file)).with_context(|| format!("loading {file}"))?;
+                let (data, report) = generic::load(Path::new(file)).map_err(failed)?;
                 (data, Some(report), None)
             }
-            other => bail!("unknown dataset {other:?}: use synthetic, msr1, msr2, msr-cvpr12, florence, or a .csv / .jsonl file"),
+            other => return Err(SelectError::UnknownDataset(other.into())),
         };
         // What was kept and excluded always goes to stderr, beside the paper's count.
         if let Some(r) = &report {
@@ -125,7 +145,7 @@ impl DataArgs {
         }
         info!(dataset = %data.name, sequences = data.sequences.len(), classes = data.class_names.len(), "loaded");
         if data.sequences.is_empty() {
-            bail!("dataset {} has no usable sequence", data.name);
+            return Err(SelectError::Empty(data.name));
         }
         Ok(data)
     }
@@ -154,7 +174,7 @@ impl DataArgs {
         let data = self.load()?;
         let split = self.split_of(&data);
         if split.train.is_empty() {
-            bail!("the split leaves no training sequence");
+            return Err(SelectError::NoTraining);
         }
         Ok((data.subset(&split.train), data.subset(&split.test)))
     }

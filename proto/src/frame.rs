@@ -1,0 +1,393 @@
+//! The skeleton frame and the ingest event: fixed-size `#[repr(C)]` records that travel as they
+//! are through iceoryx2 shared memory, and as the same 584 little-endian bytes over Zenoh.
+
+use iceoryx2::prelude::*;
+
+use crate::layout::LayoutId;
+
+/// Joint capacity of a frame: enough for MediaPipe Pose (33), Azure Kinect (32), Kinect v2 (25)
+/// and Kinect v1 (20). Slots past `joint_count` are ignored.
+pub const MAX_JOINTS: usize = 33;
+
+/// Size of a [`SkeletonFrame`] in bytes, in memory and on the wire.
+pub const FRAME_BYTES: usize = 584;
+
+/// Size of an [`IngestEvent`] in bytes.
+pub const INGEST_EVENT_BYTES: usize = 24;
+
+/// One skeleton observation of one body.
+///
+/// Field order, sizes and offsets are the wire format (`docs/wire-format.md`); the layout has
+/// no padding, so a C struct or a Python `ctypes.Structure` with the same fields matches it.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("asom.SkeletonFrame.v1")]
+#[repr(C)]
+pub struct SkeletonFrame {
+    /// Which stream (camera x body, chosen by the capture side) this frame belongs to.
+    pub stream_id: u64,
+    /// Frame number within the stream, increasing by one per frame.
+    pub sequence: u64,
+    /// When the frame was captured, nanoseconds since the Unix epoch.
+    pub capture_time_ns: u64,
+    /// Identifies the capture process run that sent it (random per run).
+    pub source_id: u64,
+    /// The tracker's body id.
+    pub body_id: u32,
+    /// A [`LayoutId`].
+    pub layout_id: u32,
+    /// How many leading entries of `positions` and `confidence` are in use.
+    pub joint_count: u32,
+    /// [`SkeletonFrame::START`] and [`SkeletonFrame::END`] bits.
+    pub flags: u32,
+    /// Ground truth from a labelled replay, for scoring only; -1 when unknown. The recognizer
+    /// never uses it to decide.
+    pub true_label: i32,
+    /// Must be zero.
+    pub reserved: u32,
+    /// Joint positions in metres, in the layout's joint order.
+    pub positions: [[f32; 3]; MAX_JOINTS],
+    /// Tracker confidence per joint in [0, 1] (1 when the tracker gives none).
+    pub confidence: [f32; MAX_JOINTS],
+}
+
+/// Why a frame was rejected. [`FrameError::code`] is the counter name the recognizer reports.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FrameError {
+    #[error("frame is {got} bytes, expected {expected}")]
+    Length { expected: usize, got: usize },
+    #[error("unknown layout id {0}")]
+    UnknownLayout(u32),
+    #[error("layout {layout} has {expected} joints but the frame says {got}")]
+    JointCount { layout: &'static str, expected: usize, got: u32 },
+    #[error("joint {joint} coordinate {axis} is not finite")]
+    NonFinite { joint: usize, axis: usize },
+    #[error("joint {joint} confidence {value} is outside [0, 1]")]
+    Confidence { joint: usize, value: f32 },
+    #[error("unknown flag bits {0:#x}")]
+    UnknownFlags(u32),
+    #[error("reserved field is {0}, must be 0")]
+    Reserved(u32),
+}
+
+impl FrameError {
+    /// A short stable name, used as a counter key.
+    pub fn code(&self) -> &'static str {
+        match self {
+            FrameError::Length { .. } => "bad_length",
+            FrameError::UnknownLayout(_) => "unknown_layout",
+            FrameError::JointCount { .. } => "wrong_joint_count",
+            FrameError::NonFinite { .. } => "non_finite",
+            FrameError::Confidence { .. } => "bad_confidence",
+            FrameError::UnknownFlags(_) => "unknown_flags",
+            FrameError::Reserved(_) => "reserved_set",
+        }
+    }
+}
+
+impl SkeletonFrame {
+    /// The first frame of a sequence: the recognizer starts the stream afresh.
+    pub const START: u32 = 1;
+    /// The last frame of a sequence: the recognizer publishes a final recognition.
+    pub const END: u32 = 2;
+    const KNOWN_FLAGS: u32 = Self::START | Self::END;
+
+    /// An empty frame of a layout (all joints at the origin, confidence 1).
+    pub fn new(stream_id: u64, sequence: u64, layout: LayoutId) -> Self {
+        SkeletonFrame {
+            stream_id,
+            sequence,
+            capture_time_ns: 0,
+            source_id: 0,
+            body_id: 0,
+            layout_id: layout as u32,
+            joint_count: layout.joint_count() as u32,
+            flags: 0,
+            true_label: -1,
+            reserved: 0,
+            positions: [[0.0; 3]; MAX_JOINTS],
+            confidence: [1.0; MAX_JOINTS],
+        }
+    }
+
+    pub fn is_start(&self) -> bool {
+        self.flags & Self::START != 0
+    }
+
+    pub fn is_end(&self) -> bool {
+        self.flags & Self::END != 0
+    }
+
+    /// The joints in use.
+    pub fn joints(&self) -> &[[f32; 3]] {
+        &self.positions[..(self.joint_count as usize).min(MAX_JOINTS)]
+    }
+
+    /// Checks everything that can be checked without a model: a known layout with its joint
+    /// count, finite coordinates, confidences in [0, 1], known flags.
+    pub fn validate(&self) -> Result<LayoutId, FrameError> {
+        let layout = LayoutId::from_u32(self.layout_id).ok_or(FrameError::UnknownLayout(self.layout_id))?;
+        if self.joint_count as usize != layout.joint_count() {
+            return Err(FrameError::JointCount { layout: layout.name(), expected: layout.joint_count(), got: self.joint_count });
+        }
+        if self.flags & !Self::KNOWN_FLAGS != 0 {
+            return Err(FrameError::UnknownFlags(self.flags & !Self::KNOWN_FLAGS));
+        }
+        if self.reserved != 0 {
+            return Err(FrameError::Reserved(self.reserved));
+        }
+        for (joint, p) in self.joints().iter().enumerate() {
+            if let Some(axis) = p.iter().position(|v| !v.is_finite()) {
+                return Err(FrameError::NonFinite { joint, axis });
+            }
+        }
+        for (joint, &value) in self.confidence[..layout.joint_count()].iter().enumerate() {
+            if !(0.0..=1.0).contains(&value) {
+                return Err(FrameError::Confidence { joint, value });
+            }
+        }
+        Ok(layout)
+    }
+
+    /// The wire bytes: the struct's memory image on a little-endian machine.
+    pub fn to_bytes(&self) -> [u8; FRAME_BYTES] {
+        let mut out = [0u8; FRAME_BYTES];
+        let mut w = Writer { out: &mut out, at: 0 };
+        w.put(&self.stream_id.to_le_bytes());
+        w.put(&self.sequence.to_le_bytes());
+        w.put(&self.capture_time_ns.to_le_bytes());
+        w.put(&self.source_id.to_le_bytes());
+        w.put(&self.body_id.to_le_bytes());
+        w.put(&self.layout_id.to_le_bytes());
+        w.put(&self.joint_count.to_le_bytes());
+        w.put(&self.flags.to_le_bytes());
+        w.put(&self.true_label.to_le_bytes());
+        w.put(&self.reserved.to_le_bytes());
+        for p in &self.positions {
+            for v in p {
+                w.put(&v.to_le_bytes());
+            }
+        }
+        for v in &self.confidence {
+            w.put(&v.to_le_bytes());
+        }
+        debug_assert_eq!(w.at, FRAME_BYTES);
+        out
+    }
+
+    /// Parses wire bytes. Only the length is checked here; call [`SkeletonFrame::validate`].
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, FrameError> {
+        if bytes.len() != FRAME_BYTES {
+            return Err(FrameError::Length { expected: FRAME_BYTES, got: bytes.len() });
+        }
+        let mut r = Reader { bytes, at: 0 };
+        let mut frame = SkeletonFrame {
+            stream_id: r.u64(),
+            sequence: r.u64(),
+            capture_time_ns: r.u64(),
+            source_id: r.u64(),
+            body_id: r.u32(),
+            layout_id: r.u32(),
+            joint_count: r.u32(),
+            flags: r.u32(),
+            true_label: r.u32() as i32,
+            reserved: r.u32(),
+            positions: [[0.0; 3]; MAX_JOINTS],
+            confidence: [0.0; MAX_JOINTS],
+        };
+        for p in frame.positions.iter_mut() {
+            for v in p.iter_mut() {
+                *v = f32::from_bits(r.u32());
+            }
+        }
+        for v in frame.confidence.iter_mut() {
+            *v = f32::from_bits(r.u32());
+        }
+        Ok(frame)
+    }
+}
+
+/// What an ingest process announces on the control service.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum IngestEventKind {
+    Started,
+    Stopped,
+}
+
+/// "A capture source started / stopped": lets the recognizer close a source's open streams
+/// at once instead of waiting for them to expire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("asom.IngestEvent.v1")]
+#[repr(C)]
+pub struct IngestEvent {
+    pub source_id: u64,
+    pub time_ns: u64,
+    pub pid: u32,
+    /// 1 started, 2 stopped.
+    pub kind: u32,
+}
+
+impl IngestEvent {
+    pub fn new(source_id: u64, kind: IngestEventKind) -> Self {
+        IngestEvent {
+            source_id,
+            time_ns: crate::now_ns(),
+            pid: std::process::id(),
+            kind: match kind {
+                IngestEventKind::Started => 1,
+                IngestEventKind::Stopped => 2,
+            },
+        }
+    }
+
+    pub fn kind(&self) -> Option<IngestEventKind> {
+        match self.kind {
+            1 => Some(IngestEventKind::Started),
+            2 => Some(IngestEventKind::Stopped),
+            _ => None,
+        }
+    }
+}
+
+struct Writer<'a> {
+    out: &'a mut [u8],
+    at: usize,
+}
+
+impl Writer<'_> {
+    fn put(&mut self, bytes: &[u8]) {
+        self.out[self.at..self.at + bytes.len()].copy_from_slice(bytes);
+        self.at += bytes.len();
+    }
+}
+
+struct Reader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl Reader<'_> {
+    // Callers check the total length first, so these slices are in bounds.
+    fn take<const N: usize>(&mut self) -> [u8; N] {
+        let mut out = [0u8; N];
+        out.copy_from_slice(&self.bytes[self.at..self.at + N]);
+        self.at += N;
+        out
+    }
+
+    fn u64(&mut self) -> u64 {
+        u64::from_le_bytes(self.take())
+    }
+
+    fn u32(&mut self) -> u32 {
+        u32::from_le_bytes(self.take())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::{offset_of, size_of};
+
+    #[test]
+    fn layout_is_the_documented_one() {
+        assert_eq!(size_of::<SkeletonFrame>(), FRAME_BYTES);
+        assert_eq!(std::mem::align_of::<SkeletonFrame>(), 8);
+        let offsets = [
+            offset_of!(SkeletonFrame, stream_id),
+            offset_of!(SkeletonFrame, sequence),
+            offset_of!(SkeletonFrame, capture_time_ns),
+            offset_of!(SkeletonFrame, source_id),
+            offset_of!(SkeletonFrame, body_id),
+            offset_of!(SkeletonFrame, layout_id),
+            offset_of!(SkeletonFrame, joint_count),
+            offset_of!(SkeletonFrame, flags),
+            offset_of!(SkeletonFrame, true_label),
+            offset_of!(SkeletonFrame, reserved),
+            offset_of!(SkeletonFrame, positions),
+            offset_of!(SkeletonFrame, confidence),
+        ];
+        assert_eq!(offsets, [0, 8, 16, 24, 32, 36, 40, 44, 48, 52, 56, 452]);
+        assert_eq!(size_of::<IngestEvent>(), INGEST_EVENT_BYTES);
+        assert_eq!(
+            [offset_of!(IngestEvent, source_id), offset_of!(IngestEvent, time_ns), offset_of!(IngestEvent, pid), offset_of!(IngestEvent, kind)],
+            [0, 8, 16, 20]
+        );
+    }
+
+    fn sample() -> SkeletonFrame {
+        let mut f = SkeletonFrame::new(7, 42, LayoutId::KinectV1);
+        f.capture_time_ns = 1_700_000_000_123_456_789;
+        f.source_id = 0xdead_beef;
+        f.body_id = 3;
+        f.flags = SkeletonFrame::START;
+        f.true_label = 4;
+        for (j, p) in f.positions.iter_mut().enumerate().take(20) {
+            *p = [j as f32 * 0.1, -(j as f32), 2.5];
+        }
+        f.confidence[5] = 0.25;
+        f
+    }
+
+    #[test]
+    fn bytes_round_trip_and_match_the_memory_image() {
+        let f = sample();
+        let bytes = f.to_bytes();
+        assert_eq!(SkeletonFrame::from_bytes(&bytes).unwrap(), f);
+        // Pinned offsets, as a C or Python reader sees them.
+        assert_eq!(&bytes[0..8], &7u64.to_le_bytes());
+        assert_eq!(&bytes[8..16], &42u64.to_le_bytes());
+        assert_eq!(&bytes[36..40], &1u32.to_le_bytes());
+        assert_eq!(&bytes[40..44], &20u32.to_le_bytes());
+        assert_eq!(&bytes[48..52], &4i32.to_le_bytes());
+        let joint1_y = 56 + 12 + 4;
+        assert_eq!(&bytes[joint1_y..joint1_y + 4], &(-1.0f32).to_le_bytes());
+        assert_eq!(&bytes[452 + 20..452 + 24], &0.25f32.to_le_bytes());
+        #[cfg(target_endian = "little")]
+        {
+            // SAFETY: SkeletonFrame is repr(C) plain data without padding (checked above).
+            let image = unsafe { std::slice::from_raw_parts(&f as *const SkeletonFrame as *const u8, FRAME_BYTES) };
+            assert_eq!(image, &bytes[..]);
+        }
+    }
+
+    #[test]
+    fn wrong_lengths_are_rejected() {
+        let bytes = sample().to_bytes();
+        for len in [0, 1, FRAME_BYTES - 1, FRAME_BYTES + 1] {
+            let mut v = bytes.to_vec();
+            v.resize(len, 0);
+            assert_eq!(SkeletonFrame::from_bytes(&v), Err(FrameError::Length { expected: FRAME_BYTES, got: len }));
+        }
+    }
+
+    #[test]
+    fn validation_names_what_is_wrong() {
+        assert_eq!(sample().validate(), Ok(LayoutId::KinectV1));
+        let mut f = sample();
+        f.layout_id = 99;
+        assert_eq!(f.validate().unwrap_err().code(), "unknown_layout");
+        let mut f = sample();
+        f.joint_count = 25;
+        assert_eq!(f.validate(), Err(FrameError::JointCount { layout: "kinect-v1", expected: 20, got: 25 }));
+        let mut f = sample();
+        f.positions[3][2] = f32::NAN;
+        assert_eq!(f.validate(), Err(FrameError::NonFinite { joint: 3, axis: 2 }));
+        let mut f = sample();
+        f.positions[19][0] = f32::INFINITY;
+        assert_eq!(f.validate(), Err(FrameError::NonFinite { joint: 19, axis: 0 }));
+        // Unused slots may hold anything.
+        let mut f = sample();
+        f.positions[25][0] = f32::NAN;
+        f.confidence[30] = -4.0;
+        assert!(f.validate().is_ok());
+        let mut f = sample();
+        f.confidence[2] = 1.5;
+        assert_eq!(f.validate().unwrap_err().code(), "bad_confidence");
+        let mut f = sample();
+        f.flags = 8;
+        assert_eq!(f.validate(), Err(FrameError::UnknownFlags(8)));
+        let mut f = sample();
+        f.reserved = 1;
+        assert_eq!(f.validate().unwrap_err().code(), "reserved_set");
+    }
+}

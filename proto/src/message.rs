@@ -1,0 +1,248 @@
+//! What the recognizer publishes. Field order is the bincode byte order: append new fields
+//! only at the end of a new `.vN` schema, never reorder.
+
+use serde::{Deserialize, Serialize};
+
+/// Why a prediction was made.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PredictionKind {
+    /// From the prefix seen so far, the rest simulated.
+    Partial,
+    /// The sequence ended (its END flag): the final recognition.
+    FinalEnd,
+    /// The stream went idle and was expired, or restarted (a START on an open sequence):
+    /// the final recognition from what was seen.
+    FinalExpired,
+    /// The capture source announced it stopped.
+    FinalSourceStopped,
+    /// The sequence reached the recognizer's length cap without an END (continuous capture):
+    /// it is recognised, and the stream goes on as a new sequence.
+    FinalLengthCap,
+}
+
+impl PredictionKind {
+    pub fn is_final(self) -> bool {
+        self != PredictionKind::Partial
+    }
+}
+
+/// The intended action of one stream, predicted from the frames observed so far with the rest
+/// of the action internally simulated by the A-SOM.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Prediction {
+    pub stream_id: u64,
+    pub body_id: u32,
+    /// The sequence number of the last frame this prediction used.
+    pub frame_sequence: u64,
+    pub kind: PredictionKind,
+    /// Frames of the current sequence observed (accepted) so far.
+    pub frames_observed: u32,
+    /// Steps simulated past the last observed frame: how far ahead the map looked.
+    pub frames_simulated: u32,
+    /// frames_simulated / (frames_observed + frames_simulated).
+    pub simulated_fraction: f32,
+    /// Index of the predicted action in the model's class list.
+    pub action: u32,
+    pub action_name: String,
+    /// Output-layer activity per class (eq. 9), in class order.
+    pub scores: Vec<f32>,
+    /// The frame's ground truth when the source knew it, else -1.
+    pub true_label: i32,
+    /// Identifies the model file (its CRC-32 and size, see `asom info`).
+    pub model_id: u64,
+    /// Timestamps (ns since the Unix epoch): the frame's capture, its arrival at the
+    /// recognizer, and this message's publication.
+    pub capture_time_ns: u64,
+    pub received_time_ns: u64,
+    pub published_time_ns: u64,
+}
+
+/// The winner trajectory behind a prediction: where on the A-SOM the observed frames went,
+/// and where the internal simulation took it next.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SimulatedTrace {
+    pub stream_id: u64,
+    pub frame_sequence: u64,
+    pub model_id: u64,
+    pub map_rows: u32,
+    pub map_cols: u32,
+    /// Winner neuron (row-major index) of every observed frame, in order.
+    pub observed: Vec<u32>,
+    /// Winner neuron of every simulated step after the last observed frame.
+    pub simulated: Vec<u32>,
+    /// The total activity map (rows x cols, row-major) at the last simulated step, when the
+    /// recognizer was asked to include it.
+    pub activity: Option<Vec<f32>>,
+}
+
+/// The model a recognizer holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelInfo {
+    pub model_id: u64,
+    pub architecture: String,
+    pub layout: String,
+    pub classes: Vec<String>,
+    pub map_rows: u32,
+    pub map_cols: u32,
+    /// Frames the recognizer assumes an action lasts: predictions simulate up to this length.
+    pub horizon_frames: u32,
+}
+
+/// What the recognizer has counted since it started.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Counters {
+    pub frames_received: u64,
+    pub frames_accepted: u64,
+    /// Rejected frames by reason code (`FrameError::code`, plus `layout_mismatch`,
+    /// `out_of_order`, `duplicate`, `degenerate`, `stream_owned_by_other_source`).
+    pub frames_rejected: std::collections::BTreeMap<String, u64>,
+    /// Zenoh payloads that did not decode (frames arriving over Zenoh).
+    pub payloads_rejected: u64,
+    /// Frames that never arrived: gaps in a stream's sequence numbers (lost upstream, or
+    /// dropped oldest-first by a full shared-memory queue when the recognizer was behind).
+    pub frames_missing: u64,
+    pub predictions_published: u64,
+    pub finals_published: u64,
+    pub streams_started: u64,
+    pub streams_expired: u64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StreamStatus {
+    pub stream_id: u64,
+    pub body_id: u32,
+    pub source_id: u64,
+    pub frames_observed: u32,
+    pub last_sequence: u64,
+    pub last_action: Option<String>,
+    pub idle_ms: u64,
+}
+
+/// The reply of a recognizer's status queryable (JSON).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RecognizerStatus {
+    pub recognizer_id: String,
+    pub version: String,
+    pub uptime_ms: u64,
+    pub model: ModelInfo,
+    pub counters: Counters,
+    pub streams: Vec<StreamStatus>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::codec::{decode, encode, DecodeError, WireFormat};
+
+    fn prediction() -> Prediction {
+        Prediction {
+            stream_id: 1,
+            body_id: 2,
+            frame_sequence: 3,
+            kind: PredictionKind::FinalEnd,
+            frames_observed: 4,
+            frames_simulated: 5,
+            simulated_fraction: 0.5,
+            action: 6,
+            action_name: "wave".into(),
+            scores: vec![0.25, -1.0],
+            true_label: -1,
+            model_id: 7,
+            capture_time_ns: 8,
+            received_time_ns: 9,
+            published_time_ns: 10,
+        }
+    }
+
+    #[test]
+    fn prediction_bytes_are_the_documented_layout() {
+        let bytes = encode(&prediction(), WireFormat::Bincode);
+        let mut expected = Vec::new();
+        expected.extend(1u64.to_le_bytes());
+        expected.extend(2u32.to_le_bytes());
+        expected.extend(3u64.to_le_bytes());
+        expected.extend(1u32.to_le_bytes()); // kind: FinalEnd is variant 1
+        expected.extend(4u32.to_le_bytes());
+        expected.extend(5u32.to_le_bytes());
+        expected.extend(0.5f32.to_le_bytes());
+        expected.extend(6u32.to_le_bytes());
+        expected.extend(4u64.to_le_bytes());
+        expected.extend(b"wave");
+        expected.extend(2u64.to_le_bytes());
+        expected.extend(0.25f32.to_le_bytes());
+        expected.extend((-1.0f32).to_le_bytes());
+        expected.extend((-1i32).to_le_bytes());
+        for v in [7u64, 8, 9, 10] {
+            expected.extend(v.to_le_bytes());
+        }
+        assert_eq!(bytes, expected);
+        assert_eq!(decode::<Prediction>(&bytes, WireFormat::Bincode).unwrap(), prediction());
+    }
+
+    #[test]
+    fn trace_bytes_are_the_documented_layout() {
+        let trace = SimulatedTrace {
+            stream_id: 1,
+            frame_sequence: 2,
+            model_id: 3,
+            map_rows: 30,
+            map_cols: 30,
+            observed: vec![10, 11],
+            simulated: vec![12],
+            activity: Some(vec![1.0]),
+        };
+        let bytes = encode(&trace, WireFormat::Bincode);
+        let mut expected = Vec::new();
+        for v in [1u64, 2, 3] {
+            expected.extend(v.to_le_bytes());
+        }
+        expected.extend(30u32.to_le_bytes());
+        expected.extend(30u32.to_le_bytes());
+        expected.extend(2u64.to_le_bytes());
+        expected.extend(10u32.to_le_bytes());
+        expected.extend(11u32.to_le_bytes());
+        expected.extend(1u64.to_le_bytes());
+        expected.extend(12u32.to_le_bytes());
+        expected.push(1);
+        expected.extend(1u64.to_le_bytes());
+        expected.extend(1.0f32.to_le_bytes());
+        assert_eq!(bytes, expected);
+        let none = SimulatedTrace { activity: None, ..trace };
+        let b = encode(&none, WireFormat::Bincode);
+        assert_eq!(*b.last().unwrap(), 0);
+        assert_eq!(decode::<SimulatedTrace>(&b, WireFormat::Bincode).unwrap(), none);
+    }
+
+    #[test]
+    fn json_round_trips_with_readable_names() {
+        let text = String::from_utf8(encode(&prediction(), WireFormat::Json)).unwrap();
+        assert!(text.contains("\"kind\":\"final_end\""), "{text}");
+        assert!(text.contains("\"action_name\":\"wave\""));
+        assert_eq!(decode::<Prediction>(text.as_bytes(), WireFormat::Json).unwrap(), prediction());
+    }
+
+    #[test]
+    fn hostile_bytes_are_errors_not_panics_or_huge_allocations() {
+        let good = encode(&prediction(), WireFormat::Bincode);
+        // Every truncation fails.
+        for len in 0..good.len() {
+            assert!(decode::<Prediction>(&good[..len], WireFormat::Bincode).is_err(), "length {len}");
+        }
+        // Trailing bytes fail.
+        let mut long = good.clone();
+        long.push(0);
+        assert!(matches!(decode::<Prediction>(&long, WireFormat::Bincode), Err(DecodeError::Trailing(1))));
+        // A string length claiming 2^60 bytes is refused without allocating it.
+        let mut huge = good[..40].to_vec();
+        huge.extend((1u64 << 60).to_le_bytes());
+        assert!(decode::<Prediction>(&huge, WireFormat::Bincode).is_err());
+        // An unknown enum variant fails.
+        let mut bad_kind = good.clone();
+        bad_kind[20..24].copy_from_slice(&9u32.to_le_bytes());
+        assert!(decode::<Prediction>(&bad_kind, WireFormat::Bincode).is_err());
+        assert!(decode::<Prediction>(b"{not json", WireFormat::Json).is_err());
+        let big = vec![0u8; crate::codec::MAX_PAYLOAD_BYTES + 1];
+        assert!(matches!(decode::<Prediction>(&big, WireFormat::Bincode), Err(DecodeError::TooLarge(_))));
+    }
+}

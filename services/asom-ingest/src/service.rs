@@ -1,0 +1,323 @@
+//! Sends the frames: iceoryx2 shared memory to a recognizer on this machine, or Zenoh to one
+//! elsewhere. Announces the source's start and stop on the ingest-event service so the
+//! recognizer closes this source's streams at once.
+
+use std::io::BufRead;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use asom_data::select::DataArgs;
+use asom_data::synth::{self, Action, Subject};
+use asom_link::{iceoryx, IceoryxArgs, KeyArgs, Role, ZenohArgs};
+use asom_proto::{now_ns, IngestEvent, IngestEventKind, Keys, LayoutId, SkeletonFrame};
+use clap::{Args, ValueEnum};
+use iceoryx2::prelude::PortFactory as _;
+use tracing::{info, warn};
+use zenoh::Wait;
+
+use crate::jsonl::LineParser;
+use crate::schedule::{Feed, ListFeed, Schedule, Take};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SourceKind {
+    /// N synthetic streams, each performing random actions back to back (held-out subjects).
+    Synthetic,
+    /// The test split of a dataset (--dataset, --split ...), one stream per sequence: the
+    /// sequences `asom eval` scores with the same flags, in the same order.
+    Replay,
+    /// Frames as JSON Lines on stdin (see the jsonl module docs / docs/wire-format.md).
+    Stdin,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Transport {
+    /// Shared memory, to a recognizer on this machine.
+    Iceoryx2,
+    /// Zenoh, to a recognizer started with --zenoh-frames (possibly on another machine).
+    Zenoh,
+}
+
+#[derive(Args, Clone, Debug)]
+pub struct IngestArgs {
+    /// Where frames come from.
+    #[arg(long, value_enum, default_value = "synthetic")]
+    pub source: SourceKind,
+    /// Synthetic: number of concurrent streams.
+    #[arg(long, default_value_t = 4)]
+    pub streams: usize,
+    /// Synthetic: seconds to run (0: until interrupted).
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    /// Synthetic: seed of the streams' subjects and actions.
+    #[arg(long, default_value_t = 1000)]
+    pub stream_seed: u64,
+    /// Replay: sequences sent at the same time, one stream each.
+    #[arg(long, default_value_t = 8)]
+    pub concurrency: usize,
+    /// Frames per second per stream (the recorded rate: 30 for the synthetic actions and
+    /// Kinect recordings).
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    /// Send as fast as possible instead of in real time.
+    #[arg(long)]
+    pub fast: bool,
+    /// Added to every stream id (run several ingest processes side by side).
+    #[arg(long, default_value_t = 0)]
+    pub stream_base: u64,
+    /// Seconds to wait for a recognizer to subscribe before sending (iceoryx2 keeps no
+    /// history: frames sent before it subscribes would be lost).
+    #[arg(long, default_value_t = 30.0)]
+    pub wait_for_recognizer: f64,
+    #[arg(long, value_enum, default_value = "iceoryx2")]
+    pub transport: Transport,
+    #[command(flatten)]
+    pub data: DataArgs,
+    #[command(flatten)]
+    pub keys: KeyArgs,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+    #[command(flatten)]
+    pub iceoryx: IceoryxArgs,
+}
+
+/// A synthetic stream: held-out subjects performing random actions, one after another.
+struct SynthFeed {
+    config: synth::SynthConfig,
+    stream_id: u64,
+    rng: asom_model::rng::Rng,
+    subject: Subject,
+    repetition: u32,
+}
+
+impl Feed for SynthFeed {
+    fn next_take(&mut self) -> Option<Take> {
+        let label = (self.rng.next_u64() % self.config.actions.len() as u64) as usize;
+        let action: Action = self.config.actions[label];
+        self.repetition += 1;
+        let sequence = synth::performance(&self.config, &self.subject, action, self.repetition);
+        Some(Take { stream_id: self.stream_id, frames: sequence.frames, label: label as i32 })
+    }
+}
+
+fn random_source_id() -> u64 {
+    // Unique enough per run: time, pid and a stack address mixed.
+    let marker = 0u8;
+    let mixed = now_ns() ^ ((std::process::id() as u64) << 40) ^ (&marker as *const u8 as u64);
+    asom_model::rng::Rng::derive(mixed, 1).next_u64() | 1
+}
+
+enum Sink {
+    Iceoryx { ports: iceoryx::Ports, frames: iceoryx::FramePublisher, events: iceoryx::EventPublisher },
+    Zenoh { session: zenoh::Session, keys: Keys, _runtime: tokio::runtime::Runtime },
+}
+
+impl Sink {
+    fn send(&self, frame: &SkeletonFrame) -> Result<()> {
+        match self {
+            Sink::Iceoryx { frames, .. } => {
+                frames.send_copy(*frame).map_err(|e| anyhow!("iceoryx2 send: {e:?}"))?;
+            }
+            Sink::Zenoh { session, keys, .. } => {
+                session
+                    .put(keys.frames(frame.stream_id), frame.to_bytes().to_vec())
+                    .wait()
+                    .map_err(|e| anyhow!("zenoh put: {e}"))?;
+            }
+        }
+        Ok(())
+    }
+
+    fn announce(&self, event: IngestEvent) {
+        if let Sink::Iceoryx { events, .. } = self {
+            if let Err(e) = events.send_copy(event) {
+                warn!("announcing {:?}: {e:?}", event.kind());
+            }
+        }
+    }
+
+    fn subscribers(&self) -> usize {
+        match self {
+            Sink::Iceoryx { ports, .. } => ports.frames.dynamic_config().number_of_subscribers(),
+            Sink::Zenoh { .. } => 1,
+        }
+    }
+}
+
+pub fn run(args: IngestArgs) -> Result<()> {
+    anyhow::ensure!(args.duration.is_finite() && args.duration >= 0.0, "--duration {}: give seconds >= 0", args.duration);
+    anyhow::ensure!(args.wait_for_recognizer.is_finite() && args.wait_for_recognizer >= 0.0, "--wait-for-recognizer: give seconds >= 0");
+    let keys = args.keys.keys()?;
+    let source_id = random_source_id();
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        install_signal_flag(stop)?;
+    }
+
+    // Build the plan first: a bad dataset flag fails before anything is opened.
+    let schedule = match args.source {
+        SourceKind::Synthetic => Some(synthetic_schedule(&args, source_id)?),
+        SourceKind::Replay => Some(replay_schedule(&args, source_id)?),
+        SourceKind::Stdin => None,
+    };
+
+    let sink = match args.transport {
+        Transport::Iceoryx2 => {
+            let config = args.iceoryx.config()?;
+            let ports = iceoryx::open(&config, &keys, &format!("asom-ingest-{}", std::process::id())).map_err(|e| anyhow!(e))?;
+            let frames = ports.frames.publisher_builder().create().map_err(|e| anyhow!("creating the frame publisher: {e:?}"))?;
+            let events = ports.events.publisher_builder().create().map_err(|e| anyhow!("creating the event publisher: {e:?}"))?;
+            Sink::Iceoryx { ports, frames, events }
+        }
+        Transport::Zenoh => {
+            let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
+            let session = zenoh::open(args.zenoh.config(Role::Client)?)
+                .wait()
+                .map_err(|e| anyhow!("opening the Zenoh session: {e}"))?;
+            Sink::Zenoh { session, keys: keys.clone(), _runtime: runtime }
+        }
+    };
+
+    let waited = Instant::now();
+    while sink.subscribers() == 0 && !stop.load(Ordering::Relaxed) {
+        if waited.elapsed().as_secs_f64() >= args.wait_for_recognizer {
+            bail!("no recognizer subscribed to {} within {} s", keys.frame_service(), args.wait_for_recognizer);
+        }
+        if waited.elapsed() < Duration::from_millis(20) {
+            info!("waiting for a recognizer to subscribe to {}", keys.frame_service());
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+
+    sink.announce(IngestEvent::new(source_id, IngestEventKind::Started));
+    info!(source = format!("{source_id:#x}"), "ingest started");
+    let sent = match schedule {
+        Some(s) => send_schedule(&sink, s, &args, &stop),
+        None => send_stdin(&sink, source_id, &stop),
+    };
+    sink.announce(IngestEvent::new(source_id, IngestEventKind::Stopped));
+    let sent = sent?;
+    info!(frames = sent, "ingest stopped");
+    // Give the last samples and the stop event time to be picked up before the publisher goes.
+    std::thread::sleep(Duration::from_millis(50));
+    Ok(())
+}
+
+fn install_signal_flag(stop: Arc<AtomicBool>) -> Result<()> {
+    // A tiny runtime-free handler thread: block on the signals with tokio's current-thread runtime.
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    std::thread::Builder::new().name("signals".into()).spawn(move || {
+        runtime.block_on(async {
+            #[cfg(unix)]
+            {
+                use tokio::signal::unix::{signal, SignalKind};
+                if let Ok(mut term) = signal(SignalKind::terminate()) {
+                    tokio::select! { _ = tokio::signal::ctrl_c() => {}, _ = term.recv() => {} }
+                } else {
+                    let _ = tokio::signal::ctrl_c().await;
+                }
+            }
+            #[cfg(not(unix))]
+            let _ = tokio::signal::ctrl_c().await;
+        });
+        stop.store(true, Ordering::SeqCst);
+    })?;
+    Ok(())
+}
+
+fn synthetic_schedule(args: &IngestArgs, source_id: u64) -> Result<Schedule> {
+    anyhow::ensure!(args.streams >= 1 && args.streams <= 100_000, "--streams {}: give 1 to 100000", args.streams);
+    let config = args.data.synthetic.config();
+    let feeds: Vec<Box<dyn Feed + Send>> = (0..args.streams as u64)
+        .map(|i| {
+            // Subjects the demo model never trained on: ids past the training subjects.
+            let subject = Subject::new(config.seed, config.subjects + 1 + (i % 1000) as u32);
+            Box::new(SynthFeed {
+                config: config.clone(),
+                stream_id: args.stream_base + i,
+                rng: asom_model::rng::Rng::derive(args.stream_seed, i),
+                subject,
+                repetition: 0,
+            }) as Box<dyn Feed + Send>
+        })
+        .collect();
+    Schedule::new(feeds, args.fps, LayoutId::KinectV1, source_id).map_err(Into::into)
+}
+
+fn replay_schedule(args: &IngestArgs, source_id: u64) -> Result<Schedule> {
+    anyhow::ensure!(args.concurrency >= 1, "--concurrency must be at least 1");
+    let (_, test) = args.data.train_test()?;
+    anyhow::ensure!(!test.sequences.is_empty(), "the split leaves no test sequence to replay");
+    let layout = LayoutId::from_name(&test.layout.name)
+        .with_context(|| format!("dataset layout {} has no wire layout id", test.layout.name))?;
+    let mut feeds: Vec<std::collections::VecDeque<Take>> = vec![Default::default(); args.concurrency.min(test.sequences.len())];
+    let slots = feeds.len();
+    for (index, s) in test.sequences.into_iter().enumerate() {
+        feeds[index % slots].push_back(Take {
+            stream_id: args.stream_base + index as u64,
+            frames: s.sequence.frames,
+            label: s.label as i32,
+        });
+    }
+    info!(sequences = feeds.iter().map(|f| f.len()).sum::<usize>(), streams = slots, "replaying the test split");
+    let feeds = feeds.into_iter().map(|f| Box::new(ListFeed(f)) as Box<dyn Feed + Send>).collect();
+    Schedule::new(feeds, args.fps, layout, source_id).map_err(Into::into)
+}
+
+fn send_schedule(sink: &Sink, mut schedule: Schedule, args: &IngestArgs, stop: &AtomicBool) -> Result<u64> {
+    let start = Instant::now();
+    let limit = (args.source == SourceKind::Synthetic && args.duration > 0.0).then(|| Duration::from_secs_f64(args.duration));
+    let mut sent = 0u64;
+    let mut last_report = Instant::now();
+    while let Some(due) = schedule.next_due() {
+        if stop.load(Ordering::Relaxed) || limit.is_some_and(|l| due.at >= l) {
+            break;
+        }
+        if !args.fast {
+            let wait = due.at.saturating_sub(start.elapsed());
+            if !wait.is_zero() {
+                std::thread::sleep(wait);
+            }
+        }
+        let mut frame = due.frame;
+        frame.capture_time_ns = now_ns();
+        sink.send(&frame).with_context(|| format!("sending frame {} of stream {}", frame.sequence, frame.stream_id))?;
+        sent += 1;
+        if last_report.elapsed() >= Duration::from_secs(5) {
+            last_report = Instant::now();
+            info!(frames = sent, seconds = start.elapsed().as_secs_f64().round(), "sending");
+        }
+    }
+    Ok(sent)
+}
+
+fn send_stdin(sink: &Sink, source_id: u64, stop: &AtomicBool) -> Result<u64> {
+    let mut parser = LineParser::default();
+    let mut sent = 0u64;
+    let mut rejected = 0u64;
+    for (index, line) in std::io::stdin().lock().lines().enumerate() {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        let line = line.context("reading stdin")?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        match parser.parse(&line, index + 1, source_id, now_ns()) {
+            Ok(frame) => {
+                sink.send(&frame)?;
+                sent += 1;
+            }
+            Err(e) => {
+                rejected += 1;
+                warn!(rejected, "{e}");
+            }
+        }
+    }
+    if rejected > 0 {
+        warn!(rejected, sent, "stdin lines rejected");
+    }
+    Ok(sent)
+}

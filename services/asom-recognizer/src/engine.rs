@@ -1,0 +1,443 @@
+//! The recognizer's logic, without a transport: frames in, predictions and traces out.
+//!
+//! One [`Engine`] holds the trained pipeline and a table of live streams. Each accepted frame
+//! goes through the preprocessing and one A-SOM step (native input); a prediction copies the
+//! stream's map state and lets the A-SOM *imagine* the rest of the action (external input
+//! only) up to the horizon, then classifies the whole winner trajectory with layers 3-5.
+//! On a sequence's last frame nothing is left to simulate, and the final recognition is the
+//! one `asom eval` makes offline on the same frames.
+
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+use asom_model::asom::AsomState;
+use asom_model::pipeline::FirstLayer;
+use asom_model::preprocess::{FrameEncoder, FrameRejection};
+use asom_model::som::SomScratch;
+use asom_model::{Pipeline, Vec3};
+use asom_proto::{
+    Counters, FrameError, LayoutId, ModelInfo, Prediction, PredictionKind, SimulatedTrace, SkeletonFrame, StreamStatus,
+};
+
+/// How the engine predicts and when it forgets streams.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EngineConfig {
+    /// Publish a prediction every k accepted frames (1: every frame). Final recognitions are
+    /// always published.
+    pub predict_every: u32,
+    /// Frames an action is assumed to last; predictions simulate up to it. `None`: the mean
+    /// length of the model's training sequences.
+    pub horizon_frames: Option<u32>,
+    /// A stream with no frame for this long is recognised from what was seen and dropped.
+    pub idle_timeout: Duration,
+    /// Include the activity map in every trace (900 floats for a 30 x 30 map).
+    pub trace_activity: bool,
+    /// At most this many live streams; frames of further streams are rejected (bounded memory).
+    pub max_streams: usize,
+    /// A sequence without an END is recognised and restarted after this many frames.
+    pub max_sequence_frames: u32,
+}
+
+impl Default for EngineConfig {
+    fn default() -> Self {
+        EngineConfig {
+            predict_every: 1,
+            horizon_frames: None,
+            idle_timeout: Duration::from_secs(2),
+            trace_activity: false,
+            max_streams: 4096,
+            max_sequence_frames: 3000,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum EngineError {
+    #[error("predict_every must be at least 1")]
+    PredictEvery,
+    #[error("horizon_frames must be at least 1")]
+    Horizon,
+    #[error("max_streams and max_sequence_frames must be at least 1")]
+    Limits,
+    #[error("the model's joint layout {0:?} has no wire layout id (known: kinect-v1, kinect-v2, azure-kinect, mediapipe-pose, florence)")]
+    UnknownLayout(String),
+}
+
+/// Why a frame was not used. [`Rejection::code`] names its counter.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Rejection {
+    #[error(transparent)]
+    Invalid(#[from] FrameError),
+    #[error("layout {got} but the model was trained on {expected}")]
+    LayoutMismatch { expected: &'static str, got: &'static str },
+    #[error("sequence number {got} after {last}: out of order")]
+    OutOfOrder { last: u64, got: u64 },
+    #[error("sequence number {0} repeated")]
+    Duplicate(u64),
+    #[error("stream {stream} belongs to source {owner:#x}; source {other:#x} sent a frame for it")]
+    OtherSource { stream: u64, owner: u64, other: u64 },
+    #[error("{0} streams are live, the configured maximum")]
+    TooManyStreams(usize),
+    #[error("body axes undefined and no earlier good frame (hips coincide)")]
+    Degenerate,
+}
+
+impl Rejection {
+    pub fn code(&self) -> &'static str {
+        match self {
+            Rejection::Invalid(e) => e.code(),
+            Rejection::LayoutMismatch { .. } => "layout_mismatch",
+            Rejection::OutOfOrder { .. } => "out_of_order",
+            Rejection::Duplicate(_) => "duplicate",
+            Rejection::OtherSource { .. } => "stream_owned_by_other_source",
+            Rejection::TooManyStreams(_) => "too_many_streams",
+            Rejection::Degenerate => "degenerate",
+        }
+    }
+}
+
+/// A prediction and the trajectory it came from: what goes out on Zenoh.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Output {
+    pub prediction: Prediction,
+    pub trace: SimulatedTrace,
+}
+
+/// One live stream: the preprocessing state, the map state after its last observed frame,
+/// and the winners so far.
+struct Stream<'m> {
+    source_id: u64,
+    body_id: u32,
+    encoder: FrameEncoder<'m>,
+    asom_state: Option<AsomState>,
+    winners: Vec<usize>,
+    last_sequence: u64,
+    last_capture_ns: u64,
+    last_received_ns: u64,
+    true_label: i32,
+    last_seen: Instant,
+    last_action: Option<usize>,
+}
+
+pub struct Engine<'m> {
+    model: &'m Pipeline,
+    config: EngineConfig,
+    layout: LayoutId,
+    horizon: u32,
+    info: ModelInfo,
+    streams: HashMap<u64, Stream<'m>>,
+    counters: Counters,
+    som_scratch: SomScratch,
+    frame_buffer: Vec<Vec3>,
+}
+
+impl<'m> Engine<'m> {
+    /// An engine serving `model`, identified on the wire by `model_id`.
+    pub fn new(model: &'m Pipeline, model_id: u64, config: EngineConfig) -> Result<Self, EngineError> {
+        if config.predict_every == 0 {
+            return Err(EngineError::PredictEvery);
+        }
+        if config.horizon_frames == Some(0) {
+            return Err(EngineError::Horizon);
+        }
+        if config.max_streams == 0 || config.max_sequence_frames == 0 {
+            return Err(EngineError::Limits);
+        }
+        let layout_name = &model.preprocessor().layout().name;
+        let layout = LayoutId::from_name(layout_name)
+            .filter(|l| l.joint_count() == model.preprocessor().layout().joint_count())
+            .ok_or_else(|| EngineError::UnknownLayout(layout_name.clone()))?;
+        let horizon = config.horizon_frames.unwrap_or_else(|| model.mean_training_frames().round().max(1.0) as u32);
+        let grid = match model.first_layer() {
+            FirstLayer::Asom(a) => a.grid(),
+            FirstLayer::Som(s) => s.grid(),
+        };
+        let info = ModelInfo {
+            model_id,
+            architecture: match model.first_layer() {
+                FirstLayer::Asom(_) => "asom".into(),
+                FirstLayer::Som(_) => "som".into(),
+            },
+            layout: layout.name().into(),
+            classes: model.class_names().to_vec(),
+            map_rows: grid.rows as u32,
+            map_cols: grid.cols as u32,
+            horizon_frames: horizon,
+        };
+        Ok(Engine {
+            model,
+            config,
+            layout,
+            horizon,
+            info,
+            streams: HashMap::new(),
+            counters: Counters::default(),
+            som_scratch: SomScratch::default(),
+            frame_buffer: Vec::new(),
+        })
+    }
+
+    pub fn model_info(&self) -> &ModelInfo {
+        &self.info
+    }
+
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    pub fn live_streams(&self) -> usize {
+        self.streams.len()
+    }
+
+    /// Counts a payload that did not even parse as a frame.
+    pub fn count_bad_payload(&mut self) {
+        self.counters.payloads_rejected += 1;
+    }
+
+    fn reject(&mut self, why: Rejection) -> Rejection {
+        *self.counters.frames_rejected.entry(why.code().to_string()).or_default() += 1;
+        why
+    }
+
+    /// Takes one frame. Accepted frames may produce outputs (pushed to `out`): a prediction,
+    /// and the final recognition of a sequence that this frame ended or restarted.
+    /// A rejected frame changes nothing but the counters.
+    pub fn on_frame(&mut self, frame: &SkeletonFrame, received_ns: u64, now: Instant, out: &mut Vec<Output>) -> Result<(), Rejection> {
+        self.counters.frames_received += 1;
+        let layout = frame.validate().map_err(|e| self.reject(e.into()))?;
+        if layout != self.layout {
+            return Err(self.reject(Rejection::LayoutMismatch { expected: self.layout.name(), got: layout.name() }));
+        }
+        if let Some(stream) = self.streams.get(&frame.stream_id) {
+            if stream.source_id != frame.source_id {
+                let why = Rejection::OtherSource { stream: frame.stream_id, owner: stream.source_id, other: frame.source_id };
+                return Err(self.reject(why));
+            }
+            if !frame.is_start() {
+                if frame.sequence == stream.last_sequence {
+                    return Err(self.reject(Rejection::Duplicate(frame.sequence)));
+                }
+                if frame.sequence < stream.last_sequence {
+                    return Err(self.reject(Rejection::OutOfOrder { last: stream.last_sequence, got: frame.sequence }));
+                }
+            }
+        } else if self.streams.len() >= self.config.max_streams {
+            return Err(self.reject(Rejection::TooManyStreams(self.streams.len())));
+        }
+
+        // A START on an open sequence: the old one was cut off; recognise what it had.
+        if frame.is_start() {
+            if let Some(old) = self.streams.remove(&frame.stream_id) {
+                self.counters.streams_expired += 1;
+                if let Some(o) = self.finish(frame.stream_id, old, PredictionKind::FinalExpired) {
+                    out.push(o);
+                }
+            }
+        }
+
+        self.frame_buffer.clear();
+        self.frame_buffer.extend(frame.joints().iter().map(|p| Vec3::from_array(*p)));
+        let model = self.model;
+        if !self.streams.contains_key(&frame.stream_id) {
+            self.counters.streams_started += 1;
+            let asom_state = model.asom().map(|a| a.start());
+            self.streams.insert(
+                frame.stream_id,
+                Stream {
+                    source_id: frame.source_id,
+                    body_id: frame.body_id,
+                    encoder: model.preprocessor().encoder(),
+                    asom_state,
+                    winners: Vec::new(),
+                    last_sequence: frame.sequence,
+                    last_capture_ns: frame.capture_time_ns,
+                    last_received_ns: received_ns,
+                    true_label: frame.true_label,
+                    last_seen: now,
+                    last_action: None,
+                },
+            );
+        } else if let Some(s) = self.streams.get(&frame.stream_id) {
+            // Gaps are frames that never reached us: counted, the sequence goes on.
+            if frame.sequence > s.last_sequence + 1 {
+                self.counters.frames_missing += frame.sequence - s.last_sequence - 1;
+            }
+        }
+        let stream = self.streams.get_mut(&frame.stream_id).expect("inserted above");
+        stream.last_sequence = frame.sequence;
+        stream.last_seen = now;
+        stream.last_capture_ns = frame.capture_time_ns;
+        stream.last_received_ns = received_ns;
+        stream.true_label = frame.true_label;
+        stream.body_id = frame.body_id;
+        let encoded = match stream.encoder.push(&self.frame_buffer) {
+            Ok(x) => x,
+            Err(FrameRejection::Degenerate) => {
+                let why = Rejection::Degenerate;
+                // An END still ends the sequence, with what was observed.
+                if frame.is_end() {
+                    let old = self.streams.remove(&frame.stream_id).expect("present");
+                    if let Some(o) = self.finish(frame.stream_id, old, PredictionKind::FinalEnd) {
+                        out.push(o);
+                    }
+                }
+                return Err(self.reject(why));
+            }
+            // Joint counts and finiteness were validated above; the encoder agrees.
+            Err(other) => unreachable!("validated frame rejected by the encoder: {other}"),
+        };
+        match (model.first_layer(), stream.asom_state.as_mut()) {
+            (FirstLayer::Asom(asom), Some(state)) => stream.winners.push(asom.observe(state, &encoded)),
+            (FirstLayer::Som(som), _) => stream.winners.push(som.winner(&encoded, &mut self.som_scratch)),
+            (FirstLayer::Asom(_), None) => unreachable!("A-SOM streams start with a state"),
+        }
+        self.counters.frames_accepted += 1;
+        let observed = stream.winners.len() as u32;
+
+        if frame.is_end() || observed >= self.config.max_sequence_frames {
+            let kind = if frame.is_end() { PredictionKind::FinalEnd } else { PredictionKind::FinalLengthCap };
+            let old = self.streams.remove(&frame.stream_id).expect("present");
+            if let Some(o) = self.finish(frame.stream_id, old, kind) {
+                out.push(o);
+            }
+        } else if observed % self.config.predict_every == 0 {
+            let output = self.predict(frame.stream_id, PredictionKind::Partial);
+            out.push(output);
+        }
+        Ok(())
+    }
+
+    /// A prediction for a live stream with the rest of the action simulated.
+    fn predict(&mut self, stream_id: u64, kind: PredictionKind) -> Output {
+        let stream = self.streams.get_mut(&stream_id).expect("caller checked");
+        let output = predict_stream(self.model, &self.info, self.horizon, self.config.trace_activity, stream_id, stream, kind);
+        stream.last_action = Some(output.prediction.action as usize);
+        self.counters.predictions_published += 1;
+        output
+    }
+
+    /// The final recognition of a stream leaving the table (none if it never had a usable frame).
+    fn finish(&mut self, stream_id: u64, mut stream: Stream<'m>, kind: PredictionKind) -> Option<Output> {
+        if stream.winners.is_empty() {
+            return None;
+        }
+        let output = predict_stream(self.model, &self.info, self.horizon, self.config.trace_activity, stream_id, &mut stream, kind);
+        self.counters.predictions_published += 1;
+        self.counters.finals_published += 1;
+        Some(output)
+    }
+
+    /// Streams of a source that announced it stopped: final recognitions, then forgotten.
+    pub fn on_source_stopped(&mut self, source_id: u64, out: &mut Vec<Output>) {
+        let ids: Vec<u64> = self.streams.iter().filter(|(_, s)| s.source_id == source_id).map(|(&id, _)| id).collect();
+        self.close(ids, PredictionKind::FinalSourceStopped, out);
+    }
+
+    /// Streams idle for longer than the timeout: final recognitions, then forgotten.
+    pub fn expire_idle(&mut self, now: Instant, out: &mut Vec<Output>) {
+        let timeout = self.config.idle_timeout;
+        let ids: Vec<u64> = self
+            .streams
+            .iter()
+            .filter(|(_, s)| now.saturating_duration_since(s.last_seen) >= timeout)
+            .map(|(&id, _)| id)
+            .collect();
+        self.counters.streams_expired += ids.len() as u64;
+        self.close(ids, PredictionKind::FinalExpired, out);
+    }
+
+    /// Every live stream, recognised from what was seen (shutdown).
+    pub fn close_all(&mut self, kind: PredictionKind, out: &mut Vec<Output>) {
+        let ids: Vec<u64> = self.streams.keys().copied().collect();
+        self.close(ids, kind, out);
+    }
+
+    fn close(&mut self, mut ids: Vec<u64>, kind: PredictionKind, out: &mut Vec<Output>) {
+        ids.sort_unstable();
+        for id in ids {
+            if let Some(stream) = self.streams.remove(&id) {
+                if let Some(o) = self.finish(id, stream, kind) {
+                    out.push(o);
+                }
+            }
+        }
+    }
+
+    /// The live streams, for the status queryable.
+    pub fn stream_status(&self, now: Instant) -> Vec<StreamStatus> {
+        let mut list: Vec<StreamStatus> = self
+            .streams
+            .iter()
+            .map(|(&id, s)| StreamStatus {
+                stream_id: id,
+                body_id: s.body_id,
+                source_id: s.source_id,
+                frames_observed: s.winners.len() as u32,
+                last_sequence: s.last_sequence,
+                last_action: s.last_action.map(|a| self.info.classes[a].clone()),
+                idle_ms: now.saturating_duration_since(s.last_seen).as_millis() as u64,
+            })
+            .collect();
+        list.sort_by_key(|s| s.stream_id);
+        list
+    }
+}
+
+/// Layers 3-5 on the observed winners plus, for the A-SOM, the simulated continuation.
+fn predict_stream(
+    model: &Pipeline,
+    info: &ModelInfo,
+    horizon: u32,
+    with_activity: bool,
+    stream_id: u64,
+    stream: &mut Stream<'_>,
+    kind: PredictionKind,
+) -> Output {
+    let observed = stream.winners.len();
+    let mut winners = stream.winners.clone();
+    let mut activity = None;
+    match (model.asom(), &stream.asom_state) {
+        (Some(asom), Some(state)) => {
+            let steps = if kind == PredictionKind::Partial { (horizon as usize).saturating_sub(observed) } else { 0 };
+            let mut imagined = state.clone();
+            for _ in 0..steps {
+                winners.push(asom.imagine(&mut imagined));
+            }
+            if with_activity {
+                activity = Some(imagined.total.clone());
+            }
+        }
+        // The SOM baseline has no feedback: it can only classify what it saw.
+        _ => {}
+    }
+    let recognition = model.classify_trajectory(&winners);
+    let simulated = winners.len() - observed;
+    let prediction = Prediction {
+        stream_id,
+        body_id: stream.body_id,
+        frame_sequence: stream.last_sequence,
+        kind,
+        frames_observed: observed as u32,
+        frames_simulated: simulated as u32,
+        simulated_fraction: simulated as f32 / winners.len() as f32,
+        action: recognition.class as u32,
+        action_name: info.classes[recognition.class].clone(),
+        scores: recognition.scores,
+        true_label: stream.true_label,
+        model_id: info.model_id,
+        capture_time_ns: stream.last_capture_ns,
+        received_time_ns: stream.last_received_ns,
+        published_time_ns: 0,
+    };
+    let trace = SimulatedTrace {
+        stream_id,
+        frame_sequence: stream.last_sequence,
+        model_id: info.model_id,
+        map_rows: info.map_rows,
+        map_cols: info.map_cols,
+        observed: winners[..observed].iter().map(|&w| w as u32).collect(),
+        simulated: winners[observed..].iter().map(|&w| w as u32).collect(),
+        activity,
+    };
+    Output { prediction, trace }
+}

@@ -1,0 +1,26 @@
+//! `asom-recognizer`: the daemon on its own (also available as `asom recognizer`).
+use clap::Parser;
+
+#[derive(Parser)]
+#[command(name = "asom-recognizer", version, about = "Predicts intended actions from skeleton streams and publishes them over Zenoh")]
+struct Cli {
+    #[command(flatten)]
+    args: asom_recognizer::RecognizerArgs,
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber_init();
+    match asom_recognizer::run(Cli::parse().args) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("asom-recognizer: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn tracing_subscriber_init() {
+    // The standalone binary logs at info unless RUST_LOG-style ASOM_LOG says otherwise.
+    let filter = std::env::var("ASOM_LOG").unwrap_or_else(|_| "info".into());
+    asom_link::init_logging(&filter);
+}

@@ -1,0 +1,396 @@
+//! The daemon: transports around an [`Engine`].
+//!
+//! Threads: the engine thread owns the iceoryx2 ports (they are not `Send`) and the engine,
+//! polls shared memory and the queue of frames that came over Zenoh, and publishes every
+//! output at once with Zenoh's blocking-free `put` (congestion control: drop, so a slow
+//! consumer cannot hold the recognizer back). A small tokio runtime serves the status
+//! queryable, receives Zenoh frames and waits for SIGINT / SIGTERM.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver, TrySendError};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Context, Result};
+use asom_link::{iceoryx, IceoryxArgs, KeyArgs, Role, ZenohArgs};
+use asom_model::Pipeline;
+use asom_proto::{
+    encode, now_ns, IngestEventKind, Keys, PredictionKind, RecognizerStatus, SkeletonFrame, WireFormat,
+};
+use clap::Args;
+use tracing::{debug, info, warn};
+use zenoh::bytes::Encoding;
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::Wait;
+
+use crate::engine::{Engine, EngineConfig, Output};
+
+/// Everything `asom recognizer` / `asom-recognizer` can be told.
+#[derive(Args, Clone, Debug)]
+pub struct RecognizerArgs {
+    /// The model file to serve (from `asom train`).
+    #[arg(long, short)]
+    pub model: PathBuf,
+    /// This recognizer's name in keys (one key chunk). Default: r<pid>.
+    #[arg(long)]
+    pub id: Option<String>,
+    /// Publish a prediction every k frames of a stream (final recognitions always).
+    #[arg(long, default_value_t = 1)]
+    pub predict_every: u32,
+    /// Frames an action lasts: predictions simulate up to here. Default: the model's mean
+    /// training sequence length.
+    #[arg(long)]
+    pub horizon: Option<u32>,
+    /// Seconds without a frame after which a stream is recognised and forgotten.
+    #[arg(long, default_value_t = 2.0)]
+    pub idle_timeout: f64,
+    /// Include the A-SOM activity map in every trace.
+    #[arg(long)]
+    pub trace_activity: bool,
+    /// At most this many live streams.
+    #[arg(long, default_value_t = 4096)]
+    pub max_streams: usize,
+    /// A sequence without an END is recognised after this many frames and restarted.
+    #[arg(long, default_value_t = 3000)]
+    pub max_sequence_frames: u32,
+    /// Also take frames from Zenoh (`<prefix>/frames/<stream>`), for capture on other machines.
+    #[arg(long)]
+    pub zenoh_frames: bool,
+    /// Do not open iceoryx2 (Zenoh frames only).
+    #[arg(long)]
+    pub no_iceoryx: bool,
+    /// Encoding of predictions and traces: bincode (docs/wire-format.md) or json.
+    #[arg(long, default_value = "bincode")]
+    pub encoding: WireFormat,
+    #[command(flatten)]
+    pub keys: KeyArgs,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+    #[command(flatten)]
+    pub iceoryx: IceoryxArgs,
+}
+
+impl RecognizerArgs {
+    pub fn engine_config(&self) -> Result<EngineConfig> {
+        anyhow::ensure!(
+            self.idle_timeout.is_finite() && self.idle_timeout > 0.0 && self.idle_timeout < 86_400.0,
+            "--idle-timeout {}: give seconds in (0, 86400)",
+            self.idle_timeout
+        );
+        Ok(EngineConfig {
+            predict_every: self.predict_every,
+            horizon_frames: self.horizon,
+            idle_timeout: Duration::from_secs_f64(self.idle_timeout),
+            trace_activity: self.trace_activity,
+            max_streams: self.max_streams,
+            max_sequence_frames: self.max_sequence_frames,
+        })
+    }
+}
+
+/// Frames from Zenoh wait here for the engine thread; when it is full they are counted and dropped.
+const ZENOH_FRAME_QUEUE: usize = 4096;
+/// How often idle streams are expired and the status snapshot refreshed.
+const HOUSEKEEPING: Duration = Duration::from_millis(100);
+/// Sleep when a poll found nothing (bounds the added latency, keeps an idle daemon cheap).
+const IDLE_POLL: Duration = Duration::from_micros(200);
+
+pub fn run(args: RecognizerArgs) -> Result<()> {
+    let (model, model_id) =
+        Pipeline::load_with_id(&args.model).with_context(|| format!("loading the model {}", args.model.display()))?;
+    let keys = args.keys.keys()?;
+    let id = args.id.clone().unwrap_or_else(|| format!("r{}", std::process::id()));
+    Keys::check_id(&id)?;
+    let engine = Engine::new(&model, model_id, args.engine_config()?).context("the model cannot be served")?;
+    let info = engine.model_info().clone();
+    let iceoryx_config = if args.no_iceoryx { None } else { Some(args.iceoryx.config()?) };
+    anyhow::ensure!(iceoryx_config.is_some() || args.zenoh_frames, "with --no-iceoryx, pass --zenoh-frames: there would be no input");
+    let zenoh_config = args.zenoh.config(Role::Server)?;
+
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    let session = zenoh::open(zenoh_config).wait().map_err(|e| anyhow!("opening the Zenoh session: {e}"))?;
+    let started = Instant::now();
+    let status = Arc::new(Mutex::new(RecognizerStatus {
+        recognizer_id: id.clone(),
+        version: env!("CARGO_PKG_VERSION").into(),
+        uptime_ms: 0,
+        model: info.clone(),
+        counters: Default::default(),
+        streams: Vec::new(),
+    }));
+    let stop = Arc::new(AtomicBool::new(false));
+
+    let queryable = session
+        .declare_queryable(keys.recognizer_status(&id))
+        .wait()
+        .map_err(|e| anyhow!("declaring the status queryable: {e}"))?;
+    let status_for_queries = status.clone();
+    runtime.spawn(async move {
+        while let Ok(query) = queryable.recv_async().await {
+            let body = {
+                let s = status_for_queries.lock().unwrap_or_else(|p| p.into_inner());
+                encode(&*s, WireFormat::Json)
+            };
+            if let Err(e) = query.reply(query.key_expr().clone(), body).encoding(Encoding::APPLICATION_JSON).await {
+                debug!("status reply failed: {e}");
+            }
+        }
+    });
+
+    let (zenoh_frames_tx, zenoh_frames_rx) = sync_channel::<Vec<u8>>(ZENOH_FRAME_QUEUE);
+    let zenoh_overflow = Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let _frame_subscriber = if args.zenoh_frames {
+        let overflow = zenoh_overflow.clone();
+        let subscriber = session
+            .declare_subscriber(keys.all_frames())
+            .callback(move |sample| {
+                match zenoh_frames_tx.try_send(sample.payload().to_bytes().into_owned()) {
+                    Ok(()) => {}
+                    Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                        overflow.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+            })
+            .wait()
+            .map_err(|e| anyhow!("subscribing to {}: {e}", keys.all_frames()))?;
+        Some(subscriber)
+    } else {
+        drop(zenoh_frames_tx);
+        None
+    };
+
+    let stop_on_signal = stop.clone();
+    runtime.spawn(async move {
+        wait_for_signal().await;
+        info!("signal received, shutting down");
+        stop_on_signal.store(true, Ordering::SeqCst);
+    });
+
+    let token = session
+        .liveliness()
+        .declare_token(keys.recognizer_alive(&id))
+        .wait()
+        .map_err(|e| anyhow!("declaring the liveliness token: {e}"))?;
+    info!(
+        recognizer = %id,
+        model = %args.model.display(),
+        model_id = format!("{model_id:#x}"),
+        classes = info.classes.len(),
+        horizon = info.horizon_frames,
+        iceoryx = iceoryx_config.is_some(),
+        zenoh_frames = args.zenoh_frames,
+        "recognizer ready"
+    );
+
+    let ctx = LoopContext {
+        session: &session,
+        keys: &keys,
+        encoding: args.encoding,
+        stop: &stop,
+        status: &status,
+        started,
+        zenoh_overflow: &zenoh_overflow,
+    };
+    let node_name = format!("asom-recognizer-{id}");
+    let result = std::thread::scope(|scope| {
+        scope
+            .spawn(|| engine_loop(engine, iceoryx_config.as_ref(), &node_name, zenoh_frames_rx, &ctx))
+            .join()
+            .map_err(|_| anyhow!("the engine thread panicked"))?
+    });
+    drop(token);
+    session.close().wait().map_err(|e| anyhow!("closing the Zenoh session: {e}"))?;
+    let counters = status.lock().unwrap_or_else(|p| p.into_inner()).counters.clone();
+    info!(
+        frames = counters.frames_accepted,
+        rejected = counters.frames_rejected.values().sum::<u64>(),
+        predictions = counters.predictions_published,
+        finals = counters.finals_published,
+        "recognizer stopped"
+    );
+    result
+}
+
+async fn wait_for_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+struct LoopContext<'a> {
+    session: &'a zenoh::Session,
+    keys: &'a Keys,
+    encoding: WireFormat,
+    stop: &'a AtomicBool,
+    status: &'a Mutex<RecognizerStatus>,
+    started: Instant,
+    zenoh_overflow: &'a std::sync::atomic::AtomicU64,
+}
+
+impl LoopContext<'_> {
+    fn publish(&self, outputs: &mut Vec<Output>) {
+        for mut o in outputs.drain(..) {
+            let stream = o.prediction.stream_id;
+            let is_final = o.prediction.kind.is_final();
+            o.prediction.published_time_ns = now_ns();
+            let prediction = encode(&o.prediction, self.encoding);
+            let trace = encode(&o.trace, self.encoding);
+            let encoding = || match self.encoding {
+                WireFormat::Bincode => Encoding::APPLICATION_OCTET_STREAM,
+                WireFormat::Json => Encoding::APPLICATION_JSON,
+            };
+            // Finals go first in the queues; everything drops rather than blocks.
+            let priority = if is_final { Priority::InteractiveHigh } else { Priority::DataHigh };
+            let put = |key: String, bytes: Vec<u8>, schema: &str| {
+                if let Err(e) = self
+                    .session
+                    .put(&key, bytes)
+                    .encoding(encoding().with_schema(schema))
+                    .congestion_control(CongestionControl::Drop)
+                    .priority(priority)
+                    .wait()
+                {
+                    warn!(key, "publishing failed: {e}");
+                }
+            };
+            put(self.keys.prediction(stream), prediction, "asom.Prediction.v1");
+            put(self.keys.trace(stream), trace, "asom.SimulatedTrace.v1");
+        }
+    }
+
+    fn refresh_status(&self, engine: &Engine<'_>, now: Instant) {
+        let mut counters = engine.counters().clone();
+        counters.payloads_rejected += self.zenoh_overflow.load(Ordering::Relaxed);
+        let streams = engine.stream_status(now);
+        let mut s = self.status.lock().unwrap_or_else(|p| p.into_inner());
+        s.uptime_ms = self.started.elapsed().as_millis() as u64;
+        s.counters = counters;
+        s.streams = streams;
+    }
+}
+
+/// Logs a rejection at warn the 1st, 2nd, 4th, 8th ... time its reason occurs, so a flood of
+/// bad frames is visible without drowning the log.
+fn log_rejection(engine: &Engine<'_>, stream: u64, why: &crate::engine::Rejection) {
+    let count = engine.counters().frames_rejected.get(why.code()).copied().unwrap_or(0);
+    if count.is_power_of_two() {
+        warn!(stream, reason = why.code(), count, "frame rejected: {why}");
+    } else {
+        debug!(stream, reason = why.code(), "frame rejected: {why}");
+    }
+}
+
+fn engine_loop(
+    mut engine: Engine<'_>,
+    iceoryx_config: Option<&iceoryx2::config::Config>,
+    node_name: &str,
+    zenoh_frames: Receiver<Vec<u8>>,
+    ctx: &LoopContext<'_>,
+) -> Result<()> {
+    let ports = match iceoryx_config {
+        Some(config) => Some(iceoryx::open(config, ctx.keys, node_name).map_err(|e| anyhow!(e))?),
+        None => None,
+    };
+    let subscribers = match &ports {
+        Some(p) => Some((
+            p.frames.subscriber_builder().create().map_err(|e| anyhow!("creating the frame subscriber: {e:?}"))?,
+            p.events.subscriber_builder().create().map_err(|e| anyhow!("creating the event subscriber: {e:?}"))?,
+        )),
+        None => None,
+    };
+    let mut outputs = Vec::new();
+    let mut last_housekeeping = Instant::now();
+    let mut receive_errors = 0u64;
+    while !ctx.stop.load(Ordering::Relaxed) {
+        let mut busy = false;
+        if let Some((frames, events)) = &subscribers {
+            // Bounded batches keep housekeeping and Zenoh frames from starving under load.
+            for _ in 0..1024 {
+                match frames.receive() {
+                    Ok(Some(sample)) => {
+                        busy = true;
+                        let frame: SkeletonFrame = *sample;
+                        drop(sample);
+                        if let Err(why) = engine.on_frame(&frame, now_ns(), Instant::now(), &mut outputs) {
+                            log_rejection(&engine, frame.stream_id, &why);
+                        }
+                        ctx.publish(&mut outputs);
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        receive_errors += 1;
+                        if receive_errors.is_power_of_two() {
+                            warn!("iceoryx2 receive failed ({receive_errors} times): {e:?}");
+                        }
+                        break;
+                    }
+                }
+            }
+            while let Ok(Some(sample)) = events.receive() {
+                let event = *sample;
+                match event.kind() {
+                    Some(IngestEventKind::Started) => {
+                        info!(source = format!("{:#x}", event.source_id), pid = event.pid, "capture source started")
+                    }
+                    Some(IngestEventKind::Stopped) => {
+                        info!(source = format!("{:#x}", event.source_id), pid = event.pid, "capture source stopped");
+                        engine.on_source_stopped(event.source_id, &mut outputs);
+                        ctx.publish(&mut outputs);
+                    }
+                    None => warn!(kind = event.kind, "unknown ingest event ignored"),
+                }
+            }
+        }
+        for _ in 0..1024 {
+            let Ok(bytes) = zenoh_frames.try_recv() else { break };
+            busy = true;
+            match SkeletonFrame::from_bytes(&bytes) {
+                Ok(frame) => {
+                    if let Err(why) = engine.on_frame(&frame, now_ns(), Instant::now(), &mut outputs) {
+                        log_rejection(&engine, frame.stream_id, &why);
+                    }
+                    ctx.publish(&mut outputs);
+                }
+                Err(e) => {
+                    engine.count_bad_payload();
+                    let n = engine.counters().payloads_rejected;
+                    if n.is_power_of_two() {
+                        warn!(count = n, "Zenoh frame payload rejected: {e}");
+                    }
+                }
+            }
+        }
+        let now = Instant::now();
+        if now.duration_since(last_housekeeping) >= HOUSEKEEPING {
+            last_housekeeping = now;
+            engine.expire_idle(now, &mut outputs);
+            ctx.publish(&mut outputs);
+            ctx.refresh_status(&engine, now);
+        }
+        if !busy {
+            std::thread::sleep(IDLE_POLL);
+        }
+    }
+    // Nothing accepted is lost on shutdown: open streams get their final recognition.
+    engine.close_all(PredictionKind::FinalExpired, &mut outputs);
+    ctx.publish(&mut outputs);
+    ctx.refresh_status(&engine, Instant::now());
+    Ok(())
+}

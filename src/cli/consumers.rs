@@ -1,0 +1,376 @@
+//! `asom watch` and `asom record`: Zenoh consumers of the recognizer's predictions.
+//!
+//! Both decode by the sample's encoding (bincode by default, JSON if the recognizer was
+//! started with `--encoding json`), count what does not decode instead of stopping, and follow
+//! recognizers through their liveliness tokens.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Context, Result};
+use asom_link::{KeyArgs, Role, ZenohArgs};
+use asom_proto::{decode, now_ns, Keys, Prediction, SimulatedTrace, WireFormat};
+use clap::Args;
+use serde::de::DeserializeOwned;
+use tracing::warn;
+use zenoh::handlers::RingChannel;
+use zenoh::sample::{Sample, SampleKind};
+
+/// When a consumer stops.
+#[derive(Args, Clone, Debug)]
+pub struct StopArgs {
+    /// Stop after this many seconds (0: run until interrupted).
+    #[arg(long, default_value_t = 0.0)]
+    pub duration: f64,
+    /// Stop after this many final recognitions.
+    #[arg(long)]
+    pub finals: Option<u64>,
+    /// Stop when every recognizer seen so far has gone (its liveliness token withdrawn).
+    #[arg(long)]
+    pub exit_with_recognizer: bool,
+}
+
+#[derive(Args, Clone, Debug)]
+pub struct WatchArgs {
+    /// Redraw interval in milliseconds (the view updates at display rate, not per frame).
+    #[arg(long, default_value_t = 250)]
+    pub refresh_ms: u64,
+    /// Rows of streams shown.
+    #[arg(long, default_value_t = 20)]
+    pub rows: usize,
+    #[command(flatten)]
+    pub stop: StopArgs,
+    #[command(flatten)]
+    pub keys: KeyArgs,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+#[derive(Args, Clone, Debug)]
+pub struct RecordArgs {
+    /// JSON Lines file to write (default: stdout).
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Only final recognitions, not the per-frame predictions.
+    #[arg(long)]
+    pub finals_only: bool,
+    /// Also record the simulated traces.
+    #[arg(long)]
+    pub traces: bool,
+    #[command(flatten)]
+    pub stop: StopArgs,
+    #[command(flatten)]
+    pub keys: KeyArgs,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+fn decode_sample<T: DeserializeOwned>(sample: &Sample) -> Result<T, String> {
+    let mime = sample.encoding().to_string();
+    let format = WireFormat::from_mime(&mime).unwrap_or_default();
+    decode(&sample.payload().to_bytes(), format).map_err(|e| format!("{}: {e}", sample.key_expr()))
+}
+
+/// Liveliness bookkeeping shared by both consumers.
+#[derive(Default)]
+struct Recognizers {
+    alive: BTreeSet<String>,
+    ever_seen: bool,
+}
+
+impl Recognizers {
+    /// Returns (id, now alive) for a liveliness sample.
+    fn update(&mut self, sample: &Sample) -> (String, bool) {
+        let id = sample.key_expr().as_str().rsplit('/').next().unwrap_or("").to_string();
+        let alive = sample.kind() == SampleKind::Put;
+        if alive {
+            self.ever_seen = true;
+            self.alive.insert(id.clone());
+        } else {
+            self.alive.remove(&id);
+        }
+        (id, alive)
+    }
+
+    fn all_gone(&self) -> bool {
+        self.ever_seen && self.alive.is_empty()
+    }
+}
+
+fn runtime() -> Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?)
+}
+
+fn deadline(stop: &StopArgs) -> Result<Option<Instant>> {
+    anyhow::ensure!(stop.duration.is_finite() && stop.duration >= 0.0, "--duration {}: give seconds >= 0", stop.duration);
+    Ok((stop.duration > 0.0).then(|| Instant::now() + Duration::from_secs_f64(stop.duration)))
+}
+
+async fn until(deadline: Option<Instant>) {
+    match deadline {
+        Some(d) => tokio::time::sleep_until(d.into()).await,
+        None => std::future::pending().await,
+    }
+}
+
+pub fn record(args: &RecordArgs) -> Result<()> {
+    let keys = args.keys.keys()?;
+    let deadline = deadline(&args.stop)?;
+    let mut out: Box<dyn Write + Send> = match &args.out {
+        Some(path) => Box::new(std::io::BufWriter::new(
+            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
+        )),
+        None => Box::new(std::io::BufWriter::new(std::io::stdout())),
+    };
+    let rt = runtime()?;
+    rt.block_on(async {
+        let session = zenoh::open(args.zenoh.config(Role::Client)?).await.map_err(|e| anyhow!("opening Zenoh: {e}"))?;
+        // A deep FIFO: a recorder should keep everything; the recognizer drops rather than waits
+        // if we still fall behind.
+        let predictions = session
+            .declare_subscriber(keys.all_predictions())
+            .with(zenoh::handlers::FifoChannel::new(65_536))
+            .await
+            .map_err(|e| anyhow!("subscribing to predictions: {e}"))?;
+        let traces = session
+            .declare_subscriber(if args.traces { keys.all_traces() } else { format!("{}/none-wanted", keys.prefix()) })
+            .with(zenoh::handlers::FifoChannel::new(65_536))
+            .await
+            .map_err(|e| anyhow!("subscribing to traces: {e}"))?;
+        let alive = session
+            .liveliness()
+            .declare_subscriber(keys.all_recognizers_alive())
+            .history(true)
+            .await
+            .map_err(|e| anyhow!("subscribing to liveliness: {e}"))?;
+        let mut recognizers = Recognizers::default();
+        let (mut finals, mut bad) = (0u64, 0u64);
+        loop {
+            tokio::select! {
+                s = predictions.recv_async() => {
+                    let Ok(sample) = s else { break };
+                    match decode_sample::<Prediction>(&sample) {
+                        Ok(p) => {
+                            let is_final = p.kind.is_final();
+                            if is_final { finals += 1; }
+                            if is_final || !args.finals_only {
+                                let mut v = serde_json::to_value(&p)?;
+                                v["consumer_time_ns"] = now_ns().into();
+                                writeln!(out, "{}", serde_json::json!({ "prediction": v }))?;
+                            }
+                        }
+                        Err(e) => { bad += 1; warn!(bad, "undecodable prediction: {e}"); }
+                    }
+                    if args.stop.finals.is_some_and(|n| finals >= n) { break; }
+                }
+                s = traces.recv_async() => {
+                    let Ok(sample) = s else { break };
+                    match decode_sample::<SimulatedTrace>(&sample) {
+                        Ok(t) => writeln!(out, "{}", serde_json::json!({ "trace": t }))?,
+                        Err(e) => { bad += 1; warn!(bad, "undecodable trace: {e}"); }
+                    }
+                }
+                s = alive.recv_async() => {
+                    let Ok(sample) = s else { break };
+                    let (id, up) = recognizers.update(&sample);
+                    writeln!(out, "{}", serde_json::json!({ "recognizer": id, "alive": up, "time_ns": now_ns() }))?;
+                    out.flush()?;
+                    if args.stop.exit_with_recognizer && recognizers.all_gone() {
+                        // Let predictions already on the way land.
+                        let grace = tokio::time::sleep(Duration::from_millis(300));
+                        tokio::pin!(grace);
+                        loop {
+                            tokio::select! {
+                                s = predictions.recv_async() => {
+                                    let Ok(sample) = s else { break };
+                                    if let Ok(p) = decode_sample::<Prediction>(&sample) {
+                                        if p.kind.is_final() || !args.finals_only {
+                                            writeln!(out, "{}", serde_json::json!({ "prediction": p }))?;
+                                        }
+                                    }
+                                }
+                                _ = &mut grace => break,
+                            }
+                        }
+                        break;
+                    }
+                }
+                _ = until(deadline) => break,
+                _ = tokio::signal::ctrl_c() => break,
+            }
+        }
+        out.flush()?;
+        if bad > 0 {
+            eprintln!("record: {bad} payloads did not decode");
+        }
+        session.close().await.map_err(|e| anyhow!("closing Zenoh: {e}"))?;
+        Ok::<(), anyhow::Error>(())
+    })
+}
+
+/// What the watch view knows of one stream.
+struct StreamView {
+    last: Prediction,
+    updated: Instant,
+}
+
+#[derive(Default)]
+struct WatchState {
+    streams: BTreeMap<u64, StreamView>,
+    finals: u64,
+    finals_labelled: u64,
+    finals_correct: u64,
+    predictions: u64,
+    undecodable: u64,
+    latencies_ms: Vec<f64>,
+    recognizers: Recognizers,
+    events: Vec<String>,
+}
+
+impl WatchState {
+    fn take(&mut self, p: Prediction) {
+        self.predictions += 1;
+        let latency = now_ns().saturating_sub(p.capture_time_ns) as f64 / 1e6;
+        if self.latencies_ms.len() < 1_000_000 {
+            self.latencies_ms.push(latency);
+        }
+        if p.kind.is_final() {
+            self.finals += 1;
+            if p.true_label >= 0 {
+                self.finals_labelled += 1;
+                if p.true_label as u32 == p.action {
+                    self.finals_correct += 1;
+                }
+            }
+        }
+        self.streams.insert(p.stream_id, StreamView { last: p, updated: Instant::now() });
+    }
+
+    fn percentile(&self, q: f64) -> f64 {
+        if self.latencies_ms.is_empty() {
+            return f64::NAN;
+        }
+        let mut v = self.latencies_ms.clone();
+        v.sort_by(f64::total_cmp);
+        v[((v.len() - 1) as f64 * q).round() as usize]
+    }
+
+    fn summary(&self) -> String {
+        let accuracy = if self.finals_labelled > 0 {
+            format!(", {:.1} % correct of {} labelled", 100.0 * self.finals_correct as f64 / self.finals_labelled as f64, self.finals_labelled)
+        } else {
+            String::new()
+        };
+        format!(
+            "{} predictions, {} final recognitions{accuracy}; latency capture->here p50 {:.2} ms, p99 {:.2} ms; recognizers alive: {}{}",
+            self.predictions,
+            self.finals,
+            self.percentile(0.5),
+            self.percentile(0.99),
+            if self.recognizers.alive.is_empty() { "none".to_string() } else { self.recognizers.alive.iter().cloned().collect::<Vec<_>>().join(", ") },
+            if self.undecodable > 0 { format!("; {} undecodable", self.undecodable) } else { String::new() },
+        )
+    }
+
+    fn render(&self, rows: usize) -> String {
+        let mut s = String::new();
+        s.push_str("\x1b[2J\x1b[Hasom watch: live intended-action predictions\n\n");
+        s.push_str(&format!("{:>8}  {:<16} {:>6} {:>9} {:>7}  {:<10} {:<16}\n", "stream", "predicted", "score", "observed", "ahead", "kind", "truth"));
+        let mut recent: Vec<&StreamView> = self.streams.values().collect();
+        recent.sort_by_key(|v| std::cmp::Reverse(v.updated));
+        for v in recent.into_iter().take(rows) {
+            let p = &v.last;
+            let score = p.scores.get(p.action as usize).copied().unwrap_or(f32::NAN);
+            let kind = if p.kind.is_final() { "final" } else { "partial" };
+            let truth = if p.true_label >= 0 {
+                if p.true_label as u32 == p.action { "ok".to_string() } else { format!("was #{}", p.true_label) }
+            } else {
+                String::new()
+            };
+            s.push_str(&format!(
+                "{:>8}  {:<16} {:>6.3} {:>9} {:>7}  {:<10} {:<16}\n",
+                p.stream_id, p.action_name, score, p.frames_observed, p.frames_simulated, kind, truth
+            ));
+        }
+        s.push_str(&format!("\n{}\n", self.summary()));
+        for e in self.events.iter().rev().take(4) {
+            s.push_str(&format!("  {e}\n"));
+        }
+        s
+    }
+}
+
+pub fn watch(args: &WatchArgs) -> Result<()> {
+    let keys: Keys = args.keys.keys()?;
+    let deadline = deadline(&args.stop)?;
+    let terminal = std::io::stdout().is_terminal();
+    let refresh = Duration::from_millis(args.refresh_ms.clamp(20, 10_000));
+    let rt = runtime()?;
+    rt.block_on(async {
+        let session = zenoh::open(args.zenoh.config(Role::Client)?).await.map_err(|e| anyhow!("opening Zenoh: {e}"))?;
+        // A ring: when the view falls behind it keeps the newest predictions, never blocks.
+        let predictions = session
+            .declare_subscriber(keys.all_predictions())
+            .with(RingChannel::new(8192))
+            .await
+            .map_err(|e| anyhow!("subscribing to predictions: {e}"))?;
+        let alive = session
+            .liveliness()
+            .declare_subscriber(keys.all_recognizers_alive())
+            .history(true)
+            .await
+            .map_err(|e| anyhow!("subscribing to liveliness: {e}"))?;
+        let mut state = WatchState::default();
+        let mut tick = tokio::time::interval(refresh);
+        let mut last_line = Instant::now();
+        let mut exit_at: Option<Instant> = None;
+        loop {
+            tokio::select! {
+                s = predictions.recv_async() => {
+                    let Ok(sample) = s else { break };
+                    match decode_sample::<Prediction>(&sample) {
+                        Ok(p) => {
+                            if !terminal && p.kind.is_final() {
+                                let truth = if p.true_label >= 0 { format!(" (truth #{})", p.true_label) } else { String::new() };
+                                println!("stream {:>4}: {} after {} frames{truth}", p.stream_id, p.action_name, p.frames_observed);
+                            }
+                            state.take(p);
+                        }
+                        Err(e) => { state.undecodable += 1; warn!("undecodable prediction: {e}"); }
+                    }
+                    if args.stop.finals.is_some_and(|n| state.finals >= n) { break; }
+                }
+                s = alive.recv_async() => {
+                    let Ok(sample) = s else { break };
+                    let (id, up) = state.recognizers.update(&sample);
+                    let event = format!("recognizer {id} {}", if up { "is up" } else { "went away" });
+                    if !terminal { println!("{event}"); }
+                    state.events.push(event);
+                    if args.stop.exit_with_recognizer && state.recognizers.all_gone() {
+                        exit_at = Some(Instant::now() + Duration::from_millis(300));
+                    }
+                }
+                _ = tick.tick() => {
+                    if terminal {
+                        print!("{}", state.render(args.rows));
+                        std::io::stdout().flush()?;
+                    } else if last_line.elapsed() >= Duration::from_secs(2) {
+                        last_line = Instant::now();
+                        println!("{}", state.summary());
+                    }
+                    if exit_at.is_some_and(|t| Instant::now() >= t) { break; }
+                }
+                _ = until(deadline) => break,
+                _ = tokio::signal::ctrl_c() => break,
+            }
+        }
+        if terminal {
+            print!("{}", state.render(args.rows));
+        }
+        println!("watch: {}", state.summary());
+        session.close().await.map_err(|e| anyhow!("closing Zenoh: {e}"))?;
+        Ok::<(), anyhow::Error>(())
+    })
+}
