@@ -43,6 +43,8 @@ enum Command {
     Watch(cli::consumers::WatchArgs),
     /// Write predictions (and optionally traces) as JSON Lines.
     Record(cli::consumers::RecordArgs),
+    /// Ask the running recognizers for their model, streams and counters (JSON).
+    Status(cli::consumers::StatusArgs),
 }
 
 fn main() -> ExitCode {
@@ -69,6 +71,7 @@ fn main() -> ExitCode {
         Command::Ingest(args) => asom_ingest::run(args.clone()),
         Command::Watch(args) => cli::consumers::watch(args),
         Command::Record(args) => cli::consumers::record(args),
+        Command::Status(args) => cli::consumers::status(args),
         Command::Config => {
             print!("{}", asom_model::PipelineConfig::default().to_toml());
             Ok(())

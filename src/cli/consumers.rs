@@ -374,3 +374,50 @@ pub fn watch(args: &WatchArgs) -> Result<()> {
         Ok::<(), anyhow::Error>(())
     })
 }
+
+#[derive(Args, Clone, Debug)]
+pub struct StatusArgs {
+    /// Seconds to wait for answers.
+    #[arg(long, default_value_t = 3.0)]
+    pub timeout: f64,
+    #[command(flatten)]
+    pub keys: KeyArgs,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+/// Asks every recognizer's status queryable; prints a JSON array of their answers.
+pub fn status(args: &StatusArgs) -> Result<()> {
+    anyhow::ensure!(args.timeout.is_finite() && args.timeout > 0.0, "--timeout {}: give seconds > 0", args.timeout);
+    let keys = args.keys.keys()?;
+    let rt = runtime()?;
+    let answers = rt.block_on(async {
+        let session = zenoh::open(args.zenoh.config(Role::Client)?).await.map_err(|e| anyhow!("opening Zenoh: {e}"))?;
+        let until = Instant::now() + Duration::from_secs_f64(args.timeout);
+        let mut answers = Vec::new();
+        // A freshly opened peer may not have met the recognizer yet: ask until someone answers.
+        while answers.is_empty() && Instant::now() < until {
+            let replies = session
+                .get(keys.all_recognizer_status())
+                .timeout(until.saturating_duration_since(Instant::now()).min(Duration::from_secs(1)))
+                .await
+                .map_err(|e| anyhow!("querying {}: {e}", keys.all_recognizer_status()))?;
+            while let Ok(reply) = replies.recv_async().await {
+                match reply.result() {
+                    Ok(sample) => match decode::<asom_proto::RecognizerStatus>(&sample.payload().to_bytes(), WireFormat::Json) {
+                        Ok(s) => answers.push(s),
+                        Err(e) => warn!("undecodable status from {}: {e}", sample.key_expr()),
+                    },
+                    Err(e) => warn!("status query error: {e:?}"),
+                }
+            }
+            if answers.is_empty() {
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+        }
+        session.close().await.map_err(|e| anyhow!("closing Zenoh: {e}"))?;
+        Ok::<_, anyhow::Error>(answers)
+    })?;
+    anyhow::ensure!(!answers.is_empty(), "no recognizer answered on {} within {} s", keys.all_recognizer_status(), args.timeout);
+    super::print_json(&answers)
+}

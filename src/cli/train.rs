@@ -53,6 +53,10 @@ pub struct EvalArgs {
     pub simulated: Vec<u32>,
     #[command(flatten)]
     pub data: DataArgs,
+    /// Write every test sequence's decision as JSON Lines (sequence index, id, truth,
+    /// prediction per simulated percentage): what a replay through the recognizer must match.
+    #[arg(long)]
+    pub decisions: Option<PathBuf>,
     /// Print the evaluations as JSON on stdout.
     #[arg(long)]
     pub json: bool,
@@ -86,6 +90,12 @@ pub fn fit_with_progress(config: &PipelineConfig, data: &Dataset, seed: u64, lab
 
 /// Scores a pipeline on every sequence, spreading the work over the machine's cores.
 pub fn evaluate_parallel(pipeline: &Pipeline, sequences: &[LabelledSequence], fraction: f32) -> Result<Evaluation> {
+    let decisions = decide_parallel(pipeline, sequences, fraction)?;
+    Ok(Evaluation::from_decisions(pipeline.class_names(), &decisions, fraction))
+}
+
+/// (truth, prediction) of every sequence, in order, spread over the machine's cores.
+pub fn decide_parallel(pipeline: &Pipeline, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<(usize, usize)>> {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(sequences.len().max(1));
     let chunk = sequences.len().div_ceil(threads).max(1);
     let decisions: Vec<(usize, usize)> = std::thread::scope(|scope| {
@@ -100,7 +110,7 @@ pub fn evaluate_parallel(pipeline: &Pipeline, sequences: &[LabelledSequence], fr
     .into_iter()
     .flatten()
     .collect();
-    Ok(Evaluation::from_decisions(pipeline.class_names(), &decisions, fraction))
+    Ok(decisions)
 }
 
 #[derive(Serialize)]
@@ -160,9 +170,24 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
         test.class_names
     );
     let mut results = Vec::new();
+    let mut per_sequence = Vec::new();
     for &percent in &args.simulated {
         anyhow::ensure!(percent <= 100, "--simulated {percent}: a percentage is at most 100");
-        results.push(evaluate_parallel(&pipeline, &test.sequences, percent as f32 / 100.0)?);
+        let fraction = percent as f32 / 100.0;
+        let decisions = decide_parallel(&pipeline, &test.sequences, fraction)?;
+        results.push(Evaluation::from_decisions(pipeline.class_names(), &decisions, fraction));
+        per_sequence.push((percent, decisions));
+    }
+    if let Some(path) = &args.decisions {
+        let mut text = String::new();
+        for (index, s) in test.sequences.iter().enumerate() {
+            let predicted: serde_json::Map<String, serde_json::Value> =
+                per_sequence.iter().map(|(p, d)| (p.to_string(), d[index].1.into())).collect();
+            let line = serde_json::json!({ "index": index, "sequence": s.sequence.id, "label": s.label, "predicted": predicted });
+            text.push_str(&line.to_string());
+            text.push('\n');
+        }
+        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
     }
     if args.json {
         return super::print_json(&results);

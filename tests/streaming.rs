@@ -1,0 +1,333 @@
+//! The streaming service end to end, as real processes on loopback: `asom recognizer`,
+//! `asom ingest` and `asom record` / `asom status` talking over iceoryx2 and Zenoh.
+//!
+//! Each test has its own Zenoh port and its own iceoryx2 prefix, so tests run side by side.
+
+use std::io::BufRead;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+const SMALL: &str = "[preprocess]\nattention = \"all\"\n[asom]\nrows = 16\ncols = 16\nepochs = 6\n[som]\nrows = 20\ncols = 20\nepochs = 80\n";
+/// Synthetic data of 4 subjects; subject 4 is the test split (8 actions x 3 repetitions).
+const DATA: [&str; 4] = ["--subjects", "4", "--test-subjects", "4"];
+const TEST_SEQUENCES: usize = 24;
+
+fn asom() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_asom"))
+}
+
+fn run(cmd: &mut Command) -> Output {
+    let o = cmd.output().expect("asom runs");
+    assert!(o.status.success(), "{cmd:?} failed: {}", String::from_utf8_lossy(&o.stderr));
+    o
+}
+
+/// A model trained once for the whole test binary, and `asom eval`'s offline decisions.
+struct Trained {
+    dir: PathBuf,
+    model: String,
+    /// predicted class of test sequence i, whole sequence observed
+    offline: Vec<u64>,
+}
+
+fn trained() -> &'static Trained {
+    static TRAINED: OnceLock<Trained> = OnceLock::new();
+    TRAINED.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap().keep();
+        std::fs::write(dir.join("small.toml"), SMALL).unwrap();
+        let model = dir.join("m.asom").display().to_string();
+        run(asom().args(["train", "--config", dir.join("small.toml").to_str().unwrap(), "--out", &model]).args(DATA));
+        let decisions = dir.join("decisions.jsonl");
+        run(asom().args(["eval", "--model", &model, "--decisions", decisions.to_str().unwrap()]).args(DATA));
+        let offline: Vec<u64> = std::fs::read_to_string(&decisions)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["predicted"]["0"].as_u64().unwrap())
+            .collect();
+        assert_eq!(offline.len(), TEST_SEQUENCES);
+        Trained { dir, model, offline }
+    })
+}
+
+/// A spawned process, killed when the test ends however it ends.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Proc {
+    fn signal(&self, signal: i32) {
+        // SAFETY: kill(2) on a child we own.
+        unsafe {
+            libc::kill(self.0.id() as libc::pid_t, signal);
+        }
+    }
+
+    fn wait_exit(&mut self, limit: Duration) -> std::process::ExitStatus {
+        let until = Instant::now() + limit;
+        loop {
+            if let Some(s) = self.0.try_wait().unwrap() {
+                return s;
+            }
+            assert!(Instant::now() < until, "process did not exit within {limit:?}");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+/// A free loopback port and a fresh iceoryx2 prefix for one test.
+struct Net {
+    endpoint: String,
+    prefix: String,
+    dir: PathBuf,
+}
+
+fn net(name: &str) -> Net {
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let dir = trained().dir.join(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    Net { endpoint: format!("tcp/127.0.0.1:{port}"), prefix: format!("asomt_{}_{name}", std::process::id()), dir }
+}
+
+impl Net {
+    fn recognizer(&self, extra: &[&str]) -> Proc {
+        let log = std::fs::File::create(self.dir.join("recognizer.log")).unwrap();
+        let child = asom()
+            .args(["recognizer", "--model", &trained().model, "--id", "t", "--listen", &self.endpoint, "--iceoryx-prefix", &self.prefix])
+            .args(extra)
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .unwrap();
+        Proc(child)
+    }
+
+    /// `asom record` of final recognitions, waiting until it has seen the recognizer.
+    fn record(&self, file: &str) -> (Proc, PathBuf) {
+        let out = self.dir.join(file);
+        let child = asom()
+            .args(["record", "--finals-only", "--exit-with-recognizer", "--connect", &self.endpoint, "--duration", "120"])
+            .args(["--out", out.to_str().unwrap()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let until = Instant::now() + Duration::from_secs(30);
+        while !std::fs::read_to_string(&out).unwrap_or_default().contains("\"alive\":true") {
+            assert!(Instant::now() < until, "record never saw the recognizer");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        (Proc(child), out)
+    }
+
+    fn ingest(&self, extra: &[&str]) -> Command {
+        let mut c = asom();
+        c.args(["ingest", "--iceoryx-prefix", &self.prefix]).args(extra).stdout(Stdio::null());
+        c
+    }
+
+    fn replay(&self) -> Output {
+        run(self.ingest(&["--source", "replay", "--concurrency", "8"]).args(DATA))
+    }
+
+    fn status(&self) -> serde_json::Value {
+        let o = run(asom().args(["status", "--connect", &self.endpoint]));
+        let all: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        all[0].clone()
+    }
+
+    /// Waits until the recognizer has taken `frames` frames in all (it publishes a fresh status
+    /// every 100 ms).
+    fn wait_accepted(&self, frames: u64) -> serde_json::Value {
+        let until = Instant::now() + Duration::from_secs(30);
+        loop {
+            let s = self.status();
+            if s["counters"]["frames_accepted"].as_u64().unwrap() >= frames {
+                return s;
+            }
+            assert!(Instant::now() < until, "recognizer stuck at {}", s["counters"]);
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+fn finals(path: &Path) -> Vec<serde_json::Value> {
+    let file = std::fs::File::open(path).unwrap();
+    std::io::BufReader::new(file)
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(&l.unwrap()).unwrap())
+        .filter_map(|v| v.get("prediction").cloned())
+        .collect()
+}
+
+/// Stream i of a replay is test sequence i: every final recognition must be the offline one.
+fn assert_matches_offline(finals: &[serde_json::Value], base: u64) {
+    let mine: Vec<&serde_json::Value> = finals
+        .iter()
+        .filter(|p| (base..base + TEST_SEQUENCES as u64).contains(&p["stream_id"].as_u64().unwrap()))
+        .collect();
+    assert_eq!(mine.len(), TEST_SEQUENCES, "one final recognition per replayed sequence");
+    for p in mine {
+        let index = (p["stream_id"].as_u64().unwrap() - base) as usize;
+        assert_eq!(p["kind"], "final_end", "{p}");
+        assert_eq!(p["frames_simulated"], 0);
+        assert_eq!(p["action"].as_u64().unwrap(), trained().offline[index], "sequence {index}: streamed and offline decisions differ");
+    }
+}
+
+fn total_frames() -> u64 {
+    // The same split, loaded the way the ingest loads it.
+    let args = asom_data::select::DataArgs {
+        dataset: "synthetic".into(),
+        data_dir: None,
+        coordinates: asom_data::select::CoordinatesArg::Real3d,
+        split: asom_data::select::SplitArg::CrossSubject,
+        split_seed: 1,
+        test_subjects: vec![4],
+        synthetic: asom_data::select::SyntheticArgs { data_seed: 7, subjects: 4, repetitions: 3 },
+    };
+    args.train_test().unwrap().1.frame_count() as u64
+}
+
+#[test]
+fn a_replay_through_the_service_decides_as_asom_eval_and_loses_no_frame() {
+    let net = net("replay");
+    let recognizer = net.recognizer(&[]);
+    let (mut record, out) = net.record("finals.jsonl");
+    net.replay();
+    let status = net.wait_accepted(total_frames());
+    let counters = &status["counters"];
+    assert_eq!(counters["frames_accepted"].as_u64().unwrap(), total_frames(), "{counters}");
+    assert_eq!(counters["frames_missing"], 0, "frames lost at nominal rate: {counters}");
+    assert_eq!(counters["frames_rejected"], serde_json::json!({}));
+    assert_eq!(counters["finals_published"].as_u64().unwrap(), TEST_SEQUENCES as u64);
+    assert_eq!(status["model"]["classes"].as_array().unwrap().len(), 8);
+    recognizer.signal(libc::SIGTERM);
+    let mut recognizer = recognizer;
+    assert!(recognizer.wait_exit(Duration::from_secs(10)).success(), "recognizer exits cleanly on SIGTERM");
+    assert!(record.wait_exit(Duration::from_secs(10)).success(), "record exits when the recognizer leaves");
+    assert_matches_offline(&finals(&out), 0);
+}
+
+#[test]
+fn bad_frames_and_payloads_are_counted_while_other_streams_carry_on() {
+    let net = net("bad");
+    let recognizer = net.recognizer(&["--zenoh-frames"]);
+    let (mut record, out) = net.record("finals.jsonl");
+
+    // A hostile Zenoh publisher sends junk while the replay runs.
+    let endpoint = net.endpoint.clone();
+    let junk = std::thread::spawn(move || {
+        use zenoh::Wait;
+        let mut config = zenoh::Config::default();
+        config.insert_json5("mode", "\"peer\"").unwrap();
+        config.insert_json5("scouting/multicast/enabled", "false").unwrap();
+        config.insert_json5("listen/endpoints", "[]").unwrap();
+        config.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
+        let session = zenoh::open(config).wait().unwrap();
+        std::thread::sleep(Duration::from_millis(500));
+        let keys = asom_proto::Keys::default();
+        let mut good = asom_proto::SkeletonFrame::new(900, 0, asom_proto::LayoutId::KinectV1);
+        for (j, p) in good.positions.iter_mut().enumerate() {
+            let j = j as f32;
+            *p = [0.4 * j.sin(), 0.5 * (1.3 * j).cos(), 2.5 + 0.01 * j]; // no three joints on a line
+        }
+        let mut sent = Vec::new();
+        for i in 0..20u64 {
+            session.put(keys.frames(900), vec![0xAB; (i * 37 % 700) as usize]).wait().unwrap(); // wrong length
+            let mut nan = good;
+            nan.stream_id = 901;
+            nan.sequence = i;
+            nan.positions[4][1] = f32::NAN;
+            session.put(keys.frames(901), nan.to_bytes().to_vec()).wait().unwrap();
+            let mut layout = good;
+            layout.stream_id = 902;
+            layout.layout_id = asom_proto::LayoutId::Florence as u32;
+            layout.joint_count = 15;
+            session.put(keys.frames(902), layout.to_bytes().to_vec()).wait().unwrap();
+            let mut unknown = good;
+            unknown.stream_id = 903;
+            unknown.layout_id = 77;
+            session.put(keys.frames(903), unknown.to_bytes().to_vec()).wait().unwrap();
+            sent.push(i);
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        // Out of order and repeated sequence numbers on one stream (two accepted, two not).
+        for s in [5u64, 6, 6, 2] {
+            let mut f = good;
+            f.stream_id = 904;
+            f.sequence = s;
+            session.put(keys.frames(904), f.to_bytes().to_vec()).wait().unwrap();
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        session.close().wait().unwrap();
+    });
+    net.replay();
+    junk.join().unwrap();
+    let status = net.wait_accepted(total_frames() + 2);
+    let c = &status["counters"];
+    assert_eq!(c["payloads_rejected"], 20, "{c}");
+    assert_eq!(c["frames_rejected"]["non_finite"], 20, "{c}");
+    assert_eq!(c["frames_rejected"]["layout_mismatch"], 20, "{c}");
+    assert_eq!(c["frames_rejected"]["unknown_layout"], 20, "{c}");
+    assert_eq!(c["frames_rejected"]["duplicate"], 1, "{c}");
+    assert_eq!(c["frames_rejected"]["out_of_order"], 1, "{c}");
+    assert_eq!(c["frames_accepted"].as_u64().unwrap(), total_frames() + 2, "{c}");
+    let mut recognizer = recognizer;
+    recognizer.signal(libc::SIGTERM);
+    assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
+    assert!(record.wait_exit(Duration::from_secs(10)).success());
+    let all = finals(&out);
+    assert_matches_offline(&all, 0);
+    // Stream 904 was still open at shutdown: it gets its final recognition too.
+    assert!(all.iter().any(|p| p["stream_id"] == 904 && p["kind"] == "final_expired"), "no final for the open stream");
+}
+
+#[test]
+fn either_process_restarts_after_kill_9_without_clean_up() {
+    let net = net("restart");
+    let mut recognizer = net.recognizer(&[]);
+    let (_record, _) = net.record("first.jsonl");
+
+    // Ingest killed mid-stream: its open streams expire, the next ingest connects as if new.
+    let mut ingest = Proc(net.ingest(&["--source", "synthetic", "--streams", "4", "--duration", "30"]).args(DATA).spawn().unwrap());
+    let until = Instant::now() + Duration::from_secs(20);
+    while net.status()["counters"]["frames_accepted"].as_u64().unwrap() < 40 {
+        assert!(Instant::now() < until, "the first ingest never got going");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    ingest.signal(libc::SIGKILL);
+    ingest.wait_exit(Duration::from_secs(5));
+    let until = Instant::now() + Duration::from_secs(10);
+    while net.status()["streams"].as_array().unwrap().len() > 0 {
+        assert!(Instant::now() < until, "orphaned streams never expired");
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    assert_eq!(net.status()["counters"]["streams_expired"], 4);
+    let before = net.status()["counters"]["frames_accepted"].as_u64().unwrap();
+    let (mut record, out) = net.record("after-ingest-restart.jsonl");
+    run(net.ingest(&["--source", "replay", "--concurrency", "8", "--stream-base", "100"]).args(DATA));
+    net.wait_accepted(before + total_frames());
+
+    // Recognizer killed: a new one starts on the same prefix and port, and the next ingest
+    // reaches it.
+    recognizer.signal(libc::SIGKILL);
+    recognizer.wait_exit(Duration::from_secs(5));
+    assert!(record.wait_exit(Duration::from_secs(15)).success(), "record sees the killed recognizer's token go");
+    assert_matches_offline(&finals(&out), 100);
+    let mut recognizer = net.recognizer(&[]);
+    let (mut record, out) = net.record("after-recognizer-restart.jsonl");
+    run(net.ingest(&["--source", "replay", "--concurrency", "8", "--stream-base", "200"]).args(DATA));
+    net.wait_accepted(total_frames());
+    recognizer.signal(libc::SIGTERM);
+    assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
+    assert!(record.wait_exit(Duration::from_secs(10)).success());
+    assert_matches_offline(&finals(&out), 200);
+}
