@@ -47,7 +47,7 @@ fn the_demo_trains_scores_and_reloads() {
     let out = dir.path().join("out");
     let o = asom(&[
         "demo", "--config", &config, "--subjects", "4", "--train-subjects", "3", "--repetitions", "2",
-        "--out-dir", out.to_str().unwrap(), "--json",
+        "--out-dir", out.to_str().unwrap(), "--json", "--no-live",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let result: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON on stdout");

@@ -331,3 +331,25 @@ fn either_process_restarts_after_kill_9_without_clean_up() {
     assert!(record.wait_exit(Duration::from_secs(10)).success());
     assert_matches_offline(&finals(&out), 200);
 }
+
+#[test]
+fn the_demo_runs_its_live_part_as_processes_and_exits_cleanly() {
+    let net = net("demo");
+    let port = net.endpoint.rsplit(':').next().unwrap().to_string();
+    let out = net.dir.join("out");
+    let config = trained().dir.join("small.toml");
+    let o = run(asom()
+        .args(["demo", "--config", config.to_str().unwrap(), "--subjects", "4", "--train-subjects", "3", "--repetitions", "2"])
+        .args(["--out-dir", out.to_str().unwrap(), "--streams", "3", "--live-seconds", "3", "--port", &port]));
+    let text = String::from_utf8_lossy(&o.stdout);
+    // Off a terminal the watch prints one line per final recognition, then its summary.
+    assert!(text.contains("recognizer demo is up"), "{text}");
+    assert!(text.matches("stream ").count() >= 3, "{text}");
+    assert!(text.contains("watch: ") && text.contains("final recognitions"), "{text}");
+    assert!(text.contains("every process exited cleanly"), "{text}");
+    // The second run reuses the models.
+    let again = run(asom()
+        .args(["demo", "--config", config.to_str().unwrap(), "--subjects", "4", "--train-subjects", "3", "--repetitions", "2"])
+        .args(["--out-dir", out.to_str().unwrap(), "--no-live", "-v"]));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("reusing"), "{}", String::from_utf8_lossy(&again.stderr));
+}

@@ -164,6 +164,7 @@ impl KeyArgs {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use iceoryx2::prelude::{FileName, SemanticString};
 
     #[test]
     fn defaults_stay_on_loopback_without_scouting() {
@@ -191,7 +192,7 @@ mod tests {
         let prefix = IceoryxArgs { iceoryx_prefix: Some("a/b".into()), ..Default::default() };
         assert!(prefix.config().is_err());
         let ok = IceoryxArgs { iceoryx_prefix: Some("asom_test_1".into()), ..Default::default() };
-        assert_eq!(ok.config().unwrap().global.prefix.as_bytes(), b"asom_test_1");
+        assert_eq!(ok.config().unwrap().global.prefix, FileName::new(b"asom_test_1").unwrap());
     }
 }
 

@@ -441,3 +441,115 @@ fn predict_stream(
     };
     Output { prediction, trace }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use asom_data::synth::{self, SynthConfig};
+    use asom_model::PipelineConfig;
+
+    fn model() -> (Pipeline, asom_model::Dataset) {
+        let config = PipelineConfig::from_toml(
+            "[preprocess]\nattention = \"all\"\n[asom]\nrows = 10\ncols = 10\nepochs = 3\n[som]\nrows = 10\ncols = 10\nepochs = 20\n",
+        )
+        .unwrap();
+        let data = synth::dataset(&SynthConfig { subjects: 2, repetitions: 1, ..Default::default() });
+        (config.fit(&data, 1, &mut |_| {}).unwrap(), data)
+    }
+
+    fn frames_of(sequence: &asom_model::Sequence, stream: u64, source: u64) -> Vec<SkeletonFrame> {
+        let n = sequence.frames.len();
+        sequence
+            .frames
+            .iter()
+            .enumerate()
+            .map(|(i, joints)| {
+                let mut f = SkeletonFrame::new(stream, i as u64, LayoutId::KinectV1);
+                f.source_id = source;
+                for (slot, j) in f.positions.iter_mut().zip(joints) {
+                    *slot = j.to_array();
+                }
+                f.flags = if i == 0 { SkeletonFrame::START } else { 0 } | if i + 1 == n { SkeletonFrame::END } else { 0 };
+                f
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_streamed_sequence_ends_in_the_offline_decision_and_partials_simulate_to_the_horizon() {
+        let (model, data) = model();
+        let mut engine = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(50), ..Default::default() }).unwrap();
+        let now = Instant::now();
+        for s in &data.sequences[..4] {
+            let mut out = Vec::new();
+            let frames = frames_of(&s.sequence, 1, 7);
+            for f in &frames {
+                engine.on_frame(f, 0, now, &mut out).unwrap();
+            }
+            assert_eq!(out.len(), frames.len(), "one output per frame");
+            let first = &out[0].prediction;
+            assert_eq!((first.kind, first.frames_observed, first.frames_simulated), (PredictionKind::Partial, 1, 49));
+            assert_eq!(out[0].trace.simulated.len(), 49);
+            let last = out.last().unwrap();
+            assert_eq!(last.prediction.kind, PredictionKind::FinalEnd);
+            assert_eq!(last.prediction.frames_simulated, 0);
+            let offline = model.recognise(&s.sequence).unwrap();
+            assert_eq!(last.prediction.action as usize, offline.class);
+            assert_eq!(last.prediction.scores, offline.scores);
+            assert_eq!(engine.live_streams(), 0, "END closes the stream");
+        }
+    }
+
+    #[test]
+    fn rejections_are_counted_and_leave_the_stream_intact() {
+        let (model, data) = model();
+        let mut engine = Engine::new(&model, 1, EngineConfig { predict_every: 1000, max_streams: 2, ..Default::default() }).unwrap();
+        let now = Instant::now();
+        let frames = frames_of(&data.sequences[0].sequence, 5, 7);
+        let mut out = Vec::new();
+        engine.on_frame(&frames[0], 0, now, &mut out).unwrap();
+        engine.on_frame(&frames[1], 0, now, &mut out).unwrap();
+        let mut nan = frames[2];
+        nan.positions[0][0] = f32::NAN;
+        assert_eq!(engine.on_frame(&nan, 0, now, &mut out).unwrap_err().code(), "non_finite");
+        assert_eq!(engine.on_frame(&frames[1], 0, now, &mut out).unwrap_err().code(), "duplicate");
+        // A START on the open stream restarts it; the cut-off sequence gets its final.
+        out.clear();
+        engine.on_frame(&frames[0], 0, now, &mut out).unwrap();
+        assert_eq!(out[0].prediction.kind, PredictionKind::FinalExpired);
+        assert_eq!(out[0].prediction.frames_observed, 2);
+        let mut other = frames[3];
+        other.source_id = 8;
+        assert_eq!(engine.on_frame(&other, 0, now, &mut out).unwrap_err().code(), "stream_owned_by_other_source");
+        let mut florence = frames[3];
+        florence.layout_id = LayoutId::Florence as u32;
+        florence.joint_count = 15;
+        assert_eq!(engine.on_frame(&florence, 0, now, &mut out).unwrap_err().code(), "layout_mismatch");
+        for stream in [6, 7] {
+            let mut f = frames[0];
+            f.stream_id = stream;
+            let r = engine.on_frame(&f, 0, now, &mut out);
+            assert_eq!(r.is_err(), stream == 7, "the third stream is over max_streams");
+        }
+        // A gap is counted as missing frames; the stream goes on.
+        engine.on_frame(&frames[5], 0, now, &mut out).unwrap();
+        let c = engine.counters();
+        assert_eq!(c.frames_missing, 4);
+        assert_eq!(c.frames_rejected["too_many_streams"], 1);
+        assert_eq!(c.frames_rejected.values().sum::<u64>(), 5);
+        // Idle streams expire with their final recognition.
+        let mut finals = Vec::new();
+        engine.expire_idle(now + Duration::from_secs(60), &mut finals);
+        assert_eq!(finals.len(), 2);
+        assert!(finals.iter().all(|o| o.prediction.kind == PredictionKind::FinalExpired));
+        assert_eq!(engine.live_streams(), 0);
+    }
+
+    #[test]
+    fn bad_settings_are_refused() {
+        let (model, _) = model();
+        assert_eq!(Engine::new(&model, 1, EngineConfig { predict_every: 0, ..Default::default() }).err(), Some(EngineError::PredictEvery));
+        assert_eq!(Engine::new(&model, 1, EngineConfig { horizon_frames: Some(0), ..Default::default() }).err(), Some(EngineError::Horizon));
+        assert_eq!(Engine::new(&model, 1, EngineConfig { max_streams: 0, ..Default::default() }).err(), Some(EngineError::Limits));
+    }
+}
