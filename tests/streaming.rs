@@ -353,3 +353,51 @@ fn the_demo_runs_its_live_part_as_processes_and_exits_cleanly() {
         .args(["--out-dir", out.to_str().unwrap(), "--no-live", "-v"]));
     assert!(String::from_utf8_lossy(&again.stderr).contains("reusing"), "{}", String::from_utf8_lossy(&again.stderr));
 }
+
+/// The Python examples (examples/python) against the real recognizer: a publisher sending
+/// frames with `iceoryx2` from PyPI, a subscriber decoding predictions with `eclipse-zenoh`.
+/// CI installs both (`.ci/run`) and sets ASOM_REQUIRE_PYTHON=1; elsewhere the test says it
+/// was skipped when they are missing.
+#[test]
+fn python_examples_publish_frames_and_decode_predictions() {
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/python");
+    let have = Command::new("python3").args(["-c", "import iceoryx2, zenoh"]).output().is_ok_and(|o| o.status.success());
+    if !have {
+        assert!(std::env::var_os("ASOM_REQUIRE_PYTHON").is_none(), "ASOM_REQUIRE_PYTHON is set but python3 cannot import iceoryx2 and zenoh");
+        eprintln!("skipped: python3 with the iceoryx2 and eclipse-zenoh packages is not installed (pip install iceoryx2==0.10.0 eclipse-zenoh==1.10.2)");
+        return;
+    }
+    let net = net("python");
+    let mut recognizer = net.recognizer(&[]);
+    let (_record, _) = net.record("ready.jsonl"); // returns once the recognizer is up
+    let subscriber = Command::new("python3")
+        .arg(examples.join("subscriber.py"))
+        .args(["--connect", &net.endpoint, "--finals", "1", "--timeout", "60"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let subscriber = Proc(subscriber);
+    std::thread::sleep(Duration::from_secs(2)); // let the subscriber's session meet the recognizer
+    let o = Command::new("python3")
+        .arg(examples.join("publisher.py"))
+        .args(["--prefix-iceoryx", &net.prefix, "--stream", "77", "--frames", "40"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "publisher.py: {}", String::from_utf8_lossy(&o.stderr));
+    let status = net.wait_accepted(40);
+    assert_eq!(status["counters"]["frames_rejected"], serde_json::json!({}), "{}", status["counters"]);
+    let mut subscriber = subscriber;
+    assert!(subscriber.wait_exit(Duration::from_secs(30)).success(), "subscriber.py saw no final recognition");
+    let mut text = String::new();
+    std::io::Read::read_to_string(subscriber.0.stdout.as_mut().unwrap(), &mut text).unwrap();
+    let predictions: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let last = predictions.last().unwrap();
+    assert_eq!(last["stream_id"], 77);
+    assert_eq!(last["kind"], "final_end");
+    assert_eq!(last["frames_observed"], 40);
+    assert_eq!(last["scores"].as_array().unwrap().len(), 8);
+    assert!(predictions.iter().any(|p| p["kind"] == "partial" && p["frames_simulated"].as_u64().unwrap() > 0));
+    recognizer.signal(libc::SIGTERM);
+    assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
+}

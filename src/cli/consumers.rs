@@ -147,6 +147,7 @@ pub fn record(args: &RecordArgs) -> Result<()> {
             .map_err(|e| anyhow!("subscribing to liveliness: {e}"))?;
         let mut recognizers = Recognizers::default();
         let (mut finals, mut bad) = (0u64, 0u64);
+        let mut latencies_ms: Vec<f64> = Vec::new();
         loop {
             tokio::select! {
                 s = predictions.recv_async() => {
@@ -155,6 +156,9 @@ pub fn record(args: &RecordArgs) -> Result<()> {
                         Ok(p) => {
                             let is_final = p.kind.is_final();
                             if is_final { finals += 1; }
+                            if latencies_ms.len() < 10_000_000 {
+                                latencies_ms.push(now_ns().saturating_sub(p.capture_time_ns) as f64 / 1e6);
+                            }
                             if is_final || !args.finals_only {
                                 let mut v = serde_json::to_value(&p)?;
                                 v["consumer_time_ns"] = now_ns().into();
@@ -205,6 +209,18 @@ pub fn record(args: &RecordArgs) -> Result<()> {
         if bad > 0 {
             eprintln!("record: {bad} payloads did not decode");
         }
+        latencies_ms.sort_by(f64::total_cmp);
+        let q = |q: f64| latencies_ms.get(((latencies_ms.len().max(1) - 1) as f64 * q).round() as usize).copied().unwrap_or(f64::NAN);
+        // One machine-readable line: the load benchmark reads it.
+        eprintln!(
+            "{}",
+            serde_json::json!({
+                "record_summary": {
+                    "predictions": latencies_ms.len(), "finals": finals, "undecodable": bad,
+                    "latency_ms": { "p50": q(0.5), "p99": q(0.99), "p999": q(0.999), "max": q(1.0) }
+                }
+            })
+        );
         session.close().await.map_err(|e| anyhow!("closing Zenoh: {e}"))?;
         Ok::<(), anyhow::Error>(())
     })

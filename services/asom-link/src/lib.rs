@@ -179,6 +179,27 @@ mod tests {
         }
     }
 
+    /// Every Zenoh config in deploy/ parses (they are only read here, never opened), and the
+    /// loopback one is the built-in default.
+    #[test]
+    fn deploy_configs_are_valid_zenoh_configs() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/zenoh");
+        let mut seen = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if let Err(e) = zenoh::Config::from_file(&path) {
+                panic!("{}: {e}", path.display());
+            }
+            seen += 1;
+        }
+        assert_eq!(seen, 4);
+        let file = ZenohArgs { zenoh_config: Some(dir.join("peer-loopback.json5")), ..Default::default() }.config(Role::Server).unwrap();
+        let builtin = ZenohArgs::default().config(Role::Server).unwrap();
+        for key in ["mode", "listen/endpoints", "connect/endpoints", "scouting/multicast/enabled"] {
+            assert_eq!(file.get_json(key).unwrap(), builtin.get_json(key).unwrap(), "{key}");
+        }
+    }
+
     #[test]
     fn flags_override_and_bad_values_are_named() {
         let args = ZenohArgs { connect: vec!["tcp/127.0.0.1:9000".into()], ..Default::default() };

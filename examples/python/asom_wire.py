@@ -1,0 +1,106 @@
+"""The asom wire types for Python: SkeletonFrame as a ctypes.Structure (iceoryx2 payload), and
+decoders for the bincode-encoded Prediction and SimulatedTrace (docs/wire-format.md)."""
+
+import ctypes
+import struct
+
+MAX_JOINTS = 33
+START, END = 1, 2
+LAYOUTS = {"kinect-v1": (1, 20), "kinect-v2": (2, 25), "azure-kinect": (3, 32), "mediapipe-pose": (4, 33), "florence": (5, 15)}
+KINDS = ["partial", "final_end", "final_expired", "final_source_stopped", "final_length_cap"]
+MAX_PAYLOAD = 4 << 20
+
+
+class SkeletonFrame(ctypes.Structure):
+    """584 bytes, the same layout as the Rust #[repr(C)] struct."""
+
+    _fields_ = [
+        ("stream_id", ctypes.c_uint64),
+        ("sequence", ctypes.c_uint64),
+        ("capture_time_ns", ctypes.c_uint64),
+        ("source_id", ctypes.c_uint64),
+        ("body_id", ctypes.c_uint32),
+        ("layout_id", ctypes.c_uint32),
+        ("joint_count", ctypes.c_uint32),
+        ("flags", ctypes.c_uint32),
+        ("true_label", ctypes.c_int32),
+        ("reserved", ctypes.c_uint32),
+        ("positions", (ctypes.c_float * 3) * MAX_JOINTS),
+        ("confidence", ctypes.c_float * MAX_JOINTS),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "asom.SkeletonFrame.v1"
+
+
+assert ctypes.sizeof(SkeletonFrame) == 584
+
+
+class Reader:
+    """Reads bincode 2 with fixed-width little-endian integers, refusing what does not fit."""
+
+    def __init__(self, data: bytes):
+        if len(data) > MAX_PAYLOAD:
+            raise ValueError(f"payload of {len(data)} bytes is over the limit")
+        self.data, self.at = data, 0
+
+    def take(self, fmt: str):
+        size = struct.calcsize(fmt)
+        if self.at + size > len(self.data):
+            raise ValueError(f"truncated at byte {self.at}")
+        (value,) = struct.unpack_from(fmt, self.data, self.at)
+        self.at += size
+        return value
+
+    def u32(self): return self.take("<I")
+    def i32(self): return self.take("<i")
+    def u64(self): return self.take("<Q")
+    def f32(self): return self.take("<f")
+
+    def length(self, item_size: int) -> int:
+        n = self.u64()
+        if n * item_size > len(self.data) - self.at:
+            raise ValueError(f"length {n} runs past the payload")
+        return n
+
+    def string(self) -> str:
+        n = self.length(1)
+        raw = self.data[self.at:self.at + n]
+        self.at += n
+        return raw.decode("utf-8")
+
+    def vec(self, read, item_size: int) -> list:
+        return [read() for _ in range(self.length(item_size))]
+
+    def end(self):
+        if self.at != len(self.data):
+            raise ValueError(f"{len(self.data) - self.at} trailing bytes")
+
+
+def decode_prediction(data: bytes) -> dict:
+    r = Reader(data)
+    p = {"stream_id": r.u64(), "body_id": r.u32(), "frame_sequence": r.u64()}
+    kind = r.u32()
+    if kind >= len(KINDS):
+        raise ValueError(f"unknown prediction kind {kind}")
+    p["kind"] = KINDS[kind]
+    p.update(frames_observed=r.u32(), frames_simulated=r.u32(), simulated_fraction=r.f32(), action=r.u32())
+    p["action_name"] = r.string()
+    p["scores"] = r.vec(r.f32, 4)
+    p.update(true_label=r.i32(), model_id=r.u64(), capture_time_ns=r.u64(), received_time_ns=r.u64(), published_time_ns=r.u64())
+    r.end()
+    return p
+
+
+def decode_trace(data: bytes) -> dict:
+    r = Reader(data)
+    t = {"stream_id": r.u64(), "frame_sequence": r.u64(), "model_id": r.u64(), "map_rows": r.u32(), "map_cols": r.u32()}
+    t["observed"] = r.vec(r.u32, 4)
+    t["simulated"] = r.vec(r.u32, 4)
+    tag = r.take("<B")
+    t["activity"] = r.vec(r.f32, 4) if tag == 1 else None
+    if tag not in (0, 1):
+        raise ValueError(f"bad option tag {tag}")
+    r.end()
+    return t
