@@ -17,7 +17,7 @@ EP="tcp/127.0.0.1:$PORT"
   --predict-every "$K" 2> "$OUT/recognizer.log" &
 REC=$!
 sleep 1
-"$ASOM" record --connect "$EP" --exit-with-recognizer --out /dev/null 2> "$OUT/record.log" &
+"$ASOM" record --connect "$EP" --exit-with-recognizer --out "${RECORD_OUT:-/dev/null}" 2> "$OUT/record.log" &
 RECORD=$!
 sleep 1
 /usr/bin/time -v "$ASOM" ingest --source synthetic --streams "$N" --fps "$FPS" --duration "$SECONDS_" \

@@ -108,6 +108,23 @@ pub struct Counters {
     pub streams_expired: u64,
 }
 
+impl Counters {
+    /// Adds another shard's counts to these.
+    pub fn add(&mut self, other: &Counters) {
+        self.frames_received += other.frames_received;
+        self.frames_accepted += other.frames_accepted;
+        for (reason, n) in &other.frames_rejected {
+            *self.frames_rejected.entry(reason.clone()).or_default() += n;
+        }
+        self.payloads_rejected += other.payloads_rejected;
+        self.frames_missing += other.frames_missing;
+        self.predictions_published += other.predictions_published;
+        self.finals_published += other.finals_published;
+        self.streams_started += other.streams_started;
+        self.streams_expired += other.streams_expired;
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StreamStatus {
     pub stream_id: u64,

@@ -61,6 +61,28 @@ impl Feedback {
     }
 }
 
+/// `out += sum_q (scale * v_q) * row_q` over the fed-back entries: the sparse product of eqs.
+/// 4 and its cosine variant. Four rows at a time, so `out` is loaded and stored a quarter as
+/// often while the weight rows stream through (the hot loop of internal simulation).
+fn accumulate_rows(out: &mut [f32], weights: &[f32], n: usize, feedback: &Feedback, scale: f32) {
+    let row = |q: u32| &weights[q as usize * n..(q as usize + 1) * n];
+    let mut idx = feedback.indices.chunks_exact(4);
+    let mut val = feedback.values.chunks_exact(4);
+    for (q, v) in (&mut idx).zip(&mut val) {
+        let (r0, r1, r2, r3) = (row(q[0]), row(q[1]), row(q[2]), row(q[3]));
+        let (c0, c1, c2, c3) = (v[0] * scale, v[1] * scale, v[2] * scale, v[3] * scale);
+        for ((((o, &w0), &w1), &w2), &w3) in out.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
+            *o += (c0 * w0 + c1 * w1) + (c2 * w2 + c3 * w3);
+        }
+    }
+    for (&q, &v) in idx.remainder().iter().zip(val.remainder()) {
+        let c = v * scale;
+        for (o, &w) in out.iter_mut().zip(row(q)) {
+            *o += c * w;
+        }
+    }
+}
+
 /// Scratch buffers and the fed-back activity of one sequence being run through the map.
 #[derive(Clone, Debug)]
 pub struct AsomState {
@@ -233,13 +255,7 @@ impl Asom {
         match self.external {
             ExternalActivity::Cosine => {
                 out.fill(0.0);
-                for (&q, &v) in state.feedback.indices.iter().zip(&state.feedback.values) {
-                    let row = &self.external_weights[q as usize * n..(q as usize + 1) * n];
-                    let c = v * scale;
-                    for (o, &w) in out.iter_mut().zip(row) {
-                        *o += c * w;
-                    }
-                }
+                accumulate_rows(out, &self.external_weights, n, &state.feedback, scale);
             }
             ExternalActivity::Euclidean => {
                 // ||x - w||^2 = ||x||^2 - 2 x.w + ||w||^2, with ||w||^2 kept per neuron.
@@ -247,13 +263,7 @@ impl Asom {
                 for (o, &s) in out.iter_mut().zip(&self.external_sq_norms) {
                     *o = s + x2;
                 }
-                for (&q, &v) in state.feedback.indices.iter().zip(&state.feedback.values) {
-                    let row = &self.external_weights[q as usize * n..(q as usize + 1) * n];
-                    let c = -2.0 * v;
-                    for (o, &w) in out.iter_mut().zip(row) {
-                        *o += c * w;
-                    }
-                }
+                accumulate_rows(out, &self.external_weights, n, &state.feedback, -2.0);
                 let inv = -1.0 / self.external_sigma;
                 for o in out.iter_mut() {
                     *o = (o.max(0.0) * inv).exp();

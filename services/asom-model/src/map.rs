@@ -99,20 +99,31 @@ pub fn quantization_error(weights: &[f32], inputs: &[Vec<f32>]) -> f32 {
     (total / inputs.len() as f64) as f32
 }
 
-/// `||a - b||^2` with eight independent accumulators, so the loop vectorises.
+/// `||a - b||^2` with eight independent accumulators over exact chunks of eight, so the loop
+/// vectorises without bounds checks (the hot loop of both maps; the summation order is the
+/// same as a plain eight-lane loop, so results do not depend on the instruction set).
 pub fn squared_distance(a: &[f32], b: &[f32]) -> f32 {
     let mut acc = [0.0f32; 8];
-    let chunks = a.len() / 8;
-    for c in 0..chunks {
+    let (a8, b8) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = a8.remainder().iter().zip(b8.remainder()).map(|(x, y)| (x - y) * (x - y)).sum();
+    for (x, y) in a8.zip(b8) {
         for k in 0..8 {
-            let d = a[c * 8 + k] - b[c * 8 + k];
+            let d = x[k] - y[k];
             acc[k] += d * d;
         }
     }
-    let mut tail = 0.0;
-    for i in chunks * 8..a.len() {
-        let d = a[i] - b[i];
-        tail += d * d;
+    acc.iter().sum::<f32>() + tail
+}
+
+/// `a . b`, eight lanes like [`squared_distance`].
+pub fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let (a8, b8) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = a8.remainder().iter().zip(b8.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in a8.zip(b8) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
     }
     acc.iter().sum::<f32>() + tail
 }

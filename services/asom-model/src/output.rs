@@ -52,12 +52,12 @@ impl OutputLayer {
 
     /// Eq. 9: `y_i = x . w_i / (||x|| ||w_i||)` for every class.
     pub fn activity(&self, x: &[f32]) -> Vec<f32> {
-        let x_norm = x.iter().map(|v| v * v).sum::<f32>().sqrt();
+        let x_norm = crate::map::dot(x, x).sqrt();
         self.weights
             .chunks_exact(self.dim)
             .map(|w| {
-                let w_norm = w.iter().map(|v| v * v).sum::<f32>().sqrt();
-                let dot: f32 = w.iter().zip(x).map(|(a, b)| a * b).sum();
+                let w_norm = crate::map::dot(w, w).sqrt();
+                let dot = crate::map::dot(w, x);
                 if x_norm > 0.0 && w_norm > 0.0 { dot / (x_norm * w_norm) } else { 0.0 }
             })
             .collect()

@@ -1,8 +1,9 @@
 //! The daemon: transports around an [`Engine`].
 //!
-//! Threads: the engine thread owns the iceoryx2 ports (they are not `Send`) and the engine,
-//! polls shared memory and the queue of frames that came over Zenoh, and publishes every
-//! output at once with Zenoh's blocking-free `put` (congestion control: drop, so a slow
+//! Threads: the receive thread owns the iceoryx2 ports (they are not `Send`), polls shared
+//! memory and the queue of frames that came over Zenoh, and hands each frame to the worker
+//! that owns its stream (stream id modulo the worker count). Each worker runs an [`Engine`]
+//! and publishes its outputs at once with Zenoh's `put` (congestion control: drop, so a slow
 //! consumer cannot hold the recognizer back). A small tokio runtime serves the status
 //! queryable, receives Zenoh frames and waits for SIGINT / SIGTERM.
 
@@ -60,6 +61,9 @@ pub struct RecognizerArgs {
     /// Do not open iceoryx2 (Zenoh frames only).
     #[arg(long)]
     pub no_iceoryx: bool,
+    /// Engine threads; streams are shared among them by id (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub workers: usize,
     /// Encoding of predictions and traces: bincode (docs/wire-format.md) or json.
     #[arg(long, default_value = "bincode")]
     pub encoding: WireFormat,
@@ -102,36 +106,47 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
     let keys = args.keys.keys()?;
     let id = args.id.clone().unwrap_or_else(|| format!("r{}", std::process::id()));
     Keys::check_id(&id)?;
-    let engine = Engine::new(&model, model_id, args.engine_config()?).context("the model cannot be served")?;
-    let info = engine.model_info().clone();
+    let workers = match args.workers {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    }
+    .clamp(1, 64);
+    let mut config = args.engine_config()?;
+    config.max_streams = config.max_streams.div_ceil(workers);
+    let engines = (0..workers)
+        .map(|_| Engine::new(&model, model_id, config.clone()))
+        .collect::<Result<Vec<_>, _>>()
+        .context("the model cannot be served")?;
+    let info = engines[0].model_info().clone();
     let iceoryx_config = if args.no_iceoryx { None } else { Some(args.iceoryx.config()?) };
     anyhow::ensure!(iceoryx_config.is_some() || args.zenoh_frames, "with --no-iceoryx, pass --zenoh-frames: there would be no input");
     let zenoh_config = args.zenoh.config(Role::Server)?;
 
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     let session = zenoh::open(zenoh_config).wait().map_err(|e| anyhow!("opening the Zenoh session: {e}"))?;
-    let started = Instant::now();
-    let status = Arc::new(Mutex::new(RecognizerStatus {
-        recognizer_id: id.clone(),
-        version: env!("CARGO_PKG_VERSION").into(),
-        uptime_ms: 0,
-        model: info.clone(),
-        counters: Default::default(),
-        streams: Vec::new(),
-    }));
+    let board = Arc::new(StatusBoard {
+        template: RecognizerStatus {
+            recognizer_id: id.clone(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            uptime_ms: 0,
+            model: info.clone(),
+            counters: Default::default(),
+            streams: Vec::new(),
+        },
+        started: Instant::now(),
+        shards: (0..workers).map(|_| Mutex::new(Default::default())).collect(),
+        zenoh_overflow: Default::default(),
+    });
     let stop = Arc::new(AtomicBool::new(false));
 
     let queryable = session
         .declare_queryable(keys.recognizer_status(&id))
         .wait()
         .map_err(|e| anyhow!("declaring the status queryable: {e}"))?;
-    let status_for_queries = status.clone();
+    let board_for_queries = board.clone();
     runtime.spawn(async move {
         while let Ok(query) = queryable.recv_async().await {
-            let body = {
-                let s = status_for_queries.lock().unwrap_or_else(|p| p.into_inner());
-                encode(&*s, WireFormat::Json)
-            };
+            let body = encode(&board_for_queries.snapshot(), WireFormat::Json);
             if let Err(e) = query.reply(query.key_expr().clone(), body).encoding(Encoding::APPLICATION_JSON).await {
                 debug!("status reply failed: {e}");
             }
@@ -139,16 +154,15 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
     });
 
     let (zenoh_frames_tx, zenoh_frames_rx) = sync_channel::<Vec<u8>>(ZENOH_FRAME_QUEUE);
-    let zenoh_overflow = Arc::new(std::sync::atomic::AtomicU64::new(0));
     let _frame_subscriber = if args.zenoh_frames {
-        let overflow = zenoh_overflow.clone();
+        let board = board.clone();
         let subscriber = session
             .declare_subscriber(keys.all_frames())
             .callback(move |sample| {
                 match zenoh_frames_tx.try_send(sample.payload().to_bytes().into_owned()) {
                     Ok(()) => {}
                     Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
-                        overflow.fetch_add(1, Ordering::Relaxed);
+                        board.zenoh_overflow.fetch_add(1, Ordering::Relaxed);
                     }
                 }
             })
@@ -179,29 +193,41 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
         classes = info.classes.len(),
         horizon = info.horizon_frames,
         iceoryx = iceoryx_config.is_some(),
+        workers,
         zenoh_frames = args.zenoh_frames,
         "recognizer ready"
     );
 
-    let ctx = LoopContext {
-        session: &session,
-        keys: &keys,
-        encoding: args.encoding,
-        stop: &stop,
-        status: &status,
-        started,
-        zenoh_overflow: &zenoh_overflow,
-    };
+    let publisher = Publisher { session: &session, keys: &keys, encoding: args.encoding };
     let node_name = format!("asom-recognizer-{id}");
     let result = std::thread::scope(|scope| {
-        scope
-            .spawn(|| engine_loop(engine, iceoryx_config.as_ref(), &node_name, zenoh_frames_rx, &ctx))
+        let mut senders = Vec::new();
+        let mut handles = Vec::new();
+        for (index, engine) in engines.into_iter().enumerate() {
+            let (tx, rx) = sync_channel::<Input>(iceoryx::FRAME_QUEUE / workers);
+            senders.push(tx);
+            let (publisher, board) = (&publisher, &*board);
+            handles.push(
+                std::thread::Builder::new()
+                    .name(format!("engine-{index}"))
+                    .spawn_scoped(scope, move || worker_loop(engine, index, rx, publisher, board))
+                    .expect("spawning an engine thread"),
+            );
+        }
+        let received = std::thread::Builder::new()
+            .name("receive".into())
+            .spawn_scoped(scope, || receive_loop(senders, iceoryx_config.as_ref(), &keys, &node_name, zenoh_frames_rx, &stop))
+            .expect("spawning the receive thread")
             .join()
-            .map_err(|_| anyhow!("the engine thread panicked"))?
+            .map_err(|_| anyhow!("the receive thread panicked"))?;
+        for h in handles {
+            h.join().map_err(|_| anyhow!("an engine thread panicked"))?;
+        }
+        received
     });
     drop(token);
     session.close().wait().map_err(|e| anyhow!("closing the Zenoh session: {e}"))?;
-    let counters = status.lock().unwrap_or_else(|p| p.into_inner()).counters.clone();
+    let counters = board.snapshot().counters;
     info!(
         frames = counters.frames_accepted,
         rejected = counters.frames_rejected.values().sum::<u64>(),
@@ -234,17 +260,44 @@ async fn wait_for_signal() {
     }
 }
 
-struct LoopContext<'a> {
+/// What the receiving thread hands a worker.
+enum Input {
+    Frame(SkeletonFrame, u64),
+    SourceStopped(u64),
+    BadPayload,
+}
+
+/// The live status, assembled from every worker's last report when a query comes in.
+pub(crate) struct StatusBoard {
+    template: RecognizerStatus,
+    started: Instant,
+    shards: Vec<Mutex<(asom_proto::Counters, Vec<asom_proto::StreamStatus>)>>,
+    /// Frames from Zenoh dropped because the queue to the workers was full.
+    zenoh_overflow: std::sync::atomic::AtomicU64,
+}
+
+impl StatusBoard {
+    fn snapshot(&self) -> RecognizerStatus {
+        let mut status = self.template.clone();
+        status.uptime_ms = self.started.elapsed().as_millis() as u64;
+        for shard in &self.shards {
+            let shard = shard.lock().unwrap_or_else(|p| p.into_inner());
+            status.counters.add(&shard.0);
+            status.streams.extend(shard.1.iter().cloned());
+        }
+        status.counters.payloads_rejected += self.zenoh_overflow.load(Ordering::Relaxed);
+        status.streams.sort_by_key(|s| s.stream_id);
+        status
+    }
+}
+
+struct Publisher<'a> {
     session: &'a zenoh::Session,
     keys: &'a Keys,
     encoding: WireFormat,
-    stop: &'a AtomicBool,
-    status: &'a Mutex<RecognizerStatus>,
-    started: Instant,
-    zenoh_overflow: &'a std::sync::atomic::AtomicU64,
 }
 
-impl LoopContext<'_> {
+impl Publisher<'_> {
     fn publish(&self, outputs: &mut Vec<Output>) {
         for mut o in outputs.drain(..) {
             let stream = o.prediction.stream_id;
@@ -274,16 +327,6 @@ impl LoopContext<'_> {
             put(self.keys.trace(stream), trace, "asom.SimulatedTrace.v1");
         }
     }
-
-    fn refresh_status(&self, engine: &Engine<'_>, now: Instant) {
-        let mut counters = engine.counters().clone();
-        counters.payloads_rejected += self.zenoh_overflow.load(Ordering::Relaxed);
-        let streams = engine.stream_status(now);
-        let mut s = self.status.lock().unwrap_or_else(|p| p.into_inner());
-        s.uptime_ms = self.started.elapsed().as_millis() as u64;
-        s.counters = counters;
-        s.streams = streams;
-    }
 }
 
 /// Logs a rejection at warn the 1st, 2nd, 4th, 8th ... time its reason occurs, so a flood of
@@ -297,15 +340,59 @@ fn log_rejection(engine: &Engine<'_>, stream: u64, why: &crate::engine::Rejectio
     }
 }
 
-fn engine_loop(
-    mut engine: Engine<'_>,
+/// One worker: an engine for the streams `stream_id % workers == index`.
+fn worker_loop(mut engine: Engine<'_>, index: usize, inputs: Receiver<Input>, publisher: &Publisher<'_>, board: &StatusBoard) {
+    let mut outputs = Vec::new();
+    let mut last_housekeeping = Instant::now();
+    let report = |engine: &Engine<'_>, now: Instant| {
+        let mut shard = board.shards[index].lock().unwrap_or_else(|p| p.into_inner());
+        *shard = (engine.counters().clone(), engine.stream_status(now));
+    };
+    loop {
+        match inputs.recv_timeout(HOUSEKEEPING) {
+            Ok(Input::Frame(frame, received)) => {
+                if let Err(why) = engine.on_frame(&frame, received, Instant::now(), &mut outputs) {
+                    log_rejection(&engine, frame.stream_id, &why);
+                }
+                publisher.publish(&mut outputs);
+            }
+            Ok(Input::SourceStopped(source)) => {
+                engine.on_source_stopped(source, &mut outputs);
+                publisher.publish(&mut outputs);
+            }
+            Ok(Input::BadPayload) => engine.count_bad_payload(),
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            // The receiver has stopped: shut down.
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+        }
+        let now = Instant::now();
+        if now.duration_since(last_housekeeping) >= HOUSEKEEPING {
+            last_housekeeping = now;
+            engine.expire_idle(now, &mut outputs);
+            publisher.publish(&mut outputs);
+            report(&engine, now);
+        }
+    }
+    // Nothing accepted is lost on shutdown: open streams get their final recognition.
+    engine.close_all(PredictionKind::FinalExpired, &mut outputs);
+    publisher.publish(&mut outputs);
+    report(&engine, Instant::now());
+}
+
+/// The receiving thread: owns the iceoryx2 ports (not `Send`), takes frames from shared
+/// memory and from the Zenoh queue, and hands each to its stream's worker. A full worker
+/// queue blocks here, so the overflow happens in iceoryx2's buffer, oldest frame first, and
+/// shows up as `frames_missing`.
+fn receive_loop(
+    workers: Vec<std::sync::mpsc::SyncSender<Input>>,
     iceoryx_config: Option<&iceoryx2::config::Config>,
+    keys: &Keys,
     node_name: &str,
     zenoh_frames: Receiver<Vec<u8>>,
-    ctx: &LoopContext<'_>,
+    stop: &AtomicBool,
 ) -> Result<()> {
     let ports = match iceoryx_config {
-        Some(config) => Some(iceoryx::open(config, ctx.keys, node_name).map_err(|e| anyhow!(e))?),
+        Some(config) => Some(iceoryx::open(config, keys, node_name).map_err(|e| anyhow!(e))?),
         None => None,
     };
     let subscribers = match &ports {
@@ -315,23 +402,23 @@ fn engine_loop(
         )),
         None => None,
     };
-    let mut outputs = Vec::new();
-    let mut last_housekeeping = Instant::now();
+    let shard = |stream: u64| (stream % workers.len() as u64) as usize;
+    // A worker that has gone means shutdown is under way; nothing more to hand out.
+    let hand = |index: usize, input: Input| workers[index].send(input).is_ok();
     let mut receive_errors = 0u64;
-    while !ctx.stop.load(Ordering::Relaxed) {
+    while !stop.load(Ordering::Relaxed) {
         let mut busy = false;
         if let Some((frames, events)) = &subscribers {
-            // Bounded batches keep housekeeping and Zenoh frames from starving under load.
+            // Bounded batches keep events and Zenoh frames from starving under load.
             for _ in 0..1024 {
                 match frames.receive() {
                     Ok(Some(sample)) => {
                         busy = true;
                         let frame: SkeletonFrame = *sample;
                         drop(sample);
-                        if let Err(why) = engine.on_frame(&frame, now_ns(), Instant::now(), &mut outputs) {
-                            log_rejection(&engine, frame.stream_id, &why);
+                        if !hand(shard(frame.stream_id), Input::Frame(frame, now_ns())) {
+                            return Ok(());
                         }
-                        ctx.publish(&mut outputs);
                     }
                     Ok(None) => break,
                     Err(e) => {
@@ -351,8 +438,9 @@ fn engine_loop(
                     }
                     Some(IngestEventKind::Stopped) => {
                         info!(source = format!("{:#x}", event.source_id), pid = event.pid, "capture source stopped");
-                        engine.on_source_stopped(event.source_id, &mut outputs);
-                        ctx.publish(&mut outputs);
+                        for w in 0..workers.len() {
+                            hand(w, Input::SourceStopped(event.source_id));
+                        }
                     }
                     None => warn!(kind = event.kind, "unknown ingest event ignored"),
                 }
@@ -363,34 +451,17 @@ fn engine_loop(
             busy = true;
             match SkeletonFrame::from_bytes(&bytes) {
                 Ok(frame) => {
-                    if let Err(why) = engine.on_frame(&frame, now_ns(), Instant::now(), &mut outputs) {
-                        log_rejection(&engine, frame.stream_id, &why);
-                    }
-                    ctx.publish(&mut outputs);
+                    hand(shard(frame.stream_id), Input::Frame(frame, now_ns()));
                 }
                 Err(e) => {
-                    engine.count_bad_payload();
-                    let n = engine.counters().payloads_rejected;
-                    if n.is_power_of_two() {
-                        warn!(count = n, "Zenoh frame payload rejected: {e}");
-                    }
+                    debug!("Zenoh frame payload rejected: {e}");
+                    hand(0, Input::BadPayload);
                 }
             }
-        }
-        let now = Instant::now();
-        if now.duration_since(last_housekeeping) >= HOUSEKEEPING {
-            last_housekeeping = now;
-            engine.expire_idle(now, &mut outputs);
-            ctx.publish(&mut outputs);
-            ctx.refresh_status(&engine, now);
         }
         if !busy {
             std::thread::sleep(IDLE_POLL);
         }
     }
-    // Nothing accepted is lost on shutdown: open streams get their final recognition.
-    engine.close_all(PredictionKind::FinalExpired, &mut outputs);
-    ctx.publish(&mut outputs);
-    ctx.refresh_status(&engine, Instant::now());
     Ok(())
 }
