@@ -12,8 +12,12 @@ use clap::{Parser, Subcommand};
 use tracing_subscriber::EnvFilter;
 
 #[derive(Parser, Debug)]
-#[command(name = "asom", version, about, long_about = None)]
+#[command(name = "asom", version, about, long_about = None, args_override_self = true)]
 struct Cli {
+    /// Read flags from a TOML file, one `flag-name = value` per line (e.g. `predict-every = 5`,
+    /// `listen = ["tcp/127.0.0.1:7447"]`); flags after it override the file.
+    #[arg(long, global = true, value_name = "FILE")]
+    settings: Option<std::path::PathBuf>,
     /// More log output (-v info, -vv debug); ASOM_LOG overrides, e.g. ASOM_LOG=asom=debug.
     #[arg(long, short, action = clap::ArgAction::Count, global = true)]
     verbose: u8,
@@ -48,7 +52,14 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let args = match asom_link::expand_settings(std::env::args_os().collect()) {
+        Ok(args) => args,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let cli = Cli::parse_from(args);
     // The daemons say what they are doing at info; the offline commands only warn.
     let daemon = matches!(cli.command, Command::Recognizer(_) | Command::Ingest(_));
     let level = match cli.verbose {

@@ -27,7 +27,7 @@ fn write(dir: &Path, name: &str, text: &str) -> String {
 fn help_names_every_subcommand() {
     let o = asom(&["--help"]);
     assert!(o.status.success());
-    for sub in ["demo", "train", "eval", "info", "config"] {
+    for sub in ["demo", "train", "eval", "info", "config", "recognizer", "ingest", "watch", "record", "status", "--settings"] {
         assert!(stdout(&o).contains(sub), "--help does not mention {sub}");
     }
 }
@@ -148,4 +148,25 @@ fn reproduce_writes_results_for_every_run() {
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();
     assert!(md.contains("## Table 2, paper protocol") && md.contains("## Table 3, cross-subject protocol"), "{md}");
     assert!(md.contains("| synthetic |"), "{md}");
+}
+
+#[test]
+fn a_settings_file_sets_flags_and_later_flags_override_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write(dir.path(), "small.toml", SMALL);
+    let model = dir.path().join("m.asom").display().to_string();
+    let settings = write(
+        dir.path(),
+        "train.toml",
+        &format!("config = {config:?}\nout = {model:?}\nseed = 9\nsubjects = 3\ntest-subjects = [3]\nrepetitions = 1\njson = true\n"),
+    );
+    let o = asom(&["train", "--settings", &settings, "--seed", "4"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(summary["seed"], 4, "the flag after --settings wins");
+    assert_eq!(summary["training_sequences"], 16);
+    let bad = write(dir.path(), "bad.toml", "[recognizer]\nmodel = 1\n");
+    let o = asom(&["recognizer", "--settings", &bad]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("bad.toml"), "{}", stderr(&o));
 }

@@ -2,7 +2,7 @@
 use clap::Parser;
 
 #[derive(Parser)]
-#[command(name = "asom-ingest", version, about = "Publishes skeleton frames (replay, synthetic or JSON Lines) to the recognizer")]
+#[command(args_override_self = true, name = "asom-ingest", version, about = "Publishes skeleton frames (replay, synthetic or JSON Lines) to the recognizer")]
 struct Cli {
     #[command(flatten)]
     args: asom_ingest::IngestArgs,
@@ -10,7 +10,14 @@ struct Cli {
 
 fn main() -> std::process::ExitCode {
     asom_link::init_logging(&std::env::var("ASOM_LOG").unwrap_or_else(|_| "info".into()));
-    match asom_ingest::run(Cli::parse().args) {
+    match asom_ingest::run(Cli::parse_from(match asom_link::expand_settings(std::env::args_os().collect()) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return std::process::ExitCode::FAILURE;
+        }
+    })
+    .args) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("asom-ingest: {e:#}");

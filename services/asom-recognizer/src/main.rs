@@ -2,7 +2,7 @@
 use clap::Parser;
 
 #[derive(Parser)]
-#[command(name = "asom-recognizer", version, about = "Predicts intended actions from skeleton streams and publishes them over Zenoh")]
+#[command(args_override_self = true, name = "asom-recognizer", version, about = "Predicts intended actions from skeleton streams and publishes them over Zenoh")]
 struct Cli {
     #[command(flatten)]
     args: asom_recognizer::RecognizerArgs,
@@ -10,7 +10,14 @@ struct Cli {
 
 fn main() -> std::process::ExitCode {
     tracing_subscriber_init();
-    match asom_recognizer::run(Cli::parse().args) {
+    match asom_recognizer::run(Cli::parse_from(match asom_link::expand_settings(std::env::args_os().collect()) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return std::process::ExitCode::FAILURE;
+        }
+    })
+    .args) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("asom-recognizer: {e:#}");
