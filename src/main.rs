@@ -63,8 +63,9 @@ fn main() -> ExitCode {
     // The daemons say what they are doing at info; the offline commands only warn.
     let daemon = matches!(cli.command, Command::Recognizer(_) | Command::Ingest(_));
     let level = match cli.verbose {
-        0 if daemon => "info",
-        0 => "warn",
+        // Zenoh warns when a consumer opens before its recognizer is up: expected, not news.
+        0 if daemon => "info,zenoh=warn",
+        0 => "warn,zenoh=error",
         1 => "info",
         _ => "debug",
     };

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context, Result};
 use asom_link::{KeyArgs, Role, ZenohArgs};
-use asom_proto::{decode, now_ns, Keys, Prediction, SimulatedTrace, WireFormat};
+use asom_proto::{decode, now_ns, Keys, Prediction, PredictionKind, SimulatedTrace, WireFormat};
 use clap::Args;
 use serde::de::DeserializeOwned;
 use tracing::warn;
@@ -235,7 +235,11 @@ struct StreamView {
 #[derive(Default)]
 struct WatchState {
     streams: BTreeMap<u64, StreamView>,
+    /// Class names from a recognizer's status, for naming the ground truth.
+    classes: Vec<String>,
     finals: u64,
+    /// Finals of sequences cut short (expired, source stopped, length cap): not scored.
+    finals_cut: u64,
     finals_labelled: u64,
     finals_correct: u64,
     predictions: u64,
@@ -254,7 +258,9 @@ impl WatchState {
         }
         if p.kind.is_final() {
             self.finals += 1;
-            if p.true_label >= 0 {
+            if p.kind != PredictionKind::FinalEnd {
+                self.finals_cut += 1;
+            } else if p.true_label >= 0 {
                 self.finals_labelled += 1;
                 if p.true_label as u32 == p.action {
                     self.finals_correct += 1;
@@ -275,12 +281,17 @@ impl WatchState {
 
     fn summary(&self) -> String {
         let accuracy = if self.finals_labelled > 0 {
-            format!(", {:.1} % correct of {} labelled", 100.0 * self.finals_correct as f64 / self.finals_labelled as f64, self.finals_labelled)
+            format!(
+                ", {:.1} % correct of {} complete labelled sequences",
+                100.0 * self.finals_correct as f64 / self.finals_labelled as f64,
+                self.finals_labelled
+            )
         } else {
             String::new()
         };
+        let cut = if self.finals_cut > 0 { format!(" ({} cut short)", self.finals_cut) } else { String::new() };
         format!(
-            "{} predictions, {} final recognitions{accuracy}; latency capture->here p50 {:.2} ms, p99 {:.2} ms; recognizers alive: {}{}",
+            "{} predictions, {} final recognitions{cut}{accuracy}; latency capture->here p50 {:.2} ms, p99 {:.2} ms; recognizers alive: {}{}",
             self.predictions,
             self.finals,
             self.percentile(0.5),
@@ -288,6 +299,23 @@ impl WatchState {
             if self.recognizers.alive.is_empty() { "none".to_string() } else { self.recognizers.alive.iter().cloned().collect::<Vec<_>>().join(", ") },
             if self.undecodable > 0 { format!("; {} undecodable", self.undecodable) } else { String::new() },
         )
+    }
+
+    fn class_name(&self, label: i32) -> String {
+        self.classes.get(label as usize).cloned().unwrap_or_else(|| format!("#{label}"))
+    }
+
+    /// One line for a final recognition (the plain-text view).
+    fn final_line(&self, p: &Prediction) -> String {
+        let truth = if p.true_label >= 0 { format!(" (truth: {})", self.class_name(p.true_label)) } else { String::new() };
+        let how = match p.kind {
+            PredictionKind::FinalEnd => String::new(),
+            PredictionKind::FinalExpired => ", stream went idle".into(),
+            PredictionKind::FinalSourceStopped => ", capture stopped".into(),
+            PredictionKind::FinalLengthCap => ", length cap".into(),
+            PredictionKind::Partial => ", partial".into(),
+        };
+        format!("stream {:>4}: {} after {} frames{how}{truth}", p.stream_id, p.action_name, p.frames_observed)
     }
 
     fn render(&self, rows: usize) -> String {
@@ -301,7 +329,7 @@ impl WatchState {
             let score = p.scores.get(p.action as usize).copied().unwrap_or(f32::NAN);
             let kind = if p.kind.is_final() { "final" } else { "partial" };
             let truth = if p.true_label >= 0 {
-                if p.true_label as u32 == p.action { "ok".to_string() } else { format!("was #{}", p.true_label) }
+                if p.true_label as u32 == p.action { "ok".to_string() } else { format!("was {}", self.class_name(p.true_label)) }
             } else {
                 String::new()
             };
@@ -316,6 +344,15 @@ impl WatchState {
         }
         s
     }
+}
+
+/// The class names of a recognizer's model, from its status queryable.
+async fn query_classes(session: &zenoh::Session, keys: &Keys, id: &str) -> Option<Vec<String>> {
+    let replies = session.get(keys.recognizer_status(id)).timeout(Duration::from_secs(2)).await.ok()?;
+    let reply = replies.recv_async().await.ok()?;
+    let sample = reply.result().ok()?;
+    let status: asom_proto::RecognizerStatus = decode(&sample.payload().to_bytes(), WireFormat::Json).ok()?;
+    Some(status.model.classes)
 }
 
 pub fn watch(args: &WatchArgs) -> Result<()> {
@@ -349,8 +386,7 @@ pub fn watch(args: &WatchArgs) -> Result<()> {
                     match decode_sample::<Prediction>(&sample) {
                         Ok(p) => {
                             if !terminal && p.kind.is_final() {
-                                let truth = if p.true_label >= 0 { format!(" (truth #{})", p.true_label) } else { String::new() };
-                                println!("stream {:>4}: {} after {} frames{truth}", p.stream_id, p.action_name, p.frames_observed);
+                                println!("{}", state.final_line(&p));
                             }
                             state.take(p);
                         }
@@ -361,6 +397,9 @@ pub fn watch(args: &WatchArgs) -> Result<()> {
                 s = alive.recv_async() => {
                     let Ok(sample) = s else { break };
                     let (id, up) = state.recognizers.update(&sample);
+                    if up && state.classes.is_empty() {
+                        state.classes = query_classes(&session, &keys, &id).await.unwrap_or_default();
+                    }
                     let event = format!("recognizer {id} {}", if up { "is up" } else { "went away" });
                     if !terminal { println!("{event}"); }
                     state.events.push(event);
