@@ -306,7 +306,7 @@ fn either_process_restarts_after_kill_9_without_clean_up() {
     ingest.signal(libc::SIGKILL);
     ingest.wait_exit(Duration::from_secs(5));
     let until = Instant::now() + Duration::from_secs(10);
-    while net.status()["streams"].as_array().unwrap().len() > 0 {
+    while !net.status()["streams"].as_array().unwrap().is_empty() {
         assert!(Instant::now() < until, "orphaned streams never expired");
         std::thread::sleep(Duration::from_millis(200));
     }

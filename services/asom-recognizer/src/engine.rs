@@ -396,19 +396,16 @@ fn predict_stream(
     let observed = stream.winners.len();
     let mut winners = stream.winners.clone();
     let mut activity = None;
-    match (model.asom(), &stream.asom_state) {
-        (Some(asom), Some(state)) => {
-            let steps = if kind == PredictionKind::Partial { (horizon as usize).saturating_sub(observed) } else { 0 };
-            let mut imagined = state.clone();
-            for _ in 0..steps {
-                winners.push(asom.imagine(&mut imagined));
-            }
-            if with_activity {
-                activity = Some(imagined.total.clone());
-            }
+    // The SOM baseline has no feedback: it can only classify what it saw.
+    if let (Some(asom), Some(state)) = (model.asom(), &stream.asom_state) {
+        let steps = if kind == PredictionKind::Partial { (horizon as usize).saturating_sub(observed) } else { 0 };
+        let mut imagined = state.clone();
+        for _ in 0..steps {
+            winners.push(asom.imagine(&mut imagined));
         }
-        // The SOM baseline has no feedback: it can only classify what it saw.
-        _ => {}
+        if with_activity {
+            activity = Some(imagined.total.clone());
+        }
     }
     let recognition = model.classify_trajectory(&winners);
     let simulated = winners.len() - observed;

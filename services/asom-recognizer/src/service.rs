@@ -260,7 +260,9 @@ async fn wait_for_signal() {
     }
 }
 
-/// What the receiving thread hands a worker.
+/// What the receiving thread hands a worker. Frames travel by value, so the hot path
+/// allocates nothing; the other variants are rare.
+#[allow(clippy::large_enum_variant)]
 enum Input {
     Frame(SkeletonFrame, u64),
     SourceStopped(u64),
