@@ -1,0 +1,74 @@
+//! Fuzzing of everything a peer can send us, bounded so it runs in CI: frame bytes (both
+//! transports carry the same 584-byte record) and the Zenoh payloads of every message type.
+//! The property: hostile bytes give an error or a value, never a panic, and the frame codec is
+//! lossless.
+
+use asom_proto::frame::FRAME_BYTES;
+use asom_proto::{decode, encode, Prediction, PredictionKind, RecognizerStatus, SimulatedTrace, SkeletonFrame, WireFormat};
+use proptest::prelude::*;
+
+fn prediction() -> Prediction {
+    Prediction {
+        stream_id: 3,
+        body_id: 1,
+        frame_sequence: 9,
+        kind: PredictionKind::Partial,
+        frames_observed: 10,
+        frames_simulated: 30,
+        simulated_fraction: 0.75,
+        action: 2,
+        action_name: "clap".into(),
+        scores: vec![0.1, 0.2, 0.7],
+        true_label: -1,
+        model_id: 77,
+        capture_time_ns: 1,
+        received_time_ns: 2,
+        published_time_ns: 3,
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(2000))]
+
+    #[test]
+    fn any_bytes_parse_or_fail_as_a_frame_and_round_trip_bit_exactly(bytes in prop::collection::vec(any::<u8>(), 0..700)) {
+        match SkeletonFrame::from_bytes(&bytes) {
+            Ok(frame) => {
+                prop_assert_eq!(bytes.len(), FRAME_BYTES);
+                prop_assert_eq!(&frame.to_bytes()[..], &bytes[..]);
+                let _ = frame.validate(); // any outcome, no panic
+            }
+            Err(_) => prop_assert_ne!(bytes.len(), FRAME_BYTES),
+        }
+    }
+
+    #[test]
+    fn frames_of_exactly_the_right_size_validate_without_panicking(bytes in prop::collection::vec(any::<u8>(), FRAME_BYTES..=FRAME_BYTES)) {
+        let frame = SkeletonFrame::from_bytes(&bytes).unwrap();
+        if let Ok(layout) = frame.validate() {
+            prop_assert!(frame.joints().iter().flatten().all(|v| v.is_finite()));
+            prop_assert_eq!(frame.joint_count as usize, layout.joint_count());
+        }
+    }
+
+    #[test]
+    fn random_payloads_never_panic_any_decoder(bytes in prop::collection::vec(any::<u8>(), 0..2048)) {
+        for format in [WireFormat::Bincode, WireFormat::Json] {
+            let _ = decode::<Prediction>(&bytes, format);
+            let _ = decode::<SimulatedTrace>(&bytes, format);
+            let _ = decode::<RecognizerStatus>(&bytes, format);
+        }
+    }
+
+    #[test]
+    fn mutated_predictions_decode_or_fail_cleanly(flips in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..8), cut in any::<prop::sample::Index>()) {
+        let mut bytes = encode(&prediction(), WireFormat::Bincode);
+        for (at, value) in flips {
+            let i = at.index(bytes.len());
+            bytes[i] ^= value;
+        }
+        let _ = decode::<Prediction>(&bytes, WireFormat::Bincode);
+        let len = cut.index(bytes.len());
+        prop_assert!(decode::<Prediction>(&bytes[..len], WireFormat::Bincode).is_err() || len == bytes.len());
+    }
+}
