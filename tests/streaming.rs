@@ -401,3 +401,45 @@ fn python_examples_publish_frames_and_decode_predictions() {
     recognizer.signal(libc::SIGTERM);
     assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
 }
+
+#[test]
+fn a_stalled_consumer_cannot_hold_the_recognizer_back() {
+    let net = net("stalled");
+    let mut recognizer = net.recognizer(&[]);
+    // A consumer that takes one sample and then never returns from its callback: its Zenoh
+    // session stops reading, its queue at the recognizer fills, and the recognizer drops for
+    // it (congestion control Drop) instead of waiting.
+    let endpoint = net.endpoint.clone();
+    let (stalled_tx, stalled_rx) = std::sync::mpsc::channel::<()>();
+    let stalled = std::thread::spawn(move || {
+        use zenoh::Wait;
+        let mut config = zenoh::Config::default();
+        config.insert_json5("mode", "\"peer\"").unwrap();
+        config.insert_json5("scouting/multicast/enabled", "false").unwrap();
+        config.insert_json5("listen/endpoints", "[]").unwrap();
+        config.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
+        let session = zenoh::open(config).wait().unwrap();
+        let gate = std::sync::Mutex::new(Some(stalled_tx));
+        let _subscriber = session
+            .declare_subscriber("asom/**")
+            .callback(move |_sample| {
+                if let Some(tx) = gate.lock().unwrap().take() {
+                    let _ = tx.send(());
+                }
+                std::thread::sleep(Duration::from_secs(3600));
+            })
+            .wait()
+            .unwrap();
+        std::thread::sleep(Duration::from_secs(3600));
+    });
+    let (mut record, out) = net.record("finals.jsonl");
+    net.replay();
+    stalled_rx.recv_timeout(Duration::from_secs(30)).expect("the stalled consumer got its first sample");
+    let status = net.wait_accepted(total_frames());
+    assert_eq!(status["counters"]["frames_missing"], 0, "{}", status["counters"]);
+    recognizer.signal(libc::SIGTERM);
+    assert!(recognizer.wait_exit(Duration::from_secs(15)).success(), "shutdown is not held up by the stalled consumer");
+    assert!(record.wait_exit(Duration::from_secs(10)).success());
+    assert_matches_offline(&finals(&out), 0);
+    drop(stalled); // the thread sleeps on; the test process exits under it
+}
