@@ -49,6 +49,8 @@ enum Command {
     Record(cli::consumers::RecordArgs),
     /// Ask the running recognizers for their model, streams and counters (JSON).
     Status(cli::consumers::StatusArgs),
+    /// Drive N synthetic streams through the real processes and measure every hop.
+    Loadtest(cli::loadtest::LoadtestArgs),
 }
 
 fn main() -> ExitCode {
@@ -84,6 +86,7 @@ fn main() -> ExitCode {
         Command::Watch(args) => cli::consumers::watch(args),
         Command::Record(args) => cli::consumers::record(args),
         Command::Status(args) => cli::consumers::status(args),
+        Command::Loadtest(args) => cli::loadtest::run(args),
         Command::Config => {
             print!("{}", asom_model::PipelineConfig::default().to_toml());
             Ok(())

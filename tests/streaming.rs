@@ -443,3 +443,28 @@ fn a_stalled_consumer_cannot_hold_the_recognizer_back() {
     assert_matches_offline(&finals(&out), 0);
     drop(stalled); // the thread sleeps on; the test process exits under it
 }
+
+#[test]
+fn the_load_test_measures_every_hop_and_plots_latency() {
+    let net = net("load");
+    let port = net.endpoint.rsplit(':').next().unwrap().to_string();
+    let out = net.dir.join("out");
+    let o = run(asom()
+        .args(["loadtest", "--model", &trained().model, "--streams", "6", "--fps", "30", "--seconds", "2", "--port", &port])
+        .args(["--out-dir", out.to_str().unwrap(), "--json"]));
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let hops = &report["hops"];
+    let sent = hops["frames_sent_by_ingest"].as_u64().unwrap();
+    // 6 streams x 30 fps x 2 s, give or take the last frame period.
+    assert!((350..=361).contains(&sent), "{hops}");
+    assert_eq!(hops["frames_received_by_recognizer"], sent, "{hops}");
+    assert_eq!(hops["lost_ingest_to_recognizer"], 0);
+    assert_eq!(hops["frames_missing_at_recognizer"], 0);
+    assert_eq!(hops["lost_recognizer_to_subscriber"], 0, "{hops}");
+    assert!(hops["predictions_received"].as_u64().unwrap() >= sent);
+    assert!(report["latency_ms"]["p50"].as_f64().unwrap() > 0.0);
+    assert!(report["recognizer"]["peak_rss_mib"].as_f64().unwrap() > 1.0);
+    let png = std::fs::read(out.join("latency.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    assert!(out.join("loadtest.json").exists());
+}

@@ -18,17 +18,19 @@ pub struct LivePlan {
     pub quiet: bool,
 }
 
-/// Child processes that are stopped (SIGTERM, then SIGKILL) if the demo fails half way.
-struct Children(Vec<(&'static str, Child)>);
+/// Child processes that are stopped (SIGTERM, then SIGKILL) when dropped: on success once
+/// they are done, and if the run fails half way.
+#[derive(Default)]
+pub struct Children(Vec<(&'static str, Child)>);
 
 impl Children {
-    fn spawn(&mut self, name: &'static str, command: &mut Command) -> Result<()> {
+    pub fn spawn(&mut self, name: &'static str, command: &mut Command) -> Result<()> {
         let child = command.spawn().with_context(|| format!("starting the {name}"))?;
         self.0.push((name, child));
         Ok(())
     }
 
-    fn get(&mut self, name: &str) -> &mut Child {
+    pub fn get(&mut self, name: &str) -> &mut Child {
         &mut self.0.iter_mut().find(|(n, _)| *n == name).expect("spawned").1
     }
 }

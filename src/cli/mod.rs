@@ -3,6 +3,8 @@
 pub mod consumers;
 pub mod demo;
 pub mod live;
+pub mod loadtest;
+pub mod plot;
 pub mod progress;
 pub mod reproduce;
 pub mod train;

@@ -200,6 +200,8 @@ pub fn run(args: IngestArgs) -> Result<()> {
     sink.announce(IngestEvent::new(source_id, IngestEventKind::Stopped));
     let sent = sent?;
     info!(frames = sent, "ingest stopped");
+    // One machine-readable line on stdout for load tests: how many frames left this hop.
+    println!("{}", serde_json::json!({ "ingest_summary": { "frames_sent": sent, "source_id": source_id } }));
     // Give the last samples and the stop event time to be picked up before the publisher goes.
     std::thread::sleep(Duration::from_millis(50));
     Ok(())
