@@ -116,6 +116,15 @@ struct Report {
     subscriber: ProcessUse,
     /// Per half second of capture time: (seconds, p50, p99, max) latency in ms.
     latency_over_time: Vec<(f64, f64, f64, f64)>,
+    /// The recognizer's resident memory (MiB) sampled about once a second: (seconds, MiB).
+    recognizer_memory_over_time: Vec<(f64, f64)>,
+}
+
+/// Current resident memory of a process in MiB.
+fn resident_mib(pid: u32) -> Option<f64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let kib: f64 = status.lines().find(|l| l.starts_with("VmRSS:"))?.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
 }
 
 pub fn run(args: &LoadtestArgs) -> Result<()> {
@@ -173,9 +182,17 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         .context("starting the ingest")?;
     let started = Instant::now();
     let mut ingest_use = ProcessUse::default();
+    let mut memory = Vec::new();
+    let mut last_memory = Instant::now() - Duration::from_secs(1);
     let status = loop {
         if let Some(u) = process_use(ingest.id()) {
             ingest_use = u;
+        }
+        if last_memory.elapsed() >= Duration::from_secs(1) {
+            last_memory = Instant::now();
+            if let Some(m) = resident_mib(recognizer_pid) {
+                memory.push((started.elapsed().as_secs_f64(), m));
+            }
         }
         if let Some(status) = ingest.try_wait()? {
             break status;
@@ -257,6 +274,7 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         ingest: ingest_use,
         subscriber: subscriber_use,
         latency_over_time: over_time,
+        recognizer_memory_over_time: memory,
     };
     std::fs::write(args.out_dir.join("loadtest.json"), serde_json::to_string_pretty(&report)?)?;
     let plot = args.out_dir.join("latency.png");
@@ -278,6 +296,19 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         ],
         true,
     )?;
+    let memory_plot = args.out_dir.join("memory.png");
+    super::plot::lines(
+        &memory_plot,
+        &format!("recognizer memory, {title}"),
+        "time (s)",
+        "resident memory (MiB)",
+        &[super::plot::Series {
+            name: "RSS",
+            points: report.recognizer_memory_over_time.clone(),
+            colour: plotters::style::RGBColor(44, 160, 44),
+        }],
+        false,
+    )?;
     if args.json {
         return super::print_json(&report);
     }
@@ -296,7 +327,7 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     for (name, u) in [("recognizer", report.recognizer), ("ingest", report.ingest), ("subscriber", report.subscriber)] {
         println!("  {name:<10} {:6.1} CPU s, peak {:6.1} MiB", u.cpu_seconds, u.peak_rss_mib);
     }
-    println!("  wrote {} and {}", args.out_dir.join("loadtest.json").display(), plot.display());
+    println!("  wrote {}, {} and {}", args.out_dir.join("loadtest.json").display(), plot.display(), memory_plot.display());
     Ok(())
 }
 
