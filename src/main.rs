@@ -51,6 +51,8 @@ enum Command {
     Status(cli::consumers::StatusArgs),
     /// Drive N synthetic streams through the real processes and measure every hop.
     Loadtest(cli::loadtest::LoadtestArgs),
+    /// A Zenoh router (loopback by default) for recognizers and consumers on several machines.
+    Router(cli::router::RouterArgs),
 }
 
 fn main() -> ExitCode {
@@ -63,7 +65,7 @@ fn main() -> ExitCode {
     };
     let cli = Cli::parse_from(args);
     // The daemons say what they are doing at info; the offline commands only warn.
-    let daemon = matches!(cli.command, Command::Recognizer(_) | Command::Ingest(_));
+    let daemon = matches!(cli.command, Command::Recognizer(_) | Command::Ingest(_) | Command::Router(_));
     let level = match cli.verbose {
         // Zenoh warns when a consumer opens before its recognizer is up: expected, not news.
         0 if daemon => "info,zenoh=warn",
@@ -87,6 +89,7 @@ fn main() -> ExitCode {
         Command::Record(args) => cli::consumers::record(args),
         Command::Status(args) => cli::consumers::status(args),
         Command::Loadtest(args) => cli::loadtest::run(args),
+        Command::Router(args) => cli::router::run(args),
         Command::Config => {
             print!("{}", asom_model::PipelineConfig::default().to_toml());
             Ok(())

@@ -468,3 +468,127 @@ fn the_load_test_measures_every_hop_and_plots_latency() {
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     assert!(out.join("loadtest.json").exists());
 }
+
+fn free_endpoint() -> String {
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// `asom router`, returned once it accepts connections.
+fn router(endpoint: &str) -> Proc {
+    let p = Proc(asom().args(["router", "--listen", endpoint]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap());
+    let address = endpoint.trim_start_matches("tcp/").to_string();
+    wait_until(Duration::from_secs(20), "the router to listen", || std::net::TcpStream::connect(&address).is_ok());
+    p
+}
+
+fn finals_of_file(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|v| v.get("prediction").cloned())
+        .collect()
+}
+
+fn wait_until(limit: Duration, what: &str, mut done: impl FnMut() -> bool) {
+    let until = Instant::now() + limit;
+    while !done() {
+        assert!(Instant::now() < until, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// Two recognizers behind a router share the streams (each served exactly once), a stream
+/// moves to the survivor when its recognizer is killed, and everyone resumes after the router
+/// itself is killed and restarted.
+#[test]
+fn recognizers_behind_a_router_share_streams_take_over_and_survive_a_router_restart() {
+    let dir = trained().dir.join("router");
+    std::fs::create_dir_all(&dir).unwrap();
+    let hub = free_endpoint();
+    let _router = router(&hub);
+    let mut router_proc = Some(_router);
+    let recognizer = |id: &str| {
+        let log = std::fs::File::create(dir.join(format!("recognizer-{id}.log"))).unwrap();
+        Proc(
+            asom()
+                .args(["recognizer", "--model", &trained().model, "--id", id, "--zenoh-mode", "client", "--connect", &hub])
+                .args(["--no-iceoryx", "--zenoh-frames", "--share-with-peers", "--idle-timeout", "1"])
+                .stdout(Stdio::null())
+                .stderr(log)
+                .spawn()
+                .unwrap(),
+        )
+    };
+    let mut a = recognizer("a");
+    let mut b = recognizer("b");
+    let out = dir.join("finals.jsonl");
+    let _record = Proc(
+        asom()
+            .args(["record", "--finals-only", "--connect", &hub, "--duration", "120", "--out", out.to_str().unwrap()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    wait_until(Duration::from_secs(30), "record to see both recognizers", || {
+        let text = std::fs::read_to_string(&out).unwrap_or_default();
+        text.contains("\"recognizer\":\"a\"") && text.contains("\"recognizer\":\"b\"")
+    });
+    std::thread::sleep(Duration::from_secs(1)); // the recognizers see each other too
+    let ingest = |extra: &[&str]| {
+        let mut c = asom();
+        c.args(["ingest", "--transport", "zenoh", "--connect", &hub]).args(extra).stdout(Stdio::null()).stderr(Stdio::null());
+        c
+    };
+
+    // 1. Sharing: every replayed sequence is recognised exactly once, by one of the two.
+    run(ingest(&["--source", "replay", "--concurrency", "8"]).args(DATA));
+    wait_until(Duration::from_secs(20), "24 finals", || finals_of_file(&out).iter().filter(|p| p["kind"] == "final_end").count() >= TEST_SEQUENCES);
+    std::thread::sleep(Duration::from_millis(500));
+    assert_matches_offline(&finals_of_file(&out), 0);
+    let mut statuses: Vec<serde_json::Value> = Vec::new();
+    wait_until(Duration::from_secs(20), "both recognizers to answer status", || {
+        statuses = serde_json::from_slice(&run(asom().args(["status", "--connect", &hub])).stdout).unwrap();
+        statuses.len() == 2
+    });
+    let accepted: Vec<u64> = statuses.iter().map(|s| s["counters"]["frames_accepted"].as_u64().unwrap()).collect();
+    assert!(accepted.iter().all(|&n| n > 0), "both recognizers served streams: {accepted:?}");
+    assert_eq!(accepted.iter().sum::<u64>(), total_frames(), "no frame served twice or lost: {accepted:?}");
+
+    // 2. Take-over: kill one mid-stream; its streams go on at the other.
+    let mut long = Proc(ingest(&["--source", "synthetic", "--streams", "8", "--duration", "8", "--stream-base", "500"]).args(DATA).spawn().unwrap());
+    std::thread::sleep(Duration::from_secs(2));
+    a.signal(libc::SIGKILL);
+    a.wait_exit(Duration::from_secs(5));
+    let killed_at = asom_proto::now_ns();
+    assert!(long.wait_exit(Duration::from_secs(30)).success());
+    std::thread::sleep(Duration::from_secs(2));
+    let all = finals_of_file(&out);
+    for stream in 500..508u64 {
+        let later = all.iter().filter(|p| p["stream_id"] == stream && p["kind"] == "final_end" && p["capture_time_ns"].as_u64().unwrap() > killed_at + 1_500_000_000);
+        assert!(later.count() >= 1, "stream {stream} was not served after its recognizer died");
+    }
+    let mut seen = std::collections::HashSet::new();
+    for p in all.iter().filter(|p| p["kind"] == "final_end") {
+        assert!(seen.insert((p["stream_id"].as_u64(), p["frame_sequence"].as_u64())), "a sequence was recognised twice: {p}");
+    }
+
+    // 3. The router dies and comes back: recognizer, ingest and record reconnect by themselves.
+    let mut again = Proc(ingest(&["--source", "synthetic", "--streams", "4", "--duration", "10", "--stream-base", "600"]).args(DATA).spawn().unwrap());
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut r = router_proc.take().unwrap();
+    r.signal(libc::SIGKILL);
+    r.wait_exit(Duration::from_secs(5));
+    std::thread::sleep(Duration::from_millis(500));
+    let _router_again = router(&hub);
+    let restarted_at = asom_proto::now_ns();
+    assert!(again.wait_exit(Duration::from_secs(30)).success());
+    std::thread::sleep(Duration::from_secs(2));
+    let all = finals_of_file(&out);
+    let resumed = all.iter().filter(|p| (600..604).contains(&p["stream_id"].as_u64().unwrap()) && p["capture_time_ns"].as_u64().unwrap() > restarted_at + 2_000_000_000).count();
+    assert!(resumed >= 4, "after the router restart only {resumed} finals arrived");
+    b.signal(libc::SIGTERM);
+    assert!(b.wait_exit(Duration::from_secs(10)).success());
+}

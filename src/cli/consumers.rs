@@ -164,6 +164,10 @@ pub fn record(args: &RecordArgs) -> Result<()> {
                                 v["consumer_time_ns"] = now_ns().into();
                                 writeln!(out, "{}", serde_json::json!({ "prediction": v }))?;
                             }
+                            // Finals are what a reader of the file waits for: on disk at once.
+                            if is_final {
+                                out.flush()?;
+                            }
                         }
                         Err(e) => { bad += 1; warn!(bad, "undecodable prediction: {e}"); }
                     }
@@ -449,11 +453,16 @@ pub fn status(args: &StatusArgs) -> Result<()> {
     let answers = rt.block_on(async {
         let session = zenoh::open(args.zenoh.config(Role::Client)?).await.map_err(|e| anyhow!("opening Zenoh: {e}"))?;
         let until = Instant::now() + Duration::from_secs_f64(args.timeout);
+        // A query reaches the queryables this session knows of: give the routing a moment to
+        // learn them all, or a freshly opened session hears only the nearest recognizer.
+        tokio::time::sleep(Duration::from_millis(300).min(until.saturating_duration_since(Instant::now()))).await;
         let mut answers = Vec::new();
         // A freshly opened peer may not have met the recognizer yet: ask until someone answers.
         while answers.is_empty() && Instant::now() < until {
             let replies = session
                 .get(keys.all_recognizer_status())
+                // Every recognizer answers, not just the nearest.
+                .target(zenoh::query::QueryTarget::All)
                 .timeout(until.saturating_duration_since(Instant::now()).min(Duration::from_secs(1)))
                 .await
                 .map_err(|e| anyhow!("querying {}: {e}", keys.all_recognizer_status()))?;

@@ -336,7 +336,7 @@ fn wait_for_status(rt: &tokio::runtime::Runtime, session: &zenoh::Session, keys:
     let until = Instant::now() + limit;
     while Instant::now() < until {
         let found = rt.block_on(async {
-            let replies = session.get(keys.all_recognizer_status()).timeout(Duration::from_millis(500)).await.ok()?;
+            let replies = session.get(keys.all_recognizer_status()).target(zenoh::query::QueryTarget::All).timeout(Duration::from_millis(500)).await.ok()?;
             while let Ok(reply) = replies.recv_async().await {
                 if let Ok(sample) = reply.result() {
                     if let Ok(s) = decode::<RecognizerStatus>(&sample.payload().to_bytes(), WireFormat::Json) {

@@ -5,6 +5,7 @@ pub mod demo;
 pub mod live;
 pub mod loadtest;
 pub mod plot;
+pub mod router;
 pub mod progress;
 pub mod reproduce;
 pub mod train;

@@ -110,7 +110,13 @@ fn random_source_id() -> u64 {
 
 enum Sink {
     Iceoryx { ports: iceoryx::Ports, frames: iceoryx::FramePublisher, events: iceoryx::EventPublisher },
-    Zenoh { session: zenoh::Session, keys: Keys, _runtime: tokio::runtime::Runtime },
+    Zenoh {
+        session: zenoh::Session,
+        keys: Keys,
+        /// Publisher on one frame key, only to ask whether a recognizer subscribes.
+        probe: zenoh::pubsub::Publisher<'static>,
+        _runtime: tokio::runtime::Runtime,
+    },
 }
 
 impl Sink {
@@ -140,7 +146,7 @@ impl Sink {
     fn subscribers(&self) -> usize {
         match self {
             Sink::Iceoryx { ports, .. } => ports.frames.dynamic_config().number_of_subscribers(),
-            Sink::Zenoh { .. } => 1,
+            Sink::Zenoh { probe, .. } => probe.matching_status().wait().map_or(0, |m| usize::from(m.matching())),
         }
     }
 }
@@ -176,7 +182,11 @@ pub fn run(args: IngestArgs) -> Result<()> {
             let session = zenoh::open(args.zenoh.config(Role::Client)?)
                 .wait()
                 .map_err(|e| anyhow!("opening the Zenoh session: {e}"))?;
-            Sink::Zenoh { session, keys: keys.clone(), _runtime: runtime }
+            let probe = session
+                .declare_publisher(keys.frames(args.stream_base))
+                .wait()
+                .map_err(|e| anyhow!("declaring a frame publisher: {e}"))?;
+            Sink::Zenoh { session, keys: keys.clone(), probe, _runtime: runtime }
         }
     };
 
@@ -204,6 +214,11 @@ pub fn run(args: IngestArgs) -> Result<()> {
     println!("{}", serde_json::json!({ "ingest_summary": { "frames_sent": sent, "source_id": source_id } }));
     // Give the last samples and the stop event time to be picked up before the publisher goes.
     std::thread::sleep(Duration::from_millis(50));
+    if let Sink::Zenoh { session, probe, .. } = sink {
+        // Closing flushes what is still queued for the network.
+        drop(probe);
+        session.close().wait().map_err(|e| anyhow!("closing the Zenoh session: {e}"))?;
+    }
     Ok(())
 }
 

@@ -41,6 +41,7 @@ pub enum Role {
 pub enum ZenohMode {
     Peer,
     Client,
+    Router,
 }
 
 /// Zenoh settings. A config file (JSON5, Zenoh's own format) is read first; flags override it.
@@ -95,8 +96,16 @@ impl ZenohArgs {
             let m = match mode {
                 ZenohMode::Peer => "\"peer\"",
                 ZenohMode::Client => "\"client\"",
+                ZenohMode::Router => "\"router\"",
             };
             set(&mut config, "mode", m.into())?;
+        }
+        // A client reaches everything through its router: it listens only if told to, and
+        // waits for the router (started later, or restarting) instead of giving up.
+        if self.zenoh_mode == Some(ZenohMode::Client) && self.zenoh_config.is_none() {
+            set(&mut config, "listen/endpoints", "[]".into())?;
+            set(&mut config, "connect/timeout_ms", "-1".into())?;
+            set(&mut config, "connect/exit_on_failure", "false".into())?;
         }
         if !self.listen.is_empty() {
             set(&mut config, "listen/endpoints", json_list(&self.listen))?;

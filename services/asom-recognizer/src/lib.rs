@@ -3,10 +3,12 @@
 //! [`engine`] is the logic (per-stream state, validation, predictions with internal
 //! simulation) and runs without any transport; [`service`] wires it to iceoryx2 (frames from
 //! a capture process on this machine), Zenoh (frames from other machines; predictions,
-//! traces, a liveliness token and a status queryable out) and the process's signals.
+//! traces, a liveliness token and a status queryable out) and the process's signals;
+//! [`share`] decides which streams this recognizer serves when several share a namespace.
 
 pub mod engine;
 pub mod service;
+pub mod share;
 
 pub use engine::{Engine, EngineConfig, EngineError, Output, Rejection};
 pub use service::{run, RecognizerArgs};

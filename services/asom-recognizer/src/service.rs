@@ -58,6 +58,14 @@ pub struct RecognizerArgs {
     /// Also take frames from Zenoh (`<prefix>/frames/<stream>`), for capture on other machines.
     #[arg(long)]
     pub zenoh_frames: bool,
+    /// Key expressions of the Zenoh frames to take (repeatable; default `<prefix>/frames/*`):
+    /// a static share of the streams, e.g. one capture site's.
+    #[arg(long = "frames-key")]
+    pub frames_keys: Vec<String>,
+    /// Share the streams with the other recognizers under this prefix: each stream is served
+    /// by exactly one live recognizer, and moves to a survivor when its recognizer goes.
+    #[arg(long)]
+    pub share_with_peers: bool,
     /// Do not open iceoryx2 (Zenoh frames only).
     #[arg(long)]
     pub no_iceoryx: bool,
@@ -144,35 +152,62 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
         .wait()
         .map_err(|e| anyhow!("declaring the status queryable: {e}"))?;
     let board_for_queries = board.clone();
+    // Replies carry this recognizer's own key: under the query's wildcard key every
+    // recognizer's answer would look alike and be consolidated into one.
+    let status_key = keys.recognizer_status(&id);
     runtime.spawn(async move {
         while let Ok(query) = queryable.recv_async().await {
             let body = encode(&board_for_queries.snapshot(), WireFormat::Json);
-            if let Err(e) = query.reply(query.key_expr().clone(), body).encoding(Encoding::APPLICATION_JSON).await {
+            if let Err(e) = query.reply(status_key.clone(), body).encoding(Encoding::APPLICATION_JSON).await {
                 debug!("status reply failed: {e}");
             }
         }
     });
 
     let (zenoh_frames_tx, zenoh_frames_rx) = sync_channel::<Vec<u8>>(ZENOH_FRAME_QUEUE);
-    let _frame_subscriber = if args.zenoh_frames {
-        let board = board.clone();
-        let subscriber = session
-            .declare_subscriber(keys.all_frames())
-            .callback(move |sample| {
-                match zenoh_frames_tx.try_send(sample.payload().to_bytes().into_owned()) {
+    let mut frame_subscribers = Vec::new();
+    if args.zenoh_frames {
+        let frame_keys = if args.frames_keys.is_empty() { vec![keys.all_frames()] } else { args.frames_keys.clone() };
+        for key in frame_keys {
+            let board = board.clone();
+            let tx = zenoh_frames_tx.clone();
+            let subscriber = session
+                .declare_subscriber(key.clone())
+                .callback(move |sample| match tx.try_send(sample.payload().to_bytes().into_owned()) {
                     Ok(()) => {}
                     Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
                         board.zenoh_overflow.fetch_add(1, Ordering::Relaxed);
                     }
-                }
+                })
+                .wait()
+                .map_err(|e| anyhow!("subscribing to frames on {key:?}: {e}"))?;
+            frame_subscribers.push(subscriber);
+        }
+    }
+    drop(zenoh_frames_tx);
+
+    // Who else serves this namespace, from their liveliness tokens (history: the ones already up).
+    let membership = Arc::new(std::sync::RwLock::new(crate::share::Membership::new(&id)));
+    let _peers = if args.share_with_peers {
+        let membership = membership.clone();
+        let subscriber = session
+            .liveliness()
+            .declare_subscriber(keys.all_recognizers_alive())
+            .history(true)
+            .callback(move |sample| {
+                let peer = sample.key_expr().as_str().rsplit('/').next().unwrap_or("").to_string();
+                let alive = sample.kind() == zenoh::sample::SampleKind::Put;
+                let mut m = membership.write().unwrap_or_else(|p| p.into_inner());
+                m.update(&peer, alive);
+                info!(peer, alive, members = m.members(), "recognizer membership changed");
             })
             .wait()
-            .map_err(|e| anyhow!("subscribing to {}: {e}", keys.all_frames()))?;
+            .map_err(|e| anyhow!("following the other recognizers: {e}"))?;
         Some(subscriber)
     } else {
-        drop(zenoh_frames_tx);
         None
     };
+    let share = args.share_with_peers.then_some(&*membership);
 
     let stop_on_signal = stop.clone();
     runtime.spawn(async move {
@@ -216,7 +251,7 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
         }
         let received = std::thread::Builder::new()
             .name("receive".into())
-            .spawn_scoped(scope, || receive_loop(senders, iceoryx_config.as_ref(), &keys, &node_name, zenoh_frames_rx, &stop))
+            .spawn_scoped(scope, || receive_loop(senders, iceoryx_config.as_ref(), &keys, &node_name, zenoh_frames_rx, share, &stop))
             .expect("spawning the receive thread")
             .join()
             .map_err(|_| anyhow!("the receive thread panicked"))?;
@@ -391,8 +426,11 @@ fn receive_loop(
     keys: &Keys,
     node_name: &str,
     zenoh_frames: Receiver<Vec<u8>>,
+    share: Option<&std::sync::RwLock<crate::share::Membership>>,
     stop: &AtomicBool,
 ) -> Result<()> {
+    // Frames of streams another live recognizer serves are not ours: skipped, not counted.
+    let mine = |stream: u64| share.is_none_or(|m| m.read().unwrap_or_else(|p| p.into_inner()).owns(stream));
     let ports = match iceoryx_config {
         Some(config) => Some(iceoryx::open(config, keys, node_name).map_err(|e| anyhow!(e))?),
         None => None,
@@ -418,6 +456,9 @@ fn receive_loop(
                         busy = true;
                         let frame: SkeletonFrame = *sample;
                         drop(sample);
+                        if !mine(frame.stream_id) {
+                            continue;
+                        }
                         if !hand(shard(frame.stream_id), Input::Frame(frame, now_ns())) {
                             return Ok(());
                         }
@@ -453,7 +494,9 @@ fn receive_loop(
             busy = true;
             match SkeletonFrame::from_bytes(&bytes) {
                 Ok(frame) => {
-                    hand(shard(frame.stream_id), Input::Frame(frame, now_ns()));
+                    if mine(frame.stream_id) {
+                        hand(shard(frame.stream_id), Input::Frame(frame, now_ns()));
+                    }
                 }
                 Err(e) => {
                     debug!("Zenoh frame payload rejected: {e}");

@@ -1,0 +1,38 @@
+//! `asom router`: a Zenoh router for a site without `zenohd` installed (the same protocol;
+//! `zenohd` with `deploy/zenoh/router.json5` adds TLS, passwords and access control from its
+//! config file, and so does this with `--zenoh-config`). By default it listens on
+//! tcp/127.0.0.1:7447 only, multicast scouting off.
+
+use anyhow::{anyhow, Result};
+use asom_link::{Role, ZenohArgs, ZenohMode};
+use clap::Args;
+use tracing::info;
+
+#[derive(Args, Clone, Debug)]
+pub struct RouterArgs {
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+pub fn run(args: &RouterArgs) -> Result<()> {
+    let mut zenoh = args.zenoh.clone();
+    zenoh.zenoh_mode.get_or_insert(ZenohMode::Router);
+    let config = zenoh.config(Role::Server)?;
+    let listen = config.get_json("listen/endpoints").unwrap_or_default();
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    rt.block_on(async {
+        let session = zenoh::open(config).await.map_err(|e| anyhow!("opening the Zenoh router: {e}"))?;
+        info!(listen, "router up");
+        eprintln!("asom router: listening on {listen}");
+        #[cfg(unix)]
+        {
+            use tokio::signal::unix::{signal, SignalKind};
+            let mut term = signal(SignalKind::terminate())?;
+            tokio::select! { _ = tokio::signal::ctrl_c() => {}, _ = term.recv() => {} }
+        }
+        #[cfg(not(unix))]
+        tokio::signal::ctrl_c().await?;
+        session.close().await.map_err(|e| anyhow!("closing the router: {e}"))?;
+        Ok(())
+    })
+}
