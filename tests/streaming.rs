@@ -295,6 +295,16 @@ fn either_process_restarts_after_kill_9_without_clean_up() {
     let net = net("restart");
     let mut recognizer = net.recognizer(&[]);
     let (_record, _) = net.record("first.jsonl");
+    // A consumer that stays through everything: it must see the token go and come back.
+    let follower_out = net.dir.join("follower.jsonl");
+    let _follower = Proc(
+        asom()
+            .args(["record", "--finals-only", "--connect", &net.endpoint, "--duration", "120", "--out", follower_out.to_str().unwrap()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
 
     // Ingest killed mid-stream: its open streams expire, the next ingest connects as if new.
     let mut ingest = Proc(net.ingest(&["--source", "synthetic", "--streams", "4", "--duration", "30"]).args(DATA).spawn().unwrap());
@@ -330,6 +340,23 @@ fn either_process_restarts_after_kill_9_without_clean_up() {
     assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
     assert!(record.wait_exit(Duration::from_secs(10)).success());
     assert_matches_offline(&finals(&out), 200);
+    // The follower saw up, down (kill -9), up (restart), down (SIGTERM), and never crashed.
+    wait_until(Duration::from_secs(10), "the follower to see the last token go", || {
+        std::fs::read_to_string(&follower_out).unwrap_or_default().matches("\"alive\":false").count() >= 2
+    });
+    let text = std::fs::read_to_string(&follower_out).unwrap();
+    let states: Vec<bool> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|v| v.get("alive").and_then(|a| a.as_bool()))
+        .collect();
+    assert_eq!(states, vec![true, false, true, false], "{text}");
+    // ...and it received every final of both replays, before and after the restart.
+    let followed = finals(&follower_out);
+    for base in [100u64, 200] {
+        let n = followed.iter().filter(|p| (base..base + TEST_SEQUENCES as u64).contains(&p["stream_id"].as_u64().unwrap())).count();
+        assert_eq!(n, TEST_SEQUENCES, "the follower missed finals of the replay at {base}");
+    }
 }
 
 #[test]
