@@ -132,6 +132,9 @@ pub struct StreamStatus {
     pub source_id: u64,
     pub frames_observed: u32,
     pub last_sequence: u64,
+    /// Frames of this stream that never arrived (sequence-number gaps): where overload or a
+    /// lossy link hit.
+    pub frames_missing: u64,
     pub last_action: Option<String>,
     pub idle_ms: u64,
 }

@@ -117,6 +117,8 @@ struct Stream<'m> {
     true_label: i32,
     last_seen: Instant,
     last_action: Option<usize>,
+    /// Sequence-number gaps seen on this stream.
+    frames_missing: u64,
 }
 
 pub struct Engine<'m> {
@@ -255,12 +257,15 @@ impl<'m> Engine<'m> {
                     true_label: frame.true_label,
                     last_seen: now,
                     last_action: None,
+                    frames_missing: 0,
                 },
             );
-        } else if let Some(s) = self.streams.get(&frame.stream_id) {
+        } else if let Some(s) = self.streams.get_mut(&frame.stream_id) {
             // Gaps are frames that never reached us: counted, the sequence goes on.
             if frame.sequence > s.last_sequence + 1 {
-                self.counters.frames_missing += frame.sequence - s.last_sequence - 1;
+                let gap = frame.sequence - s.last_sequence - 1;
+                self.counters.frames_missing += gap;
+                s.frames_missing += gap;
             }
         }
         let stream = self.streams.get_mut(&frame.stream_id).expect("inserted above");
@@ -374,6 +379,7 @@ impl<'m> Engine<'m> {
                 source_id: s.source_id,
                 frames_observed: s.winners.len() as u32,
                 last_sequence: s.last_sequence,
+                frames_missing: s.frames_missing,
                 last_action: s.last_action.map(|a| self.info.classes[a].clone()),
                 idle_ms: now.saturating_duration_since(s.last_seen).as_millis() as u64,
             })
@@ -532,6 +538,8 @@ mod tests {
         engine.on_frame(&frames[5], 0, now, &mut out).unwrap();
         let c = engine.counters();
         assert_eq!(c.frames_missing, 4);
+        let per_stream = engine.stream_status(now);
+        assert_eq!(per_stream.iter().find(|s| s.stream_id == 5).unwrap().frames_missing, 4, "counted on the stream too");
         assert_eq!(c.frames_rejected["too_many_streams"], 1);
         assert_eq!(c.frames_rejected.values().sum::<u64>(), 5);
         // Idle streams expire with their final recognition.
