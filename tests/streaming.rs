@@ -491,9 +491,17 @@ fn the_load_test_measures_every_hop_and_plots_latency() {
     assert!(hops["predictions_received"].as_u64().unwrap() >= sent);
     assert!(report["latency_ms"]["p50"].as_f64().unwrap() > 0.0);
     assert!(report["recognizer"]["peak_rss_mib"].as_f64().unwrap() > 1.0);
-    let png = std::fs::read(out.join("latency.png")).unwrap();
-    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     assert!(out.join("loadtest.json").exists());
+    // The figures need a font (CI installs fonts-dejavu-core); without one they are skipped
+    // with a warning and the report above still stands.
+    if Path::new("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf").exists() || std::env::var_os("ASOM_FONT").is_some() {
+        for figure in ["latency.png", "memory.png"] {
+            let png = std::fs::read(out.join(figure)).unwrap();
+            assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{figure}");
+        }
+    } else {
+        eprintln!("skipped: no DejaVu Sans font, so the load test drew no figures");
+    }
 }
 
 fn free_endpoint() -> String {

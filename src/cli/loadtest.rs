@@ -278,13 +278,15 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     };
     std::fs::write(args.out_dir.join("loadtest.json"), serde_json::to_string_pretty(&report)?)?;
     let plot = args.out_dir.join("latency.png");
+    let memory_plot = args.out_dir.join("memory.png");
     let series = |name, pick: fn(&(f64, f64, f64, f64)) -> f64, colour| super::plot::Series {
         name,
         points: report.latency_over_time.iter().map(|b| (b.0, pick(b).max(1e-3))).collect(),
         colour,
     };
     let title = format!("{} streams x {} fps, prediction every {} frame(s)", args.streams, args.fps, args.predict_every);
-    super::plot::lines(
+    // The figures are a convenience: without a font the JSON report still stands.
+    let plotted = super::plot::lines(
         &plot,
         &title,
         "capture time (s)",
@@ -295,20 +297,24 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
             series("max", |b| b.3, plotters::style::RGBColor(214, 39, 40)),
         ],
         true,
-    )?;
-    let memory_plot = args.out_dir.join("memory.png");
-    super::plot::lines(
-        &memory_plot,
-        &format!("recognizer memory, {title}"),
-        "time (s)",
-        "resident memory (MiB)",
-        &[super::plot::Series {
-            name: "RSS",
-            points: report.recognizer_memory_over_time.clone(),
-            colour: plotters::style::RGBColor(44, 160, 44),
-        }],
-        false,
-    )?;
+    )
+    .and_then(|()| {
+        super::plot::lines(
+            &memory_plot,
+            &format!("recognizer memory, {title}"),
+            "time (s)",
+            "resident memory (MiB)",
+            &[super::plot::Series {
+                name: "RSS",
+                points: report.recognizer_memory_over_time.clone(),
+                colour: plotters::style::RGBColor(44, 160, 44),
+            }],
+            false,
+        )
+    });
+    if let Err(e) = &plotted {
+        tracing::warn!("figures not drawn: {e:#}");
+    }
     if args.json {
         return super::print_json(&report);
     }
@@ -327,7 +333,10 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     for (name, u) in [("recognizer", report.recognizer), ("ingest", report.ingest), ("subscriber", report.subscriber)] {
         println!("  {name:<10} {:6.1} CPU s, peak {:6.1} MiB", u.cpu_seconds, u.peak_rss_mib);
     }
-    println!("  wrote {}, {} and {}", args.out_dir.join("loadtest.json").display(), plot.display(), memory_plot.display());
+    match plotted {
+        Ok(()) => println!("  wrote {}, {} and {}", args.out_dir.join("loadtest.json").display(), plot.display(), memory_plot.display()),
+        Err(_) => println!("  wrote {} (no figures: see the warning)", args.out_dir.join("loadtest.json").display()),
+    }
     Ok(())
 }
 
