@@ -148,29 +148,40 @@ pub fn record(args: &RecordArgs) -> Result<()> {
         let mut recognizers = Recognizers::default();
         let (mut finals, mut bad) = (0u64, 0u64);
         let mut latencies_ms: Vec<f64> = Vec::new();
+        // One prediction sample: counted, timed, and written (finals flushed at once: they are
+        // what a reader of the file waits for).
+        let finals_only = args.finals_only;
+        let take = |sample: &Sample, out: &mut Box<dyn Write + Send>, finals: &mut u64, bad: &mut u64, latencies: &mut Vec<f64>| -> Result<()> {
+            match decode_sample::<Prediction>(sample) {
+                Ok(p) => {
+                    let is_final = p.kind.is_final();
+                    if is_final {
+                        *finals += 1;
+                    }
+                    if latencies.len() < 10_000_000 {
+                        latencies.push(now_ns().saturating_sub(p.capture_time_ns) as f64 / 1e6);
+                    }
+                    if is_final || !finals_only {
+                        let mut v = serde_json::to_value(&p)?;
+                        v["consumer_time_ns"] = now_ns().into();
+                        writeln!(out, "{}", serde_json::json!({ "prediction": v }))?;
+                    }
+                    if is_final {
+                        out.flush()?;
+                    }
+                }
+                Err(e) => {
+                    *bad += 1;
+                    warn!(bad = *bad, "undecodable prediction: {e}");
+                }
+            }
+            Ok(())
+        };
         loop {
             tokio::select! {
                 s = predictions.recv_async() => {
                     let Ok(sample) = s else { break };
-                    match decode_sample::<Prediction>(&sample) {
-                        Ok(p) => {
-                            let is_final = p.kind.is_final();
-                            if is_final { finals += 1; }
-                            if latencies_ms.len() < 10_000_000 {
-                                latencies_ms.push(now_ns().saturating_sub(p.capture_time_ns) as f64 / 1e6);
-                            }
-                            if is_final || !args.finals_only {
-                                let mut v = serde_json::to_value(&p)?;
-                                v["consumer_time_ns"] = now_ns().into();
-                                writeln!(out, "{}", serde_json::json!({ "prediction": v }))?;
-                            }
-                            // Finals are what a reader of the file waits for: on disk at once.
-                            if is_final {
-                                out.flush()?;
-                            }
-                        }
-                        Err(e) => { bad += 1; warn!(bad, "undecodable prediction: {e}"); }
-                    }
+                    take(&sample, &mut out, &mut finals, &mut bad, &mut latencies_ms)?;
                     if args.stop.finals.is_some_and(|n| finals >= n) { break; }
                 }
                 s = traces.recv_async() => {
@@ -193,11 +204,7 @@ pub fn record(args: &RecordArgs) -> Result<()> {
                             tokio::select! {
                                 s = predictions.recv_async() => {
                                     let Ok(sample) = s else { break };
-                                    if let Ok(p) = decode_sample::<Prediction>(&sample) {
-                                        if p.kind.is_final() || !args.finals_only {
-                                            writeln!(out, "{}", serde_json::json!({ "prediction": p }))?;
-                                        }
-                                    }
+                                    take(&sample, &mut out, &mut finals, &mut bad, &mut latencies_ms)?;
                                 }
                                 _ = &mut grace => break,
                             }
@@ -213,15 +220,14 @@ pub fn record(args: &RecordArgs) -> Result<()> {
         if bad > 0 {
             eprintln!("record: {bad} payloads did not decode");
         }
-        latencies_ms.sort_by(f64::total_cmp);
-        let q = |q: f64| latencies_ms.get(((latencies_ms.len().max(1) - 1) as f64 * q).round() as usize).copied().unwrap_or(f64::NAN);
+        let q = super::loadtest::percentiles(&mut latencies_ms).unwrap_or(super::loadtest::Percentiles::NAN);
         // One machine-readable line: the load benchmark reads it.
         eprintln!(
             "{}",
             serde_json::json!({
                 "record_summary": {
                     "predictions": latencies_ms.len(), "finals": finals, "undecodable": bad,
-                    "latency_ms": { "p50": q(0.5), "p99": q(0.99), "p999": q(0.999), "max": q(1.0) }
+                    "latency_ms": q
                 }
             })
         );
@@ -274,14 +280,6 @@ impl WatchState {
         self.streams.insert(p.stream_id, StreamView { last: p, updated: Instant::now() });
     }
 
-    fn percentile(&self, q: f64) -> f64 {
-        if self.latencies_ms.is_empty() {
-            return f64::NAN;
-        }
-        let mut v = self.latencies_ms.clone();
-        v.sort_by(f64::total_cmp);
-        v[((v.len() - 1) as f64 * q).round() as usize]
-    }
 
     fn summary(&self) -> String {
         let accuracy = if self.finals_labelled > 0 {
@@ -293,13 +291,14 @@ impl WatchState {
         } else {
             String::new()
         };
+        let latency = super::loadtest::percentiles(&mut self.latencies_ms.clone()).unwrap_or(super::loadtest::Percentiles::NAN);
         let cut = if self.finals_cut > 0 { format!(" ({} cut short)", self.finals_cut) } else { String::new() };
         format!(
             "{} predictions, {} final recognitions{cut}{accuracy}; latency capture->here p50 {:.2} ms, p99 {:.2} ms; recognizers alive: {}{}",
             self.predictions,
             self.finals,
-            self.percentile(0.5),
-            self.percentile(0.99),
+            latency.p50,
+            latency.p99,
             if self.recognizers.alive.is_empty() { "none".to_string() } else { self.recognizers.alive.iter().cloned().collect::<Vec<_>>().join(", ") },
             if self.undecodable > 0 { format!("; {} undecodable", self.undecodable) } else { String::new() },
         )

@@ -53,20 +53,26 @@ pub struct LoadtestArgs {
 }
 
 #[derive(Serialize, Default, Clone, Copy)]
-struct Percentiles {
-    p50: f64,
-    p99: f64,
-    p999: f64,
-    max: f64,
+pub(crate) struct Percentiles {
+    pub p50: f64,
+    pub p99: f64,
+    pub p999: f64,
+    pub max: f64,
 }
 
-fn percentiles(values: &mut [f64]) -> Percentiles {
+impl Percentiles {
+    /// What consumers report when nothing arrived.
+    pub const NAN: Percentiles = Percentiles { p50: f64::NAN, p99: f64::NAN, p999: f64::NAN, max: f64::NAN };
+}
+
+/// p50, p99, p99.9 and max of `values` (sorted in place), if there are any.
+pub(crate) fn percentiles(values: &mut [f64]) -> Option<Percentiles> {
     if values.is_empty() {
-        return Percentiles::default();
+        return None;
     }
     values.sort_by(f64::total_cmp);
     let q = |q: f64| values[((values.len() - 1) as f64 * q).round() as usize];
-    Percentiles { p50: q(0.5), p99: q(0.99), p999: q(0.999), max: q(1.0) }
+    Some(Percentiles { p50: q(0.5), p99: q(0.99), p999: q(0.999), max: q(1.0) })
 }
 
 #[derive(Serialize, Default, Clone, Copy)]
@@ -247,7 +253,7 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     let over_time: Vec<(f64, f64, f64, f64)> = buckets
         .into_iter()
         .map(|(k, mut v)| {
-            let p = percentiles(&mut v);
+            let p = percentiles(&mut v).unwrap_or_default();
             (k as f64 * 0.5, p.p50, p.p99, p.max)
         })
         .collect();
@@ -259,7 +265,7 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         predict_every: args.predict_every,
         offered_frames_per_second: args.streams as f64 * args.fps,
         sustained_frames_per_second: counters.frames_accepted as f64 / args.seconds,
-        latency_ms: percentiles(&mut latencies),
+        latency_ms: percentiles(&mut latencies).unwrap_or_default(),
         hops: Hops {
             frames_sent_by_ingest: sent,
             frames_received_by_recognizer: counters.frames_received,

@@ -24,14 +24,7 @@ pub fn run(args: &RouterArgs) -> Result<()> {
         let session = zenoh::open(config).await.map_err(|e| anyhow!("opening the Zenoh router: {e}"))?;
         info!(listen, "router up");
         eprintln!("asom router: listening on {listen}");
-        #[cfg(unix)]
-        {
-            use tokio::signal::unix::{signal, SignalKind};
-            let mut term = signal(SignalKind::terminate())?;
-            tokio::select! { _ = tokio::signal::ctrl_c() => {}, _ = term.recv() => {} }
-        }
-        #[cfg(not(unix))]
-        tokio::signal::ctrl_c().await?;
+        asom_link::wait_for_signal().await;
         session.close().await.map_err(|e| anyhow!("closing the router: {e}"))?;
         Ok(())
     })

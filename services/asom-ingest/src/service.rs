@@ -226,19 +226,7 @@ fn install_signal_flag(stop: Arc<AtomicBool>) -> Result<()> {
     // A tiny runtime-free handler thread: block on the signals with tokio's current-thread runtime.
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     std::thread::Builder::new().name("signals".into()).spawn(move || {
-        runtime.block_on(async {
-            #[cfg(unix)]
-            {
-                use tokio::signal::unix::{signal, SignalKind};
-                if let Ok(mut term) = signal(SignalKind::terminate()) {
-                    tokio::select! { _ = tokio::signal::ctrl_c() => {}, _ = term.recv() => {} }
-                } else {
-                    let _ = tokio::signal::ctrl_c().await;
-                }
-            }
-            #[cfg(not(unix))]
-            let _ = tokio::signal::ctrl_c().await;
-        });
+        runtime.block_on(asom_link::wait_for_signal());
         stop.store(true, Ordering::SeqCst);
     })?;
     Ok(())

@@ -383,6 +383,29 @@ fn settings_flags(path: &std::path::Path) -> Result<Vec<std::ffi::OsString>, Set
     Ok(flags)
 }
 
+/// Resolves on SIGINT or SIGTERM (Ctrl-C elsewhere): how every asom process is told to stop.
+pub async fn wait_for_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
 /// Logging for every asom process: `tracing` to stderr, filtered by `filter` (e.g. `info`,
 /// `asom_recognizer=debug`), plain text when stderr is not a terminal.
 pub fn init_logging(filter: &str) {

@@ -211,7 +211,7 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
 
     let stop_on_signal = stop.clone();
     runtime.spawn(async move {
-        wait_for_signal().await;
+        asom_link::wait_for_signal().await;
         info!("signal received, shutting down");
         stop_on_signal.store(true, Ordering::SeqCst);
     });
@@ -271,28 +271,6 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
         "recognizer stopped"
     );
     result
-}
-
-async fn wait_for_signal() {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{signal, SignalKind};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
-                tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = term.recv() => {}
-                }
-            }
-            Err(_) => {
-                let _ = tokio::signal::ctrl_c().await;
-            }
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = tokio::signal::ctrl_c().await;
-    }
 }
 
 /// What the receiving thread hands a worker. Frames travel by value, so the hot path
