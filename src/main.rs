@@ -51,6 +51,8 @@ enum Command {
     Status(cli::consumers::StatusArgs),
     /// Drive N synthetic streams through the real processes and measure every hop.
     Loadtest(cli::loadtest::LoadtestArgs),
+    /// Serve a live web dashboard of the recognizers (http://127.0.0.1:7480/ by default).
+    Dashboard(asom_dashboard::DashboardArgs),
     /// A Zenoh router (loopback by default) for recognizers and consumers on several machines.
     Router(cli::router::RouterArgs),
 }
@@ -65,7 +67,7 @@ fn main() -> ExitCode {
     };
     let cli = Cli::parse_from(args);
     // The daemons say what they are doing at info; the offline commands only warn.
-    let daemon = matches!(cli.command, Command::Recognizer(_) | Command::Ingest(_) | Command::Router(_));
+    let daemon = matches!(cli.command, Command::Recognizer(_) | Command::Ingest(_) | Command::Router(_) | Command::Dashboard(_));
     let level = match cli.verbose {
         // Zenoh warns when a consumer opens before its recognizer is up: expected, not news.
         0 if daemon => "info,zenoh=warn",
@@ -90,6 +92,7 @@ fn main() -> ExitCode {
         Command::Status(args) => cli::consumers::status(args),
         Command::Loadtest(args) => cli::loadtest::run(args),
         Command::Router(args) => cli::router::run(args),
+        Command::Dashboard(args) => asom_dashboard::run(args.clone()),
         Command::Config => {
             print!("{}", asom_model::PipelineConfig::default().to_toml());
             Ok(())

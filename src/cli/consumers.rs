@@ -351,10 +351,8 @@ impl WatchState {
 
 /// The class names of a recognizer's model, from its status queryable.
 async fn query_classes(session: &zenoh::Session, keys: &Keys, id: &str) -> Option<Vec<String>> {
-    let replies = session.get(keys.recognizer_status(id)).timeout(Duration::from_secs(2)).await.ok()?;
-    let reply = replies.recv_async().await.ok()?;
-    let sample = reply.result().ok()?;
-    let status: asom_proto::RecognizerStatus = decode(&sample.payload().to_bytes(), WireFormat::Json).ok()?;
+    let replies = asom_link::query_status(session, keys, Duration::from_secs(2)).await.ok()?;
+    let status = replies.statuses.into_iter().find(|s| s.recognizer_id == id)?;
     Some(status.model.classes)
 }
 
@@ -458,22 +456,12 @@ pub fn status(args: &StatusArgs) -> Result<()> {
         let mut answers = Vec::new();
         // A freshly opened peer may not have met the recognizer yet: ask until someone answers.
         while answers.is_empty() && Instant::now() < until {
-            let replies = session
-                .get(keys.all_recognizer_status())
-                // Every recognizer answers, not just the nearest.
-                .target(zenoh::query::QueryTarget::All)
-                .timeout(until.saturating_duration_since(Instant::now()).min(Duration::from_secs(1)))
-                .await
-                .map_err(|e| anyhow!("querying {}: {e}", keys.all_recognizer_status()))?;
-            while let Ok(reply) = replies.recv_async().await {
-                match reply.result() {
-                    Ok(sample) => match decode::<asom_proto::RecognizerStatus>(&sample.payload().to_bytes(), WireFormat::Json) {
-                        Ok(s) => answers.push(s),
-                        Err(e) => warn!("undecodable status from {}: {e}", sample.key_expr()),
-                    },
-                    Err(e) => warn!("status query error: {e:?}"),
-                }
+            let wait = until.saturating_duration_since(Instant::now()).min(Duration::from_secs(1));
+            let replies = asom_link::query_status(&session, &keys, wait).await?;
+            for bad in &replies.bad {
+                warn!("undecodable status: {bad}");
             }
+            answers = replies.statuses;
             if answers.is_empty() {
                 tokio::time::sleep(Duration::from_millis(100)).await;
             }

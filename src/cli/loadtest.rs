@@ -350,17 +350,10 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
 fn wait_for_status(rt: &tokio::runtime::Runtime, session: &zenoh::Session, keys: &Keys, limit: Duration) -> Result<RecognizerStatus> {
     let until = Instant::now() + limit;
     while Instant::now() < until {
-        let found = rt.block_on(async {
-            let replies = session.get(keys.all_recognizer_status()).target(zenoh::query::QueryTarget::All).timeout(Duration::from_millis(500)).await.ok()?;
-            while let Ok(reply) = replies.recv_async().await {
-                if let Ok(sample) = reply.result() {
-                    if let Ok(s) = decode::<RecognizerStatus>(&sample.payload().to_bytes(), WireFormat::Json) {
-                        return Some(s);
-                    }
-                }
-            }
-            None
-        });
+        let found = rt
+            .block_on(asom_link::query_status(session, keys, Duration::from_millis(500)))
+            .ok()
+            .and_then(|replies| replies.statuses.into_iter().next());
         if let Some(s) = found {
             return Ok(s);
         }

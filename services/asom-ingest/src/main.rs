@@ -9,19 +9,5 @@ struct Cli {
 }
 
 fn main() -> std::process::ExitCode {
-    asom_link::init_logging(&std::env::var("ASOM_LOG").unwrap_or_else(|_| "info".into()));
-    match asom_ingest::run(Cli::parse_from(match asom_link::expand_settings(std::env::args_os().collect()) {
-        Ok(a) => a,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return std::process::ExitCode::FAILURE;
-        }
-    })
-    .args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("asom-ingest: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    asom_link::service_main("asom-ingest", |cli: Cli| asom_ingest::run(cli.args))
 }

@@ -26,6 +26,8 @@ pub enum LinkError {
     IceoryxPrefix { prefix: String, reason: String },
     #[error(transparent)]
     Key(#[from] asom_proto::KeyError),
+    #[error("querying {key}: {reason}")]
+    Query { key: String, reason: String },
 }
 
 /// Which side of the Zenoh link a process is on: it decides the default endpoints.
@@ -403,6 +405,60 @@ pub async fn wait_for_signal() {
     #[cfg(not(unix))]
     {
         let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+/// What one round of [`query_status`] heard.
+#[derive(Debug, Default)]
+pub struct StatusReplies {
+    pub statuses: Vec<asom_proto::RecognizerStatus>,
+    /// Replies that were errors or did not decode, each named by its key.
+    pub bad: Vec<String>,
+}
+
+/// Asks every recognizer's status queryable once (all of them, not only the nearest) and
+/// collects what answers within `timeout`. A reply that does not decode is reported, not
+/// fatal: one broken or hostile peer must not hide the others.
+pub async fn query_status(session: &zenoh::Session, keys: &Keys, timeout: std::time::Duration) -> Result<StatusReplies, LinkError> {
+    let key = keys.all_recognizer_status();
+    let replies = session
+        .get(&key)
+        .target(zenoh::query::QueryTarget::All)
+        .timeout(timeout)
+        .await
+        .map_err(|e| LinkError::Query { key: key.clone(), reason: e.to_string() })?;
+    let mut out = StatusReplies::default();
+    while let Ok(reply) = replies.recv_async().await {
+        match reply.result() {
+            Ok(sample) => match asom_proto::decode::<asom_proto::RecognizerStatus>(&sample.payload().to_bytes(), asom_proto::WireFormat::Json) {
+                Ok(status) => out.statuses.push(status),
+                Err(e) => out.bad.push(format!("{}: {e}", sample.key_expr())),
+            },
+            Err(e) => out.bad.push(format!("{key}: error reply {:?}", e.payload().try_to_string().unwrap_or_default())),
+        }
+    }
+    Ok(out)
+}
+
+/// The `main` of a standalone service binary: `--settings` expansion, flag parsing, logging
+/// (info unless ASOM_LOG says otherwise), and one error line naming the binary on failure.
+pub fn service_main<C: clap::Parser, E: std::fmt::Display>(name: &str, run: impl FnOnce(C) -> Result<(), E>) -> std::process::ExitCode {
+    let args = match expand_settings(std::env::args_os().collect()) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("{name}: {e}");
+            return std::process::ExitCode::FAILURE;
+        }
+    };
+    let cli = C::parse_from(args);
+    init_logging(&std::env::var("ASOM_LOG").unwrap_or_else(|_| "info,zenoh=warn".into()));
+    match run(cli) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            // `{:#}` prints an anyhow error with its whole chain of context.
+            eprintln!("{name}: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
     }
 }
 

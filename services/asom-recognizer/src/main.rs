@@ -9,25 +9,5 @@ struct Cli {
 }
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber_init();
-    match asom_recognizer::run(Cli::parse_from(match asom_link::expand_settings(std::env::args_os().collect()) {
-        Ok(a) => a,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return std::process::ExitCode::FAILURE;
-        }
-    })
-    .args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("asom-recognizer: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
-}
-
-fn tracing_subscriber_init() {
-    // The standalone binary logs at info unless RUST_LOG-style ASOM_LOG says otherwise.
-    let filter = std::env::var("ASOM_LOG").unwrap_or_else(|_| "info".into());
-    asom_link::init_logging(&filter);
+    asom_link::service_main("asom-recognizer", |cli: Cli| asom_recognizer::run(cli.args))
 }

@@ -1,0 +1,376 @@
+// The asom dashboard page. It polls /api/state (a snapshot the dashboard process keeps from
+// Zenoh) a few times a second and redraws once per snapshot on the next animation frame: the
+// page's work does not grow with the frame rate, only with what is on screen.
+//
+// Everything from the network is written with textContent or drawn on a canvas, never parsed
+// as HTML: class and stream names come from peers the browser does not control.
+"use strict";
+
+const POLL_MS = 250;
+const RETRY_MS = 1000;
+const PALETTE = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+  "#bcbd22", "#17becf", "#aec7e8", "#ffbb78", "#98df8a", "#ff9896", "#c5b0d5", "#c49c94", "#f7b6d2",
+  "#c7c7c7", "#dbdb8d", "#9edae5"];
+
+const view = {
+  selected: null,        // stream key chosen by a click, or null to follow the newest
+  snapshot: null,
+  updates: 0,
+  renders: 0,
+  failures: 0,
+  drawn: { observed: 0, simulated: 0, history: 0 },
+  pending: false,
+};
+window.asomDashboard = view;
+
+const $ = (id) => document.getElementById(id);
+
+function el(tag, text, className) {
+  const e = document.createElement(tag);
+  if (text !== undefined && text !== null) e.textContent = String(text);
+  if (className) e.className = className;
+  return e;
+}
+
+function fmt(x, digits) {
+  return (typeof x === "number" && isFinite(x)) ? x.toFixed(digits) : "–";
+}
+
+function duration(ms) {
+  if (ms < 1000) return `${ms} ms`;
+  const s = ms / 1000;
+  if (s < 120) return `${s.toFixed(1)} s`;
+  const m = s / 60;
+  if (m < 120) return `${m.toFixed(1)} min`;
+  return `${(m / 60).toFixed(1)} h`;
+}
+
+function kindText(kind) {
+  return {
+    partial: "partial: the rest simulated",
+    final_end: "final (sequence ended)",
+    final_expired: "final (stream went idle)",
+    final_source_stopped: "final (capture stopped)",
+    final_length_cap: "final (length cap)",
+  }[kind] || String(kind);
+}
+
+function className(classes, label) {
+  return (label >= 0 && label < classes.length) ? classes[label] : `#${label}`;
+}
+
+// Fetches one snapshot and schedules a redraw. In follow mode the page stays on a stream while
+// it is live and moves to the newest one when it goes quiet, rather than jumping every poll.
+async function fetchState() {
+  const url = view.selected !== null ? `/api/state?stream=${encodeURIComponent(view.selected)}` : "/api/state";
+  const response = await fetch(url, { cache: "no-store" });
+  if (!response.ok) throw new Error(`${response.status} ${await response.text()}`);
+  const s = await response.json();
+  if ($("follow").checked) {
+    const row = s.streams.find((r) => r.stream_key === view.selected);
+    if (!row || row.age_ms > 3000) view.selected = s.selected ? s.selected.stream_key : null;
+  }
+  view.snapshot = s;
+  view.updates += 1;
+  document.body.dataset.updates = String(view.updates);
+  if (!view.pending) {
+    view.pending = true;
+    requestAnimationFrame(render);
+  }
+}
+
+async function poll() {
+  try {
+    await fetchState();
+    setConnection("ok", "live");
+    setTimeout(poll, POLL_MS);
+  } catch (e) {
+    view.failures += 1;
+    setConnection("lost", `dashboard unreachable (${e.message}); retrying`);
+    setTimeout(poll, RETRY_MS);
+  }
+}
+
+function setConnection(state, text) {
+  const c = $("connection");
+  c.className = `connection ${state}`;
+  c.textContent = text;
+}
+
+function render() {
+  view.pending = false;
+  const s = view.snapshot;
+  if (!s) return;
+  view.renders += 1;
+  const classes = (s.selected && s.selected.classes) || [];
+  renderStreams(s, classes);
+  renderFinals(s, classes);
+  renderSelected(s.selected);
+  renderHealth(s);
+}
+
+function renderStreams(s, classes) {
+  const body = document.querySelector("#streams tbody");
+  const rows = [];
+  const selectedKey = s.selected ? s.selected.stream_key : null;
+  for (const r of s.streams) {
+    const tr = el("tr");
+    tr.dataset.stream = r.stream_key;
+    if (r.stream_key === selectedKey) tr.classList.add("selected");
+    if (r.kind !== "partial") tr.classList.add("final");
+    tr.append(el("td", r.stream_key), el("td", r.action_name), el("td", fmt(r.score, 3), "num"),
+      el("td", r.frames_observed, "num"), el("td", r.frames_simulated, "num"));
+    const truth = el("td");
+    if (r.true_label >= 0) {
+      const ok = r.true_label === r.action;
+      truth.textContent = ok ? "✓" : `✗ ${className(classes, r.true_label)}`;
+      truth.className = ok ? "truth-ok" : "truth-bad";
+    }
+    tr.append(truth);
+    tr.addEventListener("click", () => {
+      view.selected = r.stream_key;
+      $("follow").checked = false;
+      // Show the clicked stream at once, not on the next tick; the regular poll reports failures.
+      fetchState().catch(() => {});
+    });
+    rows.push(tr);
+  }
+  body.replaceChildren(...rows);
+  $("stream-count").textContent = s.stream_count > s.streams.length
+    ? `(${s.streams.length} of ${s.stream_count} shown)` : `(${s.stream_count})`;
+  $("no-streams").hidden = s.stream_count > 0;
+}
+
+function renderFinals(s, classes) {
+  const items = s.recent_finals.map((f) => {
+    const truth = f.correct === true ? " ✓" : f.correct === false ? ` ✗ (was ${className(classes, f.true_label)})` : "";
+    const li = el("li", `stream ${f.stream_id}: ${f.action_name} after ${f.frames_observed} frames${truth}`);
+    if (f.correct === false) li.className = "truth-bad";
+    return li;
+  });
+  $("finals").replaceChildren(...items);
+}
+
+function renderSelected(d) {
+  const box = $("prediction");
+  if (!d) {
+    box.dataset.stream = "";
+    $("stream-title").textContent = "no stream selected";
+    $("action").textContent = "–";
+    $("prediction-meta").textContent = "";
+    drawMap(null);
+    drawHistory(null);
+    $("bars").replaceChildren();
+    return;
+  }
+  const p = d.prediction;
+  box.dataset.stream = d.stream_key;
+  box.dataset.frameSequence = String(p.frame_sequence);
+  box.dataset.action = p.action_name;
+  $("stream-title").textContent = `stream ${d.stream_key}, body ${p.body_id}`;
+  $("action").textContent = p.action_name;
+  const total = p.frames_observed + p.frames_simulated;
+  const truth = p.true_label >= 0 ? ` · truth: ${className(d.classes, p.true_label)}` : "";
+  $("prediction-meta").textContent =
+    `${kindText(p.kind)} · ${p.frames_observed} frames observed, ${p.frames_simulated} simulated ahead ` +
+    `(${fmt(100 * p.simulated_fraction, 0)} % simulated)${truth}`;
+  const observedShare = total > 0 ? 100 * p.frames_observed / total : 0;
+  $("fraction-observed").style.width = `${observedShare}%`;
+  $("fraction-simulated").style.width = `${100 - observedShare}%`;
+  renderBars(p, d.classes);
+  drawMap(d.trace);
+  drawHistory(d);
+}
+
+function renderBars(p, classes) {
+  const scores = p.scores || [];
+  const finite = scores.filter((v) => typeof v === "number" && isFinite(v));
+  const lo = Math.min(0, ...finite), hi = Math.max(1e-9, ...finite);
+  const bars = scores.map((v, i) => {
+    const row = el("div", null, i === p.action ? "bar best" : "bar");
+    const track = el("div", null, "track");
+    const fill = el("div", null, "fill");
+    const share = (typeof v === "number" && isFinite(v)) ? (v - lo) / (hi - lo) : 0;
+    fill.style.width = `${Math.max(0, Math.min(1, share)) * 100}%`;
+    track.append(fill);
+    row.append(el("span", classes[i] || `class ${i}`, "name"), track, el("span", fmt(v, 3), "value"));
+    return row;
+  });
+  $("bars").replaceChildren(...bars);
+}
+
+function cellCentre(index, cols, cell, offX, offY) {
+  const r = Math.floor(index / cols), c = index % cols;
+  return [offX + (c + 0.5) * cell, offY + (r + 0.5) * cell];
+}
+
+function drawMap(trace) {
+  const canvas = $("map");
+  const ctx = canvas.getContext("2d");
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  if (!trace) {
+    canvas.dataset.observedPoints = "0";
+    canvas.dataset.simulatedPoints = "0";
+    ctx.fillStyle = "#6b7280";
+    ctx.font = "13px sans-serif";
+    ctx.fillText("no trace yet", 16, 24);
+    view.drawn.observed = view.drawn.simulated = 0;
+    return;
+  }
+  const rows = trace.map_rows, cols = trace.map_cols;
+  const cell = Math.min(canvas.width / cols, canvas.height / rows);
+  const offX = (canvas.width - cell * cols) / 2, offY = (canvas.height - cell * rows) / 2;
+  // Activity map, when sent: darker is more active.
+  if (trace.activity && trace.activity.length === rows * cols) {
+    const finite = trace.activity.filter((v) => typeof v === "number" && isFinite(v));
+    const lo = Math.min(...finite), hi = Math.max(...finite);
+    for (let i = 0; i < trace.activity.length; i++) {
+      const v = trace.activity[i];
+      const t = (hi > lo && typeof v === "number" && isFinite(v)) ? (v - lo) / (hi - lo) : 0;
+      const g = Math.round(250 - 120 * t);
+      ctx.fillStyle = `rgb(${g},${g},${Math.min(255, g + 5)})`;
+      const r = Math.floor(i / cols), c = i % cols;
+      ctx.fillRect(offX + c * cell, offY + r * cell, cell, cell);
+    }
+  }
+  ctx.strokeStyle = "#eef0f3";
+  ctx.lineWidth = 1;
+  for (let r = 0; r <= rows; r++) { ctx.beginPath(); ctx.moveTo(offX, offY + r * cell); ctx.lineTo(offX + cols * cell, offY + r * cell); ctx.stroke(); }
+  for (let c = 0; c <= cols; c++) { ctx.beginPath(); ctx.moveTo(offX + c * cell, offY); ctx.lineTo(offX + c * cell, offY + rows * cell); ctx.stroke(); }
+  const observed = trace.observed.map((w) => cellCentre(w, cols, cell, offX, offY));
+  const simulated = trace.simulated.map((w) => cellCentre(w, cols, cell, offX, offY));
+  const css = getComputedStyle(document.documentElement);
+  const blue = css.getPropertyValue("--observed").trim() || "#1f77b4";
+  const orange = css.getPropertyValue("--simulated").trim() || "#ff7f0e";
+  // The simulated continuation starts where observation stopped.
+  const continuation = observed.length ? [observed[observed.length - 1], ...simulated] : simulated;
+  path(ctx, continuation, orange, 3, [6, 4]);
+  dots(ctx, simulated, orange, Math.max(2, cell * 0.18));
+  path(ctx, observed, blue, 3, []);
+  dots(ctx, observed, blue, Math.max(2, cell * 0.18));
+  if (observed.length) {
+    const [x, y] = observed[0];
+    ctx.strokeStyle = blue; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.arc(x, y, Math.max(5, cell * 0.4), 0, 2 * Math.PI); ctx.stroke();
+  }
+  canvas.dataset.observedPoints = String(observed.length);
+  canvas.dataset.simulatedPoints = String(simulated.length);
+  view.drawn.observed = observed.length;
+  view.drawn.simulated = simulated.length;
+}
+
+function path(ctx, points, colour, width, dash) {
+  if (points.length < 2) return;
+  ctx.strokeStyle = colour;
+  ctx.lineWidth = width;
+  ctx.setLineDash(dash);
+  ctx.beginPath();
+  ctx.moveTo(points[0][0], points[0][1]);
+  for (const [x, y] of points.slice(1)) ctx.lineTo(x, y);
+  ctx.stroke();
+  ctx.setLineDash([]);
+}
+
+function dots(ctx, points, colour, radius) {
+  ctx.fillStyle = colour;
+  for (const [x, y] of points) { ctx.beginPath(); ctx.arc(x, y, radius, 0, 2 * Math.PI); ctx.fill(); }
+}
+
+function drawHistory(d) {
+  const canvas = $("history");
+  const ctx = canvas.getContext("2d");
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  const history = d ? d.history : [];
+  canvas.dataset.points = String(history.length);
+  view.drawn.history = history.length;
+  if (history.length < 2) {
+    ctx.fillStyle = "#6b7280"; ctx.font = "13px sans-serif";
+    ctx.fillText("waiting for predictions…", 16, 24);
+    $("history-legend").replaceChildren();
+    return;
+  }
+  const pad = { l: 42, r: 8, t: 8, b: 22 };
+  const w = canvas.width - pad.l - pad.r, h = canvas.height - pad.t - pad.b;
+  const t0 = history[0].t_ms, t1 = history[history.length - 1].t_ms;
+  let lo = Infinity, hi = -Infinity;
+  for (const p of history) for (const v of p.scores) if (typeof v === "number" && isFinite(v)) { lo = Math.min(lo, v); hi = Math.max(hi, v); }
+  if (!(hi > lo)) { lo -= 1; hi += 1; }
+  const x = (t) => pad.l + (t1 > t0 ? (t - t0) / (t1 - t0) : 1) * w;
+  const y = (v) => pad.t + (1 - (v - lo) / (hi - lo)) * h;
+  ctx.strokeStyle = "#d1d5db"; ctx.lineWidth = 1; ctx.fillStyle = "#6b7280"; ctx.font = "11px sans-serif";
+  for (let k = 0; k <= 4; k++) {
+    const v = lo + (hi - lo) * k / 4;
+    ctx.beginPath(); ctx.moveTo(pad.l, y(v)); ctx.lineTo(pad.l + w, y(v)); ctx.stroke();
+    ctx.fillText(v.toFixed(2), 2, y(v) + 4);
+  }
+  ctx.fillText(`last ${duration(t1 - t0)}`, pad.l, canvas.height - 6);
+  // Final recognitions as vertical marks.
+  ctx.strokeStyle = "#9ca3af"; ctx.setLineDash([2, 3]);
+  for (const p of history) if (p.final) { ctx.beginPath(); ctx.moveTo(x(p.t_ms), pad.t); ctx.lineTo(x(p.t_ms), pad.t + h); ctx.stroke(); }
+  ctx.setLineDash([]);
+  const n = Math.max(...history.map((p) => p.scores.length));
+  for (let c = 0; c < n; c++) {
+    ctx.strokeStyle = PALETTE[c % PALETTE.length];
+    ctx.lineWidth = c === d.prediction.action ? 2.5 : 1.2;
+    ctx.beginPath();
+    let started = false;
+    for (const p of history) {
+      const v = p.scores[c];
+      if (typeof v !== "number" || !isFinite(v)) { started = false; continue; }
+      if (started) ctx.lineTo(x(p.t_ms), y(v)); else { ctx.moveTo(x(p.t_ms), y(v)); started = true; }
+    }
+    ctx.stroke();
+  }
+  const legend = [];
+  for (let c = 0; c < n; c++) {
+    const s = el("span", d.classes[c] || `class ${c}`);
+    s.style.setProperty("--c", PALETTE[c % PALETTE.length]);
+    legend.push(s);
+  }
+  $("history-legend").replaceChildren(...legend);
+}
+
+function renderHealth(s) {
+  const cards = s.recognizers.map((r) => {
+    const card = el("div", null, `recognizer ${r.alive ? "alive" : "gone"}`);
+    const title = el("div", null, "name");
+    title.append(el("span", null, "dot"), el("span", r.recognizer_id));
+    card.append(title);
+    card.append(el("div", r.alive ? `up (token seen ${duration(r.for_ms)} ago)` : `gone for ${duration(r.for_ms)}`, "muted"));
+    const dl = el("dl");
+    const add = (k, v, warn) => { dl.append(el("dt", k), el("dd", v, warn ? "warn" : "")); };
+    if (r.model) {
+      add("model", `${r.model.architecture}, ${r.model.classes.length} actions, map ${r.model.map_rows}×${r.model.map_cols}`);
+      add("horizon", `${r.model.horizon_frames} frames`);
+    }
+    if (r.uptime_ms !== null && r.uptime_ms !== undefined) add("uptime", duration(r.uptime_ms));
+    if (r.frames_per_second !== null && r.frames_per_second !== undefined) add("frames/s", fmt(r.frames_per_second, 0));
+    if (r.open_streams !== null && r.open_streams !== undefined) add("open streams", r.open_streams);
+    const c = r.counters;
+    if (c) {
+      add("received", c.frames_received);
+      add("accepted", c.frames_accepted);
+      const rejected = Object.values(c.frames_rejected).reduce((a, b) => a + b, 0);
+      const reasons = Object.entries(c.frames_rejected).map(([k, v]) => `${k} ${v}`).join(", ");
+      add("rejected", rejected ? `${rejected} (${reasons})` : "0", rejected > 0);
+      add("missing", c.frames_missing, c.frames_missing > 0);
+      if (c.payloads_rejected) add("bad payloads", c.payloads_rejected, true);
+      add("predictions", c.predictions_published);
+      add("finals", c.finals_published);
+    }
+    if (r.status_age_ms !== null && r.status_age_ms !== undefined) add("status", `${duration(r.status_age_ms)} old`, r.status_age_ms > 5000);
+    else add("status", "no answer yet", true);
+    card.append(dl);
+    return card;
+  });
+  const box = $("recognizers");
+  if (cards.length) box.replaceChildren(...cards);
+  else box.replaceChildren(el("p", "No recognizer seen yet.", "muted"));
+  const rx = s.received;
+  const accuracy = rx.finals_labelled > 0 ? ` · ${fmt(100 * rx.finals_correct / rx.finals_labelled, 1)} % of ${rx.finals_labelled} labelled finals correct` : "";
+  const problems = rx.undecodable + rx.traces_refused + rx.bad_status_replies;
+  $("received").textContent = `${rx.predictions} predictions, ${rx.traces} traces, ${rx.finals} finals${accuracy}` +
+    (problems ? ` · ${rx.undecodable} undecodable, ${rx.traces_refused} traces refused, ${rx.bad_status_replies} bad status replies` : "");
+}
+
+poll();

@@ -1,0 +1,18 @@
+//! A live web dashboard over Zenoh.
+//!
+//! It subscribes to the recognizers' keys like any other consumer and serves one page: the
+//! live streams; per stream the predicted intended action, per-class scores over time and the
+//! observed fraction; the A-SOM map with the observed winner trajectory and the internally
+//! simulated continuation; each recognizer's health from its liveliness token and status
+//! queryable. The browser polls a JSON snapshot at display rate (four times a second), never
+//! per frame, so the page keeps up however many streams the recognizers serve.
+//!
+//! [`state`] aggregates without transport or clock; [`http`] serves it; [`service`] wires
+//! Zenoh to both.
+
+pub mod http;
+pub mod service;
+pub mod state;
+
+pub use service::{run, DashboardArgs};
+pub use state::{Dashboard, DashboardConfig, Snapshot};

@@ -1,0 +1,190 @@
+//! The dashboard process: Zenoh in (predictions, traces, liveliness tokens, status replies),
+//! [`Dashboard`] in the middle, HTTP out.
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, ensure, Context, Result};
+use asom_link::{KeyArgs, Role, ZenohArgs};
+use asom_proto::{decode, Prediction, SimulatedTrace, WireFormat};
+use clap::Args;
+use serde::de::DeserializeOwned;
+use tracing::{debug, info, warn};
+use zenoh::handlers::RingChannel;
+use zenoh::sample::{Sample, SampleKind};
+
+use crate::http::{HttpServer, Shared};
+use crate::state::{Dashboard, DashboardConfig};
+
+#[derive(Args, Clone, Debug)]
+pub struct DashboardArgs {
+    /// Address to serve the page on. Loopback by default: to look from another machine, run
+    /// the dashboard there, connected to the router (docs/deploy.md), rather than opening this.
+    #[arg(long, default_value = "127.0.0.1:7480")]
+    pub http: String,
+    /// Milliseconds between two status queries to the recognizers (health and counters).
+    #[arg(long, default_value_t = 1000)]
+    pub status_every_ms: u64,
+    /// Seconds without a prediction after which a stream leaves the page.
+    #[arg(long, default_value_t = 60.0)]
+    pub forget_after: f64,
+    /// Streams listed on the page at once (the most recently updated).
+    #[arg(long, default_value_t = 200)]
+    pub list_rows: usize,
+    /// Most streams remembered at once.
+    #[arg(long, default_value_t = 5000)]
+    pub max_streams: usize,
+    /// Seconds to run (0: until interrupted).
+    #[arg(long, default_value_t = 0.0)]
+    pub duration: f64,
+    #[command(flatten)]
+    pub keys: KeyArgs,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+impl DashboardArgs {
+    fn config(&self) -> Result<DashboardConfig> {
+        ensure!(self.forget_after.is_finite() && self.forget_after > 0.0, "--forget-after {}: give seconds > 0", self.forget_after);
+        ensure!(self.duration.is_finite() && self.duration >= 0.0, "--duration {}: give seconds >= 0", self.duration);
+        ensure!((50..=600_000).contains(&self.status_every_ms), "--status-every-ms {}: give 50 to 600000", self.status_every_ms);
+        ensure!(self.list_rows >= 1, "--list-rows must be at least 1");
+        ensure!(self.max_streams >= 1, "--max-streams must be at least 1");
+        Ok(DashboardConfig {
+            forget_after_ms: (self.forget_after * 1000.0) as u64,
+            max_streams: self.max_streams,
+            ..DashboardConfig::default()
+        })
+    }
+}
+
+fn decode_sample<T: DeserializeOwned>(sample: &Sample) -> Result<T, String> {
+    let format = WireFormat::from_mime(&sample.encoding().to_string()).unwrap_or_default();
+    decode(&sample.payload().to_bytes(), format).map_err(|e| format!("{}: {e}", sample.key_expr()))
+}
+
+fn lock(shared: &Shared) -> std::sync::MutexGuard<'_, Dashboard> {
+    shared.dashboard.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Runs until SIGINT / SIGTERM (or `--duration`).
+pub fn run(args: DashboardArgs) -> Result<()> {
+    let config = args.config()?;
+    let keys = args.keys.keys()?;
+    let zenoh_config = args.zenoh.config(Role::Client)?;
+    let shared = Arc::new(Shared { dashboard: Mutex::new(Dashboard::new(config)), started: Instant::now(), max_rows: args.list_rows });
+    let http = HttpServer::start(&args.http, shared.clone(), 4)?;
+    // Where to look, on stdout: the one line a user (or a script) needs.
+    println!("dashboard: http://{}/", http.local_addr);
+    info!(address = %http.local_addr, prefix = keys.prefix(), "dashboard serving");
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().context("starting the async runtime")?;
+    runtime.block_on(async {
+        let session = zenoh::open(zenoh_config).await.map_err(|e| anyhow!("opening Zenoh: {e}"))?;
+        // Rings: when the dashboard falls behind it keeps the newest, and never slows the
+        // recognizer (which drops rather than waits on congestion anyway).
+        let predictions = session
+            .declare_subscriber(keys.all_predictions())
+            .with(RingChannel::new(16_384))
+            .await
+            .map_err(|e| anyhow!("subscribing to {}: {e}", keys.all_predictions()))?;
+        let traces = session
+            .declare_subscriber(keys.all_traces())
+            .with(RingChannel::new(4096))
+            .await
+            .map_err(|e| anyhow!("subscribing to {}: {e}", keys.all_traces()))?;
+        let alive = session
+            .liveliness()
+            .declare_subscriber(keys.all_recognizers_alive())
+            .history(true)
+            .await
+            .map_err(|e| anyhow!("subscribing to {}: {e}", keys.all_recognizers_alive()))?;
+        let status_task = {
+            let (session, keys, shared) = (session.clone(), keys.clone(), shared.clone());
+            let every = Duration::from_millis(args.status_every_ms);
+            tokio::spawn(async move {
+                let mut tick = tokio::time::interval(every);
+                tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+                loop {
+                    tick.tick().await;
+                    match asom_link::query_status(&session, &keys, every.min(Duration::from_secs(2))).await {
+                        Ok(replies) => {
+                            for bad in &replies.bad {
+                                warn!("status reply: {bad}");
+                            }
+                            let now = shared.now_ms();
+                            let mut d = lock(&shared);
+                            d.count_bad_status(replies.bad.len());
+                            for status in replies.statuses {
+                                d.take_status(status, now);
+                            }
+                        }
+                        Err(e) => debug!("{e}"),
+                    }
+                }
+            })
+        };
+        let deadline = (args.duration > 0.0).then(|| Instant::now() + Duration::from_secs_f64(args.duration));
+        let until = async {
+            match deadline {
+                Some(d) => tokio::time::sleep_until(d.into()).await,
+                None => std::future::pending().await,
+            }
+        };
+        tokio::pin!(until);
+        let signal = asom_link::wait_for_signal();
+        tokio::pin!(signal);
+        let mut housekeeping = tokio::time::interval(Duration::from_secs(1));
+        let mut undecodable = 0u64;
+        loop {
+            tokio::select! {
+                s = predictions.recv_async() => {
+                    let Ok(sample) = s else { break };
+                    match decode_sample::<Prediction>(&sample) {
+                        Ok(p) => { let now = shared.now_ms(); lock(&shared).take_prediction(p, now) }
+                        Err(e) => {
+                            undecodable += 1;
+                            lock(&shared).count_undecodable();
+                            warn!(undecodable, "prediction: {e}");
+                        }
+                    }
+                }
+                s = traces.recv_async() => {
+                    let Ok(sample) = s else { break };
+                    match decode_sample::<SimulatedTrace>(&sample) {
+                        Ok(t) => {
+                            let stream = t.stream_id;
+                            if let Err(r) = lock(&shared).take_trace(t) {
+                                warn!(stream, "trace refused: {r:?}");
+                            }
+                        }
+                        Err(e) => {
+                            undecodable += 1;
+                            lock(&shared).count_undecodable();
+                            warn!(undecodable, "trace: {e}");
+                        }
+                    }
+                }
+                s = alive.recv_async() => {
+                    let Ok(sample) = s else { break };
+                    let id = sample.key_expr().as_str().rsplit('/').next().unwrap_or("").to_string();
+                    let up = sample.kind() == SampleKind::Put;
+                    info!(recognizer = %id, "recognizer {}", if up { "is up" } else { "went away" });
+                    let now = shared.now_ms();
+                    lock(&shared).recognizer_alive(&id, up, now);
+                }
+                _ = housekeeping.tick() => {
+                    let now = shared.now_ms();
+                    lock(&shared).expire(now);
+                }
+                _ = &mut until => break,
+                _ = &mut signal => break,
+            }
+        }
+        status_task.abort();
+        session.close().await.map_err(|e| anyhow!("closing Zenoh: {e}"))?;
+        Ok::<(), anyhow::Error>(())
+    })?;
+    drop(http);
+    info!("dashboard stopped");
+    Ok(())
+}
