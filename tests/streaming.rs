@@ -9,6 +9,9 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
+#[path = "support/webdriver.rs"]
+mod webdriver;
+
 const SMALL: &str = "[preprocess]\nattention = \"all\"\n[asom]\nrows = 16\ncols = 16\nepochs = 6\n[som]\nrows = 20\ncols = 20\nepochs = 80\n";
 /// Synthetic data of 4 subjects; subject 4 is the test split (8 actions x 3 repetitions).
 const DATA: [&str; 4] = ["--subjects", "4", "--test-subjects", "4"];
@@ -626,4 +629,112 @@ fn recognizers_behind_a_router_share_streams_take_over_and_survive_a_router_rest
     assert!(resumed >= 4, "after the router restart only {resumed} finals arrived");
     b.signal(libc::SIGTERM);
     assert!(b.wait_exit(Duration::from_secs(10)).success());
+}
+
+/// The dashboard in a real browser, the way a remote operator uses it: recognizer and
+/// dashboard both clients of a router (no direct link), synthetic streams of new subjects
+/// over iceoryx2, headless Chromium on the dashboard's page. The page must list the streams,
+/// show a prediction that updates, and draw the observed trajectory and its simulated
+/// continuation (checked in the canvas pixels, not in the page's own counters); a screenshot
+/// is saved. Then the recognizer stops and the page must say so.
+#[test]
+fn the_dashboard_shows_live_streams_predictions_and_trajectories_in_a_browser() {
+    let Some((chromium, chromedriver)) = webdriver::browser() else {
+        assert!(
+            std::env::var_os("ASOM_REQUIRE_BROWSER").is_none(),
+            "ASOM_REQUIRE_BROWSER is set but /usr/bin/chromium or /usr/bin/chromedriver is missing"
+        );
+        eprintln!("skipped: the dashboard browser test needs Debian's chromium and chromium-driver");
+        return;
+    };
+    let net = net("dashboard");
+    let hub = free_endpoint();
+    let _router = router(&hub);
+    let log = std::fs::File::create(net.dir.join("recognizer.log")).unwrap();
+    let mut recognizer = Proc(
+        asom()
+            .args(["recognizer", "--model", &trained().model, "--id", "dash", "--zenoh-mode", "client", "--connect", &hub])
+            .args(["--iceoryx-prefix", &net.prefix, "--trace-activity"])
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .unwrap(),
+    );
+    let mut dashboard = Proc(
+        asom()
+            .args(["dashboard", "--zenoh-mode", "client", "--connect", &hub, "--http", "127.0.0.1:0"])
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(net.dir.join("dashboard.log")).unwrap())
+            .spawn()
+            .unwrap(),
+    );
+    // Its first line says where it serves.
+    let mut line = String::new();
+    std::io::BufReader::new(dashboard.0.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    let url = line.trim().strip_prefix("dashboard: ").unwrap_or_else(|| panic!("unexpected first line {line:?}")).to_string();
+    assert!(url.starts_with("http://127.0.0.1:"), "{url}");
+    let _ingest = Proc(
+        net.ingest(&["--source", "synthetic", "--streams", "4", "--duration", "60"]).args(DATA).stderr(Stdio::null()).spawn().unwrap(),
+    );
+
+    let browser = webdriver::Browser::start(&chromium, &chromedriver, &net.dir.join("chromium-profile"));
+    browser.open(&url);
+    let page = || {
+        browser.eval(
+            r##"const p = document.getElementById("prediction");
+               return { rows: document.querySelectorAll("#streams tbody tr").length,
+                        stream: p.dataset.stream, sequence: p.dataset.frameSequence,
+                        action: document.getElementById("action").textContent,
+                        recognizer: (document.querySelector(".recognizer .name") || {}).textContent || "",
+                        alive: !!document.querySelector(".recognizer.alive"),
+                        errors: window.asomDashboard.errors };"##,
+        )
+    };
+    wait_until(Duration::from_secs(40), "the page to list a stream", || page()["rows"].as_u64().unwrap_or(0) >= 1);
+    let first = page();
+    let classes = ["high wave", "two hand wave", "clap", "punch", "forward kick", "side kick", "bend", "jog"];
+    assert!(classes.contains(&first["action"].as_str().unwrap()), "the page names a predicted action: {first}");
+    wait_until(Duration::from_secs(20), "the prediction to update", || {
+        let now = page();
+        now["stream"] != first["stream"] || now["sequence"] != first["sequence"]
+    });
+    // The trajectory, read from the canvas: pixels of the observed colour (--observed,
+    // #1f77b4) and of the simulated colour (--simulated, #ff7f0e).
+    let pixels = || {
+        browser.eval(
+            r##"const c = document.getElementById("map");
+               const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+               let observed = 0, simulated = 0;
+               const near = (i, r, g, b) => Math.abs(d[i] - r) + Math.abs(d[i + 1] - g) + Math.abs(d[i + 2] - b) < 30;
+               for (let i = 0; i < d.length; i += 4) {
+                 if (near(i, 31, 119, 180)) observed++;
+                 else if (near(i, 255, 127, 14)) simulated++;
+               }
+               return { observed, simulated };"##,
+        )
+    };
+    let mut drawn = serde_json::Value::Null;
+    wait_until(Duration::from_secs(20), "the observed and simulated trajectory to be drawn", || {
+        drawn = pixels();
+        drawn["observed"].as_u64().unwrap_or(0) > 100 && drawn["simulated"].as_u64().unwrap_or(0) > 20
+    });
+    let now = page();
+    assert_eq!(now["recognizer"], "dash", "{now}");
+    assert_eq!(now["alive"], true);
+    let shot = browser.screenshot();
+    assert_eq!(&shot[..8], b"\x89PNG\r\n\x1a\n");
+    let file = Path::new(env!("CARGO_TARGET_TMPDIR")).join("dashboard.png");
+    std::fs::write(&file, &shot).unwrap();
+    eprintln!("dashboard screenshot ({} bytes, trajectory pixels {drawn}): {}", shot.len(), file.display());
+
+    // The recognizer goes: its token is withdrawn and the page shows it gone.
+    recognizer.signal(libc::SIGTERM);
+    assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
+    wait_until(Duration::from_secs(20), "the page to show the recognizer gone", || {
+        browser.eval(r##"return !!document.querySelector(".recognizer.gone");"##) == true
+    });
+    assert_eq!(page()["errors"], serde_json::json!([]), "no script errors on the page");
+    drop(browser);
+    dashboard.signal(libc::SIGTERM);
+    assert!(dashboard.wait_exit(Duration::from_secs(10)).success(), "the dashboard stops cleanly on SIGTERM");
 }

@@ -4,7 +4,8 @@
 //! checks that the saved model file reloads to the same decisions. Then the live part: the
 //! recognizer, a synthetic capture ingest and a watch start as real processes on loopback
 //! (iceoryx2 between ingest and recognizer, Zenoh to the watch), stream new subjects'
-//! actions, show the predictions as they come, and shut down cleanly.
+//! actions, show the predictions as they come, and shut down cleanly. With `--dashboard` the
+//! streams go on, watched in the web dashboard, until interrupted.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -60,6 +61,10 @@ pub struct DemoArgs {
     /// Live part: the loopback TCP port of the recognizer's Zenoh endpoint.
     #[arg(long, default_value_t = 7447)]
     pub port: u16,
+    /// Live part: serve the web dashboard on this address and stream until interrupted
+    /// (Ctrl-C), instead of the terminal watch for --live-seconds.
+    #[arg(long, value_name = "ADDRESS", num_args = 0..=1, default_missing_value = "127.0.0.1:7480")]
+    pub dashboard: Option<String>,
 }
 
 #[derive(Serialize)]
@@ -151,6 +156,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         port: args.port,
         synthetic: args.synthetic.clone(),
         quiet: args.json,
+        dashboard: args.dashboard.clone(),
     })
 }
 

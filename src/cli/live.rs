@@ -16,6 +16,8 @@ pub struct LivePlan {
     pub synthetic: SyntheticArgs,
     /// Keep stdout for JSON: the watch's view goes to a log file instead.
     pub quiet: bool,
+    /// Serve the web dashboard here and stream until interrupted, instead of the watch.
+    pub dashboard: Option<String>,
 }
 
 /// Child processes that are stopped (SIGTERM, then SIGKILL) when dropped: on success once
@@ -37,7 +39,8 @@ impl Children {
 
 impl Drop for Children {
     fn drop(&mut self) {
-        for (_, child) in &mut self.0 {
+        // Last started first: the ingest stops before the recognizer it feeds.
+        for (_, child) in self.0.iter_mut().rev() {
             if matches!(child.try_wait(), Ok(None)) {
                 terminate(child);
                 if wait_for(child, Duration::from_secs(3)).is_none() {
@@ -84,6 +87,9 @@ pub fn run(plan: &LivePlan) -> Result<()> {
         "--repetitions".into(), plan.synthetic.repetitions.to_string(),
     ];
     let mut children = Children(Vec::new());
+    if let Some(address) = &plan.dashboard {
+        return with_dashboard(plan, &exe, &endpoint, &prefix, &model, &synthetic, address, children);
+    }
     if !plan.quiet {
         println!("\nlive: recognizer, ingest ({} synthetic streams of new subjects, {} s at 30 fps) and watch on {endpoint}", plan.streams, plan.seconds);
         println!("      process logs in {}/{{recognizer,ingest}}.log\n", plan.out_dir.display());
@@ -133,5 +139,62 @@ pub fn run(plan: &LivePlan) -> Result<()> {
     if !plan.quiet {
         println!("\nlive part done: every process exited cleanly");
     }
+    Ok(())
+}
+
+/// The live part watched in a browser: recognizer, dashboard and an ingest that streams until
+/// the user interrupts; then everything stops as an operator would stop it.
+#[allow(clippy::too_many_arguments)]
+fn with_dashboard(
+    plan: &LivePlan,
+    exe: &std::path::Path,
+    endpoint: &str,
+    prefix: &str,
+    model: &str,
+    synthetic: &[String],
+    address: &str,
+    mut children: Children,
+) -> Result<()> {
+    children.spawn(
+        "recognizer",
+        Command::new(exe)
+            .args(["recognizer", "--model", model, "--id", "demo", "--listen", endpoint, "--iceoryx-prefix", prefix, "--trace-activity"])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(log_file(&plan.out_dir, "recognizer.log")?),
+    )?;
+    let mut dashboard = Command::new(exe)
+        .args(["dashboard", "--connect", endpoint, "--http", address])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(log_file(&plan.out_dir, "dashboard.log")?)
+        .spawn()
+        .context("starting the dashboard")?;
+    let mut first = String::new();
+    if let Some(out) = dashboard.stdout.take() {
+        std::io::BufRead::read_line(&mut std::io::BufReader::new(out), &mut first).context("reading the dashboard's address")?;
+    }
+    children.0.push(("dashboard", dashboard));
+    let url = first.trim().strip_prefix("dashboard: ").map(str::to_string);
+    let Some(url) = url else {
+        bail!("the dashboard did not start; see {}/dashboard.log", plan.out_dir.display());
+    };
+    children.spawn(
+        "ingest",
+        Command::new(exe)
+            .args(["ingest", "--source", "synthetic", "--iceoryx-prefix", prefix])
+            .args(["--streams", &plan.streams.to_string(), "--duration", "0"])
+            .args(synthetic)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(log_file(&plan.out_dir, "ingest.log")?),
+    )?;
+    println!("\nlive: {} synthetic streams of new subjects at 30 fps, recognizer on {endpoint}", plan.streams);
+    println!("      open {url} to watch; Ctrl-C stops (process logs in {}/)", plan.out_dir.display());
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the signal runtime")?;
+    runtime.block_on(asom_link::wait_for_signal());
+    // Dropping the children stops each with SIGTERM: the recognizer publishes its finals.
+    drop(children);
+    println!("live part done");
     Ok(())
 }

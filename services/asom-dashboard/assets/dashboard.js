@@ -20,8 +20,11 @@ const view = {
   failures: 0,
   drawn: { observed: 0, simulated: 0, history: 0 },
   pending: false,
+  errors: [],            // script errors, kept for whoever inspects the page (and its test)
+  renderMs: [],          // how long the last redraws took (the page's own cost per update)
 };
 window.asomDashboard = view;
+window.addEventListener("error", (e) => view.errors.push(String(e.message)));
 
 const $ = (id) => document.getElementById(id);
 
@@ -33,7 +36,9 @@ function el(tag, text, className) {
 }
 
 function fmt(x, digits) {
-  return (typeof x === "number" && isFinite(x)) ? x.toFixed(digits) : "–";
+  if (typeof x !== "number" || !isFinite(x)) return "–";
+  // No "-0.000": a score that rounds to zero is zero.
+  return Math.abs(x) < 0.5 * Math.pow(10, -digits) ? (0).toFixed(digits) : x.toFixed(digits);
 }
 
 function duration(ms) {
@@ -102,6 +107,19 @@ function render() {
   const s = view.snapshot;
   if (!s) return;
   view.renders += 1;
+  const started = performance.now();
+  try {
+    renderAll(s);
+    view.renderMs.push(performance.now() - started);
+    if (view.renderMs.length > 600) view.renderMs.shift();
+  } catch (e) {
+    // One bad snapshot must not stop the page: say so, and draw the next one.
+    view.errors.push(String(e && e.stack || e));
+    setConnection("lost", `page error: ${e.message}`);
+  }
+}
+
+function renderAll(s) {
   const classes = (s.selected && s.selected.classes) || [];
   renderStreams(s, classes);
   renderFinals(s, classes);
@@ -109,37 +127,64 @@ function render() {
   renderHealth(s);
 }
 
+// Rows are kept between redraws and only their changed cells are written: with hundreds of
+// streams a rebuild per snapshot is what would make the page stutter.
+const rowCache = new Map();
+
+function setText(node, text) {
+  const t = String(text);
+  if (node.textContent !== t) node.textContent = t;
+}
+
 function renderStreams(s, classes) {
   const body = document.querySelector("#streams tbody");
-  const rows = [];
   const selectedKey = s.selected ? s.selected.stream_key : null;
+  const ordered = [];
+  const listed = new Set();
   for (const r of s.streams) {
-    const tr = el("tr");
-    tr.dataset.stream = r.stream_key;
-    if (r.stream_key === selectedKey) tr.classList.add("selected");
-    if (r.kind !== "partial") tr.classList.add("final");
-    tr.append(el("td", r.stream_key), el("td", r.action_name), el("td", fmt(r.score, 3), "num"),
-      el("td", r.frames_observed, "num"), el("td", r.frames_simulated, "num"));
-    const truth = el("td");
+    let entry = rowCache.get(r.stream_key);
+    if (!entry) {
+      const tr = el("tr");
+      tr.dataset.stream = r.stream_key;
+      const cells = [el("td"), el("td"), el("td", null, "num"), el("td", null, "num"), el("td", null, "num"), el("td")];
+      tr.append(...cells);
+      entry = { tr, cells };
+      rowCache.set(r.stream_key, entry);
+    }
+    const [id, action, score, observed, ahead, truth] = entry.cells;
+    setText(id, r.stream_key);
+    setText(action, r.action_name);
+    setText(score, fmt(r.score, 3));
+    setText(observed, r.frames_observed);
+    setText(ahead, r.frames_simulated);
     if (r.true_label >= 0) {
       const ok = r.true_label === r.action;
-      truth.textContent = ok ? "✓" : `✗ ${className(classes, r.true_label)}`;
+      setText(truth, ok ? "✓" : `✗ ${className(classes, r.true_label)}`);
       truth.className = ok ? "truth-ok" : "truth-bad";
+    } else {
+      setText(truth, "");
     }
-    tr.append(truth);
-    tr.addEventListener("click", () => {
-      view.selected = r.stream_key;
-      $("follow").checked = false;
-      // Show the clicked stream at once, not on the next tick; the regular poll reports failures.
-      fetchState().catch(() => {});
-    });
-    rows.push(tr);
+    entry.tr.classList.toggle("selected", r.stream_key === selectedKey);
+    entry.tr.classList.toggle("final", r.kind !== "partial");
+    ordered.push(entry.tr);
+    listed.add(r.stream_key);
   }
-  body.replaceChildren(...rows);
-  $("stream-count").textContent = s.stream_count > s.streams.length
-    ? `(${s.streams.length} of ${s.stream_count} shown)` : `(${s.stream_count})`;
+  for (const key of [...rowCache.keys()]) if (!listed.has(key)) rowCache.delete(key);
+  const same = body.children.length === ordered.length && ordered.every((tr, i) => body.children[i] === tr);
+  if (!same) body.replaceChildren(...ordered);
+  setText($("stream-count"), s.stream_count > s.streams.length ? `(${s.streams.length} of ${s.stream_count} shown)` : `(${s.stream_count})`);
   $("no-streams").hidden = s.stream_count > 0;
 }
+
+// One listener for every row, present and future.
+document.querySelector("#streams tbody").addEventListener("click", (e) => {
+  const tr = e.target.closest("tr");
+  if (!tr || !tr.dataset.stream) return;
+  view.selected = tr.dataset.stream;
+  $("follow").checked = false;
+  // Show the clicked stream at once, not on the next tick; the regular poll reports failures.
+  fetchState().catch(() => {});
+});
 
 function renderFinals(s, classes) {
   const items = s.recent_finals.map((f) => {
@@ -244,14 +289,20 @@ function drawMap(trace) {
   const orange = css.getPropertyValue("--simulated").trim() || "#ff7f0e";
   // The simulated continuation starts where observation stopped.
   const continuation = observed.length ? [observed[observed.length - 1], ...simulated] : simulated;
-  path(ctx, continuation, orange, 3, [6, 4]);
-  dots(ctx, simulated, orange, Math.max(2, cell * 0.18));
   path(ctx, observed, blue, 3, []);
   dots(ctx, observed, blue, Math.max(2, cell * 0.18));
   if (observed.length) {
     const [x, y] = observed[0];
     ctx.strokeStyle = blue; ctx.lineWidth = 2;
     ctx.beginPath(); ctx.arc(x, y, Math.max(5, cell * 0.4), 0, 2 * Math.PI); ctx.stroke();
+  }
+  // On top: the continuation often stays close to where observation stopped.
+  path(ctx, continuation, orange, 3, [6, 4]);
+  dots(ctx, simulated, orange, Math.max(3, cell * 0.25));
+  if (simulated.length) {
+    const [x, y] = simulated[simulated.length - 1];
+    ctx.strokeStyle = orange; ctx.lineWidth = 2;
+    ctx.strokeRect(x - cell * 0.45, y - cell * 0.45, cell * 0.9, cell * 0.9);
   }
   canvas.dataset.observedPoints = String(observed.length);
   canvas.dataset.simulatedPoints = String(simulated.length);
@@ -278,6 +329,9 @@ function dots(ctx, points, colour, radius) {
 
 function drawHistory(d) {
   const canvas = $("history");
+  // As wide as its column (setting the width also clears it).
+  const width = Math.max(300, Math.floor(canvas.parentElement.clientWidth));
+  if (canvas.width !== width) canvas.width = width;
   const ctx = canvas.getContext("2d");
   ctx.clearRect(0, 0, canvas.width, canvas.height);
   const history = d ? d.history : [];

@@ -247,7 +247,7 @@ impl Dashboard {
         }
         if is_final {
             let correct = (prediction.kind == PredictionKind::FinalEnd && prediction.true_label >= 0)
-                .then(|| prediction.true_label as u32 == prediction.action);
+                .then_some(prediction.true_label as u32 == prediction.action);
             stream.finals += 1;
             self.received.finals += 1;
             if let Some(ok) = correct {
