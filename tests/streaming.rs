@@ -698,6 +698,51 @@ fn the_dashboard_shows_live_streams_predictions_and_trajectories_in_a_browser() 
         let now = page();
         now["stream"] != first["stream"] || now["sequence"] != first["sequence"]
     });
+    // Hostile peers on the router: junk on the prediction and trace keys, a trace pointing
+    // off its own map. Each is counted and shown; the page goes on updating.
+    {
+        use zenoh::Wait;
+        let config = asom_link::ZenohArgs { connect: vec![hub.clone()], zenoh_mode: Some(asom_link::ZenohMode::Client), ..Default::default() }
+            .config(asom_link::Role::Client)
+            .unwrap();
+        let session = zenoh::open(config).wait().unwrap();
+        std::thread::sleep(Duration::from_millis(500)); // the router tells it who subscribes
+        let keys = asom_proto::Keys::new("asom").unwrap();
+        for i in 0..20u64 {
+            session.put(keys.prediction(7000 + i), vec![0xFF; i as usize * 13]).wait().unwrap();
+            session.put(keys.trace(7000 + i), vec![1, 2, 3]).wait().unwrap();
+        }
+        let off_map = asom_proto::SimulatedTrace {
+            stream_id: 0, frame_sequence: 1, model_id: 0, map_rows: 2, map_cols: 2, observed: vec![0, 99], simulated: vec![], activity: None,
+        };
+        session.put(keys.trace(0), asom_proto::encode(&off_map, asom_proto::WireFormat::Bincode)).wait().unwrap();
+        // A fake recognizer whose status replies are garbage.
+        let reply_key = keys.recognizer_status("fake");
+        let _fake = session
+            .declare_queryable(reply_key.clone())
+            .callback(move |query| {
+                let _ = query.reply(reply_key.clone(), b"{not json".to_vec()).wait();
+            })
+            .wait()
+            .unwrap();
+        wait_until(Duration::from_secs(20), "the page to count the junk", || {
+            let r = browser.eval("return window.asomDashboard.snapshot.received;");
+            r["undecodable"].as_u64().unwrap_or(0) >= 40
+                && r["traces_refused"].as_u64().unwrap_or(0) >= 1
+                && r["bad_status_replies"].as_u64().unwrap_or(0) >= 1
+        });
+        drop(_fake);
+        session.close().wait().unwrap();
+    }
+    assert!(
+        browser.eval(r##"return document.getElementById("received").textContent;"##).as_str().unwrap().contains("undecodable"),
+        "the page says what it refused"
+    );
+    let after_junk = page();
+    wait_until(Duration::from_secs(20), "the prediction to update after the junk", || {
+        let now = page();
+        now["stream"] != after_junk["stream"] || now["sequence"] != after_junk["sequence"]
+    });
     // The trajectory, read from the canvas: pixels of the observed colour (--observed,
     // #1f77b4) and of the simulated colour (--simulated, #ff7f0e).
     let pixels = || {
