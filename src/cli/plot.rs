@@ -76,3 +76,128 @@ pub fn lines(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[S
     };
     draw().map_err(|e| anyhow!("drawing {}: {e}", path.display())).with_context(|| format!("plot {title:?}"))
 }
+
+/// White to dark blue: how much of a row a cell holds, or how large a value is.
+fn sequential(t: f64) -> RGBColor {
+    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    let mix = |a: f64, b: f64| (a + (b - a) * t).round() as u8;
+    RGBColor(mix(255.0, 8.0), mix(255.0, 48.0), mix(255.0, 107.0))
+}
+
+/// A matrix as coloured cells (`values[row][col]`, scaled to its own range), with optional
+/// text in each cell and labels on both axes: confusion matrices and U-matrices.
+pub struct Heatmap<'a> {
+    pub title: &'a str,
+    pub values: &'a [Vec<f64>],
+    pub cell_text: Option<&'a [Vec<String>]>,
+    pub row_labels: &'a [String],
+    pub col_labels: &'a [String],
+    pub row_desc: &'a str,
+    pub col_desc: &'a str,
+}
+
+pub fn heatmap(path: &Path, map: &Heatmap<'_>) -> Result<()> {
+    register_font()?;
+    let rows = map.values.len();
+    let cols = map.values.first().map_or(0, |r| r.len());
+    anyhow::ensure!(rows > 0 && cols > 0, "heatmap {:?}: no cells", map.title);
+    let label_w = if map.row_labels.is_empty() { 40 } else { 190 };
+    let label_h = if map.col_labels.is_empty() { 40 } else { 150 };
+    let cell = ((760 / cols.max(rows)) as i32).clamp(12, 60);
+    let (width, height) = (label_w + cell * cols as i32 + 40, 60 + cell * rows as i32 + label_h);
+    let lo = map.values.iter().flatten().copied().filter(|v| v.is_finite()).fold(f64::INFINITY, f64::min);
+    let hi = map.values.iter().flatten().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max);
+    let span = if hi > lo { hi - lo } else { 1.0 };
+    let draw = || -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let root = BitMapBackend::new(path, (width as u32, height as u32)).into_drawing_area();
+        root.fill(&WHITE)?;
+        root.draw(&Text::new(map.title.to_string(), (16, 16), ("sans-serif", 22).into_font()))?;
+        let (x0, y0) = (label_w, 60);
+        for (r, row) in map.values.iter().enumerate() {
+            for (c, &v) in row.iter().enumerate() {
+                let t = (v - lo) / span;
+                let (x, y) = (x0 + c as i32 * cell, y0 + r as i32 * cell);
+                root.draw(&Rectangle::new([(x, y), (x + cell, y + cell)], sequential(t).filled()))?;
+                if let Some(text) = map.cell_text.and_then(|t| t.get(r)?.get(c)) {
+                    let colour = if t > 0.55 { WHITE } else { BLACK };
+                    let style = ("sans-serif", (cell / 3).clamp(9, 16)).into_font().color(&colour).pos(plotters::style::text_anchor::Pos::new(
+                        plotters::style::text_anchor::HPos::Center,
+                        plotters::style::text_anchor::VPos::Center,
+                    ));
+                    root.draw(&Text::new(text.clone(), (x + cell / 2, y + cell / 2), style))?;
+                }
+            }
+        }
+        root.draw(&Rectangle::new([(x0, y0), (x0 + cols as i32 * cell, y0 + rows as i32 * cell)], BLACK.stroke_width(1)))?;
+        let small = ("sans-serif", 14).into_font();
+        for (r, label) in map.row_labels.iter().enumerate().take(rows) {
+            root.draw(&Text::new(label.clone(), (8, y0 + r as i32 * cell + cell / 2 - 7), small.clone()))?;
+        }
+        let bottom = y0 + rows as i32 * cell;
+        for (c, label) in map.col_labels.iter().enumerate().take(cols) {
+            let style = small.clone().transform(FontTransform::Rotate90);
+            root.draw(&Text::new(label.clone(), (x0 + c as i32 * cell + cell / 2 + 7, bottom + 6), style))?;
+        }
+        root.draw(&Text::new(map.row_desc.to_string(), (8, 40), ("sans-serif", 14).into_font().color(&RGBColor(90, 90, 90))))?;
+        root.draw(&Text::new(map.col_desc.to_string(), (x0, height - 22), ("sans-serif", 14).into_font().color(&RGBColor(90, 90, 90))))?;
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| anyhow!("drawing {}: {e}", path.display())).with_context(|| format!("plot {:?}", map.title))
+}
+
+/// One panel of winner trajectories on a map.
+pub struct MapPanel {
+    pub title: String,
+    /// (winners as row-major neuron indices, colour, dashed)
+    pub paths: Vec<(Vec<usize>, RGBColor, bool)>,
+}
+
+/// Panels of trajectories on a `rows` x `cols` map, `per_row` panels to a row, with a legend.
+pub fn map_panels(path: &Path, title: &str, rows: usize, cols: usize, panels: &[MapPanel], per_row: usize, legend: &[(&str, RGBColor)]) -> Result<()> {
+    register_font()?;
+    anyhow::ensure!(!panels.is_empty() && rows > 0 && cols > 0, "map figure {title:?}: nothing to draw");
+    let per_row = per_row.max(1);
+    let lines = panels.len().div_ceil(per_row);
+    let cell = (300 / cols.max(rows)).max(4) as i32;
+    let (pw, ph) = (cell * cols as i32 + 30, cell * rows as i32 + 50);
+    let (width, height) = (pw * per_row as i32 + 20, ph * lines as i32 + 90);
+    let draw = || -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let root = BitMapBackend::new(path, (width as u32, height as u32)).into_drawing_area();
+        root.fill(&WHITE)?;
+        root.draw(&Text::new(title.to_string(), (16, 14), ("sans-serif", 20).into_font()))?;
+        let mut lx = 16;
+        for (name, colour) in legend {
+            root.draw(&PathElement::new(vec![(lx, 54), (lx + 24, 54)], colour.stroke_width(3)))?;
+            root.draw(&Text::new(name.to_string(), (lx + 30, 46), ("sans-serif", 14).into_font()))?;
+            lx += 40 + 8 * name.len() as i32;
+        }
+        for (i, panel) in panels.iter().enumerate() {
+            let (px, py) = (10 + (i % per_row) as i32 * pw, 70 + (i / per_row) as i32 * ph);
+            root.draw(&Text::new(panel.title.clone(), (px + 4, py), ("sans-serif", 14).into_font()))?;
+            let (x0, y0) = (px + 4, py + 22);
+            root.draw(&Rectangle::new([(x0, y0), (x0 + cell * cols as i32, y0 + cell * rows as i32)], RGBColor(245, 246, 248).filled()))?;
+            root.draw(&Rectangle::new([(x0, y0), (x0 + cell * cols as i32, y0 + cell * rows as i32)], RGBColor(200, 200, 200).stroke_width(1)))?;
+            let centre = |n: usize| (x0 + (n % cols) as i32 * cell + cell / 2, y0 + (n / cols) as i32 * cell + cell / 2);
+            for (winners, colour, dashed) in &panel.paths {
+                let points: Vec<(i32, i32)> = winners.iter().filter(|&&n| n < rows * cols).map(|&n| centre(n)).collect();
+                if *dashed {
+                    for pair in points.windows(2).step_by(2) {
+                        root.draw(&PathElement::new(pair.to_vec(), colour.stroke_width(2)))?;
+                    }
+                } else {
+                    root.draw(&PathElement::new(points.clone(), colour.stroke_width(2)))?;
+                }
+                for &p in &points {
+                    root.draw(&Circle::new(p, 2, colour.filled()))?;
+                }
+                if let Some(&first) = points.first() {
+                    root.draw(&Circle::new(first, 5, colour.stroke_width(2)))?;
+                }
+            }
+        }
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| anyhow!("drawing {}: {e}", path.display())).with_context(|| format!("plot {title:?}"))
+}

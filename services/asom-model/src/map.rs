@@ -144,9 +144,51 @@ pub fn pull_towards(weights: &mut [f32], x: &[f32], alpha: f32, row_factor: &[f3
     }
 }
 
+/// The U-matrix of a map (Ultsch): for each neuron, the mean Euclidean distance between its
+/// weight vector and those of its 4-neighbours on the grid. Clusters of similar inputs show as
+/// valleys, borders between them as ridges. `weights` is row-major, `dim` values per neuron.
+pub fn u_matrix(grid: Grid, weights: &[f32], dim: usize) -> Vec<f32> {
+    debug_assert_eq!(weights.len(), grid.neurons() * dim);
+    let w = |n: usize| &weights[n * dim..(n + 1) * dim];
+    (0..grid.neurons())
+        .map(|n| {
+            let (r, c) = (n / grid.cols, n % grid.cols);
+            let mut neighbours = Vec::with_capacity(4);
+            if r > 0 {
+                neighbours.push(n - grid.cols);
+            }
+            if r + 1 < grid.rows {
+                neighbours.push(n + grid.cols);
+            }
+            if c > 0 {
+                neighbours.push(n - 1);
+            }
+            if c + 1 < grid.cols {
+                neighbours.push(n + 1);
+            }
+            if neighbours.is_empty() {
+                return 0.0;
+            }
+            neighbours.iter().map(|&m| squared_distance(w(n), w(m)).sqrt()).sum::<f32>() / neighbours.len() as f32
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_u_matrix_shows_the_border_between_two_clusters() {
+        // A 2 x 4 map: the left two columns hold 0, the right two hold 3 (dim 1).
+        let grid = Grid::new(2, 4);
+        let weights = [0.0, 0.0, 3.0, 3.0, 0.0, 0.0, 3.0, 3.0];
+        let u = u_matrix(grid, &weights, 1);
+        // Corner (0,0): neighbours (1,0) and (0,1), both 0. Border neuron (0,1): neighbours
+        // (1,1) = 0, (0,0) = 0, (0,2) = 3: mean 1.
+        assert_eq!(u, vec![0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0]);
+        assert_eq!(u_matrix(Grid::new(1, 1), &[5.0], 1), vec![0.0]);
+    }
 
     #[test]
     fn contrast_activity_matches_eq3_on_a_hand_computed_case() {
