@@ -148,6 +148,24 @@ fn reproduce_writes_results_for_every_run() {
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();
     assert!(md.contains("## Table 2, paper protocol") && md.contains("## Table 3, cross-subject protocol"), "{md}");
     assert!(md.contains("| synthetic |"), "{md}");
+    // The figures: Fig. 3 per protocol, a confusion matrix per architecture and protocol, and
+    // from the refitted A-SOM Fig. 2 and the U-matrix.
+    let figures = [
+        "fig3-prediction-error-paper.png",
+        "fig3-prediction-error-cross-subject.png",
+        "confusion-synthetic-asom-paper.png",
+        "confusion-synthetic-som-cross-subject.png",
+        "fig2-simulated-vs-original-synthetic.png",
+        "asom-umatrix-synthetic.png",
+    ];
+    if std::path::Path::new("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf").exists() {
+        for f in figures {
+            let png = std::fs::read(out.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+            assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{f}");
+        }
+    } else {
+        eprintln!("skipped: no DejaVu Sans font, so reproduce drew no figures");
+    }
 }
 
 #[test]

@@ -2,6 +2,7 @@
 
 pub mod consumers;
 pub mod demo;
+pub mod figures;
 pub mod live;
 pub mod loadtest;
 pub mod plot;

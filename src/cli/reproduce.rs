@@ -22,12 +22,12 @@ pub const REPRODUCE_CONFIG: &str = include_str!("../../configs/reproduce.toml");
 
 /// The paper's Table 2 (SOM, A-SOM) and Table 3, per dataset.
 const PAPER_TABLE_2: [(&str, f64, f64); 3] = [("msr1", 86.00, 86.50), ("msr2", 59.61, 72.22), ("florence", 72.22, 74.10)];
-const PAPER_TABLE_3: [(&str, [f64; 11]); 3] = [
+pub const PAPER_TABLE_3: [(&str, [f64; 11]); 3] = [
     ("msr1", [86.50, 80.41, 79.87, 78.24, 79.19, 79.60, 78.24, 78.11, 73.65, 72.16, 70.41]),
     ("msr2", [72.22, 63.81, 63.35, 61.34, 61.50, 62.11, 61.96, 60.57, 59.57, 57.95, 54.32]),
     ("florence", [74.10, 72.22, 70.74, 70.74, 68.89, 69.63, 64.26, 62.59, 54.81, 49.63, 45.37]),
 ];
-const SIMULATED_PERCENT: [u32; 11] = [0, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50];
+pub const SIMULATED_PERCENT: [u32; 11] = [0, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50];
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -74,6 +74,10 @@ pub struct ReproduceArgs {
     /// Print results.json on stdout as well.
     #[arg(long)]
     pub json: bool,
+    /// Skip the PNG figures (Fig. 2 and 3, confusion matrices, U-matrices). Drawing them
+    /// refits one A-SOM per dataset (first protocol, first seed, the chosen fold).
+    #[arg(long)]
+    pub no_figures: bool,
 }
 
 /// One (dataset, protocol, architecture, seed) run.
@@ -171,7 +175,7 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         args.architectures.iter().map(|a| Ok((a.clone(), architecture(a)?))).collect::<Result<_>>()?;
 
     // Every model to fit, across runs, goes into one queue so both cores stay busy.
-    let mut runs: Vec<(usize, ProtocolArg, String, u64, Vec<Split>)> = Vec::new();
+    let mut runs: Vec<PlannedRun> = Vec::new();
     let mut jobs: Vec<Job> = Vec::new();
     for (d, data) in datasets.iter().enumerate() {
         for &protocol in &args.protocols {
@@ -313,6 +317,18 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         });
     }
 
+    let figures = if args.no_figures {
+        Vec::new()
+    } else {
+        match draw_figures(args, &datasets, &jobs, &runs, &results) {
+            Ok(paths) => paths,
+            Err(e) => {
+                // The tables stand without the pictures (no font, say): warn, do not fail.
+                tracing::warn!("no figures: {e:#}");
+                Vec::new()
+            }
+        }
+    };
     let wall = started.elapsed().as_secs_f64();
     let report = Report { command: std::env::args().collect::<Vec<_>>().join(" "), folds: args.folds, wall_seconds: wall, config_toml: base.to_toml(), runs: results };
     let json = serde_json::to_string_pretty(&report)?;
@@ -324,8 +340,66 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
     } else {
         print!("{md}");
         println!("\nwrote {} and results.md ({:.0} s)", args.out_dir.join("results.json").display(), wall);
+        for f in &figures {
+            println!("  {}", f.display());
+        }
     }
     Ok(())
+}
+
+type PlannedRun = (usize, ProtocolArg, String, u64, Vec<Split>);
+
+/// Every figure, into the output folder. The A-SOM of Fig. 2 and the U-matrix is refitted:
+/// fitting is deterministic for a seed, so it is the very model the tables scored.
+fn draw_figures(args: &ReproduceArgs, datasets: &[Dataset], jobs: &[Job], runs: &[PlannedRun], results: &[Run]) -> Result<Vec<std::path::PathBuf>> {
+    let mut written = Vec::new();
+    let mut protocols: Vec<ProtocolArg> = results.iter().map(|r| r.protocol).collect();
+    protocols.dedup();
+    protocols.sort_by_key(|p| *p as u8);
+    protocols.dedup();
+    for protocol in &protocols {
+        let name = match protocol {
+            ProtocolArg::Paper => "paper",
+            ProtocolArg::CrossSubject => "cross-subject",
+        };
+        let of_protocol: Vec<&Run> = results.iter().filter(|r| r.protocol == *protocol).collect();
+        if let Some(p) = super::figures::prediction_error(name, &of_protocol, &args.out_dir)? {
+            written.push(p);
+        }
+        for data in datasets {
+            for arch in &args.architectures {
+                if let Some(p) = super::figures::confusion(&data.name, arch, name, &data.class_names, &of_protocol, &args.out_dir)? {
+                    written.push(p);
+                }
+            }
+        }
+    }
+    // One A-SOM per dataset: the first protocol's first seed, its chosen fold.
+    let Some(&first_protocol) = protocols.first() else { return Ok(written) };
+    let picks: Vec<&Job> = datasets
+        .iter()
+        .enumerate()
+        .filter_map(|(d, _)| {
+            let run = runs.iter().position(|(rd, p, arch, seed, _)| *rd == d && *p == first_protocol && arch == "asom" && Some(seed) == args.seeds.first())?;
+            let fold = results[run].chosen_fold.unwrap_or(0);
+            jobs.iter().find(|j| j.run == run && j.fold == fold)
+        })
+        .collect();
+    let bar = ProgressBar::new(picks.len() as u64);
+    bar.set_style(ProgressStyle::with_template("{prefix:>12} [{bar:30}] {pos}/{len} models  {elapsed}").expect("valid template").progress_chars("=> "));
+    bar.set_prefix("figures");
+    let drawn: Vec<Result<Vec<std::path::PathBuf>>> = parallel_map(&picks, |job| {
+        let data = &datasets[runs[job.run].0];
+        let model = job.config.fit(&data.subset(&job.split.train), job.seed, &mut |_| {}).with_context(|| format!("refitting on {}", data.name))?;
+        let r = super::figures::map_figures(&model, &data.subset(&job.test), &args.out_dir);
+        bar.inc(1);
+        r
+    });
+    bar.finish_and_clear();
+    for d in drawn {
+        written.extend(d?);
+    }
+    Ok(written)
 }
 
 #[derive(Serialize)]
