@@ -783,3 +783,59 @@ fn the_dashboard_shows_live_streams_predictions_and_trajectories_in_a_browser() 
     dashboard.signal(libc::SIGTERM);
     assert!(dashboard.wait_exit(Duration::from_secs(10)).success(), "the dashboard stops cleanly on SIGTERM");
 }
+
+/// The ingest keeps running while its recognizer is killed and replaced: the new recognizer
+/// takes the same running ingest's frames (no restart of the capture side, no clean-up).
+#[test]
+fn a_running_ingest_reaches_the_recognizer_that_replaces_a_killed_one() {
+    let net = net("ingest-through-restart");
+    let mut first = net.recognizer(&[]);
+    let mut ingest = Proc(net.ingest(&["--source", "synthetic", "--streams", "4", "--duration", "14"]).args(DATA).stderr(Stdio::null()).spawn().unwrap());
+    wait_until(Duration::from_secs(20), "the first recognizer to take frames", || {
+        net.status()["counters"]["frames_accepted"].as_u64().unwrap_or(0) >= 60
+    });
+    first.signal(libc::SIGKILL);
+    first.wait_exit(Duration::from_secs(5));
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(ingest.0.try_wait().unwrap().is_none(), "the ingest must keep running while no recognizer is up");
+    let mut second = net.recognizer(&[]);
+    // The status queryable answers once the new one is up; its frames come from the same ingest.
+    wait_until(Duration::from_secs(20), "the new recognizer to take the running ingest's frames", || {
+        let s = net.status();
+        s["counters"]["frames_accepted"].as_u64().unwrap_or(0) >= 60 && s["uptime_ms"].as_u64().unwrap_or(u64::MAX) < 60_000
+    });
+    let streams: Vec<u64> = net.status()["streams"].as_array().unwrap().iter().filter_map(|s| s["stream_id"].as_u64()).collect();
+    assert!(!streams.is_empty() && streams.iter().all(|s| *s < 4), "the same four streams go on: {streams:?}");
+    assert!(ingest.wait_exit(Duration::from_secs(30)).success(), "the ingest finished its run normally");
+    second.signal(libc::SIGTERM);
+    assert!(second.wait_exit(Duration::from_secs(10)).success());
+}
+
+/// Past saturation frames are dropped oldest-first and counted; when the load falls the
+/// service is whole again: the next replay is recognised exactly as offline, with no frame
+/// missing.
+#[test]
+fn after_an_overload_the_recognizer_recovers_completely() {
+    let net = net("overload");
+    // One engine thread, a prediction on every frame, and 100 streams x 6 s of frames =
+    // 18,000 sent at once: more than the 4,096 held in shared memory plus the 4,096 queued
+    // for the worker.
+    let recognizer = net.recognizer(&["--workers", "1"]);
+    run(net.ingest(&["--source", "synthetic", "--streams", "100", "--duration", "6", "--fast"]).args(DATA).stderr(Stdio::null()));
+    let mut overloaded = serde_json::Value::Null;
+    wait_until(Duration::from_secs(60), "the flood to be worked off", || {
+        overloaded = net.status();
+        overloaded["streams"].as_array().is_some_and(|s| s.is_empty())
+    });
+    let missing = overloaded["counters"]["frames_missing"].as_u64().unwrap();
+    assert!(missing > 0, "the flood should have overflowed the queue: {}", overloaded["counters"]);
+    // Load falls to a normal replay: every sequence decided as offline, nothing more missing.
+    let (mut record, out) = net.record("after-overload.jsonl");
+    let before = overloaded["counters"]["frames_accepted"].as_u64().unwrap();
+    net.replay();
+    let after = net.wait_accepted(before + total_frames());
+    assert_eq!(after["counters"]["frames_missing"].as_u64().unwrap(), missing, "no frame lost once the load fell");
+    recognizer.signal(libc::SIGTERM);
+    assert!(record.wait_exit(Duration::from_secs(15)).success());
+    assert_matches_offline(&finals(&out), 0);
+}

@@ -16,7 +16,7 @@ use clap::Args;
 use serde::de::DeserializeOwned;
 use tracing::warn;
 use zenoh::handlers::RingChannel;
-use zenoh::sample::{Sample, SampleKind};
+use zenoh::sample::Sample;
 
 /// When a consumer stops.
 #[derive(Args, Clone, Debug)]
@@ -83,8 +83,7 @@ struct Recognizers {
 impl Recognizers {
     /// Returns (id, now alive) for a liveliness sample.
     fn update(&mut self, sample: &Sample) -> (String, bool) {
-        let id = sample.key_expr().as_str().rsplit('/').next().unwrap_or("").to_string();
-        let alive = sample.kind() == SampleKind::Put;
+        let (id, alive) = asom_link::recognizer_token(sample);
         if alive {
             self.ever_seen = true;
             self.alive.insert(id.clone());
@@ -139,12 +138,7 @@ pub fn record(args: &RecordArgs) -> Result<()> {
             .with(zenoh::handlers::FifoChannel::new(65_536))
             .await
             .map_err(|e| anyhow!("subscribing to traces: {e}"))?;
-        let alive = session
-            .liveliness()
-            .declare_subscriber(keys.all_recognizers_alive())
-            .history(true)
-            .await
-            .map_err(|e| anyhow!("subscribing to liveliness: {e}"))?;
+        let alive = asom_link::follow_recognizers(&session, &keys).await?;
         let mut recognizers = Recognizers::default();
         let (mut finals, mut bad) = (0u64, 0u64);
         let mut latencies_ms: Vec<f64> = Vec::new();
@@ -370,12 +364,7 @@ pub fn watch(args: &WatchArgs) -> Result<()> {
             .with(RingChannel::new(8192))
             .await
             .map_err(|e| anyhow!("subscribing to predictions: {e}"))?;
-        let alive = session
-            .liveliness()
-            .declare_subscriber(keys.all_recognizers_alive())
-            .history(true)
-            .await
-            .map_err(|e| anyhow!("subscribing to liveliness: {e}"))?;
+        let alive = asom_link::follow_recognizers(&session, &keys).await?;
         let mut state = WatchState::default();
         let mut tick = tokio::time::interval(refresh);
         let mut last_line = Instant::now();

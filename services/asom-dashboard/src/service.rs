@@ -11,7 +11,7 @@ use clap::Args;
 use serde::de::DeserializeOwned;
 use tracing::{debug, info, warn};
 use zenoh::handlers::RingChannel;
-use zenoh::sample::{Sample, SampleKind};
+use zenoh::sample::Sample;
 
 use crate::http::{HttpServer, Shared};
 use crate::state::{Dashboard, DashboardConfig};
@@ -92,12 +92,7 @@ pub fn run(args: DashboardArgs) -> Result<()> {
             .with(RingChannel::new(4096))
             .await
             .map_err(|e| anyhow!("subscribing to {}: {e}", keys.all_traces()))?;
-        let alive = session
-            .liveliness()
-            .declare_subscriber(keys.all_recognizers_alive())
-            .history(true)
-            .await
-            .map_err(|e| anyhow!("subscribing to {}: {e}", keys.all_recognizers_alive()))?;
+        let alive = asom_link::follow_recognizers(&session, &keys).await?;
         let status_task = {
             let (session, keys, shared) = (session.clone(), keys.clone(), shared.clone());
             let every = Duration::from_millis(args.status_every_ms);
@@ -166,8 +161,7 @@ pub fn run(args: DashboardArgs) -> Result<()> {
                 }
                 s = alive.recv_async() => {
                     let Ok(sample) = s else { break };
-                    let id = sample.key_expr().as_str().rsplit('/').next().unwrap_or("").to_string();
-                    let up = sample.kind() == SampleKind::Put;
+                    let (id, up) = asom_link::recognizer_token(&sample);
                     info!(recognizer = %id, "recognizer {}", if up { "is up" } else { "went away" });
                     let now = shared.now_ms();
                     lock(&shared).recognizer_alive(&id, up, now);

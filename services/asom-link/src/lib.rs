@@ -408,6 +408,26 @@ pub async fn wait_for_signal() {
     }
 }
 
+/// A subscriber to the recognizers' liveliness tokens.
+pub type TokenSubscriber = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+/// Follows the recognizers' liveliness tokens, the ones already up included (history).
+pub async fn follow_recognizers(session: &zenoh::Session, keys: &Keys) -> Result<TokenSubscriber, LinkError> {
+    let key = keys.all_recognizers_alive();
+    session
+        .liveliness()
+        .declare_subscriber(&key)
+        .history(true)
+        .await
+        .map_err(|e| LinkError::Query { key, reason: format!("subscribing to liveliness: {e}") })
+}
+
+/// A liveliness sample as (recognizer id, now alive).
+pub fn recognizer_token(sample: &zenoh::sample::Sample) -> (String, bool) {
+    let id = sample.key_expr().as_str().rsplit('/').next().unwrap_or("").to_string();
+    (id, sample.kind() == zenoh::sample::SampleKind::Put)
+}
+
 /// What one round of [`query_status`] heard.
 #[derive(Debug, Default)]
 pub struct StatusReplies {

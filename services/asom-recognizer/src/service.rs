@@ -195,8 +195,7 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
             .declare_subscriber(keys.all_recognizers_alive())
             .history(true)
             .callback(move |sample| {
-                let peer = sample.key_expr().as_str().rsplit('/').next().unwrap_or("").to_string();
-                let alive = sample.kind() == zenoh::sample::SampleKind::Put;
+                let (peer, alive) = asom_link::recognizer_token(&sample);
                 let mut m = membership.write().unwrap_or_else(|p| p.into_inner());
                 m.update(&peer, alive);
                 info!(peer, alive, members = m.members(), "recognizer membership changed");
