@@ -58,7 +58,7 @@ pub fn prediction_error(protocol_name: &str, runs: &[&super::reproduce::Run], ou
     let seeds = runs.iter().map(|r| r.seed).collect::<std::collections::BTreeSet<_>>().len();
     plot::lines(
         &path,
-        &format!("Prediction error with the end internally simulated ({protocol_name} protocol, {seeds} seeds)"),
+        &format!("Prediction error with the end internally simulated ({protocol_name} protocol, {seeds} seed{})", if seeds == 1 { "" } else { "s" }),
         "% of each test sequence simulated",
         "error %",
         &series,
@@ -98,10 +98,10 @@ pub fn confusion(dataset: &str, architecture: &str, protocol_name: &str, class_n
         &path,
         &Heatmap {
             title: &format!(
-                "{dataset}, {}: {correct} of {total} test sequences ({:.1} %), {} seeds pooled",
+                "{dataset}, {}: {correct} of {total} test sequences ({:.1} %), {}",
                 if architecture == "asom" { "A-SOM" } else { "SOM" },
                 100.0 * correct as f64 / total.max(1) as f64,
-                chosen.len()
+                if chosen.len() == 1 { "one seed".to_string() } else { format!("{} seeds pooled", chosen.len()) }
             ),
             values: &shares,
             cell_text: Some(&text),
@@ -141,7 +141,7 @@ pub fn map_figures(model: &Pipeline, test: &Dataset, out: &Path) -> Result<Vec<P
             let predicted = &model.class_names()[simulated.recognition.class];
             panels.push(MapPanel {
                 title: format!("{} ({} % simulated) -> {}", test.class_names[s.label], p, predicted),
-                paths: vec![(original.trajectory.winners.clone(), ORIGINAL, false), (tail, SIMULATED, true)],
+                paths: vec![(original.trajectory.winners.clone(), ORIGINAL), (tail, SIMULATED)],
             });
         }
     }
@@ -154,7 +154,7 @@ pub fn map_figures(model: &Pipeline, test: &Dataset, out: &Path) -> Result<Vec<P
             grid.cols,
             &panels,
             percents.len(),
-            &[("original (all frames observed)", ORIGINAL), ("internally simulated continuation", SIMULATED)],
+            &[("original (all frames observed; ring: first frame)", ORIGINAL), ("internally simulated continuation (ring: last observed frame)", SIMULATED)],
         )?;
         written.push(path);
     }

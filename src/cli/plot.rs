@@ -149,8 +149,9 @@ pub fn heatmap(path: &Path, map: &Heatmap<'_>) -> Result<()> {
 /// One panel of winner trajectories on a map.
 pub struct MapPanel {
     pub title: String,
-    /// (winners as row-major neuron indices, colour, dashed)
-    pub paths: Vec<(Vec<usize>, RGBColor, bool)>,
+    /// (winners as row-major neuron indices, colour), drawn in order; each path's first
+    /// point is ringed.
+    pub paths: Vec<(Vec<usize>, RGBColor)>,
 }
 
 /// Panels of trajectories on a `rows` x `cols` map, `per_row` panels to a row, with a legend.
@@ -179,15 +180,9 @@ pub fn map_panels(path: &Path, title: &str, rows: usize, cols: usize, panels: &[
             root.draw(&Rectangle::new([(x0, y0), (x0 + cell * cols as i32, y0 + cell * rows as i32)], RGBColor(245, 246, 248).filled()))?;
             root.draw(&Rectangle::new([(x0, y0), (x0 + cell * cols as i32, y0 + cell * rows as i32)], RGBColor(200, 200, 200).stroke_width(1)))?;
             let centre = |n: usize| (x0 + (n % cols) as i32 * cell + cell / 2, y0 + (n / cols) as i32 * cell + cell / 2);
-            for (winners, colour, dashed) in &panel.paths {
+            for (winners, colour) in &panel.paths {
                 let points: Vec<(i32, i32)> = winners.iter().filter(|&&n| n < rows * cols).map(|&n| centre(n)).collect();
-                if *dashed {
-                    for pair in points.windows(2).step_by(2) {
-                        root.draw(&PathElement::new(pair.to_vec(), colour.stroke_width(2)))?;
-                    }
-                } else {
-                    root.draw(&PathElement::new(points.clone(), colour.stroke_width(2)))?;
-                }
+                root.draw(&PathElement::new(points.clone(), colour.stroke_width(2)))?;
                 for &p in &points {
                     root.draw(&Circle::new(p, 2, colour.filled()))?;
                 }
