@@ -49,7 +49,7 @@ fn main() {
     std::fs::create_dir_all(&out).unwrap();
     let exe = env!("CARGO_BIN_EXE_asom");
 
-    let mut loadtest = Command::new(exe)
+    let loadtest = Command::new(exe)
         .args(["loadtest", "--model", &model, "--json", "--streams", &streams.to_string(), "--seconds", &seconds.to_string()])
         .args(["--port", &port.to_string(), "--out-dir", out.to_str().unwrap()])
         .stdout(Stdio::null())
@@ -97,12 +97,7 @@ fn main() {
     std::fs::write(out.join("dashboard-under-load.png"), &shot).unwrap();
     drop(browser);
 
-    let finished = loadtest.wait().expect("the load test finishes");
-    let _ = dashboard.kill();
-    let _ = dashboard.wait();
-    assert!(finished.success(), "the load test failed; see {}", out.display());
-    let loadtest_report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("loadtest.json")).unwrap_or_default()).unwrap_or(serde_json::Value::Null);
+    let loadtest_report = finish(loadtest, dashboard, &out);
     let updates = after["updates"].as_f64().unwrap_or(0.0) - before["updates"].as_f64().unwrap_or(0.0);
     let renders = after["renders"].as_f64().unwrap_or(0.0) - before["renders"].as_f64().unwrap_or(0.0);
     let result = serde_json::json!({
@@ -119,14 +114,12 @@ fn main() {
         "dashboard_rss_mib": cpu_after.1,
         "loadtest": loadtest_report,
     });
-    let text = serde_json::to_string_pretty(&result).unwrap();
-    std::fs::write(out.join("dashboard-bench.json"), &text).unwrap();
-    println!("{text}");
+    write_report(&out, &result);
     println!("screenshot: {}", out.join("dashboard-under-load.png").display());
 }
 
 /// The same load with the page's poll (4 per second) made from here: what the dashboard costs.
-fn without_browser(url: &str, seconds: f64, mut loadtest: std::process::Child, mut dashboard: std::process::Child, out: &std::path::Path, streams: usize) {
+fn without_browser(url: &str, seconds: f64, loadtest: std::process::Child, dashboard: std::process::Child, out: &std::path::Path, streams: usize) {
     use std::io::{Read, Write};
     let address = url.trim_start_matches("http://").trim_end_matches('/').to_string();
     let get = || -> Option<usize> {
@@ -150,12 +143,7 @@ fn without_browser(url: &str, seconds: f64, mut loadtest: std::process::Child, m
     }
     let elapsed = started.elapsed().as_secs_f64();
     let cpu_after = usage(dashboard.id()).unwrap_or_default();
-    let finished = loadtest.wait().expect("the load test finishes");
-    let _ = dashboard.kill();
-    let _ = dashboard.wait();
-    assert!(finished.success(), "the load test failed; see {}", out.display());
-    let loadtest_report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("loadtest.json")).unwrap_or_default()).unwrap_or(serde_json::Value::Null);
+    let loadtest_report = finish(loadtest, dashboard, out);
     let result = serde_json::json!({
         "streams": streams,
         "browser": false,
@@ -165,7 +153,20 @@ fn without_browser(url: &str, seconds: f64, mut loadtest: std::process::Child, m
         "dashboard_rss_mib": cpu_after.1,
         "loadtest": loadtest_report,
     });
-    let text = serde_json::to_string_pretty(&result).unwrap();
+    write_report(out, &result);
+}
+
+/// Waits for the load test, stops the dashboard, and reads the load test's report.
+fn finish(mut loadtest: std::process::Child, mut dashboard: std::process::Child, out: &std::path::Path) -> serde_json::Value {
+    let finished = loadtest.wait().expect("the load test finishes");
+    let _ = dashboard.kill();
+    let _ = dashboard.wait();
+    assert!(finished.success(), "the load test failed; see {}", out.display());
+    serde_json::from_str(&std::fs::read_to_string(out.join("loadtest.json")).unwrap_or_default()).unwrap_or(serde_json::Value::Null)
+}
+
+fn write_report(out: &std::path::Path, result: &serde_json::Value) {
+    let text = serde_json::to_string_pretty(result).unwrap();
     std::fs::write(out.join("dashboard-bench.json"), &text).unwrap();
     println!("{text}");
 }

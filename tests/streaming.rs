@@ -160,6 +160,12 @@ impl Net {
     }
 }
 
+/// The Zenoh config of a test's own peer connecting to `endpoint`: the project's loopback
+/// defaults (multicast scouting off, no listener).
+fn peer_of(endpoint: &str) -> zenoh::Config {
+    asom_link::ZenohArgs { connect: vec![endpoint.to_string()], ..Default::default() }.config(asom_link::Role::Client).unwrap()
+}
+
 fn finals(path: &Path) -> Vec<serde_json::Value> {
     let file = std::fs::File::open(path).unwrap();
     std::io::BufReader::new(file)
@@ -228,12 +234,7 @@ fn bad_frames_and_payloads_are_counted_while_other_streams_carry_on() {
     let endpoint = net.endpoint.clone();
     let junk = std::thread::spawn(move || {
         use zenoh::Wait;
-        let mut config = zenoh::Config::default();
-        config.insert_json5("mode", "\"peer\"").unwrap();
-        config.insert_json5("scouting/multicast/enabled", "false").unwrap();
-        config.insert_json5("listen/endpoints", "[]").unwrap();
-        config.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
-        let session = zenoh::open(config).wait().unwrap();
+        let session = zenoh::open(peer_of(&endpoint)).wait().unwrap();
         std::thread::sleep(Duration::from_millis(500));
         let keys = asom_proto::Keys::default();
         let mut good = asom_proto::SkeletonFrame::new(900, 0, asom_proto::LayoutId::KinectV1);
@@ -443,12 +444,7 @@ fn a_stalled_consumer_cannot_hold_the_recognizer_back() {
     let (stalled_tx, stalled_rx) = std::sync::mpsc::channel::<()>();
     let stalled = std::thread::spawn(move || {
         use zenoh::Wait;
-        let mut config = zenoh::Config::default();
-        config.insert_json5("mode", "\"peer\"").unwrap();
-        config.insert_json5("scouting/multicast/enabled", "false").unwrap();
-        config.insert_json5("listen/endpoints", "[]").unwrap();
-        config.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
-        let session = zenoh::open(config).wait().unwrap();
+        let session = zenoh::open(peer_of(&endpoint)).wait().unwrap();
         let gate = std::sync::Mutex::new(Some(stalled_tx));
         let _subscriber = session
             .declare_subscriber("asom/**")

@@ -10,10 +10,9 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context, Result};
-use asom_link::{KeyArgs, Role, ZenohArgs};
-use asom_proto::{decode, now_ns, Keys, Prediction, PredictionKind, SimulatedTrace, WireFormat};
+use asom_link::{decode_sample, KeyArgs, Role, ZenohArgs};
+use asom_proto::{now_ns, Keys, Prediction, PredictionKind, SimulatedTrace};
 use clap::Args;
-use serde::de::DeserializeOwned;
 use tracing::warn;
 use zenoh::handlers::RingChannel;
 use zenoh::sample::Sample;
@@ -65,12 +64,6 @@ pub struct RecordArgs {
     pub keys: KeyArgs,
     #[command(flatten)]
     pub zenoh: ZenohArgs,
-}
-
-fn decode_sample<T: DeserializeOwned>(sample: &Sample) -> Result<T, String> {
-    let mime = sample.encoding().to_string();
-    let format = WireFormat::from_mime(&mime).unwrap_or_default();
-    decode(&sample.payload().to_bytes(), format).map_err(|e| format!("{}: {e}", sample.key_expr()))
 }
 
 /// Liveliness bookkeeping shared by both consumers.

@@ -44,8 +44,8 @@ pub fn prediction_error(protocol_name: &str, runs: &[&super::reproduce::Run], ou
             .iter()
             .enumerate()
             .filter_map(|(k, &p)| {
-                let values: Vec<f64> = runs.iter().filter(|r| r.dataset == *d && r.architecture == "asom").filter_map(|r| r.test.get(k)).map(|e| 100.0 * (1.0 - e.accuracy)).collect();
-                (!values.is_empty()).then(|| (p as f64, values.iter().sum::<f64>() / values.len() as f64))
+                let values = super::reproduce::accuracies(runs, d, "asom", k);
+                (!values.is_empty()).then(|| (p as f64, 100.0 - values.iter().sum::<f64>() / values.len() as f64))
             })
             .collect();
         series.push(Series { name: &names[i].0, points: ours, colour });

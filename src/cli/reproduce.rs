@@ -347,16 +347,30 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
     Ok(())
 }
 
+/// The protocols the runs used, in declaration order, each once.
+fn protocols_of(runs: &[Run]) -> Vec<ProtocolArg> {
+    let mut protocols: Vec<ProtocolArg> = runs.iter().map(|r| r.protocol).collect();
+    protocols.sort_by_key(|p| *p as u8);
+    protocols.dedup();
+    protocols
+}
+
+/// Test accuracy in % of each seed's run of `dataset` and `architecture` at simulated
+/// percentage index `k` (runs of one protocol).
+pub fn accuracies(runs: &[&Run], dataset: &str, architecture: &str, k: usize) -> Vec<f64> {
+    runs.iter()
+        .filter(|r| r.dataset == dataset && r.architecture == architecture)
+        .filter_map(|r| r.test.get(k).map(|e| 100.0 * e.accuracy))
+        .collect()
+}
+
 type PlannedRun = (usize, ProtocolArg, String, u64, Vec<Split>);
 
 /// Every figure, into the output folder. The A-SOM of Fig. 2 and the U-matrix is refitted:
 /// fitting is deterministic for a seed, so it is the very model the tables scored.
 fn draw_figures(args: &ReproduceArgs, datasets: &[Dataset], jobs: &[Job], runs: &[PlannedRun], results: &[Run]) -> Result<Vec<std::path::PathBuf>> {
     let mut written = Vec::new();
-    let mut protocols: Vec<ProtocolArg> = results.iter().map(|r| r.protocol).collect();
-    protocols.dedup();
-    protocols.sort_by_key(|p| *p as u8);
-    protocols.dedup();
+    let protocols = protocols_of(results);
     for protocol in &protocols {
         let name = match protocol {
             ProtocolArg::Paper => "paper",
@@ -423,17 +437,10 @@ pub fn markdown(report: &Report) -> String {
     let mut out = String::new();
     let mut datasets: Vec<&str> = report.runs.iter().map(|r| r.dataset.as_str()).collect();
     datasets.dedup();
-    let mut protocols: Vec<ProtocolArg> = report.runs.iter().map(|r| r.protocol).collect();
-    protocols.dedup();
-    protocols.sort_by_key(|p| *p as u8);
-    protocols.dedup();
+    let protocols = protocols_of(&report.runs);
     let cell = |dataset: &str, protocol: ProtocolArg, arch: &str, k: usize| -> Option<(f64, f64, usize)> {
-        let values: Vec<f64> = report
-            .runs
-            .iter()
-            .filter(|r| r.dataset == dataset && r.protocol == protocol && r.architecture == arch)
-            .filter_map(|r| r.test.get(k).map(|e| 100.0 * e.accuracy))
-            .collect();
+        let of_protocol: Vec<&Run> = report.runs.iter().filter(|r| r.protocol == protocol).collect();
+        let values = accuracies(&of_protocol, dataset, arch, k);
         (!values.is_empty()).then(|| {
             let (m, s) = mean_std(&values);
             (m, s, values.len())

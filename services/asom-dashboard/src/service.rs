@@ -5,13 +5,11 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, ensure, Context, Result};
-use asom_link::{KeyArgs, Role, ZenohArgs};
-use asom_proto::{decode, Prediction, SimulatedTrace, WireFormat};
+use asom_link::{decode_sample, KeyArgs, Role, ZenohArgs};
+use asom_proto::{Prediction, SimulatedTrace};
 use clap::Args;
-use serde::de::DeserializeOwned;
 use tracing::{debug, info, warn};
 use zenoh::handlers::RingChannel;
-use zenoh::sample::Sample;
 
 use crate::http::{HttpServer, Shared};
 use crate::state::{Dashboard, DashboardConfig};
@@ -56,11 +54,6 @@ impl DashboardArgs {
             ..DashboardConfig::default()
         })
     }
-}
-
-fn decode_sample<T: DeserializeOwned>(sample: &Sample) -> Result<T, String> {
-    let format = WireFormat::from_mime(&sample.encoding().to_string()).unwrap_or_default();
-    decode(&sample.payload().to_bytes(), format).map_err(|e| format!("{}: {e}", sample.key_expr()))
 }
 
 fn lock(shared: &Shared) -> std::sync::MutexGuard<'_, Dashboard> {
@@ -129,7 +122,6 @@ pub fn run(args: DashboardArgs) -> Result<()> {
         let signal = asom_link::wait_for_signal();
         tokio::pin!(signal);
         let mut housekeeping = tokio::time::interval(Duration::from_secs(1));
-        let mut undecodable = 0u64;
         loop {
             tokio::select! {
                 s = predictions.recv_async() => {
@@ -137,8 +129,8 @@ pub fn run(args: DashboardArgs) -> Result<()> {
                     match decode_sample::<Prediction>(&sample) {
                         Ok(p) => { let now = shared.now_ms(); lock(&shared).take_prediction(p, now) }
                         Err(e) => {
-                            undecodable += 1;
-                            lock(&shared).count_undecodable();
+                            // Counted outside the macro: tracing skips its fields when the level is off.
+                            let undecodable = lock(&shared).count_undecodable();
                             warn!(undecodable, "prediction: {e}");
                         }
                     }
@@ -153,8 +145,8 @@ pub fn run(args: DashboardArgs) -> Result<()> {
                             }
                         }
                         Err(e) => {
-                            undecodable += 1;
-                            lock(&shared).count_undecodable();
+                            // Counted outside the macro: tracing skips its fields when the level is off.
+                            let undecodable = lock(&shared).count_undecodable();
                             warn!(undecodable, "trace: {e}");
                         }
                     }

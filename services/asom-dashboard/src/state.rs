@@ -80,6 +80,12 @@ struct RecognizerView {
     frames_per_second: Option<f64>,
 }
 
+impl RecognizerView {
+    fn new(alive: bool, now_ms: u64) -> Self {
+        RecognizerView { alive, changed_ms: now_ms, status: None, status_ms: 0, frames_per_second: None }
+    }
+}
+
 /// One final recognition, for the list of recent ones.
 #[derive(Clone, Debug, Serialize)]
 pub struct FinalView {
@@ -204,8 +210,10 @@ impl Dashboard {
         }
     }
 
-    pub fn count_undecodable(&mut self) {
+    /// Counts a payload that did not decode; returns the count so far.
+    pub fn count_undecodable(&mut self) -> u64 {
         self.received.undecodable += 1;
+        self.received.undecodable
     }
 
     pub fn count_bad_status(&mut self, n: usize) {
@@ -302,13 +310,7 @@ impl Dashboard {
     }
 
     pub fn recognizer_alive(&mut self, id: &str, alive: bool, now_ms: u64) {
-        let view = self.recognizers.entry(id.to_string()).or_insert(RecognizerView {
-            alive,
-            changed_ms: now_ms,
-            status: None,
-            status_ms: 0,
-            frames_per_second: None,
-        });
+        let view = self.recognizers.entry(id.to_string()).or_insert_with(|| RecognizerView::new(alive, now_ms));
         if view.alive != alive {
             view.alive = alive;
             view.changed_ms = now_ms;
@@ -318,13 +320,7 @@ impl Dashboard {
     pub fn take_status(&mut self, status: RecognizerStatus, now_ms: u64) {
         self.models.insert(status.model.model_id, status.model.clone());
         // A status answer means it is up, even if its token has not reached us yet.
-        let view = self.recognizers.entry(status.recognizer_id.clone()).or_insert(RecognizerView {
-            alive: true,
-            changed_ms: now_ms,
-            status: None,
-            status_ms: 0,
-            frames_per_second: None,
-        });
+        let view = self.recognizers.entry(status.recognizer_id.clone()).or_insert_with(|| RecognizerView::new(true, now_ms));
         if let Some(previous) = &view.status {
             let seconds = status.uptime_ms.saturating_sub(previous.uptime_ms) as f64 / 1000.0;
             let frames = status.counters.frames_accepted.saturating_sub(previous.counters.frames_accepted) as f64;

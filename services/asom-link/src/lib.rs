@@ -408,6 +408,12 @@ pub async fn wait_for_signal() {
     }
 }
 
+/// Decodes a sample by its encoding (bincode unless it says JSON); the error names its key.
+pub fn decode_sample<T: serde::de::DeserializeOwned>(sample: &zenoh::sample::Sample) -> Result<T, String> {
+    let format = asom_proto::WireFormat::from_mime(&sample.encoding().to_string()).unwrap_or_default();
+    asom_proto::decode(&sample.payload().to_bytes(), format).map_err(|e| format!("{}: {e}", sample.key_expr()))
+}
+
 /// A subscriber to the recognizers' liveliness tokens.
 pub type TokenSubscriber = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
 
