@@ -214,6 +214,8 @@ struct ModelInfo {
     classes: Vec<String>,
     first_layer: String,
     k_max: usize,
+    /// Where layer 3 places an activation: "grid" or "posture".
+    embedding: String,
     config_toml: String,
 }
 
@@ -232,6 +234,7 @@ pub fn info(args: &InfoArgs) -> Result<()> {
         classes: p.class_names().to_vec(),
         first_layer,
         k_max: p.k_max(),
+        embedding: format!("{:?}", p.config().ordered.embedding).to_lowercase(),
         config_toml: p.config().to_toml(),
     };
     if args.json {
@@ -242,7 +245,7 @@ pub fn info(args: &InfoArgs) -> Result<()> {
     println!("attention     {}", info.selected_joints.join(", "));
     println!("classes       {}", info.classes.join(", "));
     println!("first layer   {}", info.first_layer);
-    println!("K_max         {}", info.k_max);
+    println!("K_max         {} (activations placed by {})", info.k_max, info.embedding);
     println!("\n{}", info.config_toml);
     Ok(())
 }

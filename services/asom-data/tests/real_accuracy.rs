@@ -14,10 +14,23 @@ fn reduced() -> PipelineConfig {
     PipelineConfig::from_toml("[preprocess]\nattention = \"all\"\n[asom]\nepochs = 5\n[som]\nepochs = 60\n").unwrap()
 }
 
+/// `reduced()` with `asom reproduce`'s layer 3: activations at their neurons' postures.
+fn reduced_posture() -> PipelineConfig {
+    let mut config = reduced();
+    config.ordered.embedding = asom_model::config::Embedding::Posture;
+    config.ordered.k_max = Some(10);
+    config.som.sigma = 1e6;
+    config
+}
+
 /// (accuracy on held-out subjects, chance level = the largest class share of the test set).
 fn held_out_accuracy(data: &Dataset, split: &protocol::Split, simulated: f32) -> (f64, f64) {
+    accuracy_with(&reduced(), data, split, simulated)
+}
+
+fn accuracy_with(config: &PipelineConfig, data: &Dataset, split: &protocol::Split, simulated: f32) -> (f64, f64) {
     let (train, test) = (data.subset(&split.train), data.subset(&split.test));
-    let model = reduced().fit(&train, 1, &mut |_| {}).unwrap();
+    let model = config.fit(&train, 1, &mut |_| {}).unwrap();
     let accuracy = model.evaluate(&test.sequences, simulated).unwrap().accuracy;
     let largest = (0..data.class_names.len()).map(|c| test.sequences.iter().filter(|s| s.label == c).count()).max().unwrap();
     (accuracy, largest as f64 / test.sequences.len() as f64)
@@ -30,6 +43,19 @@ fn msr1_cross_subject_far_above_chance() {
     let (accuracy, chance) = held_out_accuracy(&data, &protocol::odd_even_subjects(&data), 0.0);
     eprintln!("msr1 cross-subject: {accuracy:.3} (chance {chance:.3})");
     assert!(accuracy >= THRESHOLD_MSR1, "{accuracy}");
+}
+
+#[test]
+fn msr1_paper_split_with_the_posture_embedding() {
+    let root = require_data!();
+    let (data, _) = msr::load(&root.join("msr-action3d"), Subset::Msr1, Coordinates::Real3d).unwrap();
+    let split = protocol::stratified_holdout(&data, 0.25, 11);
+    let (accuracy, chance) = accuracy_with(&reduced_posture(), &data, &split, 0.0);
+    eprintln!("msr1 paper split 11, posture: {accuracy:.3} (chance {chance:.3})");
+    assert!(accuracy >= THRESHOLD_MSR1_POSTURE, "{accuracy}");
+    let (simulated, _) = accuracy_with(&reduced_posture(), &data, &split, 0.3);
+    eprintln!("msr1 paper split 11, posture, 30 % simulated: {simulated:.3}");
+    assert!(simulated >= THRESHOLD_MSR1_POSTURE_SIMULATED, "{simulated}");
 }
 
 #[test]
@@ -61,3 +87,8 @@ const THRESHOLD_MSR1: f64 = 0.35;
 const THRESHOLD_MSR2: f64 = 0.15;
 const THRESHOLD_FLORENCE: f64 = 0.40;
 const THRESHOLD_FLORENCE_SIMULATED: f64 = 0.25;
+// `reduced_posture()`, MSR(1) paper split 11, seed 1 (2026-12-14): 0.868 and 0.882 with 30 %
+// simulated (chance 0.105; the full grid config scores 0.697 on this split). The thresholds
+// leave room below that and still sit at the grid config's level.
+const THRESHOLD_MSR1_POSTURE: f64 = 0.70;
+const THRESHOLD_MSR1_POSTURE_SIMULATED: f64 = 0.65;

@@ -207,6 +207,12 @@ pub struct SomConfig {
     pub rho: Schedule,
     pub epochs: usize,
     pub distance: SomDistance,
+    /// Phase II also learns, for every training sequence, the trajectory with this share of
+    /// its end internally simulated (one extra ordered vector per entry, same label), so the
+    /// SOM and output layers know what the A-SOM's simulations look like, not only what it
+    /// observed. Empty (the paper): observed trajectories only. The SOM baseline cannot
+    /// simulate and trains on its observed trajectories whatever this says.
+    pub simulated_training: Vec<f32>,
 }
 
 impl Default for SomConfig {
@@ -220,8 +226,22 @@ impl Default for SomConfig {
             rho: Schedule::new(30.0, 0.999, 1.0),
             epochs: 1500,
             distance: SomDistance::SquaredEuclidean,
+            simulated_training: Vec::new(),
         }
     }
+}
+
+/// Where layer 3 places each activation of a winner trajectory before resampling it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Embedding {
+    /// The winner's (row, column) on the first layer's grid: eqs. 16-20 as printed.
+    #[default]
+    Grid,
+    /// The winner's native weight vector, i.e. the posture the map has learned for that
+    /// neuron. Two neighbours far apart on the grid can hold near postures (the map folds);
+    /// this keeps the distance between the postures, not between grid cells.
+    Posture,
 }
 
 /// Layer 3: the ordered vector representation.
@@ -230,6 +250,7 @@ impl Default for SomConfig {
 pub struct OrderedConfig {
     /// K_max; learned on the training set when absent.
     pub k_max: Option<usize>,
+    pub embedding: Embedding,
 }
 
 /// Layer 5: the supervised output layer.
@@ -334,6 +355,11 @@ impl PipelineConfig {
                 return Err(invalid_config("ordered.k_max", format!("{k} must be within 2..=10000")));
             }
         }
+        if self.ordered.embedding == Embedding::Posture && self.ordered.k_max.is_none() {
+            // A learned K_max (often 100+) times the frame dimension would make SOM-layer
+            // inputs of thousands of numbers for no measured gain.
+            return Err(invalid_config("ordered.k_max", "must be set when ordered.embedding = \"posture\" (e.g. 20)"));
+        }
         let s = &self.som;
         grid("som.rows/cols", s.rows, s.cols)?;
         positive("som.sigma", s.sigma)?;
@@ -342,6 +368,12 @@ impl PipelineConfig {
         s.rho.validate("som.rho", None)?;
         if s.epochs == 0 {
             return Err(invalid_config("som.epochs", "must be at least 1"));
+        }
+        if s.simulated_training.len() > 20 {
+            return Err(invalid_config("som.simulated_training", "at most 20 shares"));
+        }
+        if let Some(bad) = s.simulated_training.iter().find(|f| !(f.is_finite() && **f > 0.0 && **f < 1.0)) {
+            return Err(invalid_config("som.simulated_training", format!("{bad} must be within (0, 1)")));
         }
         positive("output.gamma", self.output.gamma)?;
         Ok(())
@@ -388,5 +420,10 @@ mod tests {
         assert!(e.contains("asom.alpha"), "{e}");
         let e = PipelineConfig::from_toml("[asom]\nexternal = \"manhattan\"\n").unwrap_err().to_string();
         assert!(e.contains("manhattan"), "{e}");
+        let e = PipelineConfig::from_toml("[ordered]\nembedding = \"posture\"\n").unwrap_err().to_string();
+        assert!(e.contains("ordered.k_max"), "{e}");
+        assert!(PipelineConfig::from_toml("[ordered]\nembedding = \"posture\"\nk_max = 10\n").is_ok());
+        let e = PipelineConfig::from_toml("[som]\nsimulated_training = [0.25, 1.5]\n").unwrap_err().to_string();
+        assert!(e.contains("som.simulated_training") && e.contains("1.5"), "{e}");
     }
 }

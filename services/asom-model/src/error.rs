@@ -47,7 +47,7 @@ pub enum ModelFileError {
     #[error("format version {found} is newer than this build understands (up to {supported}); upgrade asom")]
     NewerVersion { found: u32, supported: u32 },
 
-    #[error("format version {found} is not supported (this build reads {supported})")]
+    #[error("format version {found} is not supported (this build reads {supported}); retrain the model with this build")]
     UnsupportedVersion { found: u32, supported: u32 },
 
     #[error("truncated: {what} needs {needed} bytes, only {available} present")]

@@ -19,7 +19,8 @@ use crate::error::{ModelError, ModelFileError, Result};
 use crate::pipeline::Pipeline;
 
 pub const MAGIC: &[u8; 8] = b"ASOMMODL";
-pub const FORMAT_VERSION: u32 = 1;
+/// 2: layer 3 gained `ordered.embedding` (version 1 files predate it: retrain).
+pub const FORMAT_VERSION: u32 = 2;
 pub const HEADER_LEN: usize = 24;
 /// The largest payload the loader accepts (and the decoder's allocation bound).
 pub const MAX_PAYLOAD: u64 = 1 << 30;

@@ -5,20 +5,23 @@
 //! resampled at equal arc-length steps to exactly K_max points, endpoints kept, and flattened
 //! to (x1, y1, x2, y2, ...). Placing each new point at distance d_v along the path, and
 //! dropping the original vertices in between, is what eqs. 16-20 do one insertion at a time.
+//!
+//! The paper places an activation at its grid position. The same construction works in any
+//! space an activation can be placed in: [`ordered_vector_with`] takes the placement, so that
+//! the pipeline can also use the winner's learned posture (`Embedding::Posture`).
 
 use crate::map::Grid;
 
-/// The activations of a trajectory with consecutive repeats removed.
-pub fn distinct_activations(grid: Grid, winners: &[usize]) -> Vec<[f32; 2]> {
-    let mut out: Vec<[f32; 2]> = Vec::with_capacity(winners.len());
-    let mut last = None;
-    for &w in winners {
-        if last != Some(w) {
-            out.push(grid.position(w));
-            last = Some(w);
-        }
-    }
+/// The winners of a trajectory with consecutive repeats removed.
+pub fn distinct_winners(winners: &[usize]) -> Vec<usize> {
+    let mut out = winners.to_vec();
+    out.dedup();
     out
+}
+
+/// The activations of a trajectory with consecutive repeats removed, as grid positions.
+pub fn distinct_activations(grid: Grid, winners: &[usize]) -> Vec<[f32; 2]> {
+    distinct_winners(winners).into_iter().map(|w| grid.position(w)).collect()
 }
 
 /// k_v of a trajectory: its number of distinct consecutive activations.
@@ -31,22 +34,23 @@ pub fn k_max<'a>(trajectories: impl IntoIterator<Item = &'a [usize]>) -> usize {
     trajectories.into_iter().map(activation_count).max().unwrap_or(0).max(2)
 }
 
-/// Resamples a polyline to exactly `k` points spaced equally along its length (eq. 16 with
-/// K_max - 1 segments), keeping both endpoints. A path of one point repeats it.
-pub fn resample(path: &[[f32; 2]], k: usize) -> Vec<[f32; 2]> {
-    assert!(k >= 2 && !path.is_empty(), "resample needs k >= 2 and a non-empty path");
-    let segment = |i: usize| -> f64 {
-        let (a, b) = (path[i], path[i + 1]);
-        (((b[0] - a[0]) as f64).powi(2) + ((b[1] - a[1]) as f64).powi(2)).sqrt()
-    };
-    let lengths: Vec<f64> = (0..path.len().saturating_sub(1)).map(segment).collect();
+/// Resamples a polyline of `dim`-dimensional points (flat, point after point) to exactly `k`
+/// points spaced equally along its length (eq. 16 with K_max - 1 segments), keeping both
+/// endpoints. A path of one point, or of zero length, repeats its first point.
+pub fn resample_points(points: &[f32], dim: usize, k: usize) -> Vec<f32> {
+    assert!(k >= 2 && dim > 0 && !points.is_empty() && points.len() % dim == 0, "resample needs k >= 2 and whole points");
+    let point = |i: usize| &points[i * dim..(i + 1) * dim];
+    let count = points.len() / dim;
+    let lengths: Vec<f64> = (0..count - 1)
+        .map(|i| point(i).iter().zip(point(i + 1)).map(|(&a, &b)| ((b - a) as f64).powi(2)).sum::<f64>().sqrt())
+        .collect();
     let total: f64 = lengths.iter().sum();
     if total == 0.0 {
-        return vec![path[0]; k];
+        return point(0).repeat(k);
     }
     let step = total / (k - 1) as f64;
-    let mut out = Vec::with_capacity(k);
-    out.push(path[0]);
+    let mut out = Vec::with_capacity(k * dim);
+    out.extend_from_slice(point(0));
     let (mut seg, mut walked) = (0usize, 0.0f64);
     for i in 1..k - 1 {
         let target = step * i as f64;
@@ -56,20 +60,32 @@ pub fn resample(path: &[[f32; 2]], k: usize) -> Vec<[f32; 2]> {
         }
         // Eqs. 18/20: the point on segment (a_n, a_n+1) at distance (target - walked) from a_n.
         let t = if lengths[seg] > 0.0 { ((target - walked) / lengths[seg]).clamp(0.0, 1.0) } else { 0.0 };
-        let (a, b) = (path[seg], path[seg + 1]);
-        out.push([
-            (a[0] as f64 + t * (b[0] - a[0]) as f64) as f32,
-            (a[1] as f64 + t * (b[1] - a[1]) as f64) as f32,
-        ]);
+        out.extend(point(seg).iter().zip(point(seg + 1)).map(|(&a, &b)| (a as f64 + t * (b - a) as f64) as f32));
     }
-    out.push(path[path.len() - 1]);
+    out.extend_from_slice(point(count - 1));
     out
 }
 
-/// The ordered vector of a trajectory: 2 * k_max numbers.
+/// [`resample_points`] for grid positions.
+pub fn resample(path: &[[f32; 2]], k: usize) -> Vec<[f32; 2]> {
+    let flat: Vec<f32> = path.iter().flatten().copied().collect();
+    resample_points(&flat, 2, k).chunks_exact(2).map(|p| [p[0], p[1]]).collect()
+}
+
+/// The ordered vector of a trajectory with each activation placed by `place` (which appends
+/// `dim` numbers for a neuron): `dim * k_max` numbers.
+pub fn ordered_vector_with(winners: &[usize], k_max: usize, dim: usize, mut place: impl FnMut(usize, &mut Vec<f32>)) -> Vec<f32> {
+    let distinct = distinct_winners(winners);
+    let mut points = Vec::with_capacity(distinct.len() * dim);
+    for w in distinct {
+        place(w, &mut points);
+    }
+    resample_points(&points, dim, k_max)
+}
+
+/// The paper's ordered vector: activations at their grid positions, 2 * k_max numbers.
 pub fn ordered_vector(grid: Grid, winners: &[usize], k_max: usize) -> Vec<f32> {
-    let path = distinct_activations(grid, winners);
-    resample(&path, k_max).into_iter().flatten().collect()
+    ordered_vector_with(winners, k_max, 2, |w, out| out.extend(grid.position(w)))
 }
 
 #[cfg(test)]
@@ -101,6 +117,22 @@ mod tests {
             resample(&[[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]], 5),
             vec![[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 1.0], [2.0, 2.0]]
         );
+    }
+
+    #[test]
+    fn resampling_in_three_dimensions_matches_the_hand_computed_points() {
+        // (0,0,0) -> (0,0,2) -> (0,2,2): length 4, k = 5 adds (0,0,1) and (0,1,2).
+        let out = resample_points(&[0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 0.0, 2.0, 2.0], 3, 5);
+        assert_eq!(out, vec![0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 2.0, 0.0, 1.0, 2.0, 0.0, 2.0, 2.0]);
+    }
+
+    #[test]
+    fn placement_decides_the_space_the_path_is_resampled_in() {
+        // Neurons 0, 1, 2 placed on a line at 0, 10, 11: the midpoint (k = 3) lies at 5.5 in
+        // that space, on the first segment; on the 1 x 3 grid (0, 1, 2) it is neuron 1.
+        let placed = ordered_vector_with(&[0, 0, 1, 2], 3, 1, |w, out| out.push([0.0, 10.0, 11.0][w]));
+        assert_eq!(placed, vec![0.0, 5.5, 11.0]);
+        assert_eq!(ordered_vector(Grid::new(1, 3), &[0, 0, 1, 2], 3), vec![0.0, 0.0, 1.0, 0.0, 2.0, 0.0]);
     }
 
     #[test]

@@ -3,13 +3,14 @@
 //! `PipelineConfig::fit` runs the paper's two training phases: phase I trains the first layer
 //! (A-SOM, or the baseline's SOM) on every training frame; phase II turns each training
 //! sequence into its ordered vector and trains the SOM layer and the output layer together, in
-//! one epoch loop, as the author's code does. The fitted [`Pipeline`] recognises sequences and
+//! one epoch loop, as the author's code does (optionally also on trajectories whose end the
+//! A-SOM simulated, `som.simulated_training`). The fitted [`Pipeline`] recognises sequences and
 //! predicts the intended action from a prefix with the rest internally simulated.
 
 use serde::{Deserialize, Serialize};
 
 use crate::asom::{Asom, Trajectory};
-use crate::config::{Architecture, PipelineConfig, SomDistance};
+use crate::config::{Architecture, Embedding, PipelineConfig, SomDistance};
 use crate::error::{ModelError, Result};
 use crate::map::Grid;
 use crate::metrics::Evaluation;
@@ -116,13 +117,25 @@ impl PipelineConfig {
         let first_layer = self.fit_first_layer(&encoded, dim, seed, progress);
         let trajectories: Vec<Vec<usize>> = encoded.iter().map(|frames| first_layer_winners(&first_layer, frames, 0)).collect();
         let k_max = self.ordered.k_max.unwrap_or_else(|| ordered::k_max(trajectories.iter().map(|t| t.as_slice())));
-        let first_grid = Grid::new(self.asom.rows, self.asom.cols);
-        let vectors: Vec<Vec<f32>> = trajectories.iter().map(|t| ordered::ordered_vector(first_grid, t, k_max)).collect();
+        let mut vectors: Vec<Vec<f32>> =
+            trajectories.iter().map(|t| ordered_vector(self.ordered.embedding, &first_layer, t, k_max)).collect();
+        let mut labels: Vec<usize> = data.sequences.iter().map(|s| s.label).collect();
+        if let FirstLayer::Asom(asom) = &first_layer {
+            for &fraction in &self.som.simulated_training {
+                for (frames, s) in encoded.iter().zip(&data.sequences) {
+                    let simulated = simulated_steps(frames.len(), fraction);
+                    let winners = asom.run(&frames[..frames.len() - simulated], simulated, false).winners;
+                    vectors.push(ordered_vector(self.ordered.embedding, &first_layer, &winners, k_max));
+                    labels.push(s.label);
+                }
+            }
+        }
 
         // Phase II.
         let s = &self.som;
         let som_grid = Grid::new(s.rows, s.cols);
-        let mut som = Som::new(som_grid, 2 * k_max, s.sigma, s.s_exp, s.distance, &mut Rng::derive(seed, STREAM_SOM_INIT));
+        let som_input = ordered_dim(self.ordered.embedding, &first_layer, k_max);
+        let mut som = Som::new(som_grid, som_input, s.sigma, s.s_exp, s.distance, &mut Rng::derive(seed, STREAM_SOM_INIT));
         let mut output = OutputLayer::new(data.class_names.len(), som_grid.neurons(), &mut Rng::derive(seed, STREAM_OUTPUT_INIT));
         let mut rates = Rates {
             alpha: Decaying::new(s.alpha, self.decay.rule),
@@ -140,7 +153,7 @@ impl PipelineConfig {
                 som.train_step(&vectors[i], rates.alpha.value(), rates.rho.value(), &mut scratch);
                 som.activity(&vectors[i], &mut scratch, &mut activity);
                 unit_length(&mut activity);
-                output.train_step(&activity, data.sequences[i].label, self.output.gamma);
+                output.train_step(&activity, labels[i], self.output.gamma);
                 rates.tick(DecayEvery::Step);
             }
             rates.tick(DecayEvery::Epoch);
@@ -241,6 +254,39 @@ fn unit_length(v: &mut [f32]) {
     }
 }
 
+/// Table 3's cut: the last `fraction` of `frames` steps simulated, at least one observed.
+fn simulated_steps(frames: usize, fraction: f32) -> usize {
+    ((fraction * frames as f32).round() as usize).min(frames.saturating_sub(1))
+}
+
+/// The grid and the native weights (neuron-major) of the first layer.
+fn first_layer_map(layer: &FirstLayer) -> (Grid, &[f32], usize) {
+    match layer {
+        FirstLayer::Asom(a) => (a.grid(), a.native_weights(), a.native_dim()),
+        FirstLayer::Som(s) => (s.grid(), s.weights(), s.dim()),
+    }
+}
+
+/// Numbers per ordered vector: K_max activations of 2 (grid) or frame-dimension (posture).
+fn ordered_dim(embedding: Embedding, layer: &FirstLayer, k_max: usize) -> usize {
+    match embedding {
+        // Saturating: k_max may come from a model file that has not been validated yet.
+        Embedding::Grid => k_max.saturating_mul(2),
+        Embedding::Posture => first_layer_map(layer).2.saturating_mul(k_max),
+    }
+}
+
+/// Layer 3 on a first-layer winner trajectory, activations placed as configured.
+fn ordered_vector(embedding: Embedding, layer: &FirstLayer, winners: &[usize], k_max: usize) -> Vec<f32> {
+    let (grid, weights, dim) = first_layer_map(layer);
+    match embedding {
+        Embedding::Grid => ordered::ordered_vector(grid, winners, k_max),
+        Embedding::Posture => {
+            ordered::ordered_vector_with(winners, k_max, dim, |w, out| out.extend_from_slice(&weights[w * dim..(w + 1) * dim]))
+        }
+    }
+}
+
 fn first_layer_winners(layer: &FirstLayer, frames: &[Vec<f32>], simulate_steps: usize) -> Vec<usize> {
     match layer {
         FirstLayer::Asom(asom) => asom.run(frames, simulate_steps, false).winners,
@@ -286,8 +332,7 @@ impl Pipeline {
 
     /// Layers 3-5 on a first-layer winner trajectory.
     pub fn classify_trajectory(&self, winners: &[usize]) -> Recognition {
-        let grid = Grid::new(self.config.asom.rows, self.config.asom.cols);
-        let vector = ordered::ordered_vector(grid, winners, self.k_max);
+        let vector = ordered_vector(self.config.ordered.embedding, &self.first_layer, winners, self.k_max);
         let mut activity = vec![0.0; self.som.grid().neurons()];
         self.som.activity(&vector, &mut SomScratch::default(), &mut activity);
         unit_length(&mut activity);
@@ -325,7 +370,7 @@ impl Pipeline {
             });
         }
         let frames = self.preprocessor.encode(sequence)?;
-        let simulated = ((fraction * frames.len() as f32).round() as usize).min(frames.len() - 1);
+        let simulated = simulated_steps(frames.len(), fraction);
         let observed = frames.len() - simulated;
         match &self.first_layer {
             FirstLayer::Asom(asom) => {
@@ -388,8 +433,8 @@ impl Pipeline {
             }
         }
         self.som.check("SOM layer")?;
-        if self.k_max < 2 || self.som.dim() != 2 * self.k_max {
-            return Err(format!("SOM layer input {} does not match K_max {}", self.som.dim(), self.k_max));
+        if self.k_max < 2 || self.som.dim() != ordered_dim(self.config.ordered.embedding, &self.first_layer, self.k_max) {
+            return Err(format!("SOM layer input {} does not match K_max {} and the embedding", self.som.dim(), self.k_max));
         }
         self.output.check()?;
         if self.output.classes() != self.class_names.len() {

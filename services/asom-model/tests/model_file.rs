@@ -45,6 +45,20 @@ fn a_model_round_trips_and_predicts_the_same() {
 }
 
 #[test]
+fn a_posture_embedding_model_round_trips_and_predicts_the_same() {
+    let mut config = small_config();
+    config.ordered.embedding = asom_model::config::Embedding::Posture;
+    config.ordered.k_max = Some(6);
+    let data = dataset(&SynthConfig { subjects: 2, repetitions: 1, ..Default::default() });
+    let model = config.fit(&data, 1, &mut |_| {}).expect("fits");
+    let loaded = Pipeline::from_bytes(&model.to_bytes().unwrap()).expect("loads");
+    assert!(loaded == model, "the loaded model differs from the saved one");
+    for s in &data.sequences {
+        assert_eq!(loaded.recognise(&s.sequence).unwrap(), model.recognise(&s.sequence).unwrap());
+    }
+}
+
+#[test]
 fn same_seed_same_bytes_other_seed_other_bytes() {
     assert_eq!(fit(1).to_bytes().unwrap(), model_bytes());
     assert_ne!(fit(2).to_bytes().unwrap(), model_bytes());

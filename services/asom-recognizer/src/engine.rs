@@ -406,9 +406,7 @@ fn predict_stream(
     if let (Some(asom), Some(state)) = (model.asom(), &stream.asom_state) {
         let steps = if kind == PredictionKind::Partial { (horizon as usize).saturating_sub(observed) } else { 0 };
         let mut imagined = state.clone();
-        for _ in 0..steps {
-            winners.push(asom.imagine(&mut imagined));
-        }
+        asom.simulate(&mut imagined, steps, &mut winners);
         if with_activity {
             activity = Some(imagined.total.clone());
         }
