@@ -34,17 +34,6 @@ impl Feedback {
         self.indices.is_empty()
     }
 
-    /// A hash of the exact bits, to find an earlier equal activity quickly.
-    fn fingerprint(&self) -> u64 {
-        use std::hash::{Hash, Hasher};
-        let mut h = std::collections::hash_map::DefaultHasher::new();
-        self.indices.hash(&mut h);
-        for v in &self.values {
-            v.to_bits().hash(&mut h);
-        }
-        h.finish()
-    }
-
     /// Keeps the entries of `total` above `threshold` times its maximum (and above zero), at
     /// most `max_entries` of them (the largest; ties go to the lower index), in index order.
     fn set_from(&mut self, total: &[f32], threshold: f32, max_entries: usize) {
@@ -324,40 +313,6 @@ impl Asom {
         }
     }
 
-    /// `steps` steps of internal simulation from `state`, their winners appended to `winners`;
-    /// `state` ends as the last step leaves it. Returns how many steps were computed.
-    ///
-    /// A simulated step depends on nothing but the fed-back activity. Once that activity
-    /// repeats exactly (the simulation has fallen into a fixed point or a cycle, which it does
-    /// within a few dozen steps on the trained maps), the rest of the continuation is periodic:
-    /// its winners are copied instead of computed. The result is the same, bit for bit, as
-    /// [`Asom::imagine`] called `steps` times.
-    pub fn simulate(&self, state: &mut AsomState, steps: usize, winners: &mut Vec<usize>) -> usize {
-        let first = winners.len();
-        // history[k]: the fed-back activity step k started from; by_hash finds earlier equals.
-        let mut history: Vec<Feedback> = Vec::new();
-        let mut by_hash: std::collections::HashMap<u64, Vec<usize>> = std::collections::HashMap::new();
-        for step in 0..steps {
-            let key = state.feedback.fingerprint();
-            let earlier = by_hash.get(&key).and_then(|c| c.iter().copied().find(|&i| history[i] == state.feedback));
-            if let Some(cycle_start) = earlier {
-                let period = step - cycle_start;
-                let phase = |m: usize| cycle_start + (m - cycle_start) % period;
-                for m in step..steps {
-                    winners.push(winners[first + phase(m)]);
-                }
-                // Rebuild the state of the last step from the input it had in the cycle.
-                state.feedback = history[phase(steps - 1)].clone();
-                self.imagine(state);
-                return step + 1;
-            }
-            by_hash.entry(key).or_default().push(step);
-            history.push(state.feedback.clone());
-            winners.push(self.imagine(state));
-        }
-        steps
-    }
-
     /// One training step: activity, eq. 7 on the native weights around the winner, eq. 8 on the
     /// external weights of the inputs that were active. Returns the winner.
     pub fn train_step(&mut self, state: &mut AsomState, native_input: &[f32], alpha: f32, rho: f32, beta: f32) -> usize {
@@ -416,13 +371,11 @@ impl Asom {
                 activities.push(state.total.clone());
             }
         }
-        if keep_activity {
-            for _ in 0..simulate_steps {
-                winners.push(self.imagine(&mut state));
+        for _ in 0..simulate_steps {
+            winners.push(self.imagine(&mut state));
+            if keep_activity {
                 activities.push(state.total.clone());
             }
-        } else {
-            self.simulate(&mut state, simulate_steps, &mut winners);
         }
         Trajectory { winners, observed: observed.len(), activities }
     }

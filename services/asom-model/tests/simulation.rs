@@ -94,65 +94,6 @@ proptest! {
     }
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(16))]
-    /// The cycle shortcut of `Asom::simulate` changes the cost, never the result: the winners
-    /// and the last step's activity equal those of `imagine` called step by step.
-    #[test]
-    fn simulate_equals_imagining_step_by_step(
-        period in 3usize..=7,
-        seed in any::<u64>(),
-        observed in 1usize..20,
-        steps in 0usize..300,
-        euclidean in any::<bool>(),
-        zero_padding in any::<bool>(),
-    ) {
-        let config = AsomConfig {
-            rows: 8,
-            cols: 8,
-            sigma: 1e4,
-            epochs: 8,
-            external: if euclidean { ExternalActivity::Euclidean } else { ExternalActivity::Cosine },
-            external_sigma: 1.0,
-            simulation: if zero_padding { SimulationMode::ZeroPadding } else { SimulationMode::ExternalOnly },
-            ..Default::default()
-        };
-        let mut rng = Rng::new(seed);
-        let training: Vec<Vec<Vec<f32>>> = (0..6).map(|i| periodic(period, 24, i % period, &mut rng)).collect();
-        let asom = train(&config, &training);
-        let test = periodic(period, observed, 0, &mut rng);
-        let mut state = asom.start();
-        for x in &test {
-            asom.observe(&mut state, x);
-        }
-        let mut stepwise = state.clone();
-        let expected: Vec<usize> = (0..steps).map(|_| asom.imagine(&mut stepwise)).collect();
-        let mut winners = Vec::new();
-        asom.simulate(&mut state, steps, &mut winners);
-        prop_assert_eq!(&winners, &expected);
-        if steps > 0 {
-            prop_assert_eq!(&state.total, &stepwise.total);
-            prop_assert_eq!(&state.feedback, &stepwise.feedback);
-        }
-    }
-}
-
-/// On a trained map a long simulation falls into a cycle, so most of a long horizon is copied.
-#[test]
-fn a_long_simulation_is_mostly_copied_from_its_cycle() {
-    let config = AsomConfig { rows: 12, cols: 12, sigma: 1e4, epochs: 30, external_sigma: 1.0, ..Default::default() };
-    let mut rng = Rng::new(5);
-    let training: Vec<Vec<Vec<f32>>> = (0..12).map(|i| periodic(6, 36, i % 6, &mut rng)).collect();
-    let asom = train(&config, &training);
-    let mut state = asom.start();
-    for x in &periodic(6, 12, 0, &mut rng) {
-        asom.observe(&mut state, x);
-    }
-    let computed = asom.simulate(&mut state, 1000, &mut Vec::new());
-    eprintln!("computed {computed} of 1000 simulated steps");
-    assert!(computed < 200, "computed {computed} of 1000 steps: no cycle found");
-}
-
 #[test]
 fn runs_record_the_activity_of_observed_and_simulated_steps() {
     let config = AsomConfig { rows: 4, cols: 5, epochs: 1, ..Default::default() };

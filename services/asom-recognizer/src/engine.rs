@@ -406,7 +406,9 @@ fn predict_stream(
     if let (Some(asom), Some(state)) = (model.asom(), &stream.asom_state) {
         let steps = if kind == PredictionKind::Partial { (horizon as usize).saturating_sub(observed) } else { 0 };
         let mut imagined = state.clone();
-        asom.simulate(&mut imagined, steps, &mut winners);
+        for _ in 0..steps {
+            winners.push(asom.imagine(&mut imagined));
+        }
         if with_activity {
             activity = Some(imagined.total.clone());
         }
