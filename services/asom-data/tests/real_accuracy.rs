@@ -23,24 +23,22 @@ fn reduced_posture() -> PipelineConfig {
     config
 }
 
-/// (accuracy on held-out subjects, chance level = the largest class share of the test set).
-fn held_out_accuracy(data: &Dataset, split: &protocol::Split, simulated: f32) -> (f64, f64) {
-    accuracy_with(&reduced(), data, split, simulated)
-}
-
-fn accuracy_with(config: &PipelineConfig, data: &Dataset, split: &protocol::Split, simulated: f32) -> (f64, f64) {
+/// (accuracy on held-out subjects with each share of the end simulated, chance level = the
+/// largest class share of the test set), from one fitted model.
+fn held_out_accuracy(config: &PipelineConfig, data: &Dataset, split: &protocol::Split, shares: &[f32]) -> (Vec<f64>, f64) {
     let (train, test) = (data.subset(&split.train), data.subset(&split.test));
     let model = config.fit(&train, 1, &mut |_| {}).unwrap();
-    let accuracy = model.evaluate(&test.sequences, simulated).unwrap().accuracy;
+    let accuracies = shares.iter().map(|&share| model.evaluate(&test.sequences, share).unwrap().accuracy).collect();
     let largest = (0..data.class_names.len()).map(|c| test.sequences.iter().filter(|s| s.label == c).count()).max().unwrap();
-    (accuracy, largest as f64 / test.sequences.len() as f64)
+    (accuracies, largest as f64 / test.sequences.len() as f64)
 }
 
 #[test]
 fn msr1_cross_subject_far_above_chance() {
     let root = require_data!();
     let (data, _) = msr::load(&root.join("msr-action3d"), Subset::Msr1, Coordinates::Real3d).unwrap();
-    let (accuracy, chance) = held_out_accuracy(&data, &protocol::odd_even_subjects(&data), 0.0);
+    let (accuracy, chance) = held_out_accuracy(&reduced(), &data, &protocol::odd_even_subjects(&data), &[0.0]);
+    let accuracy = accuracy[0];
     eprintln!("msr1 cross-subject: {accuracy:.3} (chance {chance:.3})");
     assert!(accuracy >= THRESHOLD_MSR1, "{accuracy}");
 }
@@ -50,10 +48,10 @@ fn msr1_paper_split_with_the_posture_embedding() {
     let root = require_data!();
     let (data, _) = msr::load(&root.join("msr-action3d"), Subset::Msr1, Coordinates::Real3d).unwrap();
     let split = protocol::stratified_holdout(&data, 0.25, 11);
-    let (accuracy, chance) = accuracy_with(&reduced_posture(), &data, &split, 0.0);
+    let (accuracies, chance) = held_out_accuracy(&reduced_posture(), &data, &split, &[0.0, 0.3]);
+    let (accuracy, simulated) = (accuracies[0], accuracies[1]);
     eprintln!("msr1 paper split 11, posture: {accuracy:.3} (chance {chance:.3})");
     assert!(accuracy >= THRESHOLD_MSR1_POSTURE, "{accuracy}");
-    let (simulated, _) = accuracy_with(&reduced_posture(), &data, &split, 0.3);
     eprintln!("msr1 paper split 11, posture, 30 % simulated: {simulated:.3}");
     assert!(simulated >= THRESHOLD_MSR1_POSTURE_SIMULATED, "{simulated}");
 }
@@ -62,7 +60,8 @@ fn msr1_paper_split_with_the_posture_embedding() {
 fn msr2_cross_subject_far_above_chance() {
     let root = require_data!();
     let (data, _) = msr::load(&root.join("msr-action3d"), Subset::Msr2, Coordinates::Real3d).unwrap();
-    let (accuracy, chance) = held_out_accuracy(&data, &protocol::odd_even_subjects(&data), 0.0);
+    let (accuracy, chance) = held_out_accuracy(&reduced(), &data, &protocol::odd_even_subjects(&data), &[0.0]);
+    let accuracy = accuracy[0];
     eprintln!("msr2 cross-subject: {accuracy:.3} (chance {chance:.3})");
     assert!(accuracy >= THRESHOLD_MSR2, "{accuracy}");
 }
@@ -72,10 +71,10 @@ fn florence_held_out_actors_far_above_chance_also_when_simulating() {
     let root = require_data!();
     let (data, _) = florence::load(&root.join("florence3d")).unwrap();
     let split = protocol::subjects_up_to(&data, 7);
-    let (accuracy, chance) = held_out_accuracy(&data, &split, 0.0);
+    let (accuracies, chance) = held_out_accuracy(&reduced(), &data, &split, &[0.0, 0.3]);
+    let (accuracy, simulated) = (accuracies[0], accuracies[1]);
     eprintln!("florence actors 8-10: {accuracy:.3} (chance {chance:.3})");
     assert!(accuracy >= THRESHOLD_FLORENCE, "{accuracy}");
-    let (simulated, _) = held_out_accuracy(&data, &split, 0.3);
     eprintln!("florence actors 8-10, 30 % simulated: {simulated:.3}");
     assert!(simulated >= THRESHOLD_FLORENCE_SIMULATED, "{simulated}");
 }

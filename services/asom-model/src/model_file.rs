@@ -19,7 +19,8 @@ use crate::error::{ModelError, ModelFileError, Result};
 use crate::pipeline::Pipeline;
 
 pub const MAGIC: &[u8; 8] = b"ASOMMODL";
-/// 2: layer 3 gained `ordered.embedding` (version 1 files predate it: retrain).
+/// 2: the config gained `ordered.embedding` and `som.simulated_training` (version 1 files
+/// predate them: retrain).
 pub const FORMAT_VERSION: u32 = 2;
 pub const HEADER_LEN: usize = 24;
 /// The largest payload the loader accepts (and the decoder's allocation bound).

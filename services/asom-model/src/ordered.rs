@@ -19,11 +19,6 @@ pub fn distinct_winners(winners: &[usize]) -> Vec<usize> {
     out
 }
 
-/// The activations of a trajectory with consecutive repeats removed, as grid positions.
-pub fn distinct_activations(grid: Grid, winners: &[usize]) -> Vec<[f32; 2]> {
-    distinct_winners(winners).into_iter().map(|w| grid.position(w)).collect()
-}
-
 /// k_v of a trajectory: its number of distinct consecutive activations.
 pub fn activation_count(winners: &[usize]) -> usize {
     winners.iter().enumerate().filter(|&(i, w)| i == 0 || winners[i - 1] != *w).count()
@@ -96,7 +91,8 @@ mod tests {
     fn repeats_collapse_and_count() {
         let grid = Grid::new(3, 3);
         let w = [0, 0, 1, 1, 1, 4, 1];
-        assert_eq!(distinct_activations(grid, &w), vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [1.0, 0.0]]);
+        let positions: Vec<[f32; 2]> = distinct_winners(&w).into_iter().map(|n| grid.position(n)).collect();
+        assert_eq!(positions, vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [1.0, 0.0]]);
         assert_eq!(activation_count(&w), 4);
         assert_eq!(k_max([&w[..], &[0, 1][..]]), 4);
     }
