@@ -216,6 +216,9 @@ struct ModelInfo {
     k_max: usize,
     /// Where layer 3 places an activation: "grid" or "posture".
     embedding: String,
+    /// The simulated share each readout (SOM layer + output layer) was trained on; 0 is the
+    /// paper's, trained on observed trajectories.
+    readout_shares: Vec<f32>,
     config_toml: String,
 }
 
@@ -235,6 +238,7 @@ pub fn info(args: &InfoArgs) -> Result<()> {
         first_layer,
         k_max: p.k_max(),
         embedding: format!("{:?}", p.config().ordered.embedding).to_lowercase(),
+        readout_shares: p.readout_shares(),
         config_toml: p.config().to_toml(),
     };
     if args.json {
@@ -246,6 +250,8 @@ pub fn info(args: &InfoArgs) -> Result<()> {
     println!("classes       {}", info.classes.join(", "));
     println!("first layer   {}", info.first_layer);
     println!("K_max         {} (activations placed by {})", info.k_max, info.embedding);
+    let shares: Vec<String> = info.readout_shares.iter().map(|s| format!("{:.0} %", s * 100.0)).collect();
+    println!("readouts      {} (trained with this share simulated)", shares.join(", "));
     println!("\n{}", info.config_toml);
     Ok(())
 }

@@ -213,6 +213,12 @@ pub struct SomConfig {
     /// observed. Empty (the paper): observed trajectories only. The SOM baseline cannot
     /// simulate and trains on its observed trajectories whatever this says.
     pub simulated_training: Vec<f32>,
+    /// One more SOM layer and output layer per entry, trained only on trajectories with that
+    /// share of their end simulated. A trajectory is read by the readout with the largest
+    /// share not above its own simulated share (the paper's layers, trained on observed
+    /// trajectories, count as share 0), so a mostly imagined trajectory is not judged
+    /// against fully observed ones. Empty (the paper): one readout.
+    pub simulated_readouts: Vec<f32>,
 }
 
 impl Default for SomConfig {
@@ -227,6 +233,7 @@ impl Default for SomConfig {
             epochs: 1500,
             distance: SomDistance::SquaredEuclidean,
             simulated_training: Vec::new(),
+            simulated_readouts: Vec::new(),
         }
     }
 }
@@ -375,6 +382,17 @@ impl PipelineConfig {
         if let Some(bad) = s.simulated_training.iter().find(|f| !(f.is_finite() && **f > 0.0 && **f < 1.0)) {
             return Err(invalid_config("som.simulated_training", format!("{bad} must be within (0, 1)")));
         }
+        if s.simulated_readouts.len() > 10 {
+            return Err(invalid_config("som.simulated_readouts", "at most 10 readouts"));
+        }
+        for (i, share) in s.simulated_readouts.iter().enumerate() {
+            if !(share.is_finite() && *share > 0.0 && *share < 1.0) {
+                return Err(invalid_config("som.simulated_readouts", format!("{share} must be within (0, 1)")));
+            }
+            if s.simulated_readouts[..i].contains(share) {
+                return Err(invalid_config("som.simulated_readouts", format!("{share} is listed twice")));
+            }
+        }
         positive("output.gamma", self.output.gamma)?;
         Ok(())
     }
@@ -425,5 +443,9 @@ mod tests {
         assert!(PipelineConfig::from_toml("[ordered]\nembedding = \"posture\"\nk_max = 10\n").is_ok());
         let e = PipelineConfig::from_toml("[som]\nsimulated_training = [0.25, 1.5]\n").unwrap_err().to_string();
         assert!(e.contains("som.simulated_training") && e.contains("1.5"), "{e}");
+        let e = PipelineConfig::from_toml("[som]\nsimulated_readouts = [0.5, 0.0]\n").unwrap_err().to_string();
+        assert!(e.contains("som.simulated_readouts") && e.contains('0'), "{e}");
+        let e = PipelineConfig::from_toml("[som]\nsimulated_readouts = [0.5, 0.25, 0.5]\n").unwrap_err().to_string();
+        assert!(e.contains("som.simulated_readouts") && e.contains("twice"), "{e}");
     }
 }

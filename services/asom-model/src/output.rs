@@ -40,6 +40,11 @@ impl OutputLayer {
         self.classes
     }
 
+    /// Inputs per neuron (the SOM layer's neuron count).
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
     pub(crate) fn check(&self) -> Result<(), String> {
         if self.classes == 0 || self.dim == 0 || self.weights.len() != self.classes * self.dim {
             return Err(format!("output layer: {} weights for {} x {}", self.weights.len(), self.classes, self.dim));

@@ -78,8 +78,19 @@ pub struct Pipeline {
     k_max: usize,
     som: Som,
     output: OutputLayer,
+    /// Extra readouts for partly simulated trajectories (`som.simulated_readouts`), in config
+    /// order.
+    simulated_readouts: Vec<SimulatedReadout>,
     /// Mean number of usable frames of a training sequence: a live stream's default horizon.
     mean_training_frames: f32,
+}
+
+/// A SOM layer and output layer trained on trajectories with `share` of their end simulated.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SimulatedReadout {
+    pub share: f32,
+    som: Som,
+    output: OutputLayer,
 }
 
 struct Rates {
@@ -131,12 +142,61 @@ impl PipelineConfig {
             }
         }
 
-        // Phase II.
+        // Phase II: the paper's readout, then one per `simulated_readouts` share.
+        let som_input = ordered_dim(self.ordered.embedding, &first_layer, k_max);
+        let classes = data.class_names.len();
+        let readouts = 1 + if matches!(first_layer, FirstLayer::Asom(_)) { self.som.simulated_readouts.len() } else { 0 };
+        let mut report = |epoch: usize, readout: usize| {
+            let epochs = self.som.epochs * readouts;
+            progress(Progress { phase: Phase::SomAndOutput, epoch: readout * self.som.epochs + epoch, epochs });
+        };
+        let (som, output) = self.fit_readout(&vectors, &labels, classes, som_input, seed, &mut |e| report(e, 0));
+        let mut simulated_readouts = Vec::new();
+        if let FirstLayer::Asom(asom) = &first_layer {
+            for (r, &share) in self.som.simulated_readouts.iter().enumerate() {
+                let share_vectors: Vec<Vec<f32>> = encoded
+                    .iter()
+                    .map(|frames| {
+                        let simulated = simulated_steps(frames.len(), share);
+                        let winners = asom.run(&frames[..frames.len() - simulated], simulated, false).winners;
+                        ordered_vector(self.ordered.embedding, &first_layer, &winners, k_max)
+                    })
+                    .collect();
+                let share_labels: Vec<usize> = data.sequences.iter().map(|s| s.label).collect();
+                let (som, output) = self.fit_readout(&share_vectors, &share_labels, classes, som_input, seed, &mut |e| report(e, r + 1));
+                simulated_readouts.push(SimulatedReadout { share, som, output });
+            }
+        }
+
+        let mean_training_frames = encoded.iter().map(|e| e.len()).sum::<usize>() as f32 / encoded.len() as f32;
+        Ok(Pipeline {
+            config: self.clone(),
+            class_names: data.class_names.clone(),
+            preprocessor,
+            first_layer,
+            k_max,
+            som,
+            output,
+            simulated_readouts,
+            mean_training_frames,
+        })
+    }
+
+    /// Layers 4 and 5 trained together in one epoch loop on ordered vectors, as the author's
+    /// code does. Every readout starts from the same seeded weights and order.
+    fn fit_readout(
+        &self,
+        vectors: &[Vec<f32>],
+        labels: &[usize],
+        classes: usize,
+        som_input: usize,
+        seed: u64,
+        progress: &mut dyn FnMut(usize),
+    ) -> (Som, OutputLayer) {
         let s = &self.som;
         let som_grid = Grid::new(s.rows, s.cols);
-        let som_input = ordered_dim(self.ordered.embedding, &first_layer, k_max);
         let mut som = Som::new(som_grid, som_input, s.sigma, s.s_exp, s.distance, &mut Rng::derive(seed, STREAM_SOM_INIT));
-        let mut output = OutputLayer::new(data.class_names.len(), som_grid.neurons(), &mut Rng::derive(seed, STREAM_OUTPUT_INIT));
+        let mut output = OutputLayer::new(classes, som_grid.neurons(), &mut Rng::derive(seed, STREAM_OUTPUT_INIT));
         let mut rates = Rates {
             alpha: Decaying::new(s.alpha, self.decay.rule),
             rho: Decaying::new(s.rho, self.decay.rule),
@@ -157,20 +217,9 @@ impl PipelineConfig {
                 rates.tick(DecayEvery::Step);
             }
             rates.tick(DecayEvery::Epoch);
-            progress(Progress { phase: Phase::SomAndOutput, epoch: epoch + 1, epochs: s.epochs });
+            progress(epoch + 1);
         }
-
-        let mean_training_frames = encoded.iter().map(|e| e.len()).sum::<usize>() as f32 / encoded.len() as f32;
-        Ok(Pipeline {
-            config: self.clone(),
-            class_names: data.class_names.clone(),
-            preprocessor,
-            first_layer,
-            k_max,
-            som,
-            output,
-            mean_training_frames,
-        })
+        (som, output)
     }
 
     fn fit_first_layer(&self, encoded: &[Vec<Vec<f32>>], dim: usize, seed: u64, progress: &mut dyn FnMut(Progress)) -> FirstLayer {
@@ -330,13 +379,36 @@ impl Pipeline {
         }
     }
 
-    /// Layers 3-5 on a first-layer winner trajectory.
-    pub fn classify_trajectory(&self, winners: &[usize]) -> Recognition {
+    /// The simulated share each readout was trained on: 0 (the paper's layers) first.
+    pub fn readout_shares(&self) -> Vec<f32> {
+        std::iter::once(0.0).chain(self.simulated_readouts.iter().map(|r| r.share)).collect()
+    }
+
+    /// The readout trained on the largest share not above `simulated_share` (the observed one
+    /// when none is): a readout reads trajectories at least as imagined as those it learned.
+    fn readout_for(&self, simulated_share: f32) -> (&Som, &OutputLayer) {
+        let mut best = (&self.som, &self.output);
+        let mut best_share = 0.0;
+        for r in &self.simulated_readouts {
+            if r.share <= simulated_share && r.share > best_share {
+                best = (&r.som, &r.output);
+                best_share = r.share;
+            }
+        }
+        best
+    }
+
+    /// Layers 3-5 on a first-layer winner trajectory whose first `observed` winners came from
+    /// native input and the rest from internal simulation.
+    pub fn classify_trajectory(&self, winners: &[usize], observed: usize) -> Recognition {
         let vector = ordered_vector(self.config.ordered.embedding, &self.first_layer, winners, self.k_max);
-        let mut activity = vec![0.0; self.som.grid().neurons()];
-        self.som.activity(&vector, &mut SomScratch::default(), &mut activity);
+        let simulated = winners.len().saturating_sub(observed);
+        let share = if winners.is_empty() { 0.0 } else { simulated as f32 / winners.len() as f32 };
+        let (som, output) = self.readout_for(share);
+        let mut activity = vec![0.0; som.grid().neurons()];
+        som.activity(&vector, &mut SomScratch::default(), &mut activity);
         unit_length(&mut activity);
-        let scores = self.output.activity(&activity);
+        let scores = output.activity(&activity);
         let class = crate::map::argmax(&scores);
         Recognition { class, scores }
     }
@@ -344,7 +416,8 @@ impl Pipeline {
     /// Recognises a whole observed sequence.
     pub fn recognise(&self, sequence: &Sequence) -> Result<Recognition> {
         let frames = self.preprocessor.encode(sequence)?;
-        Ok(self.classify_trajectory(&first_layer_winners(&self.first_layer, &frames, 0)))
+        let winners = first_layer_winners(&self.first_layer, &frames, 0);
+        Ok(self.classify_trajectory(&winners, winners.len()))
     }
 
     /// Predicts the intended action from the first `observed` usable frames of a sequence,
@@ -356,7 +429,7 @@ impl Pipeline {
         let frames = self.preprocessor.encode(sequence)?;
         let observed = observed.clamp(1, frames.len());
         let trajectory = asom.run(&frames[..observed], simulate_steps, false);
-        let recognition = self.classify_trajectory(&trajectory.winners);
+        let recognition = self.classify_trajectory(&trajectory.winners, trajectory.observed);
         Ok(Prediction { recognition, trajectory })
     }
 
@@ -375,12 +448,12 @@ impl Pipeline {
         match &self.first_layer {
             FirstLayer::Asom(asom) => {
                 let trajectory = asom.run(&frames[..observed], simulated, false);
-                Ok(Prediction { recognition: self.classify_trajectory(&trajectory.winners), trajectory })
+                Ok(Prediction { recognition: self.classify_trajectory(&trajectory.winners, trajectory.observed), trajectory })
             }
             FirstLayer::Som(_) if simulated == 0 => {
                 let winners = first_layer_winners(&self.first_layer, &frames, 0);
                 let trajectory = Trajectory { observed: winners.len(), winners, activities: Vec::new() };
-                Ok(Prediction { recognition: self.classify_trajectory(&trajectory.winners), trajectory })
+                Ok(Prediction { recognition: self.classify_trajectory(&trajectory.winners, trajectory.observed), trajectory })
             }
             FirstLayer::Som(_) => Err(ModelError::Unsupported("internal simulation (the SOM baseline has no feedback)".into())),
         }
@@ -432,13 +505,35 @@ impl Pipeline {
                 }
             }
         }
-        self.som.check("SOM layer")?;
-        if self.k_max < 2 || self.som.dim() != ordered_dim(self.config.ordered.embedding, &self.first_layer, self.k_max) {
+        let expected_input = ordered_dim(self.config.ordered.embedding, &self.first_layer, self.k_max);
+        if self.k_max < 2 || self.som.dim() != expected_input {
             return Err(format!("SOM layer input {} does not match K_max {} and the embedding", self.som.dim(), self.k_max));
         }
-        self.output.check()?;
-        if self.output.classes() != self.class_names.len() {
-            return Err(format!("{} output neurons for {} class names", self.output.classes(), self.class_names.len()));
+        let expected_shares: &[f32] = match self.first_layer {
+            FirstLayer::Asom(_) => &self.config.som.simulated_readouts,
+            FirstLayer::Som(_) => &[],
+        };
+        let shares: Vec<f32> = self.simulated_readouts.iter().map(|r| r.share).collect();
+        if shares != expected_shares {
+            return Err(format!("readouts for simulated shares {shares:?}, the config asks for {expected_shares:?}"));
+        }
+        let readouts = std::iter::once((0.0, &self.som, &self.output))
+            .chain(self.simulated_readouts.iter().map(|r| (r.share, &r.som, &r.output)));
+        for (share, som, output) in readouts {
+            som.check(&format!("SOM layer (share {share})"))?;
+            if som.dim() != expected_input || som.grid() != self.som.grid() {
+                return Err(format!("SOM layer (share {share}) is not the size of the first one"));
+            }
+            output.check()?;
+            if output.classes() != self.class_names.len() || output.dim() != som.grid().neurons() {
+                return Err(format!(
+                    "output layer (share {share}): {} neurons over {} inputs for {} classes and {} SOM neurons",
+                    output.classes(),
+                    output.dim(),
+                    self.class_names.len(),
+                    som.grid().neurons()
+                ));
+            }
         }
         if !(self.mean_training_frames.is_finite() && self.mean_training_frames > 0.0) {
             return Err("mean training length is not a positive number".into());

@@ -413,7 +413,7 @@ fn predict_stream(
             activity = Some(imagined.total.clone());
         }
     }
-    let recognition = model.classify_trajectory(&winners);
+    let recognition = model.classify_trajectory(&winners, observed);
     let simulated = winners.len() - observed;
     let prediction = Prediction {
         stream_id,
@@ -501,6 +501,31 @@ mod tests {
             assert_eq!(last.prediction.scores, offline.scores);
             assert_eq!(engine.live_streams(), 0, "END closes the stream");
         }
+    }
+
+    #[test]
+    fn partials_are_read_by_the_readout_the_offline_pipeline_picks_for_their_simulated_share() {
+        let config = PipelineConfig::from_toml(
+            "[preprocess]\nattention = \"all\"\n[asom]\nrows = 10\ncols = 10\nepochs = 3\n[som]\nrows = 10\ncols = 10\nepochs = 20\nsimulated_readouts = [0.5]\n",
+        )
+        .unwrap();
+        let data = synth::dataset(&SynthConfig { subjects: 2, repetitions: 1, ..Default::default() });
+        let model = config.fit(&data, 1, &mut |_| {}).unwrap();
+        let mut engine = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(20), ..Default::default() }).unwrap();
+        let s = &data.sequences[0];
+        let mut out = Vec::new();
+        for f in &frames_of(&s.sequence, 1, 7) {
+            engine.on_frame(f, 0, Instant::now(), &mut out).unwrap();
+        }
+        let mut shares = Vec::new();
+        for o in out.iter().filter(|o| o.prediction.kind == PredictionKind::Partial) {
+            let p = &o.prediction;
+            let offline = model.predict_from_prefix(&s.sequence, p.frames_observed as usize, p.frames_simulated as usize).unwrap();
+            assert_eq!(p.scores, offline.recognition.scores, "{} observed + {} simulated", p.frames_observed, p.frames_simulated);
+            shares.push(p.simulated_fraction);
+        }
+        // Both readouts were exercised: mostly imagined early partials, mostly observed late ones.
+        assert!(shares.iter().any(|&f| f > 0.25) && shares.iter().any(|&f| f < 0.25), "{shares:?}");
     }
 
     #[test]
