@@ -130,15 +130,12 @@ impl PipelineConfig {
         let k_max = self.ordered.k_max.unwrap_or_else(|| ordered::k_max(trajectories.iter().map(|t| t.as_slice())));
         let mut vectors: Vec<Vec<f32>> =
             trajectories.iter().map(|t| ordered_vector(self.ordered.embedding, &first_layer, t, k_max)).collect();
-        let mut labels: Vec<usize> = data.sequences.iter().map(|s| s.label).collect();
+        let observed_labels: Vec<usize> = data.sequences.iter().map(|s| s.label).collect();
+        let mut labels = observed_labels.clone();
         if let FirstLayer::Asom(asom) = &first_layer {
             for &fraction in &self.som.simulated_training {
-                for (frames, s) in encoded.iter().zip(&data.sequences) {
-                    let simulated = simulated_steps(frames.len(), fraction);
-                    let winners = asom.run(&frames[..frames.len() - simulated], simulated, false).winners;
-                    vectors.push(ordered_vector(self.ordered.embedding, &first_layer, &winners, k_max));
-                    labels.push(s.label);
-                }
+                vectors.extend(self.simulated_vectors(asom, &first_layer, &encoded, fraction, k_max));
+                labels.extend_from_slice(&observed_labels);
             }
         }
 
@@ -154,16 +151,8 @@ impl PipelineConfig {
         let mut simulated_readouts = Vec::new();
         if let FirstLayer::Asom(asom) = &first_layer {
             for (r, &share) in self.som.simulated_readouts.iter().enumerate() {
-                let share_vectors: Vec<Vec<f32>> = encoded
-                    .iter()
-                    .map(|frames| {
-                        let simulated = simulated_steps(frames.len(), share);
-                        let winners = asom.run(&frames[..frames.len() - simulated], simulated, false).winners;
-                        ordered_vector(self.ordered.embedding, &first_layer, &winners, k_max)
-                    })
-                    .collect();
-                let share_labels: Vec<usize> = data.sequences.iter().map(|s| s.label).collect();
-                let (som, output) = self.fit_readout(&share_vectors, &share_labels, classes, som_input, seed, &mut |e| report(e, r + 1));
+                let share_vectors = self.simulated_vectors(asom, &first_layer, &encoded, share, k_max);
+                let (som, output) = self.fit_readout(&share_vectors, &observed_labels, classes, som_input, seed, &mut |e| report(e, r + 1));
                 simulated_readouts.push(SimulatedReadout { share, som, output });
             }
         }
@@ -180,6 +169,18 @@ impl PipelineConfig {
             simulated_readouts,
             mean_training_frames,
         })
+    }
+
+    /// The ordered vector of every training sequence with `share` of its end simulated.
+    fn simulated_vectors(&self, asom: &Asom, first_layer: &FirstLayer, encoded: &[Vec<Vec<f32>>], share: f32, k_max: usize) -> Vec<Vec<f32>> {
+        encoded
+            .iter()
+            .map(|frames| {
+                let simulated = simulated_steps(frames.len(), share);
+                let winners = asom.run(&frames[..frames.len() - simulated], simulated, false).winners;
+                ordered_vector(self.ordered.embedding, first_layer, &winners, k_max)
+            })
+            .collect()
     }
 
     /// Layers 4 and 5 trained together in one epoch loop on ordered vectors, as the author's

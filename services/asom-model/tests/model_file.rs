@@ -2,20 +2,12 @@
 
 use asom_data::synth::{dataset, SynthConfig};
 use asom_model::model_file::{FORMAT_VERSION, HEADER_LEN, MAX_PAYLOAD};
-use asom_model::{ModelFileError, Pipeline, PipelineConfig};
+use asom_model::{ModelFileError, Pipeline};
 use proptest::prelude::*;
 use std::sync::OnceLock;
 
-fn small_config() -> PipelineConfig {
-    let mut c = PipelineConfig::default();
-    c.asom.rows = 8;
-    c.asom.cols = 8;
-    c.asom.epochs = 2;
-    c.som.rows = 6;
-    c.som.cols = 6;
-    c.som.epochs = 5;
-    c
-}
+mod common;
+use common::small_config;
 
 fn fit(seed: u64) -> Pipeline {
     let data = dataset(&SynthConfig { subjects: 2, repetitions: 1, ..Default::default() });

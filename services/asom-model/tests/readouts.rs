@@ -4,14 +4,10 @@
 use asom_data::synth::{dataset, SynthConfig};
 use asom_model::{Pipeline, PipelineConfig};
 
+mod common;
+
 fn config(readouts: &[f32]) -> PipelineConfig {
-    let mut c = PipelineConfig::default();
-    c.asom.rows = 8;
-    c.asom.cols = 8;
-    c.asom.epochs = 2;
-    c.som.rows = 6;
-    c.som.cols = 6;
-    c.som.epochs = 5;
+    let mut c = common::small_config();
     c.som.simulated_readouts = readouts.to_vec();
     c
 }
