@@ -169,6 +169,27 @@ fn reproduce_writes_results_for_every_run() {
 }
 
 #[test]
+fn reproduce_takes_a_config_per_dataset() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write(dir.path(), "small.toml", &SMALL.replace("epochs = 6", "epochs = 3"));
+    let out = dir.path().join("rep");
+    let base = ["reproduce", "--datasets", "synthetic", "--seeds", "1", "--folds", "2", "--subjects", "3", "--repetitions", "1", "--no-figures"];
+    let with = |extra: &[&str]| asom(&[&base[..], extra, &["--out-dir", out.to_str().unwrap()]].concat());
+    let o = with(&["--architectures", "asom", "--dataset-config", &format!("synthetic={config}")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let results: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let used = results["configs"]["synthetic"].as_str().unwrap();
+    assert!(used.contains("epochs = 3"), "the dataset's own config was used: {used}");
+    // Malformed, unknown or unreadable per-dataset configs are refused before any fitting.
+    let o = with(&["--dataset-config", "synthetic"]);
+    assert!(!o.status.success() && stderr(&o).contains("is not DATASET=PATH"), "{}", stderr(&o));
+    let o = with(&["--dataset-config", &format!("florence={config}")]);
+    assert!(!o.status.success() && stderr(&o).contains("\"florence\", which is not among --datasets"), "{}", stderr(&o));
+    let o = with(&["--dataset-config", "synthetic=/nonexistent/florence.toml"]);
+    assert!(!o.status.success() && stderr(&o).contains("/nonexistent/florence.toml"), "{}", stderr(&o));
+}
+
+#[test]
 fn a_settings_file_sets_flags_and_later_flags_override_it() {
     let dir = tempfile::tempdir().unwrap();
     let config = write(dir.path(), "small.toml", SMALL);

@@ -19,6 +19,8 @@ use tracing::info;
 use asom_data::select::{CoordinatesArg, DataArgs, SplitArg, SyntheticArgs};
 
 pub const REPRODUCE_CONFIG: &str = include_str!("../../configs/reproduce.toml");
+/// The built-in Florence config (used when no `--config` is given).
+pub const REPRODUCE_FLORENCE_CONFIG: &str = include_str!("../../configs/reproduce-florence.toml");
 
 /// The paper's Table 2 (SOM, A-SOM) and Table 3, per dataset.
 const PAPER_TABLE_2: [(&str, f64, f64); 3] = [("msr1", 86.00, 86.50), ("msr2", 59.61, 72.22), ("florence", 72.22, 74.10)];
@@ -55,9 +57,13 @@ pub struct ReproduceArgs {
     /// Validation folds of the paper protocol.
     #[arg(long, default_value_t = 10)]
     pub folds: usize,
-    /// Pipeline config (TOML) instead of the built-in configs/reproduce.toml.
+    /// Pipeline config (TOML) for every dataset, instead of the built-in ones
+    /// (configs/reproduce.toml, and configs/reproduce-florence.toml for Florence).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// A dataset's own pipeline config, DATASET=PATH (repeatable); it wins over --config.
+    #[arg(long = "dataset-config", value_name = "DATASET=PATH", value_parser = parse_dataset_config)]
+    pub dataset_configs: Vec<(String, PathBuf)>,
     /// Folder for results.json and results.md.
     #[arg(long, default_value = "out/reproduce")]
     pub out_dir: PathBuf,
@@ -154,6 +160,23 @@ fn architecture(name: &str) -> Result<Architecture> {
     }
 }
 
+fn parse_dataset_config(text: &str) -> std::result::Result<(String, PathBuf), String> {
+    match text.split_once('=') {
+        Some((name, path)) if !name.is_empty() && !path.is_empty() => Ok((name.to_string(), PathBuf::from(path))),
+        _ => Err(format!("{text:?} is not DATASET=PATH (e.g. florence=configs/reproduce-florence.toml)")),
+    }
+}
+
+/// The pipeline config of each dataset: its --dataset-config, else --config, else the
+/// built-in one (Florence has its own).
+fn dataset_config(args: &ReproduceArgs, dataset: &str) -> Result<PipelineConfig> {
+    if let Some((_, path)) = args.dataset_configs.iter().rev().find(|(name, _)| name == dataset) {
+        return super::read_config(Some(path), "").with_context(|| format!("the config of dataset {dataset}"));
+    }
+    let builtin = if dataset == "florence" { REPRODUCE_FLORENCE_CONFIG } else { REPRODUCE_CONFIG };
+    super::read_config(args.config.as_deref(), builtin)
+}
+
 fn load(args: &ReproduceArgs, name: &str) -> Result<Dataset> {
     let data = DataArgs {
         dataset: name.to_string(),
@@ -169,7 +192,10 @@ fn load(args: &ReproduceArgs, name: &str) -> Result<Dataset> {
 
 pub fn run(args: &ReproduceArgs) -> Result<()> {
     let started = Instant::now();
-    let base = super::read_config(args.config.as_deref(), REPRODUCE_CONFIG)?;
+    if let Some((name, _)) = args.dataset_configs.iter().find(|(name, _)| !args.datasets.contains(name)) {
+        anyhow::bail!("--dataset-config names {name:?}, which is not among --datasets {:?}", args.datasets);
+    }
+    let configs: Vec<PipelineConfig> = args.datasets.iter().map(|d| dataset_config(args, d)).collect::<Result<_>>()?;
     let datasets: Vec<Dataset> = args.datasets.iter().map(|d| load(args, d)).collect::<Result<_>>()?;
     let architectures: Vec<(String, Architecture)> =
         args.architectures.iter().map(|a| Ok((a.clone(), architecture(a)?))).collect::<Result<_>>()?;
@@ -181,7 +207,7 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         for &protocol in &args.protocols {
             for (arch_name, arch) in &architectures {
                 for &seed in &args.seeds {
-                    let config = PipelineConfig { architecture: *arch, ..base.clone() };
+                    let config = PipelineConfig { architecture: *arch, ..configs[d].clone() };
                     let (test_split, fits) = match protocol {
                         ProtocolArg::Paper => {
                             let holdout = protocol::stratified_holdout(data, 0.25, seed);
@@ -214,10 +240,11 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
     // Finished models are checkpointed one JSON line each; --resume skips what is there.
     std::fs::create_dir_all(&args.out_dir).with_context(|| format!("creating {}", args.out_dir.display()))?;
     let checkpoint_path = args.out_dir.join("progress.jsonl");
-    let config_id = format!("{:08x}", crc32fast::hash(format!("{}{}", base.to_toml(), args.folds).as_bytes()));
+    let config_ids: Vec<String> =
+        configs.iter().map(|c| format!("{:08x}", crc32fast::hash(format!("{}{}", c.to_toml(), args.folds).as_bytes()))).collect();
     let key = |job: &Job| {
         let (d, protocol, arch, seed, ..) = &runs[job.run];
-        format!("{config_id}/{}/{protocol:?}/{arch}/{seed}/{}", datasets[*d].name, job.fold)
+        format!("{}/{}/{protocol:?}/{arch}/{seed}/{}", config_ids[*d], datasets[*d].name, job.fold)
     };
     let mut done: std::collections::HashMap<String, JobResult> = std::collections::HashMap::new();
     if args.resume {
@@ -330,7 +357,13 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         }
     };
     let wall = started.elapsed().as_secs_f64();
-    let report = Report { command: std::env::args().collect::<Vec<_>>().join(" "), folds: args.folds, wall_seconds: wall, config_toml: base.to_toml(), runs: results };
+    let report = Report {
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        folds: args.folds,
+        wall_seconds: wall,
+        configs: datasets.iter().zip(&configs).map(|(d, c)| (d.name.clone(), c.to_toml())).collect(),
+        runs: results,
+    };
     let json = serde_json::to_string_pretty(&report)?;
     std::fs::write(args.out_dir.join("results.json"), &json)?;
     let md = markdown(&report);
@@ -421,7 +454,8 @@ pub struct Report {
     pub command: String,
     pub folds: usize,
     pub wall_seconds: f64,
-    pub config_toml: String,
+    /// Each dataset's pipeline config (TOML), the architecture field aside.
+    pub configs: std::collections::BTreeMap<String, String>,
     pub runs: Vec<Run>,
 }
 

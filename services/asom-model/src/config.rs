@@ -62,6 +62,23 @@ pub enum DegenerateFrame {
     Skip,
 }
 
+/// Left/right mirroring through the body's sagittal plane (not in the paper): actors wave,
+/// drink or phone with either hand, and a map that learned one side's posture does not read
+/// the other's. Joints pair by name, `left X` with `right X`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mirror {
+    /// Frames are used as captured (the paper).
+    #[default]
+    Off,
+    /// Training also sees every sequence mirrored; recognition is unchanged.
+    Augment,
+    /// Every sequence is mirrored when its left side has moved further than its right so far,
+    /// in training and in recognition, so the more active side is always the right one. The
+    /// decision uses only frames already observed.
+    Canonical,
+}
+
 /// Layer 1: preprocessing.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -80,6 +97,7 @@ pub struct PreprocessConfig {
     /// Causal moving average over this many frames of the selected joints' positions (1 = off):
     /// damps tracker jitter that would make the winner jump across the map.
     pub smoothing_frames: usize,
+    pub mirror: Mirror,
 }
 
 impl Default for PreprocessConfig {
@@ -93,6 +111,7 @@ impl Default for PreprocessConfig {
             dynamics_gain: 1.0,
             degenerate: DegenerateFrame::KeepLast,
             smoothing_frames: 1,
+            mirror: Mirror::Off,
         }
     }
 }

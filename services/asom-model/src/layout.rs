@@ -1,6 +1,7 @@
 //! Joint layouts: which joints a tracker reports, in which order, and which of them anchor the
 //! body frame. A layout is data, so a new tracker needs a new layout value, not new code.
 
+use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
@@ -75,6 +76,63 @@ impl JointLayout {
         self.joints.iter().position(|j| j == joint)
     }
 
+    /// The joint's mirror image through the body's sagittal plane: `left X` and `right X`
+    /// are each other's; a joint named neither way (head, spine) is its own. `None` when a
+    /// sided joint has no partner of the other side.
+    pub fn mirror_partner(&self, joint: usize) -> Option<usize> {
+        let name = &self.joints[joint];
+        let partner = if let Some(rest) = name.strip_prefix("left ") {
+            format!("right {rest}")
+        } else if let Some(rest) = name.strip_prefix("right ") {
+            format!("left {rest}")
+        } else {
+            return Some(joint);
+        };
+        self.index_of(&partner)
+    }
+
+    /// The mirror image of a captured skeleton: reflected through the tracker's x = 0 plane,
+    /// each sided joint taking its partner's place (a left-handed wave from a right-handed
+    /// one; for tests and for checking a model on the other hand). `None` when the layout
+    /// cannot be mirrored or the frame has the wrong joint count.
+    pub fn mirror_image(&self, frame: &[Vec3]) -> Option<Vec<Vec3>> {
+        if frame.len() != self.joints.len() || self.check_mirror().is_err() {
+            return None;
+        }
+        let reflect = |p: Vec3| Vec3::new(-p.x, p.y, p.z);
+        (0..frame.len()).map(|j| self.mirror_partner(j).map(|partner| reflect(frame[partner]))).collect()
+    }
+
+    /// Which side of the body a joint is on, by its name.
+    pub fn side(&self, joint: usize) -> Side {
+        let name = &self.joints[joint];
+        if name.starts_with("left ") {
+            Side::Left
+        } else if name.starts_with("right ") {
+            Side::Right
+        } else {
+            Side::Midline
+        }
+    }
+
+    /// Checks that the layout can be mirrored: every sided joint has its partner and the two
+    /// hips are each other's (so the body frame of a mirrored posture is the original's).
+    pub fn check_mirror(&self) -> Result<()> {
+        let fail = |reason: String| ModelError::InvalidLayout { layout: self.name.clone(), reason };
+        for joint in 0..self.joints.len() {
+            if self.mirror_partner(joint).is_none() {
+                return Err(fail(format!("cannot mirror: joint {:?} has no partner on the other side", self.joints[joint])));
+            }
+        }
+        if self.mirror_partner(self.right_hip) != Some(self.left_hip) {
+            return Err(fail(format!(
+                "cannot mirror: the right hip {:?} and left hip {:?} are not named as a left/right pair",
+                self.joints[self.right_hip], self.joints[self.left_hip]
+            )));
+        }
+        Ok(())
+    }
+
     /// Checks that the anchor joints exist and are distinct.
     pub fn validate(&self) -> Result<()> {
         let fail = |reason: String| ModelError::InvalidLayout { layout: self.name.clone(), reason };
@@ -108,6 +166,14 @@ impl JointLayout {
     }
 }
 
+/// A joint's side, for mirroring.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Side {
+    Left,
+    Right,
+    Midline,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -121,6 +187,34 @@ mod tests {
         }
         assert_eq!(JointLayout::kinect_v1().joint_count(), 20);
         assert_eq!(JointLayout::florence().joint_count(), 15);
+    }
+
+    #[test]
+    fn builtin_layouts_mirror_left_onto_right() {
+        for layout in [JointLayout::kinect_v1(), JointLayout::florence()] {
+            layout.check_mirror().unwrap();
+            for j in 0..layout.joint_count() {
+                let partner = layout.mirror_partner(j).unwrap();
+                assert_eq!(layout.mirror_partner(partner), Some(j), "{}", layout.joints[j]);
+                let (a, b) = (layout.side(j), layout.side(partner));
+                assert!(matches!((a, b), (Side::Left, Side::Right) | (Side::Right, Side::Left) | (Side::Midline, Side::Midline)));
+            }
+            assert_eq!(layout.mirror_partner(layout.centre), Some(layout.centre));
+        }
+        let k = JointLayout::kinect_v1();
+        assert_eq!(k.mirror_partner(k.index_of("right hand").unwrap()), k.index_of("left hand"));
+    }
+
+    #[test]
+    fn a_layout_without_partners_cannot_mirror() {
+        let mut l = JointLayout::florence();
+        l.joints[5] = "left paw".into();
+        let err = l.check_mirror().unwrap_err().to_string();
+        assert!(err.contains("\"left paw\" has no partner"), "{err}");
+        let mut l = JointLayout::florence();
+        l.left_hip = 3; // the left shoulder: valid anchors, but not the right hip's partner
+        l.validate().unwrap();
+        assert!(l.check_mirror().unwrap_err().to_string().contains("not named as a left/right pair"));
     }
 
     #[test]

@@ -20,8 +20,9 @@ use crate::pipeline::Pipeline;
 
 pub const MAGIC: &[u8; 8] = b"ASOMMODL";
 /// 2: the config gained `ordered.embedding` and `som.simulated_training`; 3: it gained
-/// `som.simulated_readouts` and the pipeline their layers (older files: retrain).
-pub const FORMAT_VERSION: u32 = 3;
+/// `som.simulated_readouts` and the pipeline their layers; 4: it gained `preprocess.mirror`
+/// (older files: retrain).
+pub const FORMAT_VERSION: u32 = 4;
 pub const HEADER_LEN: usize = 24;
 /// The largest payload the loader accepts (and the decoder's allocation bound).
 pub const MAX_PAYLOAD: u64 = 1 << 30;

@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::asom::{Asom, Trajectory};
-use crate::config::{Architecture, Embedding, PipelineConfig, SomDistance};
+use crate::config::{Architecture, Embedding, Mirror, PipelineConfig, SomDistance};
 use crate::error::{ModelError, Result};
 use crate::map::Grid;
 use crate::metrics::Evaluation;
@@ -120,8 +120,23 @@ impl PipelineConfig {
         check_training_data(data)?;
         let sequences: Vec<&Sequence> = data.sequences.iter().map(|s| &s.sequence).collect();
         let preprocessor = Preprocessor::fit(&self.preprocess, &data.layout, &sequences)?;
-        let encoded: Vec<Vec<Vec<f32>>> =
+        let mut encoded: Vec<Vec<Vec<f32>>> =
             sequences.iter().map(|s| preprocessor.encode(s)).collect::<Result<_>>()?;
+        let mut observed_labels: Vec<usize> = data.sequences.iter().map(|s| s.label).collect();
+        match (self.preprocess.mirror, preprocessor.frame_mirror()?) {
+            (Mirror::Augment, Some(mirror)) => {
+                let mirrored: Vec<Vec<Vec<f32>>> = encoded.iter().map(|frames| frames.iter().map(|f| mirror.apply(f)).collect()).collect();
+                encoded.extend(mirrored);
+                observed_labels.extend_from_within(..);
+            }
+            (Mirror::Canonical, Some(_)) => {
+                for frames in &mut encoded {
+                    let whole = frames.len();
+                    preprocessor.orient(frames, whole)?;
+                }
+            }
+            _ => {}
+        }
         let dim = preprocessor.dim();
 
         // Phase I.
@@ -130,7 +145,6 @@ impl PipelineConfig {
         let k_max = self.ordered.k_max.unwrap_or_else(|| ordered::k_max(trajectories.iter().map(|t| t.as_slice())));
         let mut vectors: Vec<Vec<f32>> =
             trajectories.iter().map(|t| ordered_vector(self.ordered.embedding, &first_layer, t, k_max)).collect();
-        let observed_labels: Vec<usize> = data.sequences.iter().map(|s| s.label).collect();
         let mut labels = observed_labels.clone();
         if let FirstLayer::Asom(asom) = &first_layer {
             for &fraction in &self.som.simulated_training {
@@ -416,7 +430,9 @@ impl Pipeline {
 
     /// Recognises a whole observed sequence.
     pub fn recognise(&self, sequence: &Sequence) -> Result<Recognition> {
-        let frames = self.preprocessor.encode(sequence)?;
+        let mut frames = self.preprocessor.encode(sequence)?;
+        let whole = frames.len();
+        self.preprocessor.orient(&mut frames, whole)?;
         let winners = first_layer_winners(&self.first_layer, &frames, 0);
         Ok(self.classify_trajectory(&winners, winners.len()))
     }
@@ -427,8 +443,9 @@ impl Pipeline {
         let asom = self
             .asom()
             .ok_or_else(|| ModelError::Unsupported("internal simulation (the SOM baseline has no feedback)".into()))?;
-        let frames = self.preprocessor.encode(sequence)?;
+        let mut frames = self.preprocessor.encode(sequence)?;
         let observed = observed.clamp(1, frames.len());
+        self.preprocessor.orient(&mut frames[..observed], observed)?;
         let trajectory = asom.run(&frames[..observed], simulate_steps, false);
         let recognition = self.classify_trajectory(&trajectory.winners, trajectory.observed);
         Ok(Prediction { recognition, trajectory })
@@ -443,9 +460,11 @@ impl Pipeline {
                 reason: format!("{fraction} is outside [0, 1]"),
             });
         }
-        let frames = self.preprocessor.encode(sequence)?;
+        let mut frames = self.preprocessor.encode(sequence)?;
         let simulated = simulated_steps(frames.len(), fraction);
         let observed = frames.len() - simulated;
+        // Whether to mirror is decided on the observed frames alone.
+        self.preprocessor.orient(&mut frames[..observed], observed)?;
         match &self.first_layer {
             FirstLayer::Asom(asom) => {
                 let trajectory = asom.run(&frames[..observed], simulated, false);
@@ -491,6 +510,7 @@ impl Pipeline {
         if dim == 0 || self.preprocessor.selected_joints().iter().any(|&j| j >= self.preprocessor.layout().joint_count()) {
             return Err("preprocessor selects joints outside its layout".into());
         }
+        self.preprocessor.frame_mirror().map_err(|e| e.to_string())?;
         let first_grid = Grid::new(self.config.asom.rows, self.config.asom.cols);
         match &mut self.first_layer {
             FirstLayer::Asom(a) => {

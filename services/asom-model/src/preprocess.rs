@@ -7,9 +7,9 @@
 use glam::{Mat3, Vec3};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Attention, DegenerateFrame, Dynamics, PreprocessConfig, Scaling};
+use crate::config::{Attention, DegenerateFrame, Dynamics, Mirror, PreprocessConfig, Scaling};
 use crate::error::{ModelError, Result};
-use crate::layout::JointLayout;
+use crate::layout::{JointLayout, Side};
 use crate::sequence::Sequence;
 
 /// Below this length (in input units) an axis or the body length counts as undefined.
@@ -127,7 +127,53 @@ impl Preprocessor {
                 ranked
             }
         };
-        Ok(Preprocessor { config: config.clone(), layout: layout.clone(), selected_joints })
+        let pre = Preprocessor { config: config.clone(), layout: layout.clone(), selected_joints };
+        pre.frame_mirror()?;
+        Ok(pre)
+    }
+
+    /// The mirror of encoded frames when the config mirrors (`None` when it does not); an
+    /// error when the layout cannot be mirrored or the selected joints lack a partner.
+    pub fn frame_mirror(&self) -> Result<Option<FrameMirror>> {
+        if self.config.mirror == Mirror::Off {
+            return Ok(None);
+        }
+        self.layout.check_mirror()?;
+        let mut source_slot = Vec::with_capacity(self.selected_joints.len());
+        for &joint in &self.selected_joints {
+            let partner = self.layout.mirror_partner(joint).expect("check_mirror passed");
+            let slot = self.selected_joints.iter().position(|&j| j == partner).ok_or_else(|| ModelError::InvalidConfig {
+                field: "preprocess.mirror".into(),
+                reason: format!(
+                    "joint {:?} is selected but its mirror {:?} is not (use attention = \"all\" or more attention joints)",
+                    self.layout.joints[joint], self.layout.joints[partner]
+                ),
+            })?;
+            source_slot.push(slot);
+        }
+        let sided = |side: Side| self.selected_joints.iter().enumerate().filter(|&(_, &j)| self.layout.side(j) == side).map(|(s, _)| s).collect();
+        Ok(Some(FrameMirror { source_slot, right_slots: sided(Side::Right), left_slots: sided(Side::Left) }))
+    }
+
+    /// Mirrors a sequence's encoded frames in place when the config is
+    /// [`Mirror::Canonical`] and the first `observed` of them moved the left side further
+    /// than the right; returns whether it did. Other modes leave recognition alone.
+    pub fn orient(&self, frames: &mut [Vec<f32>], observed: usize) -> Result<bool> {
+        if self.config.mirror != Mirror::Canonical {
+            return Ok(false);
+        }
+        let mirror = self.frame_mirror()?.expect("mirroring is on");
+        let mut handedness = Handedness::default();
+        for frame in &frames[..observed.min(frames.len())] {
+            handedness.push(&mirror, frame);
+        }
+        if !handedness.prefers_mirror() {
+            return Ok(false);
+        }
+        for frame in frames.iter_mut() {
+            *frame = mirror.apply(frame);
+        }
+        Ok(true)
     }
 
     pub fn layout(&self) -> &JointLayout {
@@ -178,6 +224,69 @@ impl Preprocessor {
             });
         }
         Ok(out)
+    }
+}
+
+/// The mirror image of encoded frames through the body's sagittal plane. The mirrored
+/// posture has the same body frame (its hips swap places), so in ego-centred coordinates
+/// mirroring is exact and cheap: each joint takes its partner's coordinates with y (the axis
+/// towards the left hip) negated. Smoothing, velocity and acceleration are linear, so every
+/// block of the encoded frame mirrors the same way.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameMirror {
+    /// For each selected joint's slot, the slot of its partner.
+    source_slot: Vec<usize>,
+    right_slots: Vec<usize>,
+    left_slots: Vec<usize>,
+}
+
+impl FrameMirror {
+    pub fn apply(&self, frame: &[f32]) -> Vec<f32> {
+        let joints = self.source_slot.len();
+        let mut out = vec![0.0; frame.len()];
+        for (block, chunk) in out.chunks_mut(3 * joints).enumerate() {
+            let base = block * 3 * joints;
+            for (slot, &source) in self.source_slot.iter().enumerate() {
+                let from = &frame[base + 3 * source..base + 3 * source + 3];
+                chunk[3 * slot] = from[0];
+                chunk[3 * slot + 1] = -from[1];
+                chunk[3 * slot + 2] = from[2];
+            }
+        }
+        out
+    }
+}
+
+/// How much further the right side's joints have travelled than the left's over the frames
+/// pushed so far (positions only): [`Mirror::Canonical`]'s decision, made the same way
+/// offline and in a stream.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Handedness {
+    previous: Option<Vec<f32>>,
+    right_minus_left: f64,
+}
+
+impl Handedness {
+    pub fn push(&mut self, mirror: &FrameMirror, frame: &[f32]) {
+        let positions = &frame[..3 * mirror.source_slot.len()];
+        if let Some(before) = &self.previous {
+            let travel = |slot: usize| -> f64 {
+                let (now, then) = (&positions[3 * slot..3 * slot + 3], &before[3 * slot..3 * slot + 3]);
+                let d: f32 = now.iter().zip(then).map(|(a, b)| (a - b) * (a - b)).sum();
+                d.sqrt() as f64
+            };
+            self.right_minus_left += mirror.right_slots.iter().map(|&s| travel(s)).sum::<f64>();
+            self.right_minus_left -= mirror.left_slots.iter().map(|&s| travel(s)).sum::<f64>();
+        }
+        match &mut self.previous {
+            Some(p) => p.copy_from_slice(positions),
+            None => self.previous = Some(positions.to_vec()),
+        }
+    }
+
+    /// True when the left side has moved further: the sequence is read mirrored.
+    pub fn prefers_mirror(&self) -> bool {
+        self.right_minus_left < 0.0
     }
 }
 
@@ -401,6 +510,82 @@ mod tests {
             assert!((avg[1][k] - 0.5 * (raw[0][k] + raw[1][k])).abs() < 1e-3);
             assert!((avg[2][k] - 0.5 * (raw[1][k] + raw[2][k])).abs() < 1e-3);
         }
+    }
+
+    /// Three frames of `posture()` with one hand swinging out sideways.
+    fn swinging(hand: &str) -> Sequence {
+        let l = JointLayout::kinect_v1();
+        let h = l.index_of(hand).unwrap();
+        let frames = (0..3)
+            .map(|t| {
+                let mut f = posture();
+                f[h] += Vec3::new(0.1 * t as f32, 0.05 * t as f32, 0.0);
+                f
+            })
+            .collect();
+        Sequence { id: hand.into(), frames }
+    }
+
+    #[test]
+    fn mirroring_encoded_frames_is_encoding_the_mirror_image() {
+        let l = JointLayout::kinect_v1();
+        let config = PreprocessConfig {
+            attention: Attention::All,
+            dynamics: Dynamics::Velocity,
+            smoothing_frames: 2,
+            mirror: Mirror::Canonical,
+            ..Default::default()
+        };
+        let seq = swinging("right hand");
+        let pre = Preprocessor::fit(&config, &l, &[&seq]).unwrap();
+        let mirror = pre.frame_mirror().unwrap().unwrap();
+        let image = Sequence { id: "m".into(), frames: seq.frames.iter().map(|f| l.mirror_image(f).unwrap()).collect() };
+        let (a, b) = (pre.encode(&seq).unwrap(), pre.encode(&image).unwrap());
+        for (x, y) in a.iter().zip(&b) {
+            for (u, v) in mirror.apply(x).iter().zip(y) {
+                assert!((u - v).abs() < 0.5, "{u} vs {v}");
+            }
+            // Mirroring twice is the identity.
+            assert_eq!(&mirror.apply(&mirror.apply(x)), x);
+        }
+    }
+
+    #[test]
+    fn canonical_orientation_makes_the_more_active_side_the_right_one() {
+        let l = JointLayout::kinect_v1();
+        let config = PreprocessConfig { attention: Attention::All, mirror: Mirror::Canonical, ..Default::default() };
+        let (right, left) = (swinging("right hand"), swinging("left hand"));
+        let pre = Preprocessor::fit(&config, &l, &[&right, &left]).unwrap();
+        let mut r = pre.encode(&right).unwrap();
+        let mut m = pre.encode(&left).unwrap();
+        assert!(!pre.orient(&mut r, 3).unwrap(), "a right-hand swing stays as it is");
+        let before = m.clone();
+        assert!(!pre.orient(&mut m, 1).unwrap(), "one frame has not moved: kept");
+        assert_eq!(m, before);
+        assert!(pre.orient(&mut m, 3).unwrap(), "a left-hand swing is mirrored");
+        // Now the swinging hand is in the right hand's slot, moving as the right one did.
+        let slot = |name: &str| 3 * pre.selected_joints().iter().position(|&j| j == l.index_of(name).unwrap()).unwrap();
+        let (rh, lh) = (slot("right hand"), slot("left hand"));
+        assert!((m[2][rh + 1] - m[0][rh + 1]).abs() > 10.0 && (m[2][lh + 1] - m[0][lh + 1]).abs() < 1e-3);
+        // Off and augment never mirror at recognition time.
+        let off = Preprocessor::fit(&PreprocessConfig { mirror: Mirror::Augment, ..config }, &l, &[&left]).unwrap();
+        let mut frames = off.encode(&left).unwrap();
+        assert!(!off.orient(&mut frames, 3).unwrap());
+    }
+
+    #[test]
+    fn mirroring_needs_both_sides_of_every_selected_joint() {
+        let l = JointLayout::kinect_v1();
+        // Top-1 attention picks the swinging right hand alone.
+        let config = PreprocessConfig { attention: Attention::TopK, attention_joints: 1, mirror: Mirror::Augment, ..Default::default() };
+        let err = Preprocessor::fit(&config, &l, &[&swinging("right hand")]).unwrap_err().to_string();
+        assert!(err.contains("preprocess.mirror") && err.contains("\"right hand\" is selected but its mirror \"left hand\" is not"), "{err}");
+        let mut florence_like = JointLayout::florence();
+        florence_like.joints[0] = "left head".into();
+        let seq = Sequence { id: "s".into(), frames: vec![vec![Vec3::ONE; 15]] };
+        let canonical = PreprocessConfig { attention: Attention::All, mirror: Mirror::Canonical, ..Default::default() };
+        let err = Preprocessor::fit(&canonical, &florence_like, &[&seq]).unwrap_err();
+        assert!(err.to_string().contains("no partner"), "{err}");
     }
 
     #[test]

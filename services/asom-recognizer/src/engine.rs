@@ -6,13 +6,19 @@
 //! only) up to the horizon, then classifies the whole winner trajectory with layers 3-5.
 //! On a sequence's last frame nothing is left to simulate, and the final recognition is the
 //! one `asom eval` makes offline on the same frames.
+//!
+//! A model trained with `preprocess.mirror = "canonical"` reads every stream twice, as
+//! captured and mirrored, each with its own A-SOM state: which one a prediction uses depends
+//! on which side has moved more *so far*, a decision that may change while the map state
+//! depends on every earlier frame. That doubles the A-SOM's work for such models.
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use asom_model::asom::AsomState;
 use asom_model::pipeline::FirstLayer;
-use asom_model::preprocess::{FrameEncoder, FrameRejection};
+use asom_model::config::Mirror;
+use asom_model::preprocess::{FrameEncoder, FrameMirror, FrameRejection, Handedness};
 use asom_model::som::SomScratch;
 use asom_model::{Pipeline, Vec3};
 use asom_proto::{
@@ -59,6 +65,8 @@ pub enum EngineError {
     Horizon,
     #[error("max_streams and max_sequence_frames must be at least 1")]
     Limits,
+    #[error("the model mirrors but cannot: {0}")]
+    Mirror(String),
     #[error("the model's joint layout {0:?} has no wire layout id (known: kinect-v1, kinect-v2, azure-kinect, mediapipe-pose, florence)")]
     UnknownLayout(String),
 }
@@ -111,6 +119,8 @@ struct Stream<'m> {
     encoder: FrameEncoder<'m>,
     asom_state: Option<AsomState>,
     winners: Vec<usize>,
+    /// The mirrored reading, for canonical-mirror models.
+    mirrored: Option<MirroredReading>,
     last_sequence: u64,
     last_capture_ns: u64,
     last_received_ns: u64,
@@ -121,8 +131,17 @@ struct Stream<'m> {
     frames_missing: u64,
 }
 
+/// A stream read through the mirror, and the handedness that decides whether to use it.
+struct MirroredReading {
+    handedness: Handedness,
+    asom_state: Option<AsomState>,
+    winners: Vec<usize>,
+}
+
 pub struct Engine<'m> {
     model: &'m Pipeline,
+    /// Set for canonical-mirror models.
+    mirror: Option<FrameMirror>,
     config: EngineConfig,
     layout: LayoutId,
     horizon: u32,
@@ -166,8 +185,14 @@ impl<'m> Engine<'m> {
             map_cols: grid.cols as u32,
             horizon_frames: horizon,
         };
+        // Only canonical models mirror at recognition time; augmented ones learned both sides.
+        let mirror = match model.config().preprocess.mirror {
+            Mirror::Canonical => model.preprocessor().frame_mirror().map_err(|e| EngineError::Mirror(e.to_string()))?,
+            Mirror::Off | Mirror::Augment => None,
+        };
         Ok(Engine {
             model,
+            mirror,
             config,
             layout,
             horizon,
@@ -249,6 +274,11 @@ impl<'m> Engine<'m> {
                     source_id: frame.source_id,
                     body_id: frame.body_id,
                     encoder: model.preprocessor().encoder(),
+                    mirrored: self.mirror.as_ref().map(|_| MirroredReading {
+                        handedness: Handedness::default(),
+                        asom_state: asom_state.clone(),
+                        winners: Vec::new(),
+                    }),
                     asom_state,
                     winners: Vec::new(),
                     last_sequence: frame.sequence,
@@ -291,10 +321,11 @@ impl<'m> Engine<'m> {
             // Joint counts and finiteness were validated above; the encoder agrees.
             Err(other) => unreachable!("validated frame rejected by the encoder: {other}"),
         };
-        match (model.first_layer(), stream.asom_state.as_mut()) {
-            (FirstLayer::Asom(asom), Some(state)) => stream.winners.push(asom.observe(state, &encoded)),
-            (FirstLayer::Som(som), _) => stream.winners.push(som.winner(&encoded, &mut self.som_scratch)),
-            (FirstLayer::Asom(_), None) => unreachable!("A-SOM streams start with a state"),
+        stream.winners.push(first_layer_step(model, stream.asom_state.as_mut(), &encoded, &mut self.som_scratch));
+        if let (Some(mirror), Some(reading)) = (&self.mirror, stream.mirrored.as_mut()) {
+            reading.handedness.push(mirror, &encoded);
+            let mirrored = mirror.apply(&encoded);
+            reading.winners.push(first_layer_step(model, reading.asom_state.as_mut(), &mirrored, &mut self.som_scratch));
         }
         self.counters.frames_accepted += 1;
         let observed = stream.winners.len() as u32;
@@ -389,6 +420,15 @@ impl<'m> Engine<'m> {
     }
 }
 
+/// One observed frame through the first layer: its winner (the A-SOM's state advances).
+fn first_layer_step(model: &Pipeline, state: Option<&mut AsomState>, frame: &[f32], scratch: &mut SomScratch) -> usize {
+    match (model.first_layer(), state) {
+        (FirstLayer::Asom(asom), Some(state)) => asom.observe(state, frame),
+        (FirstLayer::Som(som), _) => som.winner(frame, scratch),
+        (FirstLayer::Asom(_), None) => unreachable!("A-SOM streams start with a state"),
+    }
+}
+
 /// Layers 3-5 on the observed winners plus, for the A-SOM, the simulated continuation.
 fn predict_stream(
     model: &Pipeline,
@@ -399,11 +439,16 @@ fn predict_stream(
     stream: &mut Stream<'_>,
     kind: PredictionKind,
 ) -> Output {
-    let observed = stream.winners.len();
-    let mut winners = stream.winners.clone();
+    // A canonical model reads the stream mirrored when its left side has moved more so far.
+    let (observed_winners, asom_state) = match &stream.mirrored {
+        Some(m) if m.handedness.prefers_mirror() => (&m.winners, &m.asom_state),
+        _ => (&stream.winners, &stream.asom_state),
+    };
+    let observed = observed_winners.len();
+    let mut winners = observed_winners.clone();
     let mut activity = None;
     // The SOM baseline has no feedback: it can only classify what it saw.
-    if let (Some(asom), Some(state)) = (model.asom(), &stream.asom_state) {
+    if let (Some(asom), Some(state)) = (model.asom(), asom_state) {
         let steps = if kind == PredictionKind::Partial { (horizon as usize).saturating_sub(observed) } else { 0 };
         let mut imagined = state.clone();
         for _ in 0..steps {
@@ -526,6 +571,36 @@ mod tests {
         }
         // Both readouts were exercised: mostly imagined early partials, mostly observed late ones.
         assert!(shares.iter().any(|&f| f > 0.25) && shares.iter().any(|&f| f < 0.25), "{shares:?}");
+    }
+
+    #[test]
+    fn a_canonical_model_reads_each_stream_on_the_side_its_movement_so_far_picks() {
+        let config = PipelineConfig::from_toml(
+            "[preprocess]\nattention = \"all\"\nmirror = \"canonical\"\n[asom]\nrows = 10\ncols = 10\nepochs = 3\n[som]\nrows = 10\ncols = 10\nepochs = 20\n",
+        )
+        .unwrap();
+        let data = synth::dataset(&SynthConfig { subjects: 2, repetitions: 1, ..Default::default() });
+        let model = config.fit(&data, 1, &mut |_| {}).unwrap();
+        let wave = &data.sequences.iter().find(|s| data.class_names[s.label] == "high wave").unwrap().sequence;
+        let image = asom_model::Sequence { id: "mirrored".into(), frames: wave.frames.iter().map(|f| data.layout.mirror_image(f).unwrap()).collect() };
+        let mut engine = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(60), ..Default::default() }).unwrap();
+        let mut sides = Vec::new();
+        for (stream, sequence) in [(1, wave), (2, &image)] {
+            let mut out = Vec::new();
+            for f in &frames_of(sequence, stream, 7) {
+                engine.on_frame(f, 0, Instant::now(), &mut out).unwrap();
+            }
+            for o in &out {
+                let p = &o.prediction;
+                let offline = model.predict_from_prefix(sequence, p.frames_observed as usize, p.frames_simulated as usize).unwrap();
+                assert_eq!(p.scores, offline.recognition.scores, "stream {stream}, {} observed", p.frames_observed);
+                let mut frames = model.preprocessor().encode(sequence).unwrap();
+                sides.push((stream, model.preprocessor().orient(&mut frames, p.frames_observed as usize).unwrap()));
+            }
+        }
+        // The right-handed wave is read as captured, its mirror image mirrored.
+        let mirrored_share = |stream| sides.iter().filter(|s| s.0 == stream && s.1).count() as f64 / sides.iter().filter(|s| s.0 == stream).count() as f64;
+        assert!(mirrored_share(1) < 0.2 && mirrored_share(2) > 0.8, "{} {}", mirrored_share(1), mirrored_share(2));
     }
 
     #[test]
