@@ -79,6 +79,28 @@ fn florence_held_out_actors_far_above_chance_also_when_simulating() {
     assert!(simulated >= THRESHOLD_FLORENCE_SIMULATED, "{simulated}");
 }
 
+#[test]
+fn florence_read_with_the_canonical_mirror_treats_both_hands_alike() {
+    let root = require_data!();
+    let (data, _) = florence::load(&root.join("florence3d")).unwrap();
+    let split = protocol::subjects_up_to(&data, 7);
+    let mut config = reduced_posture();
+    config.preprocess.mirror = asom_model::config::Mirror::Canonical;
+    let model = config.fit(&data.subset(&split.train), 1, &mut |_| {}).unwrap();
+    let test = data.subset(&split.test).sequences;
+    let accuracy = model.evaluate(&test, 0.0).unwrap().accuracy;
+    eprintln!("florence actors 8-10, posture, canonical mirror: {accuracy:.3}");
+    assert!(accuracy >= THRESHOLD_FLORENCE_CANONICAL, "{accuracy}");
+    // The same performances done with the other hand are recognised as the originals.
+    let mirrored: Vec<asom_model::Sequence> = test
+        .iter()
+        .map(|s| asom_model::Sequence { id: s.sequence.id.clone(), frames: s.sequence.frames.iter().map(|f| data.layout.mirror_image(f).unwrap()).collect() })
+        .collect();
+    let agree = test.iter().zip(&mirrored).filter(|(a, b)| model.recognise(&a.sequence).unwrap().class == model.recognise(b).unwrap().class).count();
+    eprintln!("florence actors 8-10, canonical mirror: {agree} of {} decisions unchanged by mirroring", test.len());
+    assert!(agree as f64 >= 0.95 * test.len() as f64, "{agree} of {}", test.len());
+}
+
 // Measured with `reduced()` and seed 1 (2026-12-13): MSR(1) 0.500 (chance 0.103), MSR(2)
 // 0.240 (0.055), Florence actors 8-10 0.552 (0.194) and 0.328 with 30 % simulated. The
 // thresholds are about three times chance and leave room below the measured figures.
@@ -91,3 +113,8 @@ const THRESHOLD_FLORENCE_SIMULATED: f64 = 0.25;
 // leave room below that and still sit at the grid config's level.
 const THRESHOLD_MSR1_POSTURE: f64 = 0.70;
 const THRESHOLD_MSR1_POSTURE_SIMULATED: f64 = 0.65;
+// `reduced_posture()` with `mirror = "canonical"`, Florence actors 8-10, seed 1 (2026-12-14):
+// 0.672 (chance 0.194), and all 67 decisions unchanged when the test actors are mirrored; the
+// same config without the mirror scores 0.657 and changes 20 of 67 decisions, so the 95 %
+// agreement asserted above fails for a model that does not mirror.
+const THRESHOLD_FLORENCE_CANONICAL: f64 = 0.50;
