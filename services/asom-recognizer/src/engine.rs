@@ -497,9 +497,15 @@ mod tests {
     use asom_model::PipelineConfig;
 
     fn model() -> (Pipeline, asom_model::Dataset) {
-        let config = PipelineConfig::from_toml(
-            "[preprocess]\nattention = \"all\"\n[asom]\nrows = 10\ncols = 10\nepochs = 3\n[som]\nrows = 10\ncols = 10\nepochs = 20\n",
-        )
+        small_model("", "")
+    }
+
+    /// A 10 x 10 A-SOM and SOM layer fitted briefly on two synthetic subjects, with extra
+    /// `[preprocess]` and `[som]` lines.
+    fn small_model(preprocess: &str, som: &str) -> (Pipeline, asom_model::Dataset) {
+        let config = PipelineConfig::from_toml(&format!(
+            "[preprocess]\nattention = \"all\"\n{preprocess}[asom]\nrows = 10\ncols = 10\nepochs = 3\n[som]\nrows = 10\ncols = 10\nepochs = 20\n{som}"
+        ))
         .unwrap();
         let data = synth::dataset(&SynthConfig { subjects: 2, repetitions: 1, ..Default::default() });
         (config.fit(&data, 1, &mut |_| {}).unwrap(), data)
@@ -550,12 +556,7 @@ mod tests {
 
     #[test]
     fn partials_are_read_by_the_readout_the_offline_pipeline_picks_for_their_simulated_share() {
-        let config = PipelineConfig::from_toml(
-            "[preprocess]\nattention = \"all\"\n[asom]\nrows = 10\ncols = 10\nepochs = 3\n[som]\nrows = 10\ncols = 10\nepochs = 20\nsimulated_readouts = [0.5]\n",
-        )
-        .unwrap();
-        let data = synth::dataset(&SynthConfig { subjects: 2, repetitions: 1, ..Default::default() });
-        let model = config.fit(&data, 1, &mut |_| {}).unwrap();
+        let (model, data) = small_model("", "simulated_readouts = [0.5]\n");
         let mut engine = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(20), ..Default::default() }).unwrap();
         let s = &data.sequences[0];
         let mut out = Vec::new();
@@ -575,12 +576,7 @@ mod tests {
 
     #[test]
     fn a_canonical_model_reads_each_stream_on_the_side_its_movement_so_far_picks() {
-        let config = PipelineConfig::from_toml(
-            "[preprocess]\nattention = \"all\"\nmirror = \"canonical\"\n[asom]\nrows = 10\ncols = 10\nepochs = 3\n[som]\nrows = 10\ncols = 10\nepochs = 20\n",
-        )
-        .unwrap();
-        let data = synth::dataset(&SynthConfig { subjects: 2, repetitions: 1, ..Default::default() });
-        let model = config.fit(&data, 1, &mut |_| {}).unwrap();
+        let (model, data) = small_model("mirror = \"canonical\"\n", "");
         let wave = &data.sequences.iter().find(|s| data.class_names[s.label] == "high wave").unwrap().sequence;
         let image = asom_model::Sequence { id: "mirrored".into(), frames: wave.frames.iter().map(|f| data.layout.mirror_image(f).unwrap()).collect() };
         let mut engine = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(60), ..Default::default() }).unwrap();
