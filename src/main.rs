@@ -9,7 +9,6 @@ mod cli;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use tracing_subscriber::EnvFilter;
 
 #[derive(Parser, Debug)]
 #[command(name = "asom", version, about, long_about = None, args_override_self = true)]
@@ -75,10 +74,7 @@ fn main() -> ExitCode {
         1 => "info",
         _ => "debug",
     };
-    let filter = EnvFilter::try_from_env("ASOM_LOG").unwrap_or_else(|_| EnvFilter::new(level));
-    // Colour only on a terminal: logs piped to files and CI stay plain text.
-    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(ansi).init();
+    asom_link::init_logging(&std::env::var("ASOM_LOG").unwrap_or_else(|_| level.to_string()));
     let result = match &cli.command {
         Command::Demo(args) => cli::demo::run(args),
         Command::Train(args) => cli::train::train(args),

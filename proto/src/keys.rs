@@ -1,4 +1,6 @@
-//! Zenoh key expressions and iceoryx2 service names, defined once.
+//! Zenoh key expressions and iceoryx2 service names, defined once: the one table of names.
+//! Every process builds its keys from [`Keys`]; a new key is added here, never written as a
+//! string elsewhere.
 //!
 //! Under a namespace prefix (default `asom`):
 //!

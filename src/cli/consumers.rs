@@ -92,7 +92,7 @@ impl Recognizers {
 }
 
 fn runtime() -> Result<tokio::runtime::Runtime> {
-    Ok(tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?)
+    Ok(asom_link::runtime(2)?)
 }
 
 fn deadline(stop: &StopArgs) -> Result<Option<Instant>> {
@@ -207,7 +207,7 @@ pub fn record(args: &RecordArgs) -> Result<()> {
         if bad > 0 {
             eprintln!("record: {bad} payloads did not decode");
         }
-        let q = super::loadtest::percentiles(&mut latencies_ms).unwrap_or(super::loadtest::Percentiles::NAN);
+        let q = asom_experiments::measure::percentiles(&mut latencies_ms).unwrap_or(asom_experiments::measure::Percentiles::NAN);
         // One machine-readable line: the load benchmark reads it.
         eprintln!(
             "{}",
@@ -278,7 +278,7 @@ impl WatchState {
         } else {
             String::new()
         };
-        let latency = super::loadtest::percentiles(&mut self.latencies_ms.clone()).unwrap_or(super::loadtest::Percentiles::NAN);
+        let latency = asom_experiments::measure::percentiles(&mut self.latencies_ms.clone()).unwrap_or(asom_experiments::measure::Percentiles::NAN);
         let cut = if self.finals_cut > 0 { format!(" ({} cut short)", self.finals_cut) } else { String::new() };
         format!(
             "{} predictions, {} final recognitions{cut}{accuracy}; latency capture->here p50 {:.2} ms, p99 {:.2} ms; recognizers alive: {}{}",

@@ -1,11 +1,12 @@
 //! The demo's live part: recognizer, ingest and watch as real processes on loopback.
 
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use asom_data::select::SyntheticArgs;
+use asom_experiments::processes::{terminate, wait_for, Children};
 
 pub struct LivePlan {
     pub model: PathBuf,
@@ -18,56 +19,6 @@ pub struct LivePlan {
     pub quiet: bool,
     /// Serve the web dashboard here and stream until interrupted, instead of the watch.
     pub dashboard: Option<String>,
-}
-
-/// Child processes that are stopped (SIGTERM, then SIGKILL) when dropped: on success once
-/// they are done, and if the run fails half way.
-#[derive(Default)]
-pub struct Children(Vec<(&'static str, Child)>);
-
-impl Children {
-    pub fn spawn(&mut self, name: &'static str, command: &mut Command) -> Result<()> {
-        let child = command.spawn().with_context(|| format!("starting the {name}"))?;
-        self.0.push((name, child));
-        Ok(())
-    }
-
-    pub fn get(&mut self, name: &str) -> &mut Child {
-        &mut self.0.iter_mut().find(|(n, _)| *n == name).expect("spawned").1
-    }
-}
-
-impl Drop for Children {
-    fn drop(&mut self) {
-        // Last started first: the ingest stops before the recognizer it feeds.
-        for (_, child) in self.0.iter_mut().rev() {
-            if matches!(child.try_wait(), Ok(None)) {
-                terminate(child);
-                if wait_for(child, Duration::from_secs(3)).is_none() {
-                    let _ = child.kill();
-                    let _ = child.wait();
-                }
-            }
-        }
-    }
-}
-
-fn terminate(child: &Child) {
-    // SAFETY: kill(2) with a pid we spawned and still own; it has no memory effects.
-    unsafe {
-        libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
-    }
-}
-
-fn wait_for(child: &mut Child, limit: Duration) -> Option<std::process::ExitStatus> {
-    let until = Instant::now() + limit;
-    while Instant::now() < until {
-        if let Ok(Some(status)) = child.try_wait() {
-            return Some(status);
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    None
 }
 
 fn log_file(dir: &std::path::Path, name: &str) -> Result<std::fs::File> {
@@ -86,7 +37,7 @@ pub fn run(plan: &LivePlan) -> Result<()> {
         "--subjects".into(), plan.synthetic.subjects.to_string(),
         "--repetitions".into(), plan.synthetic.repetitions.to_string(),
     ];
-    let mut children = Children(Vec::new());
+    let mut children = Children::default();
     if let Some(address) = &plan.dashboard {
         return with_dashboard(plan, &exe, &endpoint, &prefix, &model, &synthetic, address, children);
     }
@@ -125,13 +76,13 @@ pub fn run(plan: &LivePlan) -> Result<()> {
     }
     // The ingest is done: stop the recognizer the way an operator would, and let the watch
     // see its liveliness token go.
-    let recognizer = children.get("recognizer");
+    let recognizer = children.get("recognizer").context("the recognizer was started")?;
     terminate(recognizer);
     let status = wait_for(recognizer, Duration::from_secs(10)).context("the recognizer did not stop within 10 s of SIGTERM")?;
     if !status.success() {
         bail!("the recognizer exited with {status}; see {}/recognizer.log", plan.out_dir.display());
     }
-    let watch = children.get("watch");
+    let watch = children.get("watch").context("the watch was started")?;
     let status = wait_for(watch, Duration::from_secs(10)).context("the watch did not exit after the recognizer left")?;
     if !status.success() {
         bail!("the watch exited with {status}");
@@ -163,18 +114,18 @@ fn with_dashboard(
             .stdout(Stdio::null())
             .stderr(log_file(&plan.out_dir, "recognizer.log")?),
     )?;
-    let mut dashboard = Command::new(exe)
-        .args(["dashboard", "--connect", endpoint, "--http", address])
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(log_file(&plan.out_dir, "dashboard.log")?)
-        .spawn()
-        .context("starting the dashboard")?;
+    children.spawn(
+        "dashboard",
+        Command::new(exe)
+            .args(["dashboard", "--connect", endpoint, "--http", address])
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(log_file(&plan.out_dir, "dashboard.log")?),
+    )?;
     let mut first = String::new();
-    if let Some(out) = dashboard.stdout.take() {
+    if let Some(out) = children.get("dashboard").and_then(|c| c.stdout.take()) {
         std::io::BufRead::read_line(&mut std::io::BufReader::new(out), &mut first).context("reading the dashboard's address")?;
     }
-    children.0.push(("dashboard", dashboard));
     let url = first.trim().strip_prefix("dashboard: ").map(str::to_string);
     let Some(url) = url else {
         bail!("the dashboard did not start; see {}/dashboard.log", plan.out_dir.display());
@@ -191,7 +142,7 @@ fn with_dashboard(
     )?;
     println!("\nlive: {} synthetic streams of new subjects at 30 fps, recognizer on {endpoint}", plan.streams);
     println!("      open {url} to watch; Ctrl-C stops (process logs in {}/)", plan.out_dir.display());
-    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the signal runtime")?;
+    let runtime = asom_link::runtime(0).context("starting the signal runtime")?;
     runtime.block_on(asom_link::wait_for_signal());
     // Dropping the children stops each with SIGTERM: the recognizer publishes its finals.
     drop(children);

@@ -2,10 +2,8 @@
 
 pub mod consumers;
 pub mod demo;
-pub mod figures;
 pub mod live;
 pub mod loadtest;
-pub mod plot;
 pub mod router;
 pub mod progress;
 pub mod reproduce;

@@ -19,7 +19,7 @@ pub fn run(args: &RouterArgs) -> Result<()> {
     zenoh.zenoh_mode.get_or_insert(ZenohMode::Router);
     let config = zenoh.config(Role::Server)?;
     let listen = config.get_json("listen/endpoints").unwrap_or_default();
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    let rt = asom_link::runtime(2)?;
     rt.block_on(async {
         let session = zenoh::open(config).await.map_err(|e| anyhow!("opening the Zenoh router: {e}"))?;
         info!(listen, "router up");

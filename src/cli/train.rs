@@ -6,7 +6,6 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use asom_model::config::Architecture;
 use asom_model::metrics::Evaluation;
-use asom_model::pipeline::FirstLayer;
 use asom_model::{Dataset, LabelledSequence, Pipeline, PipelineConfig};
 use clap::{Args, ValueEnum};
 use indicatif::MultiProgress;
@@ -88,29 +87,9 @@ pub fn fit_with_progress(config: &PipelineConfig, data: &Dataset, seed: u64, lab
     Ok(pipeline)
 }
 
-/// Scores a pipeline on every sequence, spreading the work over the machine's cores.
+/// Scores a pipeline on every sequence, spread over the machine's cores.
 pub fn evaluate_parallel(pipeline: &Pipeline, sequences: &[LabelledSequence], fraction: f32) -> Result<Evaluation> {
-    let decisions = decide_parallel(pipeline, sequences, fraction)?;
-    Ok(Evaluation::from_decisions(pipeline.class_names(), &decisions, fraction))
-}
-
-/// (truth, prediction) of every sequence, in order, spread over the machine's cores.
-pub fn decide_parallel(pipeline: &Pipeline, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<(usize, usize)>> {
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(sequences.len().max(1));
-    let chunk = sequences.len().div_ceil(threads).max(1);
-    let decisions: Vec<(usize, usize)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = sequences
-            .chunks(chunk)
-            .map(|part| {
-                scope.spawn(move || pipeline.decide(part, fraction).context("predicting a test sequence"))
-            })
-            .collect();
-        handles.into_iter().map(|h| h.join().expect("evaluation thread panicked")).collect::<Result<Vec<_>>>()
-    })?
-    .into_iter()
-    .flatten()
-    .collect();
-    Ok(decisions)
+    Ok(asom_experiments::parallel::evaluate(pipeline, sequences, fraction)?)
 }
 
 #[derive(Serialize)]
@@ -174,7 +153,7 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     for &percent in &args.simulated {
         anyhow::ensure!(percent <= 100, "--simulated {percent}: a percentage is at most 100");
         let fraction = percent as f32 / 100.0;
-        let decisions = decide_parallel(&pipeline, &test.sequences, fraction)?;
+        let decisions = asom_experiments::parallel::decide(&pipeline, &test.sequences, fraction)?;
         results.push(Evaluation::from_decisions(pipeline.class_names(), &decisions, fraction));
         per_sequence.push((percent, decisions));
     }
@@ -225,9 +204,10 @@ struct ModelInfo {
 pub fn info(args: &InfoArgs) -> Result<()> {
     let p = Pipeline::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
     let layout = p.preprocessor().layout();
-    let first_layer = match p.first_layer() {
-        FirstLayer::Asom(a) => format!("A-SOM {} x {}, {} native dims", a.grid().rows, a.grid().cols, a.native_dim()),
-        FirstLayer::Som(s) => format!("SOM {} x {}, {} dims", s.grid().rows, s.grid().cols, s.dim()),
+    let grid = p.first_layer_grid();
+    let first_layer = match p.config().architecture {
+        Architecture::Asom => format!("A-SOM {} x {}, {} native dims", grid.rows, grid.cols, p.first_layer_dim()),
+        Architecture::Som => format!("SOM {} x {}, {} dims", grid.rows, grid.cols, p.first_layer_dim()),
     };
     let info = ModelInfo {
         architecture: format!("{:?}", p.config().architecture).to_lowercase(),

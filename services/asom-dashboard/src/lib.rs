@@ -7,8 +7,10 @@
 //! queryable. The browser polls a JSON snapshot at display rate (four times a second), never
 //! per frame, so the page keeps up however many streams the recognizers serve.
 //!
-//! [`state`] aggregates without transport or clock; [`http`] serves it; [`service`] wires
-//! Zenoh to both.
+//! Three rooms, kept apart on purpose: [`state`] aggregates without transport or clock (its
+//! tests need neither a socket nor a timer), [`http`] routes requests without a socket, and
+//! [`service`] is the thin part that wires Zenoh and a listening socket to both. A new input
+//! or panel lands in one room.
 
 pub mod http;
 pub mod service;

@@ -60,7 +60,8 @@ fn lock(shared: &Shared) -> std::sync::MutexGuard<'_, Dashboard> {
     shared.dashboard.lock().unwrap_or_else(|p| p.into_inner())
 }
 
-/// Runs until SIGINT / SIGTERM (or `--duration`).
+/// Runs until SIGINT / SIGTERM (or `--duration`): the page first, then the Zenoh inputs,
+/// the status poll, and the loop that feeds the dashboard's state.
 pub fn run(args: DashboardArgs) -> Result<()> {
     let config = args.config()?;
     let keys = args.keys.keys()?;
@@ -70,9 +71,33 @@ pub fn run(args: DashboardArgs) -> Result<()> {
     // Where to look, on stdout: the one line a user (or a script) needs.
     println!("dashboard: http://{}/", http.local_addr);
     info!(address = %http.local_addr, prefix = keys.prefix(), "dashboard serving");
-    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().context("starting the async runtime")?;
+    let runtime = asom_link::runtime(2).context("starting the async runtime")?;
     runtime.block_on(async {
         let session = zenoh::open(zenoh_config).await.map_err(|e| anyhow!("opening Zenoh: {e}"))?;
+        let inputs = Inputs::open(&session, &keys).await?;
+        let status_task = tokio::spawn(poll_status(session.clone(), keys.clone(), shared.clone(), Duration::from_millis(args.status_every_ms)));
+        let deadline = (args.duration > 0.0).then(|| Instant::now() + Duration::from_secs_f64(args.duration));
+        serve(&inputs, &shared, deadline).await;
+        status_task.abort();
+        session.close().await.map_err(|e| anyhow!("closing Zenoh: {e}"))?;
+        Ok::<(), anyhow::Error>(())
+    })?;
+    drop(http);
+    info!("dashboard stopped");
+    Ok(())
+}
+
+type Ring = zenoh::pubsub::Subscriber<zenoh::handlers::RingChannelHandler<zenoh::sample::Sample>>;
+
+/// What the dashboard hears: predictions, traces and the recognizers' liveliness.
+struct Inputs {
+    predictions: Ring,
+    traces: Ring,
+    alive: asom_link::TokenSubscriber,
+}
+
+impl Inputs {
+    async fn open(session: &zenoh::Session, keys: &asom_proto::Keys) -> Result<Self> {
         // Rings: when the dashboard falls behind it keeps the newest, and never slows the
         // recognizer (which drops rather than waits on congestion anyway).
         let predictions = session
@@ -85,92 +110,89 @@ pub fn run(args: DashboardArgs) -> Result<()> {
             .with(RingChannel::new(4096))
             .await
             .map_err(|e| anyhow!("subscribing to {}: {e}", keys.all_traces()))?;
-        let alive = asom_link::follow_recognizers(&session, &keys).await?;
-        let status_task = {
-            let (session, keys, shared) = (session.clone(), keys.clone(), shared.clone());
-            let every = Duration::from_millis(args.status_every_ms);
-            tokio::spawn(async move {
-                let mut tick = tokio::time::interval(every);
-                tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-                loop {
-                    tick.tick().await;
-                    match asom_link::query_status(&session, &keys, every.min(Duration::from_secs(2))).await {
-                        Ok(replies) => {
-                            for bad in &replies.bad {
-                                warn!("status reply: {bad}");
-                            }
-                            let now = shared.now_ms();
-                            let mut d = lock(&shared);
-                            d.count_bad_status(replies.bad.len());
-                            for status in replies.statuses {
-                                d.take_status(status, now);
-                            }
-                        }
-                        Err(e) => debug!("{e}"),
-                    }
+        let alive = asom_link::follow_recognizers(session, keys).await?;
+        Ok(Inputs { predictions, traces, alive })
+    }
+}
+
+/// Asks every recognizer for its status every `every`, for the health panel.
+async fn poll_status(session: zenoh::Session, keys: asom_proto::Keys, shared: Arc<Shared>, every: Duration) {
+    let mut tick = tokio::time::interval(every);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tick.tick().await;
+        match asom_link::query_status(&session, &keys, every.min(Duration::from_secs(2))).await {
+            Ok(replies) => {
+                for bad in &replies.bad {
+                    warn!("status reply: {bad}");
                 }
-            })
-        };
-        let deadline = (args.duration > 0.0).then(|| Instant::now() + Duration::from_secs_f64(args.duration));
-        let until = async {
-            match deadline {
-                Some(d) => tokio::time::sleep_until(d.into()).await,
-                None => std::future::pending().await,
+                let now = shared.now_ms();
+                let mut d = lock(&shared);
+                d.count_bad_status(replies.bad.len());
+                for status in replies.statuses {
+                    d.take_status(status, now);
+                }
             }
-        };
-        tokio::pin!(until);
-        let signal = asom_link::wait_for_signal();
-        tokio::pin!(signal);
-        let mut housekeeping = tokio::time::interval(Duration::from_secs(1));
-        loop {
-            tokio::select! {
-                s = predictions.recv_async() => {
-                    let Ok(sample) = s else { break };
-                    match decode_sample::<Prediction>(&sample) {
-                        Ok(p) => { let now = shared.now_ms(); lock(&shared).take_prediction(p, now) }
-                        Err(e) => {
-                            // Counted outside the macro: tracing skips its fields when the level is off.
-                            let undecodable = lock(&shared).count_undecodable();
-                            warn!(undecodable, "prediction: {e}");
-                        }
-                    }
-                }
-                s = traces.recv_async() => {
-                    let Ok(sample) = s else { break };
-                    match decode_sample::<SimulatedTrace>(&sample) {
-                        Ok(t) => {
-                            let stream = t.stream_id;
-                            if let Err(r) = lock(&shared).take_trace(t) {
-                                warn!(stream, "trace refused: {r:?}");
-                            }
-                        }
-                        Err(e) => {
-                            // Counted outside the macro: tracing skips its fields when the level is off.
-                            let undecodable = lock(&shared).count_undecodable();
-                            warn!(undecodable, "trace: {e}");
-                        }
-                    }
-                }
-                s = alive.recv_async() => {
-                    let Ok(sample) = s else { break };
-                    let (id, up) = asom_link::recognizer_token(&sample);
-                    info!(recognizer = %id, "recognizer {}", if up { "is up" } else { "went away" });
-                    let now = shared.now_ms();
-                    lock(&shared).recognizer_alive(&id, up, now);
-                }
-                _ = housekeeping.tick() => {
-                    let now = shared.now_ms();
-                    lock(&shared).expire(now);
-                }
-                _ = &mut until => break,
-                _ = &mut signal => break,
-            }
+            Err(e) => debug!("{e}"),
         }
-        status_task.abort();
-        session.close().await.map_err(|e| anyhow!("closing Zenoh: {e}"))?;
-        Ok::<(), anyhow::Error>(())
-    })?;
-    drop(http);
-    info!("dashboard stopped");
-    Ok(())
+    }
+}
+
+/// Feeds every sample into the dashboard's state until a signal, the deadline, or an input
+/// closes; expires old streams once a second.
+async fn serve(inputs: &Inputs, shared: &Shared, deadline: Option<Instant>) {
+    let until = async {
+        match deadline {
+            Some(d) => tokio::time::sleep_until(d.into()).await,
+            None => std::future::pending().await,
+        }
+    };
+    tokio::pin!(until);
+    let signal = asom_link::wait_for_signal();
+    tokio::pin!(signal);
+    let mut housekeeping = tokio::time::interval(Duration::from_secs(1));
+    loop {
+        tokio::select! {
+            s = inputs.predictions.recv_async() => {
+                let Ok(sample) = s else { break };
+                match decode_sample::<Prediction>(&sample) {
+                    Ok(p) => { let now = shared.now_ms(); lock(shared).take_prediction(p, now) }
+                    Err(e) => {
+                        // Counted outside the macro: tracing skips its fields when the level is off.
+                        let undecodable = lock(shared).count_undecodable();
+                        warn!(undecodable, "prediction: {e}");
+                    }
+                }
+            }
+            s = inputs.traces.recv_async() => {
+                let Ok(sample) = s else { break };
+                match decode_sample::<SimulatedTrace>(&sample) {
+                    Ok(t) => {
+                        let stream = t.stream_id;
+                        if let Err(r) = lock(shared).take_trace(t) {
+                            warn!(stream, "trace refused: {r:?}");
+                        }
+                    }
+                    Err(e) => {
+                        // Counted outside the macro: tracing skips its fields when the level is off.
+                        let undecodable = lock(shared).count_undecodable();
+                        warn!(undecodable, "trace: {e}");
+                    }
+                }
+            }
+            s = inputs.alive.recv_async() => {
+                let Ok(sample) = s else { break };
+                let (id, up) = asom_link::recognizer_token(&sample);
+                info!(recognizer = %id, "recognizer {}", if up { "is up" } else { "went away" });
+                let now = shared.now_ms();
+                lock(shared).recognizer_alive(&id, up, now);
+            }
+            _ = housekeeping.tick() => {
+                let now = shared.now_ms();
+                lock(shared).expire(now);
+            }
+            _ = &mut until => break,
+            _ = &mut signal => break,
+        }
+    }
 }

@@ -178,7 +178,7 @@ pub fn run(args: IngestArgs) -> Result<()> {
             Sink::Iceoryx { ports, frames, events }
         }
         Transport::Zenoh => {
-            let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
+            let runtime = asom_link::runtime(1)?;
             let session = zenoh::open(args.zenoh.config(Role::Client)?)
                 .wait()
                 .map_err(|e| anyhow!("opening the Zenoh session: {e}"))?;
@@ -224,7 +224,7 @@ pub fn run(args: IngestArgs) -> Result<()> {
 
 fn install_signal_flag(stop: Arc<AtomicBool>) -> Result<()> {
     // A tiny runtime-free handler thread: block on the signals with tokio's current-thread runtime.
-    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let runtime = asom_link::runtime(0)?;
     std::thread::Builder::new().name("signals".into()).spawn(move || {
         runtime.block_on(asom_link::wait_for_signal());
         stop.store(true, Ordering::SeqCst);

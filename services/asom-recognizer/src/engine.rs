@@ -1,26 +1,20 @@
 //! The recognizer's logic, without a transport: frames in, predictions and traces out.
 //!
-//! One [`Engine`] holds the trained pipeline and a table of live streams. Each accepted frame
-//! goes through the preprocessing and one A-SOM step (native input); a prediction copies the
-//! stream's map state and lets the A-SOM *imagine* the rest of the action (external input
-//! only) up to the horizon, then classifies the whole winner trajectory with layers 3-5.
-//! On a sequence's last frame nothing is left to simulate, and the final recognition is the
-//! one `asom eval` makes offline on the same frames.
+//! One [`Engine`] holds the trained pipeline and a table of live streams. The model's side of
+//! a stream is one [`SequenceReader`]: each accepted frame is pushed into it, and a prediction
+//! asks it for the action with the rest simulated up to the horizon; on a sequence's last
+//! frame nothing is left to simulate. The offline `asom eval` reads sequences through the same
+//! reader, so a stream and a file of the same frames get the same decisions.
 //!
-//! A model trained with `preprocess.mirror = "canonical"` reads every stream twice, as
-//! captured and mirrored, each with its own A-SOM state: which one a prediction uses depends
-//! on which side has moved more *so far*, a decision that may change while the map state
-//! depends on every earlier frame. That doubles the A-SOM's work for such models.
+//! What is the service's stays here: the stream table, sequence numbers and sources,
+//! counters, idle expiry and length caps, and the wire messages.
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
-use asom_model::asom::AsomState;
-use asom_model::pipeline::FirstLayer;
-use asom_model::config::Mirror;
-use asom_model::preprocess::{FrameEncoder, FrameMirror, FrameRejection, Handedness};
-use asom_model::som::SomScratch;
-use asom_model::{Pipeline, Vec3};
+use asom_model::config::Architecture;
+use asom_model::preprocess::FrameRejection;
+use asom_model::{Pipeline, SequenceReader, Vec3};
 use asom_proto::{
     Counters, FrameError, LayoutId, ModelInfo, Prediction, PredictionKind, SimulatedTrace, SkeletonFrame, StreamStatus,
 };
@@ -65,8 +59,6 @@ pub enum EngineError {
     Horizon,
     #[error("max_streams and max_sequence_frames must be at least 1")]
     Limits,
-    #[error("the model mirrors but cannot: {0}")]
-    Mirror(String),
     #[error("the model's joint layout {0:?} has no wire layout id (known: kinect-v1, kinect-v2, azure-kinect, mediapipe-pose, florence)")]
     UnknownLayout(String),
 }
@@ -88,6 +80,8 @@ pub enum Rejection {
     TooManyStreams(usize),
     #[error("body axes undefined and no earlier good frame (hips coincide)")]
     Degenerate,
+    #[error("the preprocessing refused the frame: {0}")]
+    Unusable(String),
 }
 
 impl Rejection {
@@ -100,6 +94,7 @@ impl Rejection {
             Rejection::OtherSource { .. } => "stream_owned_by_other_source",
             Rejection::TooManyStreams(_) => "too_many_streams",
             Rejection::Degenerate => "degenerate",
+            Rejection::Unusable(_) => "unusable",
         }
     }
 }
@@ -111,16 +106,11 @@ pub struct Output {
     pub trace: SimulatedTrace,
 }
 
-/// One live stream: the preprocessing state, the map state after its last observed frame,
-/// and the winners so far.
+/// One live stream: the model's reader of its current sequence and what the service tracks.
 struct Stream<'m> {
     source_id: u64,
     body_id: u32,
-    encoder: FrameEncoder<'m>,
-    asom_state: Option<AsomState>,
-    winners: Vec<usize>,
-    /// The mirrored reading, for canonical-mirror models.
-    mirrored: Option<MirroredReading>,
+    reader: SequenceReader<'m>,
     last_sequence: u64,
     last_capture_ns: u64,
     last_received_ns: u64,
@@ -131,24 +121,14 @@ struct Stream<'m> {
     frames_missing: u64,
 }
 
-/// A stream read through the mirror, and the handedness that decides whether to use it.
-struct MirroredReading {
-    handedness: Handedness,
-    asom_state: Option<AsomState>,
-    winners: Vec<usize>,
-}
-
 pub struct Engine<'m> {
     model: &'m Pipeline,
-    /// Set for canonical-mirror models.
-    mirror: Option<FrameMirror>,
     config: EngineConfig,
     layout: LayoutId,
     horizon: u32,
     info: ModelInfo,
     streams: HashMap<u64, Stream<'m>>,
     counters: Counters,
-    som_scratch: SomScratch,
     frame_buffer: Vec<Vec3>,
 }
 
@@ -169,15 +149,12 @@ impl<'m> Engine<'m> {
             .filter(|l| l.joint_count() == model.preprocessor().layout().joint_count())
             .ok_or_else(|| EngineError::UnknownLayout(layout_name.clone()))?;
         let horizon = config.horizon_frames.unwrap_or_else(|| model.mean_training_frames().round().max(1.0) as u32);
-        let grid = match model.first_layer() {
-            FirstLayer::Asom(a) => a.grid(),
-            FirstLayer::Som(s) => s.grid(),
-        };
+        let grid = model.first_layer_grid();
         let info = ModelInfo {
             model_id,
-            architecture: match model.first_layer() {
-                FirstLayer::Asom(_) => "asom".into(),
-                FirstLayer::Som(_) => "som".into(),
+            architecture: match model.config().architecture {
+                Architecture::Asom => "asom".into(),
+                Architecture::Som => "som".into(),
             },
             layout: layout.name().into(),
             classes: model.class_names().to_vec(),
@@ -185,21 +162,14 @@ impl<'m> Engine<'m> {
             map_cols: grid.cols as u32,
             horizon_frames: horizon,
         };
-        // Only canonical models mirror at recognition time; augmented ones learned both sides.
-        let mirror = match model.config().preprocess.mirror {
-            Mirror::Canonical => model.preprocessor().frame_mirror().map_err(|e| EngineError::Mirror(e.to_string()))?,
-            Mirror::Off | Mirror::Augment => None,
-        };
         Ok(Engine {
             model,
-            mirror,
             config,
             layout,
             horizon,
             info,
             streams: HashMap::new(),
             counters: Counters::default(),
-            som_scratch: SomScratch::default(),
             frame_buffer: Vec::new(),
         })
     }
@@ -267,20 +237,12 @@ impl<'m> Engine<'m> {
         let model = self.model;
         if !self.streams.contains_key(&frame.stream_id) {
             self.counters.streams_started += 1;
-            let asom_state = model.asom().map(|a| a.start());
             self.streams.insert(
                 frame.stream_id,
                 Stream {
                     source_id: frame.source_id,
                     body_id: frame.body_id,
-                    encoder: model.preprocessor().encoder(),
-                    mirrored: self.mirror.as_ref().map(|_| MirroredReading {
-                        handedness: Handedness::default(),
-                        asom_state: asom_state.clone(),
-                        winners: Vec::new(),
-                    }),
-                    asom_state,
-                    winners: Vec::new(),
+                    reader: model.reader(),
                     last_sequence: frame.sequence,
                     last_capture_ns: frame.capture_time_ns,
                     last_received_ns: received_ns,
@@ -305,30 +267,23 @@ impl<'m> Engine<'m> {
         stream.last_received_ns = received_ns;
         stream.true_label = frame.true_label;
         stream.body_id = frame.body_id;
-        let encoded = match stream.encoder.push(&self.frame_buffer) {
-            Ok(x) => x,
-            Err(FrameRejection::Degenerate) => {
-                let why = Rejection::Degenerate;
-                // An END still ends the sequence, with what was observed.
-                if frame.is_end() {
-                    let old = self.streams.remove(&frame.stream_id).expect("present");
-                    if let Some(o) = self.finish(frame.stream_id, old, PredictionKind::FinalEnd) {
-                        out.push(o);
-                    }
+        if let Err(refused) = stream.reader.push(&self.frame_buffer) {
+            let why = match refused {
+                FrameRejection::Degenerate => Rejection::Degenerate,
+                // Joint counts and finiteness were validated above: not expected, but counted.
+                other => Rejection::Unusable(other.to_string()),
+            };
+            // An END still ends the sequence, with what was observed.
+            if frame.is_end() {
+                let old = self.streams.remove(&frame.stream_id).expect("present");
+                if let Some(o) = self.finish(frame.stream_id, old, PredictionKind::FinalEnd) {
+                    out.push(o);
                 }
-                return Err(self.reject(why));
             }
-            // Joint counts and finiteness were validated above; the encoder agrees.
-            Err(other) => unreachable!("validated frame rejected by the encoder: {other}"),
-        };
-        stream.winners.push(first_layer_step(model, stream.asom_state.as_mut(), &encoded, &mut self.som_scratch));
-        if let (Some(mirror), Some(reading)) = (&self.mirror, stream.mirrored.as_mut()) {
-            reading.handedness.push(mirror, &encoded);
-            let mirrored = mirror.apply(&encoded);
-            reading.winners.push(first_layer_step(model, reading.asom_state.as_mut(), &mirrored, &mut self.som_scratch));
+            return Err(self.reject(why));
         }
         self.counters.frames_accepted += 1;
-        let observed = stream.winners.len() as u32;
+        let observed = stream.reader.observed() as u32;
 
         if frame.is_end() || observed >= self.config.max_sequence_frames {
             let kind = if frame.is_end() { PredictionKind::FinalEnd } else { PredictionKind::FinalLengthCap };
@@ -343,21 +298,20 @@ impl<'m> Engine<'m> {
         Ok(())
     }
 
-    /// A prediction for a live stream with the rest of the action simulated.
+    /// A prediction for a live stream with the rest of the action simulated up to the horizon.
     fn predict(&mut self, stream_id: u64, kind: PredictionKind) -> Output {
         let stream = self.streams.get_mut(&stream_id).expect("caller checked");
-        let output = predict_stream(self.model, &self.info, self.horizon, self.config.trace_activity, stream_id, stream, kind);
+        let prediction = stream.reader.predict(self.horizon as usize).expect("called after an accepted frame");
+        let output = wire_output(&self.info, self.config.trace_activity, stream_id, stream, kind, prediction);
         stream.last_action = Some(output.prediction.action as usize);
         self.counters.predictions_published += 1;
         output
     }
 
     /// The final recognition of a stream leaving the table (none if it never had a usable frame).
-    fn finish(&mut self, stream_id: u64, mut stream: Stream<'m>, kind: PredictionKind) -> Option<Output> {
-        if stream.winners.is_empty() {
-            return None;
-        }
-        let output = predict_stream(self.model, &self.info, self.horizon, self.config.trace_activity, stream_id, &mut stream, kind);
+    fn finish(&mut self, stream_id: u64, stream: Stream<'m>, kind: PredictionKind) -> Option<Output> {
+        let prediction = stream.reader.finish()?;
+        let output = wire_output(&self.info, self.config.trace_activity, stream_id, &stream, kind, prediction);
         self.counters.predictions_published += 1;
         self.counters.finals_published += 1;
         Some(output)
@@ -408,7 +362,7 @@ impl<'m> Engine<'m> {
                 stream_id: id,
                 body_id: s.body_id,
                 source_id: s.source_id,
-                frames_observed: s.winners.len() as u32,
+                frames_observed: s.reader.observed() as u32,
                 last_sequence: s.last_sequence,
                 frames_missing: s.frames_missing,
                 last_action: s.last_action.map(|a| self.info.classes[a].clone()),
@@ -420,45 +374,17 @@ impl<'m> Engine<'m> {
     }
 }
 
-/// One observed frame through the first layer: its winner (the A-SOM's state advances).
-fn first_layer_step(model: &Pipeline, state: Option<&mut AsomState>, frame: &[f32], scratch: &mut SomScratch) -> usize {
-    match (model.first_layer(), state) {
-        (FirstLayer::Asom(asom), Some(state)) => asom.observe(state, frame),
-        (FirstLayer::Som(som), _) => som.winner(frame, scratch),
-        (FirstLayer::Asom(_), None) => unreachable!("A-SOM streams start with a state"),
-    }
-}
-
-/// Layers 3-5 on the observed winners plus, for the A-SOM, the simulated continuation.
-fn predict_stream(
-    model: &Pipeline,
+/// The model's prediction as the wire's prediction and trace.
+fn wire_output(
     info: &ModelInfo,
-    horizon: u32,
     with_activity: bool,
     stream_id: u64,
-    stream: &mut Stream<'_>,
+    stream: &Stream<'_>,
     kind: PredictionKind,
+    prediction: asom_model::Prediction,
 ) -> Output {
-    // A canonical model reads the stream mirrored when its left side has moved more so far.
-    let (observed_winners, asom_state) = match &stream.mirrored {
-        Some(m) if m.handedness.prefers_mirror() => (&m.winners, &m.asom_state),
-        _ => (&stream.winners, &stream.asom_state),
-    };
-    let observed = observed_winners.len();
-    let mut winners = observed_winners.clone();
-    let mut activity = None;
-    // The SOM baseline has no feedback: it can only classify what it saw.
-    if let (Some(asom), Some(state)) = (model.asom(), asom_state) {
-        let steps = if kind == PredictionKind::Partial { (horizon as usize).saturating_sub(observed) } else { 0 };
-        let mut imagined = state.clone();
-        for _ in 0..steps {
-            winners.push(asom.imagine(&mut imagined));
-        }
-        if with_activity {
-            activity = Some(imagined.total.clone());
-        }
-    }
-    let recognition = model.classify_trajectory(&winners, observed);
+    let asom_model::Prediction { recognition, trajectory, activity } = prediction;
+    let (winners, observed) = (trajectory.winners, trajectory.observed);
     let simulated = winners.len() - observed;
     let prediction = Prediction {
         stream_id,
@@ -485,7 +411,7 @@ fn predict_stream(
         map_cols: info.map_cols,
         observed: winners[..observed].iter().map(|&w| w as u32).collect(),
         simulated: winners[observed..].iter().map(|&w| w as u32).collect(),
-        activity,
+        activity: activity.filter(|_| with_activity),
     };
     Output { prediction, trace }
 }

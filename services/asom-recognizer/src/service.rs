@@ -114,107 +114,27 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
     let keys = args.keys.keys()?;
     let id = args.id.clone().unwrap_or_else(|| format!("r{}", std::process::id()));
     Keys::check_id(&id)?;
-    let workers = match args.workers {
-        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
-        n => n,
-    }
-    .clamp(1, 64);
-    let mut config = args.engine_config()?;
-    config.max_streams = config.max_streams.div_ceil(workers);
-    let engines = (0..workers)
-        .map(|_| Engine::new(&model, model_id, config.clone()))
-        .collect::<Result<Vec<_>, _>>()
-        .context("the model cannot be served")?;
+    let engines = engines(&args, &model, model_id)?;
     let info = engines[0].model_info().clone();
     let iceoryx_config = if args.no_iceoryx { None } else { Some(args.iceoryx.config()?) };
     anyhow::ensure!(iceoryx_config.is_some() || args.zenoh_frames, "with --no-iceoryx, pass --zenoh-frames: there would be no input");
-    let zenoh_config = args.zenoh.config(Role::Server)?;
 
-    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
-    let session = zenoh::open(zenoh_config).wait().map_err(|e| anyhow!("opening the Zenoh session: {e}"))?;
-    let board = Arc::new(StatusBoard {
-        template: RecognizerStatus {
-            recognizer_id: id.clone(),
-            version: env!("CARGO_PKG_VERSION").into(),
-            uptime_ms: 0,
-            model: info.clone(),
-            counters: Default::default(),
-            streams: Vec::new(),
-        },
-        started: Instant::now(),
-        shards: (0..workers).map(|_| Mutex::new(Default::default())).collect(),
-        zenoh_overflow: Default::default(),
-    });
+    let runtime = asom_link::runtime(2)?;
+    let session = zenoh::open(args.zenoh.config(Role::Server)?).wait().map_err(|e| anyhow!("opening the Zenoh session: {e}"))?;
+    let board = Arc::new(StatusBoard::new(&id, info.clone(), engines.len()));
     let stop = Arc::new(AtomicBool::new(false));
-
-    let queryable = session
-        .declare_queryable(keys.recognizer_status(&id))
-        .wait()
-        .map_err(|e| anyhow!("declaring the status queryable: {e}"))?;
-    let board_for_queries = board.clone();
-    // Replies carry this recognizer's own key: under the query's wildcard key every
-    // recognizer's answer would look alike and be consolidated into one.
-    let status_key = keys.recognizer_status(&id);
-    runtime.spawn(async move {
-        while let Ok(query) = queryable.recv_async().await {
-            let body = encode(&board_for_queries.snapshot(), WireFormat::Json);
-            if let Err(e) = query.reply(status_key.clone(), body).encoding(Encoding::APPLICATION_JSON).await {
-                debug!("status reply failed: {e}");
-            }
-        }
-    });
-
-    let (zenoh_frames_tx, zenoh_frames_rx) = sync_channel::<Vec<u8>>(ZENOH_FRAME_QUEUE);
-    let mut frame_subscribers = Vec::new();
-    if args.zenoh_frames {
-        let frame_keys = if args.frames_keys.is_empty() { vec![keys.all_frames()] } else { args.frames_keys.clone() };
-        for key in frame_keys {
-            let board = board.clone();
-            let tx = zenoh_frames_tx.clone();
-            let subscriber = session
-                .declare_subscriber(key.clone())
-                .callback(move |sample| match tx.try_send(sample.payload().to_bytes().into_owned()) {
-                    Ok(()) => {}
-                    Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
-                        board.zenoh_overflow.fetch_add(1, Ordering::Relaxed);
-                    }
-                })
-                .wait()
-                .map_err(|e| anyhow!("subscribing to frames on {key:?}: {e}"))?;
-            frame_subscribers.push(subscriber);
-        }
-    }
-    drop(zenoh_frames_tx);
-
-    // Who else serves this namespace, from their liveliness tokens (history: the ones already up).
-    let membership = Arc::new(std::sync::RwLock::new(crate::share::Membership::new(&id)));
-    let _peers = if args.share_with_peers {
-        let membership = membership.clone();
-        let subscriber = session
-            .liveliness()
-            .declare_subscriber(keys.all_recognizers_alive())
-            .history(true)
-            .callback(move |sample| {
-                let (peer, alive) = asom_link::recognizer_token(&sample);
-                let mut m = membership.write().unwrap_or_else(|p| p.into_inner());
-                m.update(&peer, alive);
-                info!(peer, alive, members = m.members(), "recognizer membership changed");
-            })
-            .wait()
-            .map_err(|e| anyhow!("following the other recognizers: {e}"))?;
-        Some(subscriber)
-    } else {
-        None
-    };
+    declare_status(&runtime, &session, &keys, &id, board.clone())?;
+    let (_frame_subscribers, zenoh_frames) = subscribe_zenoh_frames(&args, &session, &keys, &board)?;
+    let membership = std::sync::RwLock::new(crate::share::Membership::new(&id));
+    let membership = Arc::new(membership);
+    let _peers = if args.share_with_peers { Some(follow_peers(&session, &keys, membership.clone())?) } else { None };
     let share = args.share_with_peers.then_some(&*membership);
-
     let stop_on_signal = stop.clone();
     runtime.spawn(async move {
         asom_link::wait_for_signal().await;
         info!("signal received, shutting down");
         stop_on_signal.store(true, Ordering::SeqCst);
     });
-
     let token = session
         .liveliness()
         .declare_token(keys.recognizer_alive(&id))
@@ -227,38 +147,14 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
         classes = info.classes.len(),
         horizon = info.horizon_frames,
         iceoryx = iceoryx_config.is_some(),
-        workers,
+        workers = engines.len(),
         zenoh_frames = args.zenoh_frames,
         "recognizer ready"
     );
 
     let publisher = Publisher { session: &session, keys: &keys, encoding: args.encoding };
-    let node_name = format!("asom-recognizer-{id}");
-    let result = std::thread::scope(|scope| {
-        let mut senders = Vec::new();
-        let mut handles = Vec::new();
-        for (index, engine) in engines.into_iter().enumerate() {
-            let (tx, rx) = sync_channel::<Input>(iceoryx::FRAME_QUEUE / workers);
-            senders.push(tx);
-            let (publisher, board) = (&publisher, &*board);
-            handles.push(
-                std::thread::Builder::new()
-                    .name(format!("engine-{index}"))
-                    .spawn_scoped(scope, move || worker_loop(engine, index, rx, publisher, board))
-                    .expect("spawning an engine thread"),
-            );
-        }
-        let received = std::thread::Builder::new()
-            .name("receive".into())
-            .spawn_scoped(scope, || receive_loop(senders, iceoryx_config.as_ref(), &keys, &node_name, zenoh_frames_rx, share, &stop))
-            .expect("spawning the receive thread")
-            .join()
-            .map_err(|_| anyhow!("the receive thread panicked"))?;
-        for h in handles {
-            h.join().map_err(|_| anyhow!("an engine thread panicked"))?;
-        }
-        received
-    });
+    let inputs = Inputs { iceoryx: iceoryx_config.as_ref(), keys: &keys, node_name: format!("asom-recognizer-{id}"), zenoh_frames, share };
+    let result = serve(engines, inputs, &publisher, &board, &stop);
     drop(token);
     session.close().wait().map_err(|e| anyhow!("closing the Zenoh session: {e}"))?;
     let counters = board.snapshot().counters;
@@ -270,6 +166,124 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
         "recognizer stopped"
     );
     result
+}
+
+/// One engine per worker thread (`--workers`, 0: one per core), the stream limit shared.
+fn engines<'m>(args: &RecognizerArgs, model: &'m Pipeline, model_id: u64) -> Result<Vec<Engine<'m>>> {
+    let workers = match args.workers {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    }
+    .clamp(1, 64);
+    let mut config = args.engine_config()?;
+    config.max_streams = config.max_streams.div_ceil(workers);
+    (0..workers)
+        .map(|_| Engine::new(model, model_id, config.clone()))
+        .collect::<Result<Vec<_>, _>>()
+        .context("the model cannot be served")
+}
+
+/// The status queryable, answered from the board on the runtime.
+fn declare_status(runtime: &tokio::runtime::Runtime, session: &zenoh::Session, keys: &Keys, id: &str, board: Arc<StatusBoard>) -> Result<()> {
+    let queryable = session
+        .declare_queryable(keys.recognizer_status(id))
+        .wait()
+        .map_err(|e| anyhow!("declaring the status queryable: {e}"))?;
+    // Replies carry this recognizer's own key: under the query's wildcard key every
+    // recognizer's answer would look alike and be consolidated into one.
+    let status_key = keys.recognizer_status(id);
+    runtime.spawn(async move {
+        while let Ok(query) = queryable.recv_async().await {
+            let body = encode(&board.snapshot(), WireFormat::Json);
+            if let Err(e) = query.reply(status_key.clone(), body).encoding(Encoding::APPLICATION_JSON).await {
+                debug!("status reply failed: {e}");
+            }
+        }
+    });
+    Ok(())
+}
+
+type FrameSubscriber = zenoh::pubsub::Subscriber<()>;
+
+/// With `--zenoh-frames`, subscribers to the frame keys feeding a bounded queue (overflow
+/// counted on the board); the queue's receiving end goes to the receive thread.
+fn subscribe_zenoh_frames(args: &RecognizerArgs, session: &zenoh::Session, keys: &Keys, board: &Arc<StatusBoard>) -> Result<(Vec<FrameSubscriber>, Receiver<Vec<u8>>)> {
+    let (tx, rx) = sync_channel::<Vec<u8>>(ZENOH_FRAME_QUEUE);
+    let mut subscribers = Vec::new();
+    if args.zenoh_frames {
+        let frame_keys = if args.frames_keys.is_empty() { vec![keys.all_frames()] } else { args.frames_keys.clone() };
+        for key in frame_keys {
+            let board = board.clone();
+            let tx = tx.clone();
+            let subscriber = session
+                .declare_subscriber(key.clone())
+                .callback(move |sample| match tx.try_send(sample.payload().to_bytes().into_owned()) {
+                    Ok(()) => {}
+                    Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                        board.zenoh_overflow.fetch_add(1, Ordering::Relaxed);
+                    }
+                })
+                .wait()
+                .map_err(|e| anyhow!("subscribing to frames on {key:?}: {e}"))?;
+            subscribers.push(subscriber);
+        }
+    }
+    Ok((subscribers, rx))
+}
+
+/// Who else serves this namespace, from their liveliness tokens (history: the ones already up).
+fn follow_peers(session: &zenoh::Session, keys: &Keys, membership: Arc<std::sync::RwLock<crate::share::Membership>>) -> Result<FrameSubscriber> {
+    session
+        .liveliness()
+        .declare_subscriber(keys.all_recognizers_alive())
+        .history(true)
+        .callback(move |sample| {
+            let (peer, alive) = asom_link::recognizer_token(&sample);
+            let mut m = membership.write().unwrap_or_else(|p| p.into_inner());
+            m.update(&peer, alive);
+            info!(peer, alive, members = m.members(), "recognizer membership changed");
+        })
+        .wait()
+        .map_err(|e| anyhow!("following the other recognizers: {e}"))
+}
+
+/// Where the receive thread takes frames from.
+struct Inputs<'a> {
+    iceoryx: Option<&'a iceoryx2::config::Config>,
+    keys: &'a Keys,
+    node_name: String,
+    zenoh_frames: Receiver<Vec<u8>>,
+    share: Option<&'a std::sync::RwLock<crate::share::Membership>>,
+}
+
+/// The engine threads and the receive thread, until a signal stops them.
+fn serve(engines: Vec<Engine<'_>>, inputs: Inputs<'_>, publisher: &Publisher<'_>, board: &StatusBoard, stop: &AtomicBool) -> Result<()> {
+    let workers = engines.len();
+    std::thread::scope(|scope| {
+        let mut senders = Vec::new();
+        let mut handles = Vec::new();
+        for (index, engine) in engines.into_iter().enumerate() {
+            let (tx, rx) = sync_channel::<Input>(iceoryx::FRAME_QUEUE / workers);
+            senders.push(tx);
+            handles.push(
+                std::thread::Builder::new()
+                    .name(format!("engine-{index}"))
+                    .spawn_scoped(scope, move || worker_loop(engine, index, rx, publisher, board))
+                    .expect("spawning an engine thread"),
+            );
+        }
+        let Inputs { iceoryx, keys, node_name, zenoh_frames, share } = inputs;
+        let received = std::thread::Builder::new()
+            .name("receive".into())
+            .spawn_scoped(scope, move || receive_loop(senders, iceoryx, keys, &node_name, zenoh_frames, share, stop))
+            .expect("spawning the receive thread")
+            .join()
+            .map_err(|_| anyhow!("the receive thread panicked"))?;
+        for h in handles {
+            h.join().map_err(|_| anyhow!("an engine thread panicked"))?;
+        }
+        received
+    })
 }
 
 /// What the receiving thread hands a worker. Frames travel by value, so the hot path
@@ -291,6 +305,22 @@ pub(crate) struct StatusBoard {
 }
 
 impl StatusBoard {
+    fn new(id: &str, model: asom_proto::ModelInfo, workers: usize) -> Self {
+        StatusBoard {
+            template: RecognizerStatus {
+                recognizer_id: id.to_string(),
+                version: env!("CARGO_PKG_VERSION").into(),
+                uptime_ms: 0,
+                model,
+                counters: Default::default(),
+                streams: Vec::new(),
+            },
+            started: Instant::now(),
+            shards: (0..workers).map(|_| Mutex::new(Default::default())).collect(),
+            zenoh_overflow: Default::default(),
+        }
+    }
+
     fn snapshot(&self) -> RecognizerStatus {
         let mut status = self.template.clone();
         status.uptime_ms = self.started.elapsed().as_millis() as u64;

@@ -1,0 +1,49 @@
+//! Work spread over the machine's cores: one queue, results in item order.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+use asom_model::metrics::Evaluation;
+use asom_model::{LabelledSequence, Pipeline};
+
+use crate::error::{ExperimentError, Result};
+
+/// Runs `f` over `items` on every core (each thread takes the next item when it is done),
+/// results in item order.
+pub fn map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(items.len().max(1));
+    let next = AtomicUsize::new(0);
+    let mut results: Vec<Option<R>> = (0..items.len()).map(|_| None).collect();
+    let slots: Vec<Mutex<&mut Option<R>>> = results.iter_mut().map(Mutex::new).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= items.len() {
+                    break;
+                }
+                let r = f(&items[i]);
+                **slots[i].lock().expect("no panics while holding a slot") = Some(r);
+            });
+        }
+    });
+    drop(slots);
+    results.into_iter().map(|r| r.expect("every item ran")).collect()
+}
+
+/// (truth, prediction) of every sequence with `fraction` of it simulated, in order, spread
+/// over the machine's cores.
+pub fn decide(pipeline: &Pipeline, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<(usize, usize)>> {
+    let decisions = map(sequences, |s| pipeline.decide(std::slice::from_ref(s), fraction));
+    let mut out = Vec::with_capacity(sequences.len());
+    for (s, d) in sequences.iter().zip(decisions) {
+        out.extend(d.map_err(ExperimentError::model(format!("predicting test sequence {}", s.sequence.id)))?);
+    }
+    Ok(out)
+}
+
+/// Scores a pipeline on every sequence, spread over the machine's cores.
+pub fn evaluate(pipeline: &Pipeline, sequences: &[LabelledSequence], fraction: f32) -> Result<Evaluation> {
+    let decisions = decide(pipeline, sequences, fraction)?;
+    Ok(Evaluation::from_decisions(pipeline.class_names(), &decisions, fraction))
+}

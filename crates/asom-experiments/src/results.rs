@@ -1,0 +1,144 @@
+//! What a reproduction produces and how it is reported: the run records, the paper's own
+//! Tables 2 and 3, accuracies per seed, and the Markdown report that sets ours beside them.
+
+use std::fmt::Write as _;
+
+use asom_model::metrics::Evaluation;
+use serde::Serialize;
+
+/// The paper's Table 2 (SOM, A-SOM) and Table 3, per dataset.
+pub const PAPER_TABLE_2: [(&str, f64, f64); 3] = [("msr1", 86.00, 86.50), ("msr2", 59.61, 72.22), ("florence", 72.22, 74.10)];
+pub const PAPER_TABLE_3: [(&str, [f64; 11]); 3] = [
+    ("msr1", [86.50, 80.41, 79.87, 78.24, 79.19, 79.60, 78.24, 78.11, 73.65, 72.16, 70.41]),
+    ("msr2", [72.22, 63.81, 63.35, 61.34, 61.50, 62.11, 61.96, 60.57, 59.57, 57.95, 54.32]),
+    ("florence", [74.10, 72.22, 70.74, 70.74, 68.89, 69.63, 64.26, 62.59, 54.81, 49.63, 45.37]),
+];
+pub const SIMULATED_PERCENT: [u32; 11] = [0, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50];
+
+/// How a dataset is split into training and test sequences.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Protocol {
+    /// 25 % stratified test set, 10 folds of the rest, the best model on validation tested once.
+    Paper,
+    /// MSR: odd subjects train, even test. Florence: leave one actor out.
+    CrossSubject,
+}
+
+impl Protocol {
+    /// The name figures and files use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Protocol::Paper => "paper",
+            Protocol::CrossSubject => "cross-subject",
+        }
+    }
+}
+
+/// One (dataset, protocol, architecture, seed) run.
+#[derive(Serialize)]
+pub struct Run {
+    pub dataset: String,
+    pub protocol: Protocol,
+    pub architecture: String,
+    pub seed: u64,
+    pub training_sequences: usize,
+    pub test_sequences: usize,
+    /// Validation accuracy of each fold's model (paper protocol).
+    pub validation_accuracy: Vec<f64>,
+    pub chosen_fold: Option<usize>,
+    /// Test accuracy with 0, 5, ..., 50 % simulated (A-SOM), or just 0 % (SOM).
+    pub test: Vec<Evaluation>,
+    pub fit_seconds: f64,
+}
+
+/// The protocols the runs used, in declaration order, each once.
+pub fn protocols_of(runs: &[Run]) -> Vec<Protocol> {
+    let mut protocols: Vec<Protocol> = runs.iter().map(|r| r.protocol).collect();
+    protocols.sort_by_key(|p| *p as u8);
+    protocols.dedup();
+    protocols
+}
+
+/// Test accuracy in % of each seed's run of `dataset` and `architecture` at simulated
+/// percentage index `k` (runs of one protocol).
+pub fn accuracies(runs: &[&Run], dataset: &str, architecture: &str, k: usize) -> Vec<f64> {
+    runs.iter()
+        .filter(|r| r.dataset == dataset && r.architecture == architecture)
+        .filter_map(|r| r.test.get(k).map(|e| 100.0 * e.accuracy))
+        .collect()
+}
+
+#[derive(Serialize)]
+pub struct Report {
+    pub command: String,
+    pub folds: usize,
+    pub wall_seconds: f64,
+    /// Each dataset's pipeline config (TOML), the architecture field aside.
+    pub configs: std::collections::BTreeMap<String, String>,
+    pub runs: Vec<Run>,
+}
+
+pub fn mean_std(values: &[f64]) -> (f64, f64) {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = if values.len() > 1 { values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+    (mean, var.sqrt())
+}
+
+/// Table 2 and Table 3 with the paper's numbers beside ours (mean +- sample std over seeds).
+pub fn markdown(report: &Report) -> String {
+    let mut out = String::new();
+    let mut datasets: Vec<&str> = report.runs.iter().map(|r| r.dataset.as_str()).collect();
+    datasets.dedup();
+    let protocols = protocols_of(&report.runs);
+    let cell = |dataset: &str, protocol: Protocol, arch: &str, k: usize| -> Option<(f64, f64, usize)> {
+        let of_protocol: Vec<&Run> = report.runs.iter().filter(|r| r.protocol == protocol).collect();
+        let values = accuracies(&of_protocol, dataset, arch, k);
+        (!values.is_empty()).then(|| {
+            let (m, s) = mean_std(&values);
+            (m, s, values.len())
+        })
+    };
+    let show = |c: Option<(f64, f64, usize)>| c.map_or("-".to_string(), |(m, s, _)| format!("{m:.2} ± {s:.2}"));
+    for protocol in protocols {
+        let name = match protocol {
+            Protocol::Paper => format!("paper protocol (25 % stratified test set, best of {} folds on validation)", report.folds),
+            Protocol::CrossSubject => "cross-subject protocol (MSR: odd subjects train; Florence: leave one actor out)".to_string(),
+        };
+        let seeds = report.runs.iter().filter(|r| r.protocol == protocol).map(|r| r.seed).collect::<std::collections::BTreeSet<_>>();
+        let beside = match protocol {
+            Protocol::Paper => "the paper's single figures beside",
+            Protocol::CrossSubject => "the paper's figures (from its own protocol: for scale only) beside",
+        };
+        let _ = writeln!(out, "## Table 2, {name}\n\nTest accuracy in %, mean ± standard deviation over seeds {seeds:?}; {beside}.\n");
+        let _ = writeln!(out, "| dataset | SOM (ours) | SOM (paper) | A-SOM (ours) | A-SOM (paper) |\n|---|---|---|---|---|");
+        for d in &datasets {
+            let paper = PAPER_TABLE_2.iter().find(|(n, ..)| n == d);
+            let _ = writeln!(
+                out,
+                "| {d} | {} | {} | {} | {} |",
+                show(cell(d, protocol, "som", 0)),
+                paper.map_or("-".into(), |p| format!("{:.2}", p.1)),
+                show(cell(d, protocol, "asom", 0)),
+                paper.map_or("-".into(), |p| format!("{:.2}", p.2)),
+            );
+        }
+        if report.runs.iter().any(|r| r.protocol == protocol && r.architecture == "asom") {
+            let _ = writeln!(out, "\n## Table 3, {name}\n\nA-SOM test accuracy in % with the last p % of each test sequence internally simulated; each dataset's second row is the paper's.\n");
+            let header: Vec<String> = SIMULATED_PERCENT.iter().map(|p| p.to_string()).collect();
+            let _ = writeln!(out, "| dataset | {} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()));
+            for d in &datasets {
+                let ours: Vec<String> = (0..SIMULATED_PERCENT.len()).map(|k| cell(d, protocol, "asom", k).map_or("-".into(), |(m, _, _)| format!("{m:.2}"))).collect();
+                let _ = writeln!(out, "| {d} (ours) | {} |", ours.join(" | "));
+                if let Some((_, row)) = PAPER_TABLE_3.iter().find(|(n, _)| n == d) {
+                    let paper: Vec<String> = row.iter().map(|v| format!("{v:.2}")).collect();
+                    let _ = writeln!(out, "| {d} (paper) | {} |", paper.join(" | "));
+                }
+            }
+        }
+        out.push('\n');
+    }
+    let _ = writeln!(out, "Wall time {:.0} s. Command: `{}`", report.wall_seconds, report.command);
+    out
+}

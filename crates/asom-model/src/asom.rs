@@ -1,0 +1,517 @@
+//! Layer 2: the associative self-organizing map (eqs. 1-8) with one external input (r = 1): its
+//! own total activity at the previous step. Fed back that activity with the native input
+//! removed, the map continues a trajectory it has learned: internal simulation. Each formula
+//! is a short method named for what it computes and cited by its equation number; a change
+//! here is a change of the model, to be measured (docs/model.md).
+//!
+//! Layout for speed: the external weights form a 900 x 900 matrix, stored input-major (row q
+//! holds the weight of external input q at every neuron). The fed-back activity is peaked, so
+//! only its few non-zero entries (see `feedback_threshold`) are visited: an activity or an
+//! update of eq. 8 touches k contiguous rows instead of the whole matrix.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{AsomConfig, ExternalActivity, SimulationMode, TrainingWinner};
+use crate::map::{argmax, contrast_activity, pull_towards, squared_distances, Grid};
+use crate::rng::Rng;
+
+/// The sparse total activity of the previous step: the external input x^e(t).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Feedback {
+    pub indices: Vec<u32>,
+    pub values: Vec<f32>,
+}
+
+impl Feedback {
+    pub fn clear(&mut self) {
+        self.indices.clear();
+        self.values.clear();
+    }
+
+    pub fn len(&self) -> usize {
+        self.indices.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.indices.is_empty()
+    }
+
+    /// Keeps the entries of `total` above `threshold` times its maximum (and above zero), at
+    /// most `max_entries` of them (the largest; ties go to the lower index), in index order.
+    fn set_from(&mut self, total: &[f32], threshold: f32, max_entries: usize) {
+        self.clear();
+        let max = total.iter().copied().fold(0.0f32, f32::max);
+        let cut = (threshold * max).max(0.0);
+        for (i, &v) in total.iter().enumerate() {
+            if v > cut {
+                self.indices.push(i as u32);
+                self.values.push(v);
+            }
+        }
+        if self.indices.len() > max_entries {
+            let mut ranked: Vec<(f32, u32)> = self.values.iter().copied().zip(self.indices.iter().copied()).collect();
+            let by_value = |a: &(f32, u32), b: &(f32, u32)| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1));
+            ranked.select_nth_unstable_by(max_entries - 1, by_value);
+            ranked.truncate(max_entries);
+            ranked.sort_unstable_by_key(|&(_, i)| i);
+            self.clear();
+            for (v, i) in ranked {
+                self.indices.push(i);
+                self.values.push(v);
+            }
+        }
+    }
+}
+
+/// `out += sum_q (scale * v_q) * row_q` over the fed-back entries: the sparse product of eqs.
+/// 4 and its cosine variant. Four rows at a time, so `out` is loaded and stored a quarter as
+/// often while the weight rows stream through (the hot loop of internal simulation).
+fn accumulate_rows(out: &mut [f32], weights: &[f32], n: usize, feedback: &Feedback, scale: f32) {
+    let row = |q: u32| &weights[q as usize * n..(q as usize + 1) * n];
+    let mut idx = feedback.indices.chunks_exact(4);
+    let mut val = feedback.values.chunks_exact(4);
+    for (q, v) in (&mut idx).zip(&mut val) {
+        let (r0, r1, r2, r3) = (row(q[0]), row(q[1]), row(q[2]), row(q[3]));
+        let (c0, c1, c2, c3) = (v[0] * scale, v[1] * scale, v[2] * scale, v[3] * scale);
+        for ((((o, &w0), &w1), &w2), &w3) in out.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
+            *o += (c0 * w0 + c1 * w1) + (c2 * w2 + c3 * w3);
+        }
+    }
+    for (&q, &v) in idx.remainder().iter().zip(val.remainder()) {
+        let c = v * scale;
+        for (o, &w) in out.iter_mut().zip(row(q)) {
+            *o += c * w;
+        }
+    }
+}
+
+/// Scratch buffers and the fed-back activity of one sequence being run through the map.
+#[derive(Clone, Debug)]
+pub struct AsomState {
+    pub feedback: Feedback,
+    /// y^n of the last step (eq. 3).
+    pub native: Vec<f32>,
+    /// y^e of the last step (eq. 4 or its cosine variant).
+    pub external: Vec<f32>,
+    /// Y of the last step (eq. 5).
+    pub total: Vec<f32>,
+    distances: Vec<f32>,
+    row_factor: Vec<f32>,
+    col_factor: Vec<f32>,
+    delta: Vec<f32>,
+    /// The native input of the zero-padding simulation.
+    zero_input: Vec<f32>,
+}
+
+impl AsomState {
+    /// Forgets the previous activity: the start of a new sequence.
+    pub fn reset(&mut self) {
+        self.feedback.clear();
+    }
+}
+
+/// An A-SOM's weights and the settings its activity depends on.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Asom {
+    grid: Grid,
+    native_dim: usize,
+    sigma: f32,
+    s_exp: f32,
+    external: ExternalActivity,
+    external_sigma: f32,
+    feedback_threshold: f32,
+    feedback_max_entries: usize,
+    simulation: SimulationMode,
+    training_winner: TrainingWinner,
+    /// w^n, neuron-major: `native_weights[n * native_dim + d]`.
+    native_weights: Vec<f32>,
+    /// w^e, input-major: `external_weights[q * neurons + n]`.
+    external_weights: Vec<f32>,
+    /// ||w^e_n||^2 per neuron, kept for the Euclidean variant only (empty otherwise); derived,
+    /// so not stored in files.
+    #[serde(skip)]
+    external_sq_norms: Vec<f32>,
+}
+
+/// The winners of a run through the map, and optionally its total activity at every step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Trajectory {
+    pub winners: Vec<usize>,
+    /// How many leading steps had native input; the rest were simulated.
+    pub observed: usize,
+    pub activities: Vec<Vec<f32>>,
+}
+
+impl Asom {
+    /// A map with weights drawn uniformly from [0, 1), as the paper initialises them.
+    pub fn new(config: &AsomConfig, native_dim: usize, rng: &mut Rng) -> Self {
+        let grid = Grid::new(config.rows, config.cols);
+        let neurons = grid.neurons();
+        let native_weights = (0..neurons * native_dim).map(|_| rng.next_f32()).collect();
+        let external_weights = (0..neurons * neurons).map(|_| rng.next_f32()).collect();
+        let mut asom = Asom {
+            grid,
+            native_dim,
+            sigma: config.sigma,
+            s_exp: config.s_exp,
+            external: config.external,
+            external_sigma: config.external_sigma,
+            feedback_threshold: config.feedback_threshold,
+            feedback_max_entries: config.feedback_max_entries,
+            simulation: config.simulation,
+            training_winner: config.training_winner,
+            native_weights,
+            external_weights,
+            external_sq_norms: Vec::new(),
+        };
+        asom.refresh_derived();
+        asom
+    }
+
+    pub fn grid(&self) -> Grid {
+        self.grid
+    }
+
+    pub fn native_dim(&self) -> usize {
+        self.native_dim
+    }
+
+    pub fn native_weights(&self) -> &[f32] {
+        &self.native_weights
+    }
+
+    /// Checks that a decoded map's arrays fit its sizes, then rebuilds derived data.
+    pub(crate) fn check_and_refresh(&mut self) -> Result<(), String> {
+        let n = self.grid.neurons();
+        if n == 0 || self.native_dim == 0 {
+            return Err("A-SOM has an empty grid or a zero native dimension".into());
+        }
+        if self.native_weights.len() != n * self.native_dim {
+            return Err(format!("A-SOM native weights: {} values for {n} x {}", self.native_weights.len(), self.native_dim));
+        }
+        if self.external_weights.len() != n * n {
+            return Err(format!("A-SOM external weights: {} values for {n} x {n}", self.external_weights.len()));
+        }
+        if self.native_weights.iter().chain(&self.external_weights).any(|w| !w.is_finite()) {
+            return Err("A-SOM weights contain NaN or infinity".into());
+        }
+        self.refresh_derived();
+        Ok(())
+    }
+
+    fn refresh_derived(&mut self) {
+        if self.external != ExternalActivity::Euclidean {
+            self.external_sq_norms.clear();
+            return;
+        }
+        let n = self.grid.neurons();
+        let mut norms = vec![0.0f32; n];
+        for row in self.external_weights.chunks_exact(n) {
+            for (s, &w) in norms.iter_mut().zip(row) {
+                *s += w * w;
+            }
+        }
+        self.external_sq_norms = norms;
+    }
+
+    /// Fresh state for a new sequence.
+    pub fn start(&self) -> AsomState {
+        let n = self.grid.neurons();
+        AsomState {
+            feedback: Feedback::default(),
+            native: vec![0.0; n],
+            external: vec![0.0; n],
+            total: vec![0.0; n],
+            distances: vec![0.0; n],
+            row_factor: Vec::with_capacity(self.grid.rows),
+            col_factor: Vec::with_capacity(self.grid.cols),
+            delta: vec![0.0; n],
+            zero_input: vec![0.0; self.native_dim],
+        }
+    }
+
+    /// Eqs. 2-3: the native activity y^n for a native input.
+    fn native_activity(&self, native_input: &[f32], state: &mut AsomState) {
+        squared_distances(&self.native_weights, native_input, &mut state.distances);
+        contrast_activity(&state.distances, self.sigma, self.s_exp, &mut state.native);
+    }
+
+    /// The factor each fed-back value is multiplied by before it meets the weights: the cosine
+    /// variant uses the unit-length input, the Euclidean one the raw input.
+    fn input_scale(&self, feedback: &Feedback) -> f32 {
+        match self.external {
+            ExternalActivity::Cosine => {
+                let norm = feedback.values.iter().map(|v| v * v).sum::<f32>().sqrt();
+                if norm > 0.0 { 1.0 / norm } else { 0.0 }
+            }
+            ExternalActivity::Euclidean => 1.0,
+        }
+    }
+
+    /// Eq. 4 (Euclidean, as printed) or the original A-SOM's dot product with the normalised
+    /// input (cosine): the external activity y^e from the previous total activity.
+    fn external_activity(&self, state: &mut AsomState) {
+        let n = self.grid.neurons();
+        let scale = self.input_scale(&state.feedback);
+        let out = &mut state.external;
+        match self.external {
+            ExternalActivity::Cosine => {
+                out.fill(0.0);
+                accumulate_rows(out, &self.external_weights, n, &state.feedback, scale);
+            }
+            ExternalActivity::Euclidean => {
+                // ||x - w||^2 = ||x||^2 - 2 x.w + ||w||^2, with ||w||^2 kept per neuron.
+                let x2: f32 = state.feedback.values.iter().map(|v| v * v).sum();
+                for (o, &s) in out.iter_mut().zip(&self.external_sq_norms) {
+                    *o = s + x2;
+                }
+                accumulate_rows(out, &self.external_weights, n, &state.feedback, -2.0);
+                let inv = -1.0 / self.external_sigma;
+                for o in out.iter_mut() {
+                    *o = (o.max(0.0) * inv).exp();
+                }
+            }
+        }
+    }
+
+    /// Eq. 5 with r = 1.
+    fn combine(state: &mut AsomState) {
+        for ((t, &yn), &ye) in state.total.iter_mut().zip(&state.native).zip(&state.external) {
+            *t = 0.5 * (yn + ye);
+        }
+    }
+
+    /// Eq. 6, and the total activity becomes the next step's external input.
+    fn finish_step(&self, state: &mut AsomState) -> usize {
+        let winner = argmax(&state.total);
+        state.feedback.set_from(&state.total, self.feedback_threshold, self.feedback_max_entries);
+        winner
+    }
+
+    /// One step with native input: returns the winner (eq. 6).
+    pub fn observe(&self, state: &mut AsomState, native_input: &[f32]) -> usize {
+        debug_assert_eq!(native_input.len(), self.native_dim);
+        self.native_activity(native_input, state);
+        self.external_activity(state);
+        Self::combine(state);
+        self.finish_step(state)
+    }
+
+    /// One step without native input: internal simulation.
+    pub fn imagine(&self, state: &mut AsomState) -> usize {
+        match self.simulation {
+            SimulationMode::ExternalOnly => {
+                self.external_activity(state);
+                state.native.fill(0.0);
+                state.total.copy_from_slice(&state.external);
+                self.finish_step(state)
+            }
+            SimulationMode::ZeroPadding => {
+                let zeros = std::mem::take(&mut state.zero_input);
+                let winner = self.observe(state, &zeros);
+                state.zero_input = zeros;
+                winner
+            }
+        }
+    }
+
+    /// One training step: activity, eq. 7 on the native weights around the winner, eq. 8 on the
+    /// external weights of the inputs that were active. Returns the winner.
+    pub fn train_step(&mut self, state: &mut AsomState, native_input: &[f32], alpha: f32, rho: f32, beta: f32) -> usize {
+        self.native_activity(native_input, state);
+        self.external_activity(state);
+        Self::combine(state);
+        let winner = match self.training_winner {
+            TrainingWinner::Native => argmax(&state.native),
+            TrainingWinner::Total => argmax(&state.total),
+        };
+        // Eq. 7.
+        self.grid.neighbourhood(winner, rho, &mut state.row_factor, &mut state.col_factor);
+        pull_towards(&mut self.native_weights, native_input, alpha, &state.row_factor, &state.col_factor);
+        // Eq. 8: w^e_q += beta x^e_q (y^n - y^e) for every active input q.
+        let n = self.grid.neurons();
+        for ((d, &yn), &ye) in state.delta.iter_mut().zip(&state.native).zip(&state.external) {
+            *d = yn - ye;
+        }
+        let scale = self.input_scale(&state.feedback);
+        let track_norms = self.external == ExternalActivity::Euclidean;
+        for (&q, &v) in state.feedback.indices.iter().zip(&state.feedback.values) {
+            let c = beta * v * scale;
+            let row = &mut self.external_weights[q as usize * n..(q as usize + 1) * n];
+            if track_norms {
+                for ((w, &d), s) in row.iter_mut().zip(&state.delta).zip(self.external_sq_norms.iter_mut()) {
+                    let new = *w + c * d;
+                    *s += new * new - *w * *w;
+                    *w = new;
+                }
+            } else {
+                for (w, &d) in row.iter_mut().zip(&state.delta) {
+                    *w += c * d;
+                }
+            }
+        }
+        state.feedback.set_from(&state.total, self.feedback_threshold, self.feedback_max_entries);
+        winner
+    }
+
+    /// Called after each training sequence: recompute derived norms so rounding cannot drift.
+    pub(crate) fn end_of_sequence(&mut self) {
+        if self.external == ExternalActivity::Euclidean {
+            self.refresh_derived();
+        }
+    }
+
+    /// Runs a sequence: the observed frames with native input, then `simulate_steps` steps
+    /// of internal simulation. `keep_activity` records the total activity map of each step.
+    pub fn run(&self, observed: &[Vec<f32>], simulate_steps: usize, keep_activity: bool) -> Trajectory {
+        let mut state = self.start();
+        let mut winners = Vec::with_capacity(observed.len() + simulate_steps);
+        let mut activities = Vec::new();
+        for x in observed {
+            winners.push(self.observe(&mut state, x));
+            if keep_activity {
+                activities.push(state.total.clone());
+            }
+        }
+        for _ in 0..simulate_steps {
+            winners.push(self.imagine(&mut state));
+            if keep_activity {
+                activities.push(state.total.clone());
+            }
+        }
+        Trajectory { winners, observed: observed.len(), activities }
+    }
+
+    /// Mean distance of each input to its best-matching native weight vector.
+    pub fn quantization_error(&self, inputs: &[Vec<f32>]) -> f32 {
+        crate::map::quantization_error(&self.native_weights, inputs)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny(external: ExternalActivity) -> (Asom, AsomConfig) {
+        let config = AsomConfig {
+            rows: 2,
+            cols: 2,
+            sigma: 4.0,
+            s_exp: 2.0,
+            external,
+            external_sigma: 2.0,
+            feedback_threshold: 0.0,
+            feedback_max_entries: 4,
+            ..Default::default()
+        };
+        let mut asom = Asom::new(&config, 2, &mut Rng::new(1));
+        asom.native_weights = vec![0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 1.0];
+        asom.external_weights = vec![
+            0.1, 0.2, 0.3, 0.4, //
+            0.5, 0.6, 0.7, 0.8, //
+            0.0, 0.0, 0.0, 0.0, //
+            1.0, 0.0, 0.0, 0.0,
+        ];
+        asom.refresh_derived();
+        (asom, config)
+    }
+
+    #[test]
+    fn native_activity_follows_eqs_2_and_3() {
+        let (asom, _) = tiny(ExternalActivity::Cosine);
+        let mut s = asom.start();
+        asom.native_activity(&[1.0, 0.0], &mut s);
+        // z = [1, 0, 2, 1]; y = exp(-2 (z - 0) / 4).
+        let expected = [(-0.5f32).exp(), 1.0, (-1.0f32).exp(), (-0.5f32).exp()];
+        for (a, b) in s.native.iter().zip(expected) {
+            assert!((a - b).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn cosine_external_activity_is_the_dot_product_with_the_unit_input() {
+        let (asom, _) = tiny(ExternalActivity::Cosine);
+        let mut s = asom.start();
+        s.feedback = Feedback { indices: vec![0, 1], values: vec![3.0, 4.0] };
+        asom.external_activity(&mut s);
+        // x_hat = (0.6, 0.8): y^e_n = 0.6 w[0][n] + 0.8 w[1][n].
+        let expected = [0.46, 0.6, 0.74, 0.88];
+        for (a, b) in s.external.iter().zip(expected) {
+            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn euclidean_external_activity_follows_eq_4() {
+        let (asom, _) = tiny(ExternalActivity::Euclidean);
+        let mut s = asom.start();
+        s.feedback = Feedback { indices: vec![1], values: vec![0.5] };
+        asom.external_activity(&mut s);
+        let x = [0.0f32, 0.5, 0.0, 0.0];
+        for n in 0..4 {
+            let d2: f32 = (0..4).map(|q| (x[q] - asom.external_weights[q * 4 + n]).powi(2)).sum();
+            let expected = (-d2 / 2.0).exp();
+            assert!((s.external[n] - expected).abs() < 1e-6, "{n}: {} vs {expected}", s.external[n]);
+        }
+    }
+
+    #[test]
+    fn total_activity_is_the_mean_of_native_and_external_eq_5() {
+        let (asom, _) = tiny(ExternalActivity::Cosine);
+        let mut s = asom.start();
+        s.feedback = Feedback { indices: vec![3], values: vec![1.0] };
+        let winner = asom.observe(&mut s, &[0.0, 1.0]);
+        for n in 0..4 {
+            assert!((s.total[n] - 0.5 * (s.native[n] + s.external[n])).abs() < 1e-7);
+        }
+        // Native peak at neuron 2 (distance 0) plus external weight 0 there; neuron 0 gets
+        // external 1.0 but native exp(-0.5): 0.5 (1 + 0) < 0.5 (0.6065 + 1.0).
+        assert_eq!(winner, 0);
+    }
+
+    #[test]
+    fn external_update_follows_eq_8() {
+        let (mut asom, _) = tiny(ExternalActivity::Cosine);
+        let mut s = asom.start();
+        s.feedback = Feedback { indices: vec![1], values: vec![2.0] };
+        let before = asom.external_weights.clone();
+        asom.native_activity(&[1.0, 1.0], &mut s);
+        let yn = s.native.clone();
+        asom.external_activity(&mut s);
+        let ye = s.external.clone();
+        s.feedback = Feedback { indices: vec![1], values: vec![2.0] };
+        asom.train_step(&mut s, &[1.0, 1.0], 0.0, 1.0, 0.5);
+        // Unit input: x_hat_1 = 1; w[1][n] += 0.5 * 1 * (y^n - y^e); other rows unchanged.
+        for n in 0..4 {
+            let expected = before[4 + n] + 0.5 * (yn[n] - ye[n]);
+            assert!((asom.external_weights[4 + n] - expected).abs() < 1e-6);
+            assert_eq!(asom.external_weights[n], before[n]);
+        }
+    }
+
+    #[test]
+    fn euclidean_norms_stay_exact_through_updates() {
+        let (mut asom, _) = tiny(ExternalActivity::Euclidean);
+        let mut s = asom.start();
+        for t in 0..20 {
+            asom.train_step(&mut s, &[(t % 3) as f32 * 0.5, 0.2], 0.1, 1.0, 0.3);
+        }
+        let cached = asom.external_sq_norms.clone();
+        asom.refresh_derived();
+        for (a, b) in cached.iter().zip(&asom.external_sq_norms) {
+            assert!((a - b).abs() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn feedback_keeps_only_entries_above_the_threshold() {
+        let mut f = Feedback::default();
+        f.set_from(&[0.5, 0.001, 1.0, 0.0, -0.2], 0.01, 900);
+        assert_eq!(f.indices, vec![0, 2]);
+        f.set_from(&[0.5, 0.001, 1.0, 0.0, -0.2], 0.0, 900);
+        assert_eq!(f.indices, vec![0, 1, 2]);
+        // Capped: the two largest, in index order; the tie at 0.5 goes to the lower index.
+        f.set_from(&[0.5, 0.001, 1.0, 0.5, -0.2], 0.0, 2);
+        assert_eq!((f.indices.clone(), f.values.clone()), (vec![0, 2], vec![0.5, 1.0]));
+    }
+}

@@ -1,0 +1,601 @@
+//! The whole architecture: configured, fitted on labelled sequences, then used.
+//!
+//! `PipelineConfig::fit` runs the paper's two training phases: phase I trains the first layer
+//! (A-SOM, or the baseline's SOM) on every training frame; phase II turns each training
+//! sequence into its ordered vector and trains the SOM layer and the output layer together, in
+//! one epoch loop, as the author's code does (optionally also on trajectories whose end the
+//! A-SOM simulated, `som.simulated_training`). The fitted [`Pipeline`] recognises sequences and
+//! predicts the intended action from a prefix with the rest internally simulated.
+
+use serde::{Deserialize, Serialize};
+
+use crate::asom::{Asom, Trajectory};
+use crate::config::{Architecture, Embedding, Mirror, PipelineConfig, SomDistance};
+use crate::error::{ModelError, Result};
+use crate::map::Grid;
+use crate::metrics::Evaluation;
+use crate::ordered;
+use crate::output::OutputLayer;
+use crate::preprocess::{FrameMirror, Handedness, Preprocessor};
+use crate::reader::{SequenceReader, Side};
+use crate::rng::Rng;
+use crate::schedule::{DecayEvery, Decaying};
+use crate::sequence::{Dataset, LabelledSequence, Sequence};
+use crate::som::{Som, SomScratch};
+
+/// Independent random streams, so that e.g. changing the SOM layer's size does not change the
+/// A-SOM's initial weights. A new random draw gets a stream of its own (the next number),
+/// never a share of an existing one: models fitted before keep their weights bit for bit.
+const STREAM_FIRST_LAYER_INIT: u64 = 1;
+const STREAM_FIRST_LAYER_ORDER: u64 = 2;
+const STREAM_SOM_INIT: u64 = 3;
+const STREAM_OUTPUT_INIT: u64 = 4;
+const STREAM_SOM_ORDER: u64 = 5;
+
+/// The map that reads preprocessed frames.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub(crate) enum FirstLayer {
+    Asom(Asom),
+    Som(Som),
+}
+
+/// Which training phase a progress report is about.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// Phase I: the A-SOM (or the baseline's first SOM) on frames.
+    FirstLayer,
+    /// Phase II: the SOM layer and the output layer on ordered vectors.
+    SomAndOutput,
+}
+
+/// Reported after every epoch of training.
+#[derive(Clone, Copy, Debug)]
+pub struct Progress {
+    pub phase: Phase,
+    pub epoch: usize,
+    pub epochs: usize,
+}
+
+/// A decision and the output layer's score for every class (eq. 9 activities).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Recognition {
+    pub class: usize,
+    pub scores: Vec<f32>,
+}
+
+/// A recognition from a partly observed sequence, with the trajectory it was made from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Prediction {
+    pub recognition: Recognition,
+    pub trajectory: Trajectory,
+    /// The A-SOM's total activity (eq. 5) after the trajectory's last step, observed or
+    /// imagined: the map a trace shows. `None` for the SOM baseline.
+    pub activity: Option<Vec<f32>>,
+}
+
+/// A fitted model: every layer's weights plus what is needed to use and describe them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pipeline {
+    config: PipelineConfig,
+    class_names: Vec<String>,
+    preprocessor: Preprocessor,
+    first_layer: FirstLayer,
+    k_max: usize,
+    som: Som,
+    output: OutputLayer,
+    /// Extra readouts for partly simulated trajectories (`som.simulated_readouts`), in config
+    /// order.
+    simulated_readouts: Vec<SimulatedReadout>,
+    /// Mean number of usable frames of a training sequence: a live stream's default horizon.
+    mean_training_frames: f32,
+    /// The mirror a canonical-mirror model reads sequences through; derived from the
+    /// preprocessor, so not stored in files.
+    #[serde(skip)]
+    reading_mirror: Option<FrameMirror>,
+}
+
+/// A SOM layer and output layer trained on trajectories with `share` of their end simulated.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SimulatedReadout {
+    pub share: f32,
+    som: Som,
+    output: OutputLayer,
+}
+
+struct Rates {
+    alpha: Decaying,
+    rho: Decaying,
+    beta: Option<Decaying>,
+    every: DecayEvery,
+}
+
+impl Rates {
+    fn tick(&mut self, unit: DecayEvery) {
+        if unit == self.every {
+            self.alpha.advance();
+            self.rho.advance();
+            if let Some(b) = &mut self.beta {
+                b.advance();
+            }
+        }
+    }
+}
+
+impl PipelineConfig {
+    /// Fits every layer on a labelled dataset. Deterministic: the same config, data and seed
+    /// give the same model, bit for bit.
+    pub fn fit(&self, data: &Dataset, seed: u64, progress: &mut dyn FnMut(Progress)) -> Result<Pipeline> {
+        self.validate()?;
+        check_training_data(data)?;
+        let sequences: Vec<&Sequence> = data.sequences.iter().map(|s| &s.sequence).collect();
+        let preprocessor = Preprocessor::fit(&self.preprocess, &data.layout, &sequences)?;
+        let mut encoded: Vec<Vec<Vec<f32>>> =
+            sequences.iter().map(|s| preprocessor.encode(s)).collect::<Result<_>>()?;
+        let mut observed_labels: Vec<usize> = data.sequences.iter().map(|s| s.label).collect();
+        match (self.preprocess.mirror, preprocessor.frame_mirror()?) {
+            (Mirror::Augment, Some(mirror)) => {
+                let mirrored: Vec<Vec<Vec<f32>>> = encoded.iter().map(|frames| frames.iter().map(|f| mirror.apply(f)).collect()).collect();
+                encoded.extend(mirrored);
+                observed_labels.extend_from_within(..);
+            }
+            (Mirror::Canonical, Some(_)) => {
+                for frames in &mut encoded {
+                    let whole = frames.len();
+                    preprocessor.orient(frames, whole)?;
+                }
+            }
+            _ => {}
+        }
+        let dim = preprocessor.dim();
+
+        // Phase I.
+        let first_layer = self.fit_first_layer(&encoded, dim, seed, progress);
+        let trajectories: Vec<Vec<usize>> = encoded.iter().map(|frames| first_layer_winners(&first_layer, frames, 0)).collect();
+        let k_max = self.ordered.k_max.unwrap_or_else(|| ordered::k_max(trajectories.iter().map(|t| t.as_slice())));
+        let mut vectors: Vec<Vec<f32>> =
+            trajectories.iter().map(|t| ordered_vector(self.ordered.embedding, &first_layer, t, k_max)).collect();
+        let mut labels = observed_labels.clone();
+        if let FirstLayer::Asom(asom) = &first_layer {
+            for &fraction in &self.som.simulated_training {
+                vectors.extend(self.simulated_vectors(asom, &first_layer, &encoded, fraction, k_max));
+                labels.extend_from_slice(&observed_labels);
+            }
+        }
+
+        // Phase II: the paper's readout, then one per `simulated_readouts` share.
+        let som_input = ordered_dim(self.ordered.embedding, &first_layer, k_max);
+        let classes = data.class_names.len();
+        let readouts = 1 + if matches!(first_layer, FirstLayer::Asom(_)) { self.som.simulated_readouts.len() } else { 0 };
+        let mut report = |epoch: usize, readout: usize| {
+            let epochs = self.som.epochs * readouts;
+            progress(Progress { phase: Phase::SomAndOutput, epoch: readout * self.som.epochs + epoch, epochs });
+        };
+        let (som, output) = self.fit_readout(&vectors, &labels, classes, som_input, seed, &mut |e| report(e, 0));
+        let mut simulated_readouts = Vec::new();
+        if let FirstLayer::Asom(asom) = &first_layer {
+            for (r, &share) in self.som.simulated_readouts.iter().enumerate() {
+                let share_vectors = self.simulated_vectors(asom, &first_layer, &encoded, share, k_max);
+                let (som, output) = self.fit_readout(&share_vectors, &observed_labels, classes, som_input, seed, &mut |e| report(e, r + 1));
+                simulated_readouts.push(SimulatedReadout { share, som, output });
+            }
+        }
+
+        let mean_training_frames = encoded.iter().map(|e| e.len()).sum::<usize>() as f32 / encoded.len() as f32;
+        let reading_mirror = reading_mirror(&preprocessor)?;
+        Ok(Pipeline {
+            reading_mirror,
+            config: self.clone(),
+            class_names: data.class_names.clone(),
+            preprocessor,
+            first_layer,
+            k_max,
+            som,
+            output,
+            simulated_readouts,
+            mean_training_frames,
+        })
+    }
+
+    /// The ordered vector of every training sequence with `share` of its end simulated.
+    fn simulated_vectors(&self, asom: &Asom, first_layer: &FirstLayer, encoded: &[Vec<Vec<f32>>], share: f32, k_max: usize) -> Vec<Vec<f32>> {
+        encoded
+            .iter()
+            .map(|frames| {
+                let simulated = simulated_steps(frames.len(), share);
+                let winners = asom.run(&frames[..frames.len() - simulated], simulated, false).winners;
+                ordered_vector(self.ordered.embedding, first_layer, &winners, k_max)
+            })
+            .collect()
+    }
+
+    /// Layers 4 and 5 trained together in one epoch loop on ordered vectors, as the author's
+    /// code does. Every readout starts from the same seeded weights and order.
+    fn fit_readout(
+        &self,
+        vectors: &[Vec<f32>],
+        labels: &[usize],
+        classes: usize,
+        som_input: usize,
+        seed: u64,
+        progress: &mut dyn FnMut(usize),
+    ) -> (Som, OutputLayer) {
+        let s = &self.som;
+        let som_grid = Grid::new(s.rows, s.cols);
+        let mut som = Som::new(som_grid, som_input, s.sigma, s.s_exp, s.distance, &mut Rng::derive(seed, STREAM_SOM_INIT));
+        let mut output = OutputLayer::new(classes, som_grid.neurons(), &mut Rng::derive(seed, STREAM_OUTPUT_INIT));
+        let mut rates = Rates {
+            alpha: Decaying::new(s.alpha, self.decay.rule),
+            rho: Decaying::new(s.rho, self.decay.rule),
+            beta: None,
+            every: self.decay.every,
+        };
+        let mut order: Vec<usize> = (0..vectors.len()).collect();
+        let mut rng = Rng::derive(seed, STREAM_SOM_ORDER);
+        let mut scratch = SomScratch::default();
+        let mut activity = vec![0.0; som_grid.neurons()];
+        for epoch in 0..s.epochs {
+            rng.shuffle(&mut order);
+            for &i in &order {
+                som.train_step(&vectors[i], rates.alpha.value(), rates.rho.value(), &mut scratch);
+                som.activity(&vectors[i], &mut scratch, &mut activity);
+                unit_length(&mut activity);
+                output.train_step(&activity, labels[i], self.output.gamma);
+                rates.tick(DecayEvery::Step);
+            }
+            rates.tick(DecayEvery::Epoch);
+            progress(epoch + 1);
+        }
+        (som, output)
+    }
+
+    fn fit_first_layer(&self, encoded: &[Vec<Vec<f32>>], dim: usize, seed: u64, progress: &mut dyn FnMut(Progress)) -> FirstLayer {
+        let a = &self.asom;
+        let mut init = Rng::derive(seed, STREAM_FIRST_LAYER_INIT);
+        let mut order_rng = Rng::derive(seed, STREAM_FIRST_LAYER_ORDER);
+        let mut order: Vec<usize> = (0..encoded.len()).collect();
+        let mut rates = Rates {
+            alpha: Decaying::new(a.alpha, self.decay.rule),
+            rho: Decaying::new(a.rho, self.decay.rule),
+            beta: Some(Decaying::new(a.beta, self.decay.rule)),
+            every: self.decay.every,
+        };
+        let mut report = |epoch: usize| progress(Progress { phase: Phase::FirstLayer, epoch: epoch + 1, epochs: a.epochs });
+        match self.architecture {
+            Architecture::Asom => {
+                let mut asom = Asom::new(a, dim, &mut init);
+                let mut state = asom.start();
+                for epoch in 0..a.epochs {
+                    order_rng.shuffle(&mut order);
+                    for &i in &order {
+                        state.reset();
+                        for x in &encoded[i] {
+                            let beta = rates.beta.as_ref().map_or(0.0, |b| b.value());
+                            asom.train_step(&mut state, x, rates.alpha.value(), rates.rho.value(), beta);
+                            rates.tick(DecayEvery::Step);
+                        }
+                        asom.end_of_sequence();
+                    }
+                    rates.tick(DecayEvery::Epoch);
+                    report(epoch);
+                }
+                FirstLayer::Asom(asom)
+            }
+            Architecture::Som => {
+                // The baseline's first layer: eq. 2's squared distance on frames, Table 1's A-SOM column.
+                let grid = Grid::new(a.rows, a.cols);
+                let mut som = Som::new(grid, dim, a.sigma, a.s_exp, SomDistance::SquaredEuclidean, &mut init);
+                let mut scratch = SomScratch::default();
+                for epoch in 0..a.epochs {
+                    order_rng.shuffle(&mut order);
+                    for &i in &order {
+                        for x in &encoded[i] {
+                            som.train_step(x, rates.alpha.value(), rates.rho.value(), &mut scratch);
+                            rates.tick(DecayEvery::Step);
+                        }
+                    }
+                    rates.tick(DecayEvery::Epoch);
+                    report(epoch);
+                }
+                FirstLayer::Som(som)
+            }
+        }
+    }
+}
+
+/// Only canonical models mirror at recognition time; augmented ones learned both sides.
+fn reading_mirror(preprocessor: &Preprocessor) -> Result<Option<FrameMirror>> {
+    match preprocessor.config().mirror {
+        Mirror::Canonical => preprocessor.frame_mirror(),
+        Mirror::Off | Mirror::Augment => Ok(None),
+    }
+}
+
+fn check_training_data(data: &Dataset) -> Result<()> {
+    if data.sequences.is_empty() {
+        return Err(ModelError::InvalidTrainingData("no training sequences".into()));
+    }
+    if data.class_names.is_empty() {
+        return Err(ModelError::InvalidTrainingData("no class names".into()));
+    }
+    if let Some(s) = data.sequences.iter().find(|s| s.label >= data.class_names.len()) {
+        return Err(ModelError::InvalidTrainingData(format!(
+            "sequence {} has label {} but there are {} classes",
+            s.sequence.id,
+            s.label,
+            data.class_names.len()
+        )));
+    }
+    Ok(())
+}
+
+fn unit_length(v: &mut [f32]) {
+    let norm = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+    if norm > 0.0 {
+        for x in v.iter_mut() {
+            *x /= norm;
+        }
+    }
+}
+
+/// Table 3's cut: the last `fraction` of `frames` steps simulated, at least one observed.
+fn simulated_steps(frames: usize, fraction: f32) -> usize {
+    ((fraction * frames as f32).round() as usize).min(frames.saturating_sub(1))
+}
+
+/// The grid and the native weights (neuron-major) of the first layer.
+fn first_layer_map(layer: &FirstLayer) -> (Grid, &[f32], usize) {
+    match layer {
+        FirstLayer::Asom(a) => (a.grid(), a.native_weights(), a.native_dim()),
+        FirstLayer::Som(s) => (s.grid(), s.weights(), s.dim()),
+    }
+}
+
+/// Numbers per ordered vector: K_max activations of 2 (grid) or frame-dimension (posture).
+fn ordered_dim(embedding: Embedding, layer: &FirstLayer, k_max: usize) -> usize {
+    match embedding {
+        // Saturating: k_max may come from a model file that has not been validated yet.
+        Embedding::Grid => k_max.saturating_mul(2),
+        Embedding::Posture => first_layer_map(layer).2.saturating_mul(k_max),
+    }
+}
+
+/// Layer 3 on a first-layer winner trajectory, activations placed as configured.
+fn ordered_vector(embedding: Embedding, layer: &FirstLayer, winners: &[usize], k_max: usize) -> Vec<f32> {
+    let (grid, weights, dim) = first_layer_map(layer);
+    match embedding {
+        Embedding::Grid => ordered::ordered_vector(grid, winners, k_max),
+        Embedding::Posture => {
+            ordered::ordered_vector_with(winners, k_max, dim, |w, out| out.extend_from_slice(&weights[w * dim..(w + 1) * dim]))
+        }
+    }
+}
+
+fn first_layer_winners(layer: &FirstLayer, frames: &[Vec<f32>], simulate_steps: usize) -> Vec<usize> {
+    match layer {
+        FirstLayer::Asom(asom) => asom.run(frames, simulate_steps, false).winners,
+        FirstLayer::Som(som) => {
+            let mut scratch = SomScratch::default();
+            frames.iter().map(|x| som.winner(x, &mut scratch)).collect()
+        }
+    }
+}
+
+impl Pipeline {
+    pub fn config(&self) -> &PipelineConfig {
+        &self.config
+    }
+
+    pub fn class_names(&self) -> &[String] {
+        &self.class_names
+    }
+
+    pub fn preprocessor(&self) -> &Preprocessor {
+        &self.preprocessor
+    }
+
+    pub(crate) fn first_layer(&self) -> &FirstLayer {
+        &self.first_layer
+    }
+
+    /// The grid of the first layer (the A-SOM, or the baseline's first SOM): the map a
+    /// trajectory's winners index.
+    pub fn first_layer_grid(&self) -> Grid {
+        first_layer_map(&self.first_layer).0
+    }
+
+    /// Numbers per preprocessed frame: the first layer's (native) input dimension.
+    pub fn first_layer_dim(&self) -> usize {
+        first_layer_map(&self.first_layer).2
+    }
+
+    pub(crate) fn reading_mirror(&self) -> Option<&FrameMirror> {
+        self.reading_mirror.as_ref()
+    }
+
+    /// A reader for a live sequence, fed one captured frame at a time. A canonical-mirror
+    /// model's reader reads both sides (see [`crate::reader`]).
+    pub fn reader(&self) -> SequenceReader<'_> {
+        SequenceReader::new(self, if self.reading_mirror.is_some() { Side::Both } else { Side::Captured })
+    }
+
+    /// A reader that has read these encoded frames, the whole observed part of a sequence:
+    /// knowing it, a canonical-mirror model picks the side first and reads only that one.
+    fn read_observed(&self, frames: &[Vec<f32>]) -> SequenceReader<'_> {
+        let side = match &self.reading_mirror {
+            Some(mirror) if Handedness::of(mirror, frames).prefers_mirror() => Side::Mirrored,
+            _ => Side::Captured,
+        };
+        let mut reader = SequenceReader::new(self, side);
+        for frame in frames {
+            reader.push_encoded(frame);
+        }
+        reader
+    }
+
+    pub fn k_max(&self) -> usize {
+        self.k_max
+    }
+
+    pub fn mean_training_frames(&self) -> f32 {
+        self.mean_training_frames
+    }
+
+    /// The A-SOM, when the architecture has one.
+    pub fn asom(&self) -> Option<&Asom> {
+        match &self.first_layer {
+            FirstLayer::Asom(a) => Some(a),
+            FirstLayer::Som(_) => None,
+        }
+    }
+
+    /// The simulated share each readout was trained on: 0 (the paper's layers) first.
+    pub fn readout_shares(&self) -> Vec<f32> {
+        std::iter::once(0.0).chain(self.simulated_readouts.iter().map(|r| r.share)).collect()
+    }
+
+    /// The readout trained on the largest share not above `simulated_share` (the observed one
+    /// when none is): a readout reads trajectories at least as imagined as those it learned.
+    fn readout_for(&self, simulated_share: f32) -> (&Som, &OutputLayer) {
+        let mut best = (&self.som, &self.output);
+        let mut best_share = 0.0;
+        for r in &self.simulated_readouts {
+            if r.share <= simulated_share && r.share > best_share {
+                best = (&r.som, &r.output);
+                best_share = r.share;
+            }
+        }
+        best
+    }
+
+    /// Layers 3-5 on a first-layer winner trajectory whose first `observed` winners came from
+    /// native input and the rest from internal simulation.
+    pub fn classify_trajectory(&self, winners: &[usize], observed: usize) -> Recognition {
+        let vector = ordered_vector(self.config.ordered.embedding, &self.first_layer, winners, self.k_max);
+        let simulated = winners.len().saturating_sub(observed);
+        let share = if winners.is_empty() { 0.0 } else { simulated as f32 / winners.len() as f32 };
+        let (som, output) = self.readout_for(share);
+        let mut activity = vec![0.0; som.grid().neurons()];
+        som.activity(&vector, &mut SomScratch::default(), &mut activity);
+        unit_length(&mut activity);
+        let scores = output.activity(&activity);
+        let class = crate::map::argmax(&scores);
+        Recognition { class, scores }
+    }
+
+    /// Recognises a whole observed sequence.
+    pub fn recognise(&self, sequence: &Sequence) -> Result<Recognition> {
+        let frames = self.preprocessor.encode(sequence)?;
+        Ok(self.read_observed(&frames).finish().expect("encode yields at least one frame").recognition)
+    }
+
+    /// Predicts the intended action from the first `observed` usable frames of a sequence,
+    /// simulating `simulate_steps` more steps internally. Needs the A-SOM architecture.
+    pub fn predict_from_prefix(&self, sequence: &Sequence, observed: usize, simulate_steps: usize) -> Result<Prediction> {
+        self.asom().ok_or_else(|| ModelError::Unsupported("internal simulation (the SOM baseline has no feedback)".into()))?;
+        let frames = self.preprocessor.encode(sequence)?;
+        let observed = observed.clamp(1, frames.len());
+        Ok(self.read_observed(&frames[..observed]).simulate(simulate_steps).expect("at least one frame observed"))
+    }
+
+    /// Table 3's experiment on one sequence: the last `fraction` of its usable frames is
+    /// internally simulated instead of observed (at least one frame stays observed).
+    pub fn predict_with_simulated_fraction(&self, sequence: &Sequence, fraction: f32) -> Result<Prediction> {
+        if !(0.0..=1.0).contains(&fraction) {
+            return Err(ModelError::InvalidConfig {
+                field: "simulated fraction".into(),
+                reason: format!("{fraction} is outside [0, 1]"),
+            });
+        }
+        let frames = self.preprocessor.encode(sequence)?;
+        let simulated = simulated_steps(frames.len(), fraction);
+        if simulated > 0 && self.asom().is_none() {
+            return Err(ModelError::Unsupported("internal simulation (the SOM baseline has no feedback)".into()));
+        }
+        // Whether to mirror is decided on the observed frames alone.
+        let observed = frames.len() - simulated;
+        Ok(self.read_observed(&frames[..observed]).simulate(simulated).expect("at least one frame observed"))
+    }
+
+    /// Scores the pipeline on labelled sequences with `fraction` of each internally simulated.
+    pub fn evaluate(&self, sequences: &[LabelledSequence], fraction: f32) -> Result<Evaluation> {
+        let decisions = self.decide(sequences, fraction)?;
+        Ok(Evaluation::from_decisions(&self.class_names, &decisions, fraction))
+    }
+
+    /// (true label, predicted class) of every sequence with `fraction` of it simulated: what
+    /// an [`Evaluation`] is made of, for callers that pool or split the work.
+    pub fn decide(&self, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<(usize, usize)>> {
+        let mut decisions = Vec::with_capacity(sequences.len());
+        for s in sequences {
+            if s.label >= self.class_names.len() {
+                return Err(ModelError::InvalidSequence {
+                    sequence: s.sequence.id.clone(),
+                    reason: format!("label {} but the model knows {} classes", s.label, self.class_names.len()),
+                });
+            }
+            let p = self.predict_with_simulated_fraction(&s.sequence, fraction)?;
+            decisions.push((s.label, p.recognition.class));
+        }
+        Ok(decisions)
+    }
+
+    /// Checks that a decoded pipeline is internally consistent; rebuilds derived data.
+    pub(crate) fn check_and_refresh(&mut self) -> std::result::Result<(), String> {
+        self.config.validate().map_err(|e| e.to_string())?;
+        self.preprocessor.layout().validate().map_err(|e| e.to_string())?;
+        let dim = self.preprocessor.dim();
+        if dim == 0 || self.preprocessor.selected_joints().iter().any(|&j| j >= self.preprocessor.layout().joint_count()) {
+            return Err("preprocessor selects joints outside its layout".into());
+        }
+        self.reading_mirror = reading_mirror(&self.preprocessor).map_err(|e| e.to_string())?;
+        let first_grid = Grid::new(self.config.asom.rows, self.config.asom.cols);
+        match &mut self.first_layer {
+            FirstLayer::Asom(a) => {
+                a.check_and_refresh()?;
+                if a.native_dim() != dim || a.grid() != first_grid {
+                    return Err("A-SOM size does not match the preprocessing or the config".into());
+                }
+            }
+            FirstLayer::Som(s) => {
+                s.check("first-layer SOM")?;
+                if s.dim() != dim || s.grid() != first_grid {
+                    return Err("first-layer SOM size does not match the preprocessing or the config".into());
+                }
+            }
+        }
+        let expected_input = ordered_dim(self.config.ordered.embedding, &self.first_layer, self.k_max);
+        if self.k_max < 2 || self.som.dim() != expected_input {
+            return Err(format!("SOM layer input {} does not match K_max {} and the embedding", self.som.dim(), self.k_max));
+        }
+        let expected_shares: &[f32] = match self.first_layer {
+            FirstLayer::Asom(_) => &self.config.som.simulated_readouts,
+            FirstLayer::Som(_) => &[],
+        };
+        let shares: Vec<f32> = self.simulated_readouts.iter().map(|r| r.share).collect();
+        if shares != expected_shares {
+            return Err(format!("readouts for simulated shares {shares:?}, the config asks for {expected_shares:?}"));
+        }
+        let readouts = std::iter::once((0.0, &self.som, &self.output))
+            .chain(self.simulated_readouts.iter().map(|r| (r.share, &r.som, &r.output)));
+        for (share, som, output) in readouts {
+            som.check(&format!("SOM layer (share {share})"))?;
+            if som.dim() != expected_input || som.grid() != self.som.grid() {
+                return Err(format!("SOM layer (share {share}) is not the size of the first one"));
+            }
+            output.check()?;
+            if output.classes() != self.class_names.len() || output.dim() != som.grid().neurons() {
+                return Err(format!(
+                    "output layer (share {share}): {} neurons over {} inputs for {} classes and {} SOM neurons",
+                    output.classes(),
+                    output.dim(),
+                    self.class_names.len(),
+                    som.grid().neurons()
+                ));
+            }
+        }
+        if !(self.mean_training_frames.is_finite() && self.mean_training_frames > 0.0) {
+            return Err("mean training length is not a positive number".into());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,177 @@
+//! Reading one sequence frame by frame: the one door through which a live stream and the
+//! offline evaluation enter a fitted model, so that what the recognizer decides on a stream is
+//! what `asom eval` decides on the same frames by construction, not by a test holding two
+//! copies together.
+//!
+//! A [`SequenceReader`] carries what a sequence carries from frame to frame: the
+//! preprocessing state (smoothing, velocity, the last good body axes), the first layer's
+//! state (the A-SOM's fed-back activity, eq. 4's input) and the winners so far.
+//! [`SequenceReader::push`] advances it by one observed frame. [`SequenceReader::predict`]
+//! copies the A-SOM's state and lets it *imagine* the rest of the action up to a horizon
+//! (external input only), then classifies the whole winner trajectory with layers 3-5:
+//! the paper's intention prediction. [`SequenceReader::finish`] classifies what was observed.
+//!
+//! Canonical-mirror models (`preprocess.mirror = "canonical"`) read a sequence mirrored when
+//! its left side has moved further *so far*. A live reader cannot know what comes, so it reads
+//! both sides, each with its own A-SOM state, and every prediction takes the side the movement
+//! so far picks. Offline the observed part is known before reading, so [`Pipeline`] picks the
+//! side first and reads only that one: the same decision at half the cost.
+
+use glam::Vec3;
+
+use crate::asom::{AsomState, Trajectory};
+use crate::pipeline::{FirstLayer, Pipeline, Prediction};
+use crate::preprocess::{FrameEncoder, FrameMirror, FrameRejection, Handedness};
+use crate::som::SomScratch;
+
+/// Which way a reader reads its sequence.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Side {
+    /// As captured.
+    Captured,
+    /// Through the body's sagittal plane (canonical-mirror models only).
+    Mirrored,
+    /// Both, choosing at each prediction (live streams of canonical-mirror models).
+    Both,
+}
+
+/// One reading of the sequence through the first layer: its state and its winners.
+#[derive(Clone, Debug)]
+struct Track {
+    /// The A-SOM's state after the last observed frame (`None` for the SOM baseline).
+    asom_state: Option<AsomState>,
+    winners: Vec<usize>,
+}
+
+impl Track {
+    fn new(model: &Pipeline) -> Self {
+        Track { asom_state: model.asom().map(|a| a.start()), winners: Vec::new() }
+    }
+
+    /// One observed frame through the first layer (eq. 6's winner; the A-SOM's state advances).
+    fn observe(&mut self, model: &Pipeline, frame: &[f32], scratch: &mut SomScratch) {
+        let winner = match (model.first_layer(), self.asom_state.as_mut()) {
+            (FirstLayer::Asom(asom), Some(state)) => asom.observe(state, frame),
+            (FirstLayer::Som(som), _) => som.winner(frame, scratch),
+            (FirstLayer::Asom(_), None) => unreachable!("an A-SOM track starts with a state"),
+        };
+        self.winners.push(winner);
+    }
+}
+
+/// The mirrored reading of a canonical-mirror model, and what decides whether to use it.
+#[derive(Clone, Debug)]
+struct MirroredTrack<'m> {
+    mirror: &'m FrameMirror,
+    track: Track,
+    /// Kept only when both sides are read.
+    handedness: Option<Handedness>,
+}
+
+/// One sequence being read by a fitted [`Pipeline`]: frames in, predictions out.
+pub struct SequenceReader<'m> {
+    model: &'m Pipeline,
+    encoder: FrameEncoder<'m>,
+    /// The sequence as captured (`None` when only the mirror image is read).
+    captured: Option<Track>,
+    mirrored: Option<MirroredTrack<'m>>,
+    som_scratch: SomScratch,
+}
+
+impl<'m> SequenceReader<'m> {
+    pub(crate) fn new(model: &'m Pipeline, side: Side) -> Self {
+        let mirror = model.reading_mirror();
+        let (captured, mirrored) = match (side, mirror) {
+            (Side::Captured, _) | (_, None) => (true, None),
+            (Side::Mirrored, Some(m)) => (false, Some((m, None))),
+            (Side::Both, Some(m)) => (true, Some((m, Some(Handedness::default())))),
+        };
+        SequenceReader {
+            model,
+            encoder: model.preprocessor().encoder(),
+            captured: captured.then(|| Track::new(model)),
+            mirrored: mirrored.map(|(mirror, handedness)| MirroredTrack { mirror, track: Track::new(model), handedness }),
+            som_scratch: SomScratch::default(),
+        }
+    }
+
+    /// Reads the next captured frame (joints in the model's layout order). A rejected frame
+    /// changes nothing; [`FrameRejection::Degenerate`] (undefined body axes and no earlier good
+    /// frame) is the one a valid frame can meet.
+    pub fn push(&mut self, frame: &[Vec3]) -> Result<(), FrameRejection> {
+        let encoded = self.encoder.push(frame)?;
+        self.push_encoded(&encoded);
+        Ok(())
+    }
+
+    /// Reads a frame the preprocessing has already encoded.
+    pub(crate) fn push_encoded(&mut self, encoded: &[f32]) {
+        if let Some(track) = &mut self.captured {
+            track.observe(self.model, encoded, &mut self.som_scratch);
+        }
+        if let Some(m) = &mut self.mirrored {
+            if let Some(h) = &mut m.handedness {
+                h.push(m.mirror, encoded);
+            }
+            let image = m.mirror.apply(encoded);
+            m.track.observe(self.model, &image, &mut self.som_scratch);
+        }
+    }
+
+    /// The reading predictions use: the mirrored one when it is the only one or when the left
+    /// side has moved further so far.
+    fn track(&self) -> &Track {
+        match (&self.captured, &self.mirrored) {
+            (Some(captured), Some(m)) if m.handedness.as_ref().is_some_and(|h| !h.prefers_mirror()) => captured,
+            (_, Some(m)) => &m.track,
+            (Some(captured), None) => captured,
+            (None, None) => unreachable!("a reader reads at least one side"),
+        }
+    }
+
+    /// Frames observed so far (accepted by the preprocessing).
+    pub fn observed(&self) -> usize {
+        self.track().winners.len()
+    }
+
+    /// The first layer's winners of the observed frames, on the side predictions use.
+    pub fn observed_winners(&self) -> &[usize] {
+        &self.track().winners
+    }
+
+    /// The intended action: the observed winners continued by internal simulation until the
+    /// trajectory is `horizon` steps long, classified by layers 3-5 (the readout the
+    /// simulated share picks). The SOM baseline has no feedback: it classifies what it saw.
+    /// `None` before the first observed frame.
+    pub fn predict(&self, horizon: usize) -> Option<Prediction> {
+        self.simulate(horizon.saturating_sub(self.observed()))
+    }
+
+    /// The recognition of what was observed, nothing simulated. `None` before the first
+    /// observed frame.
+    pub fn finish(&self) -> Option<Prediction> {
+        self.simulate(0)
+    }
+
+    /// The observed winners followed by `steps` steps of internal simulation (A-SOM only),
+    /// classified; the reader's own state is left as it was.
+    pub(crate) fn simulate(&self, steps: usize) -> Option<Prediction> {
+        let track = self.track();
+        if track.winners.is_empty() {
+            return None;
+        }
+        let observed = track.winners.len();
+        let mut winners = track.winners.clone();
+        let mut activity = None;
+        if let (Some(asom), Some(state)) = (self.model.asom(), &track.asom_state) {
+            let mut imagined = state.clone();
+            winners.reserve(steps);
+            for _ in 0..steps {
+                winners.push(asom.imagine(&mut imagined));
+            }
+            activity = Some(imagined.total);
+        }
+        let recognition = self.model.classify_trajectory(&winners, observed);
+        Some(Prediction { recognition, trajectory: Trajectory { winners, observed, activities: Vec::new() }, activity })
+    }
+}
