@@ -32,6 +32,9 @@ enum Command {
     Train(cli::train::TrainArgs),
     /// Score a model file, optionally with part of each sequence internally simulated.
     Eval(cli::train::EvalArgs),
+    /// Write continuous test streams (no START / END; every frame labelled with its action or
+    /// none) as JSON Lines: synthetic performers, or a dataset's test subjects back to back.
+    Streams(cli::continuous::StreamsArgs),
     /// Run the paper's experiments (Tables 2 and 3) on the real datasets.
     Reproduce(cli::reproduce::ReproduceArgs),
     /// Describe a model file.
@@ -81,6 +84,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => cli::train::eval(args),
         Command::Info(args) => cli::train::info(args),
         Command::Reproduce(args) => cli::reproduce::run(args),
+        Command::Streams(args) => cli::continuous::streams(args),
         Command::Recognizer(args) => asom_recognizer::run(args.clone()),
         Command::Ingest(args) => asom_ingest::run(args.clone()),
         Command::Watch(args) => cli::consumers::watch(args),

@@ -199,7 +199,7 @@ fn total_frames() -> u64 {
         split: asom_data::select::SplitArg::CrossSubject,
         split_seed: 1,
         test_subjects: vec![4],
-        synthetic: asom_data::select::SyntheticArgs { data_seed: 7, subjects: 4, repetitions: 3 },
+        synthetic: asom_data::select::SyntheticArgs { data_seed: 7, subjects: 4, repetitions: 3, continuous_streams: 2 },
     };
     args.train_test().unwrap().1.frame_count() as u64
 }
@@ -290,8 +290,10 @@ fn bad_frames_and_payloads_are_counted_while_other_streams_carry_on() {
     assert!(record.wait_exit(Duration::from_secs(10)).success());
     let all = finals(&out);
     assert_matches_offline(&all, 0);
-    // Stream 904 was still open at shutdown: it gets its final recognition too.
-    assert!(all.iter().any(|p| p["stream_id"] == 904 && p["kind"] == "final_expired"), "no final for the open stream");
+    // Stream 904 has no START / END: a continuous stream, whose two accepted frames never
+    // moved. No action began in it, so shutdown has no final to give it (before continuous
+    // streams, it got one for the "sequence" of its two frames).
+    assert!(!all.iter().any(|p| p["stream_id"] == 904), "a final for a stream in which no action began");
 }
 
 #[test]

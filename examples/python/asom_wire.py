@@ -7,7 +7,9 @@ import struct
 MAX_JOINTS = 33
 START, END = 1, 2
 LAYOUTS = {"kinect-v1": (1, 20), "kinect-v2": (2, 25), "azure-kinect": (3, 32), "mediapipe-pose": (4, 33), "florence": (5, 15)}
-KINDS = ["partial", "final_end", "final_expired", "final_source_stopped", "final_length_cap"]
+KINDS = ["partial", "final_end", "final_expired", "final_source_stopped", "final_length_cap", "final_segment"]
+# Prediction v2: what the stream is doing.
+STATES = ["action", "unknown", "no_action"]
 MAX_PAYLOAD = 4 << 20
 
 
@@ -89,6 +91,12 @@ def decode_prediction(data: bytes) -> dict:
     p["action_name"] = r.string()
     p["scores"] = r.vec(r.f32, 4)
     p.update(true_label=r.i32(), model_id=r.u64(), capture_time_ns=r.u64(), received_time_ns=r.u64(), published_time_ns=r.u64())
+    # v2 (asom.Prediction.v2): the stream's state and the segment the prediction belongs to.
+    state = r.u32()
+    if state >= len(STATES):
+        raise ValueError(f"unknown activity state {state}")
+    p["state"] = STATES[state]
+    p.update(confidence=r.f32(), segment_id=r.u64(), segment_onset_sequence=r.u64(), segment_onset_time_ns=r.u64())
     r.end()
     return p
 

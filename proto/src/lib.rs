@@ -24,6 +24,7 @@ pub use frame::{FrameError, IngestEvent, IngestEventKind, SkeletonFrame, MAX_JOI
 pub use keys::{KeyError, Keys};
 pub use layout::LayoutId;
 pub use message::{
+    ActivityState,
     Counters, ModelInfo, Prediction, PredictionKind, RecognizerStatus, SimulatedTrace, StreamStatus,
 };
 

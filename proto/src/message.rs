@@ -19,6 +19,24 @@ pub enum PredictionKind {
     /// The sequence reached the recognizer's length cap without an END (continuous capture):
     /// it is recognised, and the stream goes on as a new sequence.
     FinalLengthCap,
+    /// v2: an action found in a continuous stream (no START / END) ended: its final
+    /// recognition; the stream goes on.
+    FinalSegment,
+}
+
+/// v2: what a stream is doing at a prediction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ActivityState {
+    /// An action of the model's classes (`action` names it).
+    #[default]
+    Action,
+    /// Inside an action, but no class leads by the model's `segment.unknown_below`: an
+    /// action the model does not know, or one too early to tell (`action` is the best guess).
+    Unknown,
+    /// No action (between the actions of a continuous stream): `action` is `u32::MAX`,
+    /// `action_name` empty, `scores` empty.
+    NoAction,
 }
 
 impl PredictionKind {
@@ -56,6 +74,16 @@ pub struct Prediction {
     pub capture_time_ns: u64,
     pub received_time_ns: u64,
     pub published_time_ns: u64,
+    /// v2: an action, an unknown action, or none.
+    pub state: ActivityState,
+    /// v2: how far the best class's score leads the second best (0 for no action).
+    pub confidence: f32,
+    /// v2: the action segment (continuous streams) or sequence (START ... END) this belongs
+    /// to, numbered from 1 per stream; 0: none (no action).
+    pub segment_id: u64,
+    /// v2: the sequence number and capture time of the segment's first frame (0 for none).
+    pub segment_onset_sequence: u64,
+    pub segment_onset_time_ns: u64,
 }
 
 /// The winner trajectory behind a prediction: where on the A-SOM the observed frames went,
@@ -172,6 +200,11 @@ mod tests {
             capture_time_ns: 8,
             received_time_ns: 9,
             published_time_ns: 10,
+            state: Default::default(),
+            confidence: 0.0,
+            segment_id: 0,
+            segment_onset_sequence: 0,
+            segment_onset_time_ns: 0,
         }
     }
 
@@ -194,6 +227,12 @@ mod tests {
         expected.extend((-1.0f32).to_le_bytes());
         expected.extend((-1i32).to_le_bytes());
         for v in [7u64, 8, 9, 10] {
+            expected.extend(v.to_le_bytes());
+        }
+        // v2: state (Action is variant 0), confidence, segment id, onset sequence and time.
+        expected.extend(0u32.to_le_bytes());
+        expected.extend(0.0f32.to_le_bytes());
+        for v in [0u64, 0, 0] {
             expected.extend(v.to_le_bytes());
         }
         assert_eq!(bytes, expected);
@@ -264,5 +303,36 @@ mod tests {
         assert!(decode::<Prediction>(b"{not json", WireFormat::Json).is_err());
         let big = vec![0u8; crate::codec::MAX_PAYLOAD_BYTES + 1];
         assert!(matches!(decode::<Prediction>(&big, WireFormat::Bincode), Err(DecodeError::TooLarge(_))));
+    }
+
+    #[test]
+    fn the_worked_example_in_the_wire_docs_is_what_bincode_writes() {
+        let p = Prediction {
+            stream_id: 3,
+            body_id: 1,
+            frame_sequence: 42,
+            kind: PredictionKind::FinalSegment,
+            frames_observed: 20,
+            frames_simulated: 0,
+            simulated_fraction: 0.0,
+            action: 2,
+            action_name: "clap".into(),
+            scores: vec![0.75, 0.25],
+            true_label: -1,
+            model_id: 7,
+            capture_time_ns: 1000,
+            received_time_ns: 2000,
+            published_time_ns: 3000,
+            state: ActivityState::Action,
+            confidence: 0.5,
+            segment_id: 2,
+            segment_onset_sequence: 30,
+            segment_onset_time_ns: 900,
+        };
+        let bytes = crate::encode(&p, crate::WireFormat::Bincode);
+        let hex: Vec<String> = bytes.chunks(16).map(|line| line.iter().map(|b| format!("{b:02x}")).collect::<Vec<_>>().join(" ")).collect();
+        let docs = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/wire-format.md")).unwrap();
+        assert!(docs.contains(&hex.join("\n")), "docs/wire-format.md's worked example should read:\n{}", hex.join("\n"));
+        assert_eq!(crate::decode::<Prediction>(&bytes, crate::WireFormat::Bincode).unwrap(), p);
     }
 }

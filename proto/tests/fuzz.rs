@@ -24,6 +24,11 @@ fn prediction() -> Prediction {
         capture_time_ns: 1,
         received_time_ns: 2,
         published_time_ns: 3,
+        state: Default::default(),
+        confidence: 0.0,
+        segment_id: 0,
+        segment_onset_sequence: 0,
+        segment_onset_time_ns: 0,
     }
 }
 

@@ -304,8 +304,9 @@ impl WatchState {
             PredictionKind::FinalSourceStopped => ", capture stopped".into(),
             PredictionKind::FinalLengthCap => ", length cap".into(),
             PredictionKind::Partial => ", partial".into(),
+            PredictionKind::FinalSegment => format!(", an action found from frame {}", p.segment_onset_sequence),
         };
-        format!("stream {:>4}: {} after {} frames{how}{truth}", p.stream_id, p.action_name, p.frames_observed)
+        format!("stream {:>4}: {} after {} frames{how}{truth}", p.stream_id, shown_action(p), p.frames_observed)
     }
 
     fn render(&self, rows: usize) -> String {
@@ -325,7 +326,7 @@ impl WatchState {
             };
             s.push_str(&format!(
                 "{:>8}  {:<16} {:>6.3} {:>9} {:>7}  {:<10} {:<16}\n",
-                p.stream_id, p.action_name, score, p.frames_observed, p.frames_simulated, kind, truth
+                p.stream_id, shown_action(p), score, p.frames_observed, p.frames_simulated, kind, truth
             ));
         }
         s.push_str(&format!("\n{}\n", self.summary()));
@@ -453,4 +454,13 @@ pub fn status(args: &StatusArgs) -> Result<()> {
     })?;
     anyhow::ensure!(!answers.is_empty(), "no recognizer answered on {} within {} s", keys.all_recognizer_status(), args.timeout);
     super::print_json(&answers)
+}
+
+/// The action a prediction names, or what the stream is doing when it names none.
+fn shown_action(p: &Prediction) -> String {
+    match p.state {
+        asom_proto::ActivityState::Action => p.action_name.clone(),
+        asom_proto::ActivityState::Unknown => format!("unknown ({}?)", p.action_name),
+        asom_proto::ActivityState::NoAction => "no action".into(),
+    }
 }

@@ -1,6 +1,7 @@
 //! The `asom` command line: one module per subcommand.
 
 pub mod consumers;
+pub mod continuous;
 pub mod demo;
 pub mod live;
 pub mod loadtest;

@@ -54,8 +54,18 @@ pub struct EvalArgs {
     pub data: DataArgs,
     /// Write every test sequence's decision as JSON Lines (sequence index, id, truth,
     /// prediction per simulated percentage): what a replay through the recognizer must match.
+    /// With --continuous: every frame's answer and every segment found.
     #[arg(long)]
     pub decisions: Option<PathBuf>,
+    /// Score continuous test streams nobody cut into sequences (a file of streams, see
+    /// docs/data-formats.md; or the test subjects of a dataset played back to back): actions
+    /// are found online, each predicted from its own onset, "no action" between them.
+    #[arg(long)]
+    pub continuous: bool,
+    /// With --continuous: frames an action is assumed to last, as the recognizer's --horizon
+    /// (default: the model's mean training length).
+    #[arg(long)]
+    pub horizon: Option<u32>,
     /// Print the evaluations as JSON on stdout.
     #[arg(long)]
     pub json: bool,
@@ -139,6 +149,9 @@ pub fn train(args: &TrainArgs) -> Result<()> {
 
 pub fn eval(args: &EvalArgs) -> Result<()> {
     let pipeline = Pipeline::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
+    if args.continuous {
+        return super::continuous::eval(args, &pipeline);
+    }
     let (_, test) = args.data.train_test()?;
     anyhow::ensure!(!test.sequences.is_empty(), "the split leaves no test sequence");
     anyhow::ensure!(

@@ -11,7 +11,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-use asom_model::sequence::{Dataset, LabelledSequence, Sequence};
+use asom_model::sequence::{ContinuousDataset, ContinuousStream, Dataset, LabelledSequence, Sequence};
 use asom_model::JointLayout;
 use glam::Vec3;
 use serde::Deserialize;
@@ -40,6 +40,15 @@ struct Row {
 
 /// Parses JSON Lines text; `source` names the file in errors.
 pub fn parse_jsonl(text: &str, source: &str) -> Result<(Dataset, LoadReport), LoadError> {
+    assemble(jsonl_rows(text, source)?, source)
+}
+
+/// Parses CSV text with a header row; `source` names the file in errors.
+pub fn parse_csv(text: &str, source: &str) -> Result<(Dataset, LoadReport), LoadError> {
+    assemble(csv_rows(text, source)?, source)
+}
+
+fn jsonl_rows(text: &str, source: &str) -> Result<Vec<(usize, Row)>, LoadError> {
     let mut rows = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
@@ -57,11 +66,10 @@ pub fn parse_jsonl(text: &str, source: &str) -> Result<(Dataset, LoadReport), Lo
             joints: f.joints.iter().map(|&[x, y, z]| Vec3::new(x, y, z)).collect(),
         }));
     }
-    assemble(rows, source)
+    Ok(rows)
 }
 
-/// Parses CSV text with a header row; `source` names the file in errors.
-pub fn parse_csv(text: &str, source: &str) -> Result<(Dataset, LoadReport), LoadError> {
+fn csv_rows(text: &str, source: &str) -> Result<Vec<(usize, Row)>, LoadError> {
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
     let malformed = |line: usize, reason: String| LoadError::Malformed { location: format!("{source}:{line}"), reason };
     let Some((header_index, header)) = lines.next() else {
@@ -98,29 +106,41 @@ pub fn parse_csv(text: &str, source: &str) -> Result<(Dataset, LoadReport), Load
             joints: positions,
         }));
     }
-    assemble(rows, source)
+    Ok(rows)
 }
 
-fn assemble(rows: Vec<(usize, Row)>, source: &str) -> Result<(Dataset, LoadReport), LoadError> {
+/// The layout every row names, checked on each row with its joints.
+fn common_layout(rows: &[(usize, Row)], source: &str) -> Result<JointLayout, LoadError> {
     let malformed = |line: usize, reason: String| LoadError::Malformed { location: format!("{source}:{line}"), reason };
     let Some((_, first)) = rows.first() else {
         return Err(LoadError::Malformed { location: source.to_string(), reason: "no frames".into() });
     };
     let layout = JointLayout::builtin(&first.layout)
         .ok_or_else(|| malformed(rows[0].0, format!("unknown layout {:?} (known: kinect-v1, florence)", first.layout)))?;
+    for (line, row) in rows {
+        if row.layout != layout.name {
+            return Err(malformed(*line, format!("layout {:?}, earlier rows use {:?}", row.layout, layout.name)));
+        }
+        if row.joints.len() != layout.joint_count() {
+            return Err(malformed(*line, format!("{} joints, layout {} has {}", row.joints.len(), layout.name, layout.joint_count())));
+        }
+        if let Some(j) = row.joints.iter().position(|p| !p.is_finite()) {
+            return Err(malformed(*line, format!("joint {j} is not finite")));
+        }
+    }
+    Ok(layout)
+}
+
+fn assemble(rows: Vec<(usize, Row)>, source: &str) -> Result<(Dataset, LoadReport), LoadError> {
+    let malformed = |line: usize, reason: String| LoadError::Malformed { location: format!("{source}:{line}"), reason };
+    let layout = common_layout(&rows, source)?;
     let class_names: Vec<String> = rows.iter().map(|(_, r)| r.label.clone()).collect::<BTreeSet<_>>().into_iter().collect();
     let mut report = LoadReport { files_read: 1, ..Default::default() };
     let mut order: Vec<String> = Vec::new();
     let mut by_id: BTreeMap<String, LabelledSequence> = BTreeMap::new();
     for (line, row) in rows {
-        if row.layout != layout.name {
-            return Err(malformed(line, format!("layout {:?}, earlier rows use {:?}", row.layout, layout.name)));
-        }
-        if row.joints.len() != layout.joint_count() {
-            return Err(malformed(line, format!("{} joints, layout {} has {}", row.joints.len(), layout.name, layout.joint_count())));
-        }
-        if let Some(j) = row.joints.iter().position(|p| !p.is_finite()) {
-            return Err(malformed(line, format!("joint {j} is not finite")));
+        if row.label.is_empty() {
+            return Err(malformed(line, "empty label: a sequence names its action (empty labels are for continuous streams, asom eval --continuous)".into()));
         }
         let label = class_names.iter().position(|c| *c == row.label).expect("collected above");
         let entry = by_id.entry(row.sequence.clone()).or_insert_with(|| {
@@ -213,4 +233,71 @@ mod tests {
         assert!(parse_csv(&short, "r.csv").unwrap_err().to_string().contains("cells"));
         assert!(parse_csv("a,b\n", "r.csv").unwrap_err().to_string().contains("header"));
     }
+}
+
+/// Loads a `.csv` or `.jsonl` file of continuous streams: the same rows, one `sequence` per
+/// stream in frame order, `label` the action each frame belongs to and empty for frames that
+/// belong to none.
+pub fn load_continuous(path: &Path) -> Result<(ContinuousDataset, LoadReport), LoadError> {
+    let text = std::fs::read_to_string(path).map_err(|e| LoadError::io(path, e))?;
+    let source = path.display().to_string();
+    let rows = match path.extension().and_then(|e| e.to_str()) {
+        Some("csv") => csv_rows(&text, &source)?,
+        _ => jsonl_rows(&text, &source)?,
+    };
+    assemble_continuous(rows, &source)
+}
+
+/// Parses JSON Lines text of continuous streams; `source` names the file in errors.
+pub fn parse_continuous_jsonl(text: &str, source: &str) -> Result<(ContinuousDataset, LoadReport), LoadError> {
+    assemble_continuous(jsonl_rows(text, source)?, source)
+}
+
+fn assemble_continuous(rows: Vec<(usize, Row)>, source: &str) -> Result<(ContinuousDataset, LoadReport), LoadError> {
+    let malformed = |line: usize, reason: String| LoadError::Malformed { location: format!("{source}:{line}"), reason };
+    let layout = common_layout(&rows, source)?;
+    let class_names: Vec<String> =
+        rows.iter().filter(|(_, r)| !r.label.is_empty()).map(|(_, r)| r.label.clone()).collect::<BTreeSet<_>>().into_iter().collect();
+    let mut report = LoadReport { files_read: 1, ..Default::default() };
+    let mut order: Vec<String> = Vec::new();
+    let mut by_id: BTreeMap<String, ContinuousStream> = BTreeMap::new();
+    for (line, row) in rows {
+        let label = (!row.label.is_empty()).then(|| class_names.iter().position(|c| *c == row.label).expect("collected above"));
+        let entry = by_id.entry(row.sequence.clone()).or_insert_with(|| {
+            order.push(row.sequence.clone());
+            ContinuousStream { id: row.sequence.clone(), subject: row.subject, frames: Vec::new(), labels: Vec::new() }
+        });
+        if entry.subject != row.subject {
+            return Err(malformed(line, format!("stream {:?} changes subject", row.sequence)));
+        }
+        // An untracked frame (all joints at the origin) is not a frame of the stream.
+        if row.joints.iter().all(|p| *p == Vec3::ZERO) {
+            report.zero_frames_dropped += 1;
+        } else {
+            entry.frames.push(row.joints);
+            entry.labels.push(label);
+        }
+    }
+    let streams: Vec<ContinuousStream> = order.into_iter().filter_map(|id| by_id.remove(&id)).filter(|s| !s.frames.is_empty()).collect();
+    report.sequences_kept = streams.len();
+    report.frames_kept = streams.iter().map(|s| s.frames.len()).sum();
+    let name = Path::new(source).file_stem().map_or("streams".into(), |s| s.to_string_lossy().into_owned());
+    Ok((ContinuousDataset { name, layout, class_names, streams }, report))
+}
+
+/// Writes continuous streams as JSON Lines in this format (`label` empty for no action).
+pub fn write_continuous_jsonl(data: &ContinuousDataset, out: &mut dyn std::io::Write) -> std::io::Result<()> {
+    for stream in &data.streams {
+        for (frame, label) in stream.frames.iter().zip(&stream.labels) {
+            let line = serde_json::json!({
+                "sequence": stream.id,
+                "label": label.map_or("", |l| data.class_names[l].as_str()),
+                "subject": stream.subject,
+                "layout": data.layout.name,
+                "joints": frame.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
+            });
+            writeln!(out, "{line}")?;
+        }
+    }
+    Ok(())
 }

@@ -5,6 +5,7 @@
 //! and (re-exported from `asom-synth`) the seeded synthetic action generator. No model code
 //! here: loaders produce `asom_model::Dataset`s.
 
+pub mod continuous;
 pub mod florence;
 pub mod generic;
 pub mod msr;

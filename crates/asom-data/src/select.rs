@@ -8,7 +8,7 @@ use crate::msr::{self, Coordinates, Subset};
 use crate::protocol::{self, Split};
 use crate::synth::{self, SynthConfig};
 use crate::{florence, generic, LoadError};
-use asom_model::Dataset;
+use asom_model::{ContinuousDataset, Dataset};
 use clap::{Args, ValueEnum};
 use tracing::{info, warn};
 
@@ -25,6 +25,8 @@ pub enum SelectError {
     Empty(String),
     #[error("the split leaves no training sequence")]
     NoTraining,
+    #[error("continuous streams: {0}")]
+    Continuous(String),
 }
 
 type Result<T> = std::result::Result<T, SelectError>;
@@ -86,6 +88,9 @@ pub struct SyntheticArgs {
     /// Repetitions of each action per subject.
     #[arg(long, default_value_t = 3)]
     pub repetitions: u32,
+    /// Continuous streams per test subject (`--continuous` on the synthetic actions).
+    #[arg(long, default_value_t = 2)]
+    pub continuous_streams: u32,
 }
 
 impl SyntheticArgs {
@@ -177,6 +182,50 @@ impl DataArgs {
             return Err(SelectError::NoTraining);
         }
         Ok((data.subset(&split.train), data.subset(&split.test)))
+    }
+}
+
+impl DataArgs {
+    /// The continuous test streams the flags ask for: a `.csv` / `.jsonl` file of continuous
+    /// streams (split by subject: `--split all`, or `cross-subject` with `--test-subjects`);
+    /// continuous synthetic performers of the test subjects; or the test subjects' sequences
+    /// of a benchmark joined back to back ([`crate::continuous`], seeded by `--split-seed`).
+    pub fn continuous_test(&self) -> Result<ContinuousDataset> {
+        let file = self.dataset.ends_with(".csv") || self.dataset.ends_with(".jsonl") || self.dataset.ends_with(".ndjson");
+        let data = if file {
+            let (mut data, report) = generic::load_continuous(Path::new(&self.dataset))
+                .map_err(|source| SelectError::Load { dataset: self.dataset.clone(), source })?;
+            eprintln!("{}: {} streams; {}", data.name, data.streams.len(), report.summary_lines().join("; "));
+            match self.split {
+                SplitArg::All => {}
+                SplitArg::CrossSubject if !self.test_subjects.is_empty() => data.streams.retain(|s| self.test_subjects.contains(&s.subject)),
+                SplitArg::CrossSubject => {
+                    return Err(SelectError::Continuous("a file of streams splits by --test-subjects, or use --split all".into()))
+                }
+                SplitArg::Paper => return Err(SelectError::Continuous("the paper's split draws sequences, not streams: use --split all or cross-subject".into())),
+            }
+            data
+        } else {
+            if self.split == SplitArg::Paper {
+                return Err(SelectError::Continuous("the paper's split puts a subject in training and test alike: use --split cross-subject".into()));
+            }
+            let all = self.load()?;
+            let test = all.subset(&self.split_of(&all).test);
+            if self.dataset == "synthetic" {
+                let mut subjects: Vec<u32> = test.sequences.iter().map(|s| s.subject).collect();
+                subjects.sort_unstable();
+                subjects.dedup();
+                let continuous = synth::continuous::ContinuousConfig::default();
+                synth::continuous::dataset(&self.synthetic.config(), &continuous, &subjects, self.synthetic.continuous_streams)
+            } else {
+                crate::continuous::join_by_subject(&test, self.split_seed)
+            }
+        };
+        if data.streams.is_empty() {
+            return Err(SelectError::Continuous(format!("{} holds no stream to test", data.name)));
+        }
+        info!(dataset = %data.name, streams = data.streams.len(), "continuous streams");
+        Ok(data)
     }
 }
 

@@ -301,6 +301,87 @@ pub struct DecayConfig {
     pub every: DecayEvery,
 }
 
+/// Finding actions in a continuous stream nobody cut into sequences (not in the paper, whose
+/// sequences are cut by hand): a causal motion-energy detector. The energy of a frame is how
+/// far the joints moved about the body's centroid over the last `energy_frames` frames
+/// (camera space, both ends averaged over 3 frames); thresholds are relative to the median
+/// energy of the training frames.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SegmentConfig {
+    /// Frames the motion energy is measured over.
+    pub energy_frames: usize,
+    /// An action begins when the energy stays above `onset` x the training median for
+    /// `onset_frames` frames: the detector's look-ahead, in frames.
+    pub onset: f32,
+    pub onset_frames: usize,
+    /// The segment starts this many frames before that run (its quiet beginning, as training
+    /// sequences have one).
+    pub pre_roll: usize,
+    /// It ends when the energy stays below `offset` x the training median for
+    /// `offset_frames` frames.
+    pub offset: f32,
+    pub offset_frames: usize,
+    /// A segment this many times the mean training length ends; the next begins if the
+    /// motion goes on.
+    pub max_length: f32,
+    /// A segment that ends shorter than this share of the mean training length was no action.
+    pub min_length: f32,
+    /// Ground-plane travel of the body's centroid over `energy_frames` (metres) above which
+    /// the person is walking through, not acting: nothing begins then (0: off).
+    pub walking_metres: f32,
+    /// Below this confidence (the margin between the two best output activities, eq. 9) the
+    /// action of a segment is "unknown": chosen on validation subjects.
+    pub unknown_below: f32,
+}
+
+impl SegmentConfig {
+    fn validate(&self) -> Result<()> {
+        let g = self;
+        for (field, frames) in [("segment.energy_frames", g.energy_frames), ("segment.onset_frames", g.onset_frames), ("segment.offset_frames", g.offset_frames)] {
+            if !(1..=300).contains(&frames) {
+                return Err(invalid_config(field, format!("{frames} must be between 1 and 300 frames")));
+            }
+        }
+        if g.pre_roll > 300 {
+            return Err(invalid_config("segment.pre_roll", format!("{} must be at most 300 frames", g.pre_roll)));
+        }
+        positive("segment.onset", g.onset)?;
+        positive("segment.offset", g.offset)?;
+        if g.offset > g.onset {
+            return Err(invalid_config("segment.offset", format!("{} is above segment.onset {}: a segment would end as it begins", g.offset, g.onset)));
+        }
+        positive("segment.max_length", g.max_length)?;
+        if !(g.min_length.is_finite() && g.min_length >= 0.0 && g.min_length < g.max_length) {
+            return Err(invalid_config("segment.min_length", format!("{} must be within [0, segment.max_length)", g.min_length)));
+        }
+        if !(g.walking_metres.is_finite() && g.walking_metres >= 0.0) {
+            return Err(invalid_config("segment.walking_metres", format!("{} must be a finite number >= 0", g.walking_metres)));
+        }
+        if !(g.unknown_below.is_finite() && (0.0..=2.0).contains(&g.unknown_below)) {
+            return Err(invalid_config("segment.unknown_below", format!("{} must be within [0, 2] (a margin of cosine activities)", g.unknown_below)));
+        }
+        Ok(())
+    }
+}
+
+impl Default for SegmentConfig {
+    fn default() -> Self {
+        SegmentConfig {
+            energy_frames: 6,
+            onset: 0.9,
+            onset_frames: 3,
+            pre_roll: 6,
+            offset: 0.3,
+            offset_frames: 3,
+            max_length: 2.5,
+            min_length: 0.25,
+            walking_metres: 0.08,
+            unknown_below: 0.0,
+        }
+    }
+}
+
 /// Everything that defines a pipeline before it sees data.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -312,6 +393,7 @@ pub struct PipelineConfig {
     pub som: SomConfig,
     pub output: OutputConfig,
     pub decay: DecayConfig,
+    pub segment: SegmentConfig,
 }
 
 fn positive(field: &str, value: f32) -> Result<()> {
@@ -413,7 +495,7 @@ impl PipelineConfig {
             }
         }
         positive("output.gamma", self.output.gamma)?;
-        Ok(())
+        self.segment.validate()
     }
 }
 

@@ -14,7 +14,8 @@
 //! [`pipeline::Pipeline`], which recognises sequences, predicts from prefixes with the rest
 //! internally simulated, and saves itself as a versioned, checksummed [`model_file`]. Every
 //! use of a fitted model, live or offline, reads sequences through one [`reader`], so a
-//! stream and a file of the same frames get the same decisions.
+//! stream and a file of the same frames get the same decisions; [`segment`] finds the actions
+//! of a continuous stream (no START / END) and reads each through its own reader.
 
 pub mod asom;
 pub mod config;
@@ -30,6 +31,7 @@ pub mod preprocess;
 pub mod reader;
 pub mod rng;
 pub mod schedule;
+pub mod segment;
 pub mod sequence;
 pub mod som;
 
@@ -38,6 +40,7 @@ pub use error::{ModelError, ModelFileError};
 pub use layout::JointLayout;
 pub use pipeline::{Pipeline, Prediction, Recognition};
 pub use reader::SequenceReader;
-pub use sequence::{Dataset, Frame, LabelledSequence, Sequence};
+pub use segment::{Activity, ContinuousReader};
+pub use sequence::{ContinuousDataset, ContinuousStream, Dataset, Frame, LabelledSequence, Sequence};
 /// The 3-vector joints are carried in (re-exported so callers need no glam of their own).
 pub use glam::Vec3;

@@ -18,6 +18,7 @@ use crate::ordered;
 use crate::output::OutputLayer;
 use crate::preprocess::{FrameMirror, Handedness, Preprocessor};
 use crate::reader::{SequenceReader, Side};
+use crate::segment::ContinuousReader;
 use crate::rng::Rng;
 use crate::schedule::{DecayEvery, Decaying};
 use crate::sequence::{Dataset, LabelledSequence, Sequence};
@@ -88,6 +89,10 @@ pub struct Pipeline {
     simulated_readouts: Vec<SimulatedReadout>,
     /// Mean number of usable frames of a training sequence: a live stream's default horizon.
     mean_training_frames: f32,
+    /// Median motion energy of a training frame (mean joint displacement about the centroid
+    /// over `segment.energy_frames`, metres): the scale of a continuous stream's onset and
+    /// offset thresholds.
+    motion_median: f32,
     /// The mirror a canonical-mirror model reads sequences through; derived from the
     /// preprocessor, so not stored in files.
     #[serde(skip)]
@@ -181,9 +186,11 @@ impl PipelineConfig {
         }
 
         let mean_training_frames = encoded.iter().map(|e| e.len()).sum::<usize>() as f32 / encoded.len() as f32;
+        let motion_median = crate::segment::median_energy(&sequences, self.segment.energy_frames);
         let reading_mirror = reading_mirror(&preprocessor)?;
         Ok(Pipeline {
             reading_mirror,
+            motion_median,
             config: self.clone(),
             class_names: data.class_names.clone(),
             preprocessor,
@@ -440,6 +447,33 @@ impl Pipeline {
         self.mean_training_frames
     }
 
+    /// Median motion energy of a training frame: the scale of `segment.onset` and `offset`.
+    pub fn motion_median(&self) -> f32 {
+        self.motion_median
+    }
+
+    /// This model with other continuous-stream settings (`segment.*`), e.g. thresholds chosen
+    /// on validation streams after fitting. `energy_frames` must stay as fitted: the training
+    /// motion scale was measured over it.
+    pub fn with_segment_config(&self, segment: crate::config::SegmentConfig) -> Result<Pipeline> {
+        if segment.energy_frames != self.config.segment.energy_frames {
+            return Err(ModelError::InvalidConfig {
+                field: "segment.energy_frames".into(),
+                reason: format!("the model measured its training motion over {} frames; refit to change it", self.config.segment.energy_frames),
+            });
+        }
+        let mut model = self.clone();
+        model.config.segment = segment;
+        model.config.validate()?;
+        Ok(model)
+    }
+
+    /// A reader for a continuous stream: it finds the actions and reads each from its onset
+    /// (see [`crate::segment`]).
+    pub fn continuous_reader(&self) -> ContinuousReader<'_> {
+        ContinuousReader::new(self)
+    }
+
     /// The A-SOM, when the architecture has one.
     pub fn asom(&self) -> Option<&Asom> {
         match &self.first_layer {
@@ -595,6 +629,9 @@ impl Pipeline {
         }
         if !(self.mean_training_frames.is_finite() && self.mean_training_frames > 0.0) {
             return Err("mean training length is not a positive number".into());
+        }
+        if !(self.motion_median.is_finite() && self.motion_median > 0.0) {
+            return Err("median training motion is not a positive number".into());
         }
         Ok(())
     }

@@ -49,3 +49,47 @@ impl Dataset {
         self.sequences.iter().map(|s| s.sequence.frames.len()).sum()
     }
 }
+
+/// A stream nobody cut into sequences: frames in capture order, each with the action it
+/// belongs to (`None`: no action; the person is idle, walking, between actions). The truth of
+/// one true action is a maximal run of frames with the same label.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ContinuousStream {
+    pub id: String,
+    /// The performer, for cross-subject protocols.
+    pub subject: u32,
+    pub frames: Vec<Frame>,
+    /// One per frame: an index into the dataset's class names, or `None`.
+    pub labels: Vec<Option<usize>>,
+}
+
+impl ContinuousStream {
+    /// The true actions: (first frame, end frame exclusive, label) of every maximal run of
+    /// frames with the same label.
+    pub fn true_segments(&self) -> Vec<(usize, usize, usize)> {
+        let mut out = Vec::new();
+        let mut t = 0;
+        while t < self.labels.len() {
+            match self.labels[t] {
+                Some(label) => {
+                    let start = t;
+                    while t < self.labels.len() && self.labels[t] == Some(label) {
+                        t += 1;
+                    }
+                    out.push((start, t, label));
+                }
+                None => t += 1,
+            }
+        }
+        out
+    }
+}
+
+/// Continuous streams that share a joint layout and a class list.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ContinuousDataset {
+    pub name: String,
+    pub layout: JointLayout,
+    pub class_names: Vec<String>,
+    pub streams: Vec<ContinuousStream>,
+}

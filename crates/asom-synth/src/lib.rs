@@ -1,10 +1,14 @@
+//! # asom-synth
+//!
 //! A seeded synthetic action generator: a Kinect v1 (20-joint) skeleton performing parametric
 //! actions, varied per simulated subject (body size, limb proportions, tempo, amplitude,
 //! tracking noise, dropped frames, orientation and position towards the camera).
 //!
 //! It is the embedded default data of the demo and of tests that must run on any machine, and
-//! the load generator of the streaming service. Positions are in metres in a Kinect-like
-//! camera space: y up, the subject 2-3 m in front of the sensor, facing it.
+//! the load generator of the streaming service; [`continuous`] strings performances into the
+//! endless streams of a person a tracker follows. Its own crate, so that the model crate's
+//! tests need only this generator and not the dataset loaders. Positions are in metres in a
+//! Kinect-like camera space: y up, the subject 2-3 m in front of the sensor, facing it.
 
 use std::f32::consts::{FRAC_PI_2, PI, TAU};
 
@@ -13,6 +17,8 @@ use asom_model::sequence::{Dataset, Frame, LabelledSequence, Sequence};
 use asom_model::JointLayout;
 use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
+
+pub mod continuous;
 
 /// The parametric actions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -198,6 +204,12 @@ const STANDING: LimbAngles = LimbAngles { upper: (0.0, 0.0), lower: (0.0, 0.0) }
 
 /// The skeleton of `subject` performing `action` at `progress` in [0, 1], in camera space.
 pub fn pose(subject: &Subject, action: Action, progress: f32, amplitude: f32) -> Frame {
+    pose_at(subject, action, progress, amplitude, 0.0, 0.0)
+}
+
+/// [`pose`] with the arms swung forward and back by `arm_swing` radians (left and right
+/// opposite) and the legs by `leg_swing`: the gait of a walk, the sway of someone standing.
+pub(crate) fn pose_at(subject: &Subject, action: Action, progress: f32, amplitude: f32, arm_swing: f32, leg_swing: f32) -> Frame {
     let s = progress.clamp(0.0, 1.0);
     // Rise over the first fifth, hold, settle over the last fifth: early frames are ambiguous,
     // which is what makes predicting the intended action from a prefix a real task.
@@ -271,6 +283,16 @@ pub fn pose(subject: &Subject, action: Action, progress: f32, amplitude: f32) ->
             left_arm = arm;
             right_arm = arm;
         }
+    }
+    if arm_swing != 0.0 {
+        left_arm.upper.0 += arm_swing;
+        right_arm.upper.0 -= arm_swing;
+    }
+    if leg_swing != 0.0 {
+        left_leg.upper.0 += leg_swing;
+        right_leg.upper.0 -= leg_swing;
+        left_leg.lower.0 += leg_swing - 0.3 * leg_swing.abs();
+        right_leg.lower.0 -= leg_swing + 0.3 * leg_swing.abs();
     }
     skeleton(subject, bend, drop, left_arm, right_arm, left_leg, right_leg)
 }

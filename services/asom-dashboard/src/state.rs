@@ -449,6 +449,11 @@ mod tests {
             capture_time_ns: 0,
             received_time_ns: 0,
             published_time_ns: 0,
+            state: Default::default(),
+            confidence: 0.0,
+            segment_id: 0,
+            segment_onset_sequence: 0,
+            segment_onset_time_ns: 0,
         }
     }
 

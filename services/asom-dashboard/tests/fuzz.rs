@@ -43,6 +43,11 @@ fn prediction() -> impl Strategy<Value = Prediction> {
             capture_time_ns: 0,
             received_time_ns: 0,
             published_time_ns: 0,
+            state: Default::default(),
+            confidence: 0.0,
+            segment_id: 0,
+            segment_onset_sequence: 0,
+            segment_onset_time_ns: 0,
         })
 }
 

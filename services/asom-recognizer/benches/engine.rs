@@ -40,6 +40,32 @@ fn frames(streams: u64) -> Vec<SkeletonFrame> {
     (0..longest).flat_map(|i| per_stream.iter().filter_map(move |l| l.get(i).copied())).collect()
 }
 
+/// The same held-out subjects as continuous performers (walking in, idle, actions in a row,
+/// pauses, turning), no START / END: what the segmentation reads.
+fn continuous_frames(streams: u64) -> Vec<SkeletonFrame> {
+    let config = SynthConfig { seed: 7, subjects: 10, repetitions: 1, ..Default::default() };
+    let continuous = synth::continuous::ContinuousConfig::default();
+    let per_stream: Vec<Vec<SkeletonFrame>> = (0..streams)
+        .map(|s| {
+            let performer = synth::continuous::stream(&config, &continuous, &synth::Subject::new(config.seed, 11 + s as u32), 0);
+            performer
+                .frames
+                .iter()
+                .enumerate()
+                .map(|(k, joints)| {
+                    let mut f = SkeletonFrame::new(s, k as u64, LayoutId::KinectV1);
+                    for (slot, j) in f.positions.iter_mut().zip(joints) {
+                        *slot = j.to_array();
+                    }
+                    f
+                })
+                .collect()
+        })
+        .collect();
+    let longest = per_stream.iter().map(Vec::len).max().unwrap_or(0);
+    (0..longest).flat_map(|i| per_stream.iter().filter_map(move |l| l.get(i).copied())).collect()
+}
+
 fn time(model: &Pipeline, frames: &[SkeletonFrame], config: EngineConfig) -> (f64, usize) {
     let mut engine = Engine::new(model, 1, config).unwrap();
     let mut out = Vec::new();
@@ -77,6 +103,17 @@ fn main() {
     ] {
         // Best of three: the machine is shared.
         let best = (0..3).map(|_| time(&model, &frames, config.clone())).min_by(|a, b| a.0.total_cmp(&b.0)).unwrap();
+        println!("{name:<44} {:>12.1} {:>9}", best.0, best.1);
+    }
+    let continuous = continuous_frames(20);
+    let actions = continuous.len();
+    println!("{actions} frames of 20 continuous synthetic performers (no START / END)");
+    for (name, config) in [
+        ("continuous: answer every frame", every(1)),
+        ("continuous: answer every 5th frame", every(5)),
+        ("continuous, segmentation off (one sequence)", EngineConfig { segment_unmarked: false, ..every(1) }),
+    ] {
+        let best = (0..3).map(|_| time(&model, &continuous, config.clone())).min_by(|a, b| a.0.total_cmp(&b.0)).unwrap();
         println!("{name:<44} {:>12.1} {:>9}", best.0, best.1);
     }
 }

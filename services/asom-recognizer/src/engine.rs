@@ -6,17 +6,24 @@
 //! frame nothing is left to simulate. The offline `asom eval` reads sequences through the same
 //! reader, so a stream and a file of the same frames get the same decisions.
 //!
+//! A stream whose frames carry no START / END marks is continuous: nobody cut it into
+//! sequences, so a [`ContinuousReader`] finds where actions begin and end, reads each from
+//! its own onset, and answers "no action" between them and "unknown" for an action it cannot
+//! tell (`asom eval --continuous` calls the same reader on the same frames). Marked streams
+//! are read as before, one sequence from START to END.
+//!
 //! What is the service's stays here: the stream table, sequence numbers and sources,
 //! counters, idle expiry and length caps, and the wire messages.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::time::{Duration, Instant};
 
 use asom_model::config::Architecture;
 use asom_model::preprocess::FrameRejection;
-use asom_model::{Pipeline, SequenceReader, Vec3};
+use asom_model::segment::{margin, EndedSegment};
+use asom_model::{Activity, ContinuousReader, Pipeline, SequenceReader, Vec3};
 use asom_proto::{
-    Counters, FrameError, LayoutId, ModelInfo, Prediction, PredictionKind, SimulatedTrace, SkeletonFrame, StreamStatus,
+    ActivityState, Counters, FrameError, LayoutId, ModelInfo, Prediction, PredictionKind, SimulatedTrace, SkeletonFrame, StreamStatus,
 };
 
 /// How the engine predicts and when it forgets streams.
@@ -36,6 +43,9 @@ pub struct EngineConfig {
     pub max_streams: usize,
     /// A sequence without an END is recognised and restarted after this many frames.
     pub max_sequence_frames: u32,
+    /// Streams without START / END marks are continuous: actions are found in them (false:
+    /// such a stream is one growing sequence, cut by `max_sequence_frames`).
+    pub segment_unmarked: bool,
 }
 
 impl Default for EngineConfig {
@@ -47,6 +57,7 @@ impl Default for EngineConfig {
             trace_activity: false,
             max_streams: 4096,
             max_sequence_frames: 3000,
+            segment_unmarked: true,
         }
     }
 }
@@ -99,18 +110,41 @@ impl Rejection {
     }
 }
 
-/// A prediction and the trajectory it came from: what goes out on Zenoh.
+/// A prediction and the trajectory it came from: what goes out on Zenoh (no trace for "no
+/// action").
 #[derive(Clone, Debug, PartialEq)]
 pub struct Output {
     pub prediction: Prediction,
-    pub trace: SimulatedTrace,
+    pub trace: Option<SimulatedTrace>,
 }
 
-/// One live stream: the model's reader of its current sequence and what the service tracks.
+/// Where a segment or sequence began, on the wire's terms.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Onset {
+    id: u64,
+    sequence: u64,
+    time_ns: u64,
+}
+
+/// How the model reads a stream.
+enum Reading<'m> {
+    /// One sequence, START to END.
+    Marked { reader: SequenceReader<'m>, onset: Onset },
+    /// A continuous stream: segments found as it goes.
+    Continuous {
+        reader: ContinuousReader<'m>,
+        /// (accepted index, sequence number, capture time) of the last frames, to name where
+        /// a segment that begins on buffered frames began.
+        recent: VecDeque<(u64, u64, u64)>,
+        onset: Option<Onset>,
+    },
+}
+
+/// One live stream: the model's reading of it and what the service tracks.
 struct Stream<'m> {
     source_id: u64,
     body_id: u32,
-    reader: SequenceReader<'m>,
+    reading: Reading<'m>,
     last_sequence: u64,
     last_capture_ns: u64,
     last_received_ns: u64,
@@ -197,10 +231,25 @@ impl<'m> Engine<'m> {
     }
 
     /// Takes one frame. Accepted frames may produce outputs (pushed to `out`): a prediction,
-    /// and the final recognition of a sequence that this frame ended or restarted.
+    /// and the final recognition of a sequence or segment that this frame ended or restarted.
     /// A rejected frame changes nothing but the counters.
     pub fn on_frame(&mut self, frame: &SkeletonFrame, received_ns: u64, now: Instant, out: &mut Vec<Output>) -> Result<(), Rejection> {
         self.counters.frames_received += 1;
+        self.admit(frame)?;
+        self.open_stream(frame, received_ns, now, out);
+        self.frame_buffer.clear();
+        self.frame_buffer.extend(frame.joints().iter().map(|p| Vec3::from_array(*p)));
+        let stream = self.streams.get_mut(&frame.stream_id).expect("opened above");
+        if matches!(stream.reading, Reading::Marked { .. }) {
+            self.read_marked(frame, out)
+        } else {
+            self.read_continuous(frame, out)
+        }
+    }
+
+    /// The checks a frame passes before it touches a stream: valid, the model's layout, in
+    /// order, from the stream's source, and room for a new stream.
+    fn admit(&mut self, frame: &SkeletonFrame) -> Result<(), Rejection> {
         let layout = frame.validate().map_err(|e| self.reject(e.into()))?;
         if layout != self.layout {
             return Err(self.reject(Rejection::LayoutMismatch { expected: self.layout.name(), got: layout.name() }));
@@ -221,28 +270,44 @@ impl<'m> Engine<'m> {
         } else if self.streams.len() >= self.config.max_streams {
             return Err(self.reject(Rejection::TooManyStreams(self.streams.len())));
         }
+        Ok(())
+    }
 
-        // A START on an open sequence: the old one was cut off; recognise what it had.
-        if frame.is_start() {
-            if let Some(old) = self.streams.remove(&frame.stream_id) {
-                self.counters.streams_expired += 1;
-                if let Some(o) = self.finish(frame.stream_id, old, PredictionKind::FinalExpired) {
-                    out.push(o);
-                }
+    /// Starts the frame's stream if it has none, after closing one this frame cuts off: a
+    /// START on an open stream, or another body on a continuous one (a new person).
+    fn open_stream(&mut self, frame: &SkeletonFrame, received_ns: u64, now: Instant, out: &mut Vec<Output>) {
+        let cut_off = self.streams.get(&frame.stream_id).is_some_and(|s| {
+            frame.is_start() || (matches!(s.reading, Reading::Continuous { .. }) && (frame.is_end() || s.body_id != frame.body_id))
+        });
+        if cut_off {
+            let old = self.streams.remove(&frame.stream_id).expect("present");
+            self.counters.streams_expired += 1;
+            if let Some(o) = self.finish(frame.stream_id, old, PredictionKind::FinalExpired) {
+                out.push(o);
             }
         }
-
-        self.frame_buffer.clear();
-        self.frame_buffer.extend(frame.joints().iter().map(|p| Vec3::from_array(*p)));
         let model = self.model;
-        if !self.streams.contains_key(&frame.stream_id) {
+        if let Some(s) = self.streams.get_mut(&frame.stream_id) {
+            // Gaps are frames that never reached us: counted, the sequence goes on.
+            if frame.sequence > s.last_sequence + 1 {
+                let gap = frame.sequence - s.last_sequence - 1;
+                self.counters.frames_missing += gap;
+                s.frames_missing += gap;
+            }
+        } else {
             self.counters.streams_started += 1;
+            let marked = frame.is_start() || frame.is_end() || !self.config.segment_unmarked;
+            let reading = if marked {
+                Reading::Marked { reader: model.reader(), onset: Onset { id: 1, sequence: frame.sequence, time_ns: frame.capture_time_ns } }
+            } else {
+                Reading::Continuous { reader: model.continuous_reader(), recent: VecDeque::new(), onset: None }
+            };
             self.streams.insert(
                 frame.stream_id,
                 Stream {
                     source_id: frame.source_id,
                     body_id: frame.body_id,
-                    reader: model.reader(),
+                    reading,
                     last_sequence: frame.sequence,
                     last_capture_ns: frame.capture_time_ns,
                     last_received_ns: received_ns,
@@ -252,13 +317,6 @@ impl<'m> Engine<'m> {
                     frames_missing: 0,
                 },
             );
-        } else if let Some(s) = self.streams.get_mut(&frame.stream_id) {
-            // Gaps are frames that never reached us: counted, the sequence goes on.
-            if frame.sequence > s.last_sequence + 1 {
-                let gap = frame.sequence - s.last_sequence - 1;
-                self.counters.frames_missing += gap;
-                s.frames_missing += gap;
-            }
         }
         let stream = self.streams.get_mut(&frame.stream_id).expect("inserted above");
         stream.last_sequence = frame.sequence;
@@ -267,12 +325,14 @@ impl<'m> Engine<'m> {
         stream.last_received_ns = received_ns;
         stream.true_label = frame.true_label;
         stream.body_id = frame.body_id;
-        if let Err(refused) = stream.reader.push(&self.frame_buffer) {
-            let why = match refused {
-                FrameRejection::Degenerate => Rejection::Degenerate,
-                // Joint counts and finiteness were validated above: not expected, but counted.
-                other => Rejection::Unusable(other.to_string()),
-            };
+    }
+
+    /// A frame of a marked sequence: read, then the final at END or the length cap, else a
+    /// prediction every `predict_every` frames.
+    fn read_marked(&mut self, frame: &SkeletonFrame, out: &mut Vec<Output>) -> Result<(), Rejection> {
+        let stream = self.streams.get_mut(&frame.stream_id).expect("caller checked");
+        let Reading::Marked { reader, .. } = &mut stream.reading else { unreachable!("caller checked") };
+        if let Err(refused) = reader.push(&self.frame_buffer) {
             // An END still ends the sequence, with what was observed.
             if frame.is_end() {
                 let old = self.streams.remove(&frame.stream_id).expect("present");
@@ -280,11 +340,10 @@ impl<'m> Engine<'m> {
                     out.push(o);
                 }
             }
-            return Err(self.reject(why));
+            return Err(self.reject(refusal(refused)));
         }
         self.counters.frames_accepted += 1;
-        let observed = stream.reader.observed() as u32;
-
+        let observed = reader.observed() as u32;
         if frame.is_end() || observed >= self.config.max_sequence_frames {
             let kind = if frame.is_end() { PredictionKind::FinalEnd } else { PredictionKind::FinalLengthCap };
             let old = self.streams.remove(&frame.stream_id).expect("present");
@@ -292,26 +351,84 @@ impl<'m> Engine<'m> {
                 out.push(o);
             }
         } else if observed % self.config.predict_every == 0 {
-            let output = self.predict(frame.stream_id, PredictionKind::Partial);
+            let prediction = reader.predict(self.horizon as usize).expect("a frame was accepted");
+            let Reading::Marked { onset, .. } = &stream.reading else { unreachable!() };
+            let output = wire_output(&self.info, self.config.trace_activity, frame.stream_id, stream, PredictionKind::Partial, marked_activity(&prediction), Some(prediction), *onset);
+            self.published(frame.stream_id, &output);
             out.push(output);
         }
         Ok(())
     }
 
-    /// A prediction for a live stream with the rest of the action simulated up to the horizon.
-    fn predict(&mut self, stream_id: u64, kind: PredictionKind) -> Output {
-        let stream = self.streams.get_mut(&stream_id).expect("caller checked");
-        let prediction = stream.reader.predict(self.horizon as usize).expect("called after an accepted frame");
-        let output = wire_output(&self.info, self.config.trace_activity, stream_id, stream, kind, prediction);
-        stream.last_action = Some(output.prediction.action as usize);
-        self.counters.predictions_published += 1;
-        output
+    /// A frame of a continuous stream: read; a segment that ended publishes its final, and
+    /// every `predict_every` frames the stream's answer goes out (an action, unknown, or none).
+    fn read_continuous(&mut self, frame: &SkeletonFrame, out: &mut Vec<Output>) -> Result<(), Rejection> {
+        let horizon = self.horizon as usize;
+        let stream = self.streams.get_mut(&frame.stream_id).expect("caller checked");
+        let Reading::Continuous { reader, recent, onset } = &mut stream.reading else { unreachable!("caller checked") };
+        let index = reader.accepted();
+        let answer_now = (index + 1) % self.config.predict_every as u64 == 0;
+        let read = if answer_now {
+            reader.read(&self.frame_buffer, horizon).map(|r| (r.step, Some((r.activity, r.prediction))))
+        } else {
+            reader.push(&self.frame_buffer).map(|step| (step, None))
+        };
+        let (step, answer) = match read {
+            Ok(x) => x,
+            Err(refused) => return Err(self.reject(refusal(refused))),
+        };
+        self.counters.frames_accepted += 1;
+        recent.push_back((index, frame.sequence, frame.capture_time_ns));
+        if recent.len() > 64 {
+            recent.pop_front();
+        }
+        if step.began {
+            let segment = reader.segment().expect("a segment began");
+            let (_, sequence, time_ns) = recent.iter().copied().find(|r| r.0 == segment.onset).unwrap_or((0, frame.sequence, frame.capture_time_ns));
+            *onset = Some(Onset { id: segment.id, sequence, time_ns });
+        }
+        let output = match (step.ended, answer) {
+            (Some(ended), _) => {
+                let mark = onset.take().unwrap_or_default();
+                self.counters.finals_published += 1;
+                Some(ended_output(&self.info, self.config.trace_activity, frame.stream_id, stream, PredictionKind::FinalSegment, ended, mark))
+            }
+            (None, Some((activity, prediction))) => {
+                let mark = onset.unwrap_or_default();
+                Some(wire_output(&self.info, self.config.trace_activity, frame.stream_id, stream, PredictionKind::Partial, activity, prediction, mark))
+            }
+            (None, None) => None,
+        };
+        if let Some(o) = output {
+            self.published(frame.stream_id, &o);
+            out.push(o);
+        }
+        Ok(())
     }
 
-    /// The final recognition of a stream leaving the table (none if it never had a usable frame).
-    fn finish(&mut self, stream_id: u64, stream: Stream<'m>, kind: PredictionKind) -> Option<Output> {
-        let prediction = stream.reader.finish()?;
-        let output = wire_output(&self.info, self.config.trace_activity, stream_id, &stream, kind, prediction);
+    /// Counts a published output and remembers the stream's last asserted action.
+    fn published(&mut self, stream_id: u64, output: &Output) {
+        self.counters.predictions_published += 1;
+        if let Some(stream) = self.streams.get_mut(&stream_id) {
+            stream.last_action = (output.prediction.state == ActivityState::Action).then_some(output.prediction.action as usize);
+        }
+    }
+
+    /// The final recognition of a stream leaving the table (none if it never had a usable
+    /// frame, or a continuous one is between actions).
+    fn finish(&mut self, stream_id: u64, mut stream: Stream<'m>, kind: PredictionKind) -> Option<Output> {
+        let output = match &mut stream.reading {
+            Reading::Marked { reader, onset } => {
+                let prediction = reader.finish()?;
+                let onset = *onset;
+                wire_output(&self.info, self.config.trace_activity, stream_id, &stream, kind, marked_activity(&prediction), Some(prediction), onset)
+            }
+            Reading::Continuous { reader, onset, .. } => {
+                let ended = reader.close()?;
+                let mark = onset.take().unwrap_or_default();
+                ended_output(&self.info, self.config.trace_activity, stream_id, &stream, kind, ended, mark)
+            }
+        };
         self.counters.predictions_published += 1;
         self.counters.finals_published += 1;
         Some(output)
@@ -362,7 +479,10 @@ impl<'m> Engine<'m> {
                 stream_id: id,
                 body_id: s.body_id,
                 source_id: s.source_id,
-                frames_observed: s.reader.observed() as u32,
+                frames_observed: match &s.reading {
+                    Reading::Marked { reader, .. } => reader.observed() as u32,
+                    Reading::Continuous { reader, .. } => reader.segment().map_or(0, |g| g.frames as u32),
+                },
                 last_sequence: s.last_sequence,
                 frames_missing: s.frames_missing,
                 last_action: s.last_action.map(|a| self.info.classes[a].clone()),
@@ -374,35 +494,77 @@ impl<'m> Engine<'m> {
     }
 }
 
-/// The model's prediction as the wire's prediction and trace.
+/// Why the preprocessing refused a frame, as a counted rejection.
+fn refusal(refused: FrameRejection) -> Rejection {
+    match refused {
+        FrameRejection::Degenerate => Rejection::Degenerate,
+        // Joint counts and finiteness were validated before: not expected, but counted.
+        other => Rejection::Unusable(other.to_string()),
+    }
+}
+
+/// A marked sequence always names its best class (as before segmentation existed); the
+/// margin goes along as its confidence.
+fn marked_activity(p: &asom_model::Prediction) -> Activity {
+    Activity::Action { class: p.recognition.class, confidence: margin(&p.recognition.scores) }
+}
+
+/// The final of an ended segment: its action, or no action for one too short to be one.
+fn ended_output(info: &ModelInfo, with_activity: bool, stream_id: u64, stream: &Stream<'_>, kind: PredictionKind, ended: EndedSegment, onset: Onset) -> Output {
+    wire_output(info, with_activity, stream_id, stream, kind, ended.activity, ended.prediction, onset)
+}
+
+/// The model's answer as the wire's prediction and trace.
+#[allow(clippy::too_many_arguments)]
 fn wire_output(
     info: &ModelInfo,
     with_activity: bool,
     stream_id: u64,
     stream: &Stream<'_>,
     kind: PredictionKind,
-    prediction: asom_model::Prediction,
+    activity: Activity,
+    prediction: Option<asom_model::Prediction>,
+    onset: Onset,
 ) -> Output {
-    let asom_model::Prediction { recognition, trajectory, activity } = prediction;
-    let (winners, observed) = (trajectory.winners, trajectory.observed);
-    let simulated = winners.len() - observed;
-    let prediction = Prediction {
+    let mut out = Prediction {
         stream_id,
         body_id: stream.body_id,
         frame_sequence: stream.last_sequence,
         kind,
-        frames_observed: observed as u32,
-        frames_simulated: simulated as u32,
-        simulated_fraction: simulated as f32 / winners.len() as f32,
-        action: recognition.class as u32,
-        action_name: info.classes[recognition.class].clone(),
-        scores: recognition.scores,
+        frames_observed: 0,
+        frames_simulated: 0,
+        simulated_fraction: 0.0,
+        action: u32::MAX,
+        action_name: String::new(),
+        scores: Vec::new(),
         true_label: stream.true_label,
         model_id: info.model_id,
         capture_time_ns: stream.last_capture_ns,
         received_time_ns: stream.last_received_ns,
         published_time_ns: 0,
+        state: ActivityState::NoAction,
+        confidence: 0.0,
+        segment_id: 0,
+        segment_onset_sequence: 0,
+        segment_onset_time_ns: 0,
     };
+    let (Some(prediction), Activity::Action { confidence, .. } | Activity::Unknown { confidence, .. }) = (prediction, activity) else {
+        return Output { prediction: out, trace: None };
+    };
+    let asom_model::Prediction { recognition, trajectory, activity: map_activity } = prediction;
+    let (winners, observed) = (trajectory.winners, trajectory.observed);
+    let simulated = winners.len() - observed;
+    out.frames_observed = observed as u32;
+    out.frames_simulated = simulated as u32;
+    out.simulated_fraction = simulated as f32 / winners.len() as f32;
+    out.action = recognition.class as u32;
+    out.action_name = info.classes[recognition.class].clone();
+    out.scores = recognition.scores;
+    out.state = if matches!(activity, Activity::Unknown { .. }) { ActivityState::Unknown } else { ActivityState::Action };
+    out.confidence = confidence;
+    out.segment_id = onset.id;
+    out.segment_onset_sequence = onset.sequence;
+    out.segment_onset_time_ns = onset.time_ns;
     let trace = SimulatedTrace {
         stream_id,
         frame_sequence: stream.last_sequence,
@@ -411,9 +573,9 @@ fn wire_output(
         map_cols: info.map_cols,
         observed: winners[..observed].iter().map(|&w| w as u32).collect(),
         simulated: winners[observed..].iter().map(|&w| w as u32).collect(),
-        activity: activity.filter(|_| with_activity),
+        activity: map_activity.filter(|_| with_activity),
     };
-    Output { prediction, trace }
+    Output { prediction: out, trace: Some(trace) }
 }
 
 #[cfg(test)]
@@ -469,7 +631,7 @@ mod tests {
             assert_eq!(out.len(), frames.len(), "one output per frame");
             let first = &out[0].prediction;
             assert_eq!((first.kind, first.frames_observed, first.frames_simulated), (PredictionKind::Partial, 1, 49));
-            assert_eq!(out[0].trace.simulated.len(), 49);
+            assert_eq!(out[0].trace.as_ref().unwrap().simulated.len(), 49);
             let last = out.last().unwrap();
             assert_eq!(last.prediction.kind, PredictionKind::FinalEnd);
             assert_eq!(last.prediction.frames_simulated, 0);
@@ -570,6 +732,105 @@ mod tests {
         assert_eq!(finals.len(), 2);
         assert!(finals.iter().all(|o| o.prediction.kind == PredictionKind::FinalExpired));
         assert_eq!(engine.live_streams(), 0);
+    }
+
+    /// A continuous stream's frames, numbered by their index, without START / END.
+    fn unmarked(frames: &[asom_model::Frame], stream: u64, body: u32) -> Vec<SkeletonFrame> {
+        frames
+            .iter()
+            .enumerate()
+            .map(|(i, joints)| {
+                let mut f = SkeletonFrame::new(stream, i as u64, LayoutId::KinectV1);
+                f.source_id = 7;
+                f.body_id = body;
+                for (slot, j) in f.positions.iter_mut().zip(joints) {
+                    *slot = j.to_array();
+                }
+                f
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_continuous_stream_gets_the_segments_and_answers_asom_eval_gives_it() {
+        let (model, _) = model();
+        let config = SynthConfig { subjects: 10, ..Default::default() };
+        let continuous = asom_data::synth::continuous::ContinuousConfig { actions_per_stream: 4, ..Default::default() };
+        let stream = asom_data::synth::continuous::stream(&config, &continuous, &synth::Subject::new(config.seed, 9), 0);
+        let horizon = model.mean_training_frames().round() as usize;
+        let offline = asom_model::segment::read_stream(&model, &stream, horizon);
+        let mut engine = Engine::new(&model, 42, EngineConfig::default()).unwrap();
+        let (mut answers, mut finals) = (Vec::new(), Vec::new());
+        for f in unmarked(&stream.frames, 3, 1) {
+            let mut out = Vec::new();
+            engine.on_frame(&f, 0, Instant::now(), &mut out).unwrap();
+            assert_eq!(out.len(), 1, "one answer per frame (predict_every 1)");
+            let p = &out[0].prediction;
+            answers.push((p.state == ActivityState::Action).then_some(p.action as usize));
+            assert_eq!(out[0].trace.is_some(), p.state != ActivityState::NoAction);
+            if p.kind == PredictionKind::FinalSegment {
+                finals.push((p.segment_onset_sequence as usize, (p.state == ActivityState::Action).then_some(p.action as usize)));
+            }
+        }
+        let mut out = Vec::new();
+        engine.close_all(PredictionKind::FinalSourceStopped, &mut out);
+        for o in &out {
+            finals.push((o.prediction.segment_onset_sequence as usize, (o.prediction.state == ActivityState::Action).then_some(o.prediction.action as usize)));
+        }
+        assert_eq!(answers, offline.asserted, "every frame's answer as asom eval --continuous gives it");
+        let offline_finals: Vec<(usize, Option<usize>)> = offline.segments.iter().map(|s| (s.0, s.2)).collect();
+        assert_eq!(finals, offline_finals, "the same segments, begun at the same frames, with the same finals");
+        assert!(finals.len() >= 3 && answers.iter().any(|a| a.is_some()) && answers.iter().any(|a| a.is_none()), "{finals:?}");
+    }
+
+    #[test]
+    fn a_still_person_is_no_action_and_a_new_body_starts_afresh() {
+        let (model, data) = model();
+        let mut engine = Engine::new(&model, 1, EngineConfig::default()).unwrap();
+        // Standing perfectly still for 200 frames: never an action.
+        let still = vec![data.sequences[0].sequence.frames[0].clone(); 200];
+        let mut out = Vec::new();
+        for f in unmarked(&still, 1, 1) {
+            engine.on_frame(&f, 0, Instant::now(), &mut out).unwrap();
+        }
+        assert_eq!(out.len(), 200);
+        assert!(out.iter().all(|o| o.prediction.state == ActivityState::NoAction && o.prediction.segment_id == 0 && o.trace.is_none()));
+        assert_eq!(out[0].prediction.action, u32::MAX);
+        // A performance, then the body vanishes mid-action and another body id appears.
+        let action = &data.sequences[1].sequence.frames;
+        let mut frames = unmarked(action, 1, 1);
+        for (k, f) in frames.iter_mut().enumerate() {
+            f.sequence = 200 + k as u64;
+        }
+        out.clear();
+        for f in &frames[..frames.len() / 2] {
+            engine.on_frame(f, 0, Instant::now(), &mut out).unwrap();
+        }
+        let mut other = frames[frames.len() / 2];
+        other.body_id = 2;
+        other.sequence += 30; // and 29 frames never arrived
+        out.clear();
+        engine.on_frame(&other, 0, Instant::now(), &mut out).unwrap();
+        assert_eq!(out[0].prediction.body_id, 1, "the first person's open segment ends with its own body");
+        assert!(out[0].prediction.kind == PredictionKind::FinalExpired && out.len() == 2, "{:?}", out.iter().map(|o| o.prediction.kind).collect::<Vec<_>>());
+        assert_eq!(out[1].prediction.state, ActivityState::NoAction, "the new person starts idle");
+        assert_eq!(engine.counters().frames_missing, 0, "a new body is a new stream: no gap counted");
+    }
+
+    #[test]
+    fn frames_that_never_stop_moving_are_cut_into_segments_of_bounded_length() {
+        let (model, data) = model();
+        let mut engine = Engine::new(&model, 1, EngineConfig { predict_every: 1000, ..Default::default() }).unwrap();
+        // Every performance of the data set back to back, no rest between them: 3 x the
+        // frames at once, as a source 10x too fast would send them.
+        let frames: Vec<asom_model::Frame> = data.sequences.iter().flat_map(|s| s.sequence.frames[2..s.sequence.frames.len() - 2].iter().cloned()).collect();
+        let mut out = Vec::new();
+        for f in unmarked(&frames, 1, 1) {
+            engine.on_frame(&f, 0, Instant::now(), &mut out).unwrap();
+        }
+        let limit = (model.config().segment.max_length * model.mean_training_frames()).round() as u32;
+        assert!(!out.is_empty());
+        assert!(out.iter().all(|o| o.prediction.kind == PredictionKind::FinalSegment && o.prediction.frames_observed <= limit + 1));
     }
 
     #[test]

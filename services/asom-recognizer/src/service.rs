@@ -55,6 +55,11 @@ pub struct RecognizerArgs {
     /// A sequence without an END is recognised after this many frames and restarted.
     #[arg(long, default_value_t = 3000)]
     pub max_sequence_frames: u32,
+    /// Read a stream without START / END marks as one growing sequence (cut by
+    /// --max-sequence-frames) instead of finding the actions in it (continuous streams:
+    /// segments, "no action" between them, "unknown" for an action the model cannot tell).
+    #[arg(long)]
+    pub no_segmentation: bool,
     /// Also take frames from Zenoh (`<prefix>/frames/<stream>`), for capture on other machines.
     #[arg(long)]
     pub zenoh_frames: bool,
@@ -97,6 +102,7 @@ impl RecognizerArgs {
             trace_activity: self.trace_activity,
             max_streams: self.max_streams,
             max_sequence_frames: self.max_sequence_frames,
+            segment_unmarked: !self.no_segmentation,
         })
     }
 }
@@ -348,7 +354,7 @@ impl Publisher<'_> {
             let is_final = o.prediction.kind.is_final();
             o.prediction.published_time_ns = now_ns();
             let prediction = encode(&o.prediction, self.encoding);
-            let trace = encode(&o.trace, self.encoding);
+            let trace = o.trace.as_ref().map(|t| encode(t, self.encoding));
             let encoding = || match self.encoding {
                 WireFormat::Bincode => Encoding::APPLICATION_OCTET_STREAM,
                 WireFormat::Json => Encoding::APPLICATION_JSON,
@@ -367,8 +373,10 @@ impl Publisher<'_> {
                     warn!(key, "publishing failed: {e}");
                 }
             };
-            put(self.keys.prediction(stream), prediction, "asom.Prediction.v1");
-            put(self.keys.trace(stream), trace, "asom.SimulatedTrace.v1");
+            put(self.keys.prediction(stream), prediction, "asom.Prediction.v2");
+            if let Some(trace) = trace {
+                put(self.keys.trace(stream), trace, "asom.SimulatedTrace.v1");
+            }
         }
     }
 }

@@ -1,0 +1,390 @@
+//! Continuous streams: finding where actions begin and end in a stream nobody cut into
+//! sequences, and reading each action from its own onset (not in the paper, whose test
+//! sequences are cut by hand).
+//!
+//! A [`ContinuousReader`] watches the motion energy of the stream (how far the preprocessed
+//! joints moved since the previous frame, in body lengths, averaged over a few frames;
+//! [`SegmentConfig`](crate::config::SegmentConfig)). When it stays above the onset threshold
+//! for `onset_frames` frames an action has begun: a fresh [`SequenceReader`] is started on
+//! the buffered frames from a little before that run (the look-ahead is `onset_frames`), so
+//! that predictions of the action in progress simulate *that* action's continuation. When the
+//! energy stays below the offset threshold for `offset_frames` frames, or the segment grows
+//! past `max_length`, the segment ends with its final recognition. Between segments the
+//! answer is "no action"; inside one whose best class leads the next by less than
+//! `unknown_below` (the margin of eq. 9's activities) it is "unknown", not a forced choice.
+//!
+//! Everything is causal and deterministic, so the recognizer on a live stream and
+//! `asom eval --continuous` on a file of the same frames find the same segments and make the
+//! same decisions: both call this code frame by frame.
+
+use std::collections::VecDeque;
+
+use glam::Vec3;
+
+use crate::config::SegmentConfig;
+use crate::metrics::StreamDecisions;
+use crate::pipeline::{Pipeline, Prediction};
+use crate::sequence::ContinuousStream;
+use crate::preprocess::{FrameEncoder, FrameRejection};
+use crate::reader::SequenceReader;
+
+/// What the stream is doing at a frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Activity {
+    /// Between actions: idle, walking, turning.
+    NoAction,
+    /// Inside a segment, the best class with a confident margin.
+    Action { class: usize, confidence: f32 },
+    /// Inside a segment, but no class leads by `unknown_below`: an action the model does not
+    /// know, or one too early to tell.
+    Unknown { class: usize, confidence: f32 },
+}
+
+impl Activity {
+    /// The class asserted, if any (`Unknown` asserts none).
+    pub fn asserted(self) -> Option<usize> {
+        match self {
+            Activity::Action { class, .. } => Some(class),
+            Activity::NoAction | Activity::Unknown { .. } => None,
+        }
+    }
+}
+
+/// Where a segment is: its number in the stream (from 1) and its first frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SegmentInfo {
+    pub id: u64,
+    /// Index of its first frame among the stream's accepted frames (from 0).
+    pub onset: u64,
+    /// Frames it holds so far.
+    pub frames: usize,
+}
+
+/// A segment that has ended, with its final recognition.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EndedSegment {
+    pub info: SegmentInfo,
+    /// The final answer: `NoAction` for a segment too short to be an action.
+    pub activity: Activity,
+    /// The model's recognition of the whole segment (`None` when it was too short).
+    pub prediction: Option<Prediction>,
+}
+
+/// What one pushed frame did to the stream.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Step {
+    /// Index of this frame among the stream's accepted frames.
+    pub index: u64,
+    /// The segment that ended before or with this frame (at most one per frame).
+    pub ended: Option<EndedSegment>,
+    /// True when this frame began a new segment.
+    pub began: bool,
+}
+
+/// One frame read, and the stream's answer at it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameReading {
+    pub step: Step,
+    pub activity: Activity,
+    /// The model's prediction behind the answer (`None` between segments).
+    pub prediction: Option<Prediction>,
+}
+
+/// Reads a whole continuous stream frame by frame, answering at every frame: what
+/// `asom eval --continuous` scores. Frames the preprocessing refuses are left out.
+pub fn read_stream(model: &Pipeline, stream: &ContinuousStream, horizon: usize) -> StreamDecisions {
+    let mut reader = model.continuous_reader();
+    let mut out = StreamDecisions::default();
+    let found = |e: EndedSegment| {
+        let first = e.info.onset as usize;
+        (first, first + e.info.frames, e.activity.asserted())
+    };
+    for (frame, label) in stream.frames.iter().zip(&stream.labels) {
+        let Ok(reading) = reader.read(frame, horizon) else { continue };
+        if let Some(e) = reading.step.ended {
+            out.segments.push(found(e));
+        }
+        out.truth.push(*label);
+        out.asserted.push(reading.activity.asserted());
+    }
+    if let Some(e) = reader.close() {
+        out.segments.push(found(e));
+    }
+    out
+}
+
+/// A segment being read.
+struct Open<'m> {
+    info: SegmentInfo,
+    reader: SequenceReader<'m>,
+}
+
+/// One continuous stream being segmented and read by a fitted [`Pipeline`].
+pub struct ContinuousReader<'m> {
+    model: &'m Pipeline,
+    config: &'m SegmentConfig,
+    /// Energy thresholds in body lengths per frame.
+    onset_energy: f32,
+    offset_energy: f32,
+    max_frames: usize,
+    min_frames: usize,
+    /// The stream's own encoder: it accepts or refuses frames as a segment's reader would
+    /// (a segment's reader starts afresh at its onset).
+    encoder: FrameEncoder<'m>,
+    meter: MotionMeter,
+    walking_metres: f32,
+    /// The last raw frames since the previous segment ended: a new segment starts on them.
+    recent: VecDeque<Vec<Vec3>>,
+    /// Consecutive frames above the onset threshold (idle) or below the offset one (in a segment).
+    run: usize,
+    /// The last frame's averaged energy.
+    last_energy: f32,
+    open: Option<Open<'m>>,
+    segments: u64,
+    accepted: u64,
+}
+
+impl<'m> ContinuousReader<'m> {
+    pub(crate) fn new(model: &'m Pipeline) -> Self {
+        let config = &model.config().segment;
+        let scale = model.motion_median();
+        let mean = model.mean_training_frames();
+        ContinuousReader {
+            model,
+            config,
+            onset_energy: config.onset * scale,
+            offset_energy: config.offset * scale,
+            max_frames: ((config.max_length * mean).round() as usize).max(2),
+            min_frames: (config.min_length * mean).round() as usize,
+            encoder: model.preprocessor().encoder(),
+            meter: MotionMeter::new(config.energy_frames),
+            walking_metres: config.walking_metres,
+            recent: VecDeque::with_capacity(config.pre_roll + config.onset_frames + 1),
+            run: 0,
+            last_energy: 0.0,
+            open: None,
+            segments: 0,
+            accepted: 0,
+        }
+    }
+
+    /// Reads the next frame of the stream (joints in the model's layout order). A rejected
+    /// frame changes nothing.
+    pub fn push(&mut self, frame: &[Vec3]) -> Result<Step, FrameRejection> {
+        self.encoder.push(frame)?;
+        let motion = self.meter.push(frame);
+        // Walking through is not an action: while the body travels, nothing begins, and what
+        // was going on ends.
+        let walking = self.walking_metres > 0.0 && motion.travel > self.walking_metres;
+        let energy = if walking { 0.0 } else { motion.energy };
+        self.last_energy = energy;
+        let index = self.accepted;
+        self.accepted += 1;
+        let mut step = Step { index, ..Step::default() };
+        match self.open.as_mut() {
+            None => {
+                self.recent.push_back(frame.to_vec());
+                if self.recent.len() > self.config.pre_roll + self.config.onset_frames {
+                    self.recent.pop_front();
+                }
+                self.run = if energy > self.onset_energy { self.run + 1 } else { 0 };
+                if self.run >= self.config.onset_frames {
+                    step.began = true;
+                    self.begin(index);
+                }
+            }
+            Some(open) => {
+                // The stream's encoder took the frame, so the segment's takes it too (the same
+                // checks); were it refused, the segment would only be a frame shorter.
+                let _ = open.reader.push(frame);
+                open.info.frames += 1;
+                let long = open.info.frames >= self.max_frames;
+                self.run = if energy < self.offset_energy { self.run + 1 } else { 0 };
+                if self.run >= self.config.offset_frames || long {
+                    step.ended = self.end();
+                }
+            }
+        }
+        Ok(step)
+    }
+
+    /// Reads the next frame and answers at it: [`push`](Self::push), then
+    /// [`current`](Self::current), except on a frame that ended a segment, whose answer is
+    /// that segment's final one.
+    pub fn read(&mut self, frame: &[Vec3], horizon: usize) -> Result<FrameReading, FrameRejection> {
+        let step = self.push(frame)?;
+        let (activity, prediction) = match &step.ended {
+            Some(ended) => (ended.activity, ended.prediction.clone()),
+            None => self.current(horizon),
+        };
+        Ok(FrameReading { step, activity, prediction })
+    }
+
+    /// The stream's answer now: no action between segments; inside one, the action predicted
+    /// with the rest simulated up to `horizon` frames, or "unknown" when its margin is small.
+    /// The prediction is the model's (for traces); `None` between segments.
+    pub fn current(&self, horizon: usize) -> (Activity, Option<Prediction>) {
+        match &self.open {
+            None => (Activity::NoAction, None),
+            Some(open) => match open.reader.predict(horizon) {
+                Some(p) => (self.activity_of(&p), Some(p)),
+                None => (Activity::NoAction, None),
+            },
+        }
+    }
+
+    /// The segment being read, if any.
+    pub fn segment(&self) -> Option<SegmentInfo> {
+        self.open.as_ref().map(|o| o.info)
+    }
+
+    /// Ends the open segment (the stream stopped or restarted): its final recognition.
+    pub fn close(&mut self) -> Option<EndedSegment> {
+        self.end()
+    }
+
+    /// The motion energy at the last frame, as a multiple of the training frames' median:
+    /// what `segment.onset` and `segment.offset` are compared with.
+    pub fn motion(&self) -> f32 {
+        self.last_energy / self.model.motion_median()
+    }
+
+    /// Frames accepted so far.
+    pub fn accepted(&self) -> u64 {
+        self.accepted
+    }
+
+    /// A new segment on the buffered frames; the last of them is frame `index`.
+    fn begin(&mut self, index: u64) {
+        let mut reader = self.model.reader();
+        let frames = self.recent.len();
+        for f in self.recent.drain(..) {
+            let _ = reader.push(&f);
+        }
+        self.segments += 1;
+        let info = SegmentInfo { id: self.segments, onset: index + 1 - frames as u64, frames };
+        self.open = Some(Open { info, reader });
+        self.run = 0;
+    }
+
+    fn end(&mut self) -> Option<EndedSegment> {
+        let mut open = self.open.take()?;
+        // The action ended where the motion stopped: the quiet frames that confirmed it are
+        // not counted in it (its reader saw them, as training sequences end at rest).
+        let quiet = self.run.min(open.info.frames.saturating_sub(1));
+        open.info.frames -= quiet;
+        self.run = 0;
+        self.recent.clear();
+        if open.info.frames < self.min_frames {
+            return Some(EndedSegment { info: open.info, activity: Activity::NoAction, prediction: None });
+        }
+        let prediction = open.reader.finish();
+        let activity = prediction.as_ref().map_or(Activity::NoAction, |p| self.activity_of(p));
+        Some(EndedSegment { info: open.info, activity, prediction })
+    }
+
+    fn activity_of(&self, p: &Prediction) -> Activity {
+        let class = p.recognition.class;
+        let confidence = margin(&p.recognition.scores);
+        if confidence < self.config.unknown_below {
+            Activity::Unknown { class, confidence }
+        } else {
+            Activity::Action { class, confidence }
+        }
+    }
+}
+
+/// How far the best output activity leads the second best (the whole best one when there is
+/// a single class): the confidence a segment's action is judged by.
+pub fn margin(scores: &[f32]) -> f32 {
+    let mut best = f32::NEG_INFINITY;
+    let mut second = f32::NEG_INFINITY;
+    for &s in scores {
+        if s > best {
+            second = best;
+            best = s;
+        } else if s > second {
+            second = s;
+        }
+    }
+    if second.is_finite() { best - second } else { best.max(0.0) }
+}
+
+/// Frames averaged at each end of the motion window, against tracking noise.
+const MOTION_SMOOTHING: usize = 3;
+
+/// The motion of a stream at a frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Motion {
+    /// Mean displacement of the joints about the body's centroid over the window, metres:
+    /// posture change, whatever the body's place and heading.
+    pub energy: f32,
+    /// Ground-plane (x, z) displacement of the centroid over the window, metres.
+    pub travel: f32,
+}
+
+/// Measures motion in camera space over a window of frames: the centroid-relative posture and
+/// the centroid, each averaged over [`MOTION_SMOOTHING`] frames, now against `window` frames
+/// ago. Tracking noise stays the same size over a longer window while real motion grows with
+/// it; subtracting the centroid keeps walking and the body's own sway out of the energy.
+#[derive(Clone, Debug)]
+pub(crate) struct MotionMeter {
+    window: usize,
+    /// (centroid-relative joints, centroid) of the last window + smoothing frames.
+    recent: VecDeque<(Vec<Vec3>, Vec3)>,
+}
+
+impl MotionMeter {
+    pub(crate) fn new(window: usize) -> Self {
+        MotionMeter { window, recent: VecDeque::with_capacity(window + MOTION_SMOOTHING + 1) }
+    }
+
+    pub(crate) fn push(&mut self, frame: &[Vec3]) -> Motion {
+        let centroid = frame.iter().copied().sum::<Vec3>() / frame.len().max(1) as f32;
+        self.recent.push_back((frame.iter().map(|p| *p - centroid).collect(), centroid));
+        if self.recent.len() > self.window + MOTION_SMOOTHING {
+            self.recent.pop_front();
+        }
+        let n = self.recent.len();
+        let m = MOTION_SMOOTHING.min(n);
+        // The newest m frames against the oldest m (the window ago once it is full).
+        let (old, new) = (self.recent.range(..m), self.recent.range(n - m..));
+        let mean = |frames: std::collections::vec_deque::Iter<'_, (Vec<Vec3>, Vec3)>| {
+            let mut joints = vec![Vec3::ZERO; frame.len()];
+            let mut centre = Vec3::ZERO;
+            for (rel, c) in frames {
+                for (j, p) in joints.iter_mut().zip(rel) {
+                    *j += *p;
+                }
+                centre += *c;
+            }
+            (joints, centre)
+        };
+        let ((a, ca), (b, cb)) = (mean(old), mean(new));
+        let scale = 1.0 / m as f32;
+        let energy = a.iter().zip(&b).map(|(x, y)| ((*y - *x) * scale).length()).sum::<f32>() / frame.len().max(1) as f32;
+        let d = (cb - ca) * scale;
+        Motion { energy, travel: (d.x * d.x + d.z * d.z).sqrt() }
+    }
+}
+
+/// The median motion energy of the training sequences' frames (each sequence measured from
+/// its own start): the scale `segment.onset` and `segment.offset` multiply.
+pub(crate) fn median_energy(sequences: &[&crate::sequence::Sequence], window: usize) -> f32 {
+    let mut energies: Vec<f32> = Vec::new();
+    for s in sequences {
+        let mut meter = MotionMeter::new(window);
+        for (t, f) in s.frames.iter().enumerate() {
+            let e = meter.push(f).energy;
+            if t >= window + MOTION_SMOOTHING - 1 {
+                energies.push(e);
+            }
+        }
+    }
+    if energies.is_empty() {
+        return 1e-6;
+    }
+    let middle = energies.len() / 2;
+    let (_, median, _) = energies.select_nth_unstable_by(middle, f32::total_cmp);
+    median.max(1e-6)
+}

@@ -1,0 +1,106 @@
+//! `asom eval --continuous` and `asom streams`: continuous test streams, scored or written.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use asom_data::select::DataArgs;
+use asom_model::metrics::{ContinuousEvaluation, StreamDecisions};
+use asom_model::{ContinuousDataset, Pipeline};
+use clap::Args;
+
+use super::train::EvalArgs;
+
+#[derive(Args, Debug)]
+pub struct StreamsArgs {
+    /// Where to write the streams (JSON Lines, docs/data-formats.md).
+    #[arg(long, short)]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub data: DataArgs,
+}
+
+/// Writes the continuous test streams the data flags select, so that anyone can regenerate
+/// them from the datasets and score or replay them.
+pub fn streams(args: &StreamsArgs) -> Result<()> {
+    let data = args.data.continuous_test()?;
+    let file = std::fs::File::create(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let mut out = std::io::BufWriter::new(file);
+    asom_data::generic::write_continuous_jsonl(&data, &mut out).with_context(|| format!("writing {}", args.out.display()))?;
+    std::io::Write::flush(&mut out).with_context(|| format!("writing {}", args.out.display()))?;
+    let frames: usize = data.streams.iter().map(|s| s.frames.len()).sum();
+    let actions: usize = data.streams.iter().map(|s| s.true_segments().len()).sum();
+    println!("wrote {} ({} streams, {frames} frames, {actions} actions)", args.out.display(), data.streams.len());
+    Ok(())
+}
+
+/// The streams' labels as indices of the model's classes; actions the model does not know get
+/// indices past its classes, so that no answer can be right for them.
+fn in_model_classes(mut data: ContinuousDataset, model: &Pipeline) -> ContinuousDataset {
+    let known = model.class_names();
+    let mut unknown: Vec<String> = Vec::new();
+    let map: Vec<usize> = data
+        .class_names
+        .iter()
+        .map(|name| match known.iter().position(|k| k == name) {
+            Some(i) => i,
+            None => {
+                unknown.push(name.clone());
+                known.len() + unknown.len() - 1
+            }
+        })
+        .collect();
+    if !unknown.is_empty() {
+        tracing::warn!(actions = ?unknown, "the streams hold actions the model was not trained on: they can only be answered \"unknown\" or \"no action\"");
+    }
+    for stream in &mut data.streams {
+        for label in stream.labels.iter_mut().flatten() {
+            *label = map[*label];
+        }
+    }
+    data.class_names = known.iter().cloned().chain(unknown).collect();
+    data
+}
+
+pub fn eval(args: &EvalArgs, model: &Pipeline) -> Result<()> {
+    anyhow::ensure!(args.simulated == [0], "--simulated does not apply to --continuous: predictions simulate up to --horizon");
+    anyhow::ensure!(args.horizon != Some(0), "--horizon must be at least 1");
+    let data = in_model_classes(args.data.continuous_test()?, model);
+    anyhow::ensure!(data.layout.name == model.preprocessor().layout().name, "the streams use layout {}, the model {}", data.layout.name, model.preprocessor().layout().name);
+    let horizon = args.horizon.map_or_else(|| model.mean_training_frames().round().max(1.0) as usize, |h| h as usize);
+    let decisions: Vec<StreamDecisions> = asom_experiments::parallel::map(&data.streams, |s| asom_model::segment::read_stream(model, s, horizon));
+    if let Some(path) = &args.decisions {
+        write_decisions(path, &data, &decisions)?;
+    }
+    let (evaluation, counts) = ContinuousEvaluation::from_streams(&decisions);
+    if args.json {
+        return super::print_json(&evaluation);
+    }
+    println!(
+        "{}: {} streams, {} frames ({} inside actions), {} true actions, {} found ({} matched), horizon {horizon} frames",
+        data.name, counts.streams, counts.frames, counts.action_frames, counts.true_segments, counts.found_segments, counts.matched_segments
+    );
+    println!("frame accuracy          {:6.2} %", 100.0 * evaluation.frame_accuracy);
+    println!("background false alarm  {:6.2} %", 100.0 * evaluation.background_false_alarm);
+    println!("segment F1              {:6.3}", evaluation.segment_f1);
+    println!("observed at first right {:6.1} % of the action (mean)", 100.0 * evaluation.observed_at_first_correct);
+    let early: Vec<String> = evaluation.early_accuracy.iter().map(|(p, a)| format!("{p} %: {:.1}", 100.0 * a)).collect();
+    println!("early accuracy          {}", early.join(", "));
+    Ok(())
+}
+
+/// Every frame's answer (`asserted`: class index or null) and every segment found, as JSON
+/// Lines: what the recognizer must decide on the same frames.
+fn write_decisions(path: &std::path::Path, data: &ContinuousDataset, decisions: &[StreamDecisions]) -> Result<()> {
+    let mut text = String::new();
+    for (stream, d) in data.streams.iter().zip(decisions) {
+        for (frame, (truth, asserted)) in d.truth.iter().zip(&d.asserted).enumerate() {
+            text.push_str(&serde_json::json!({ "stream": stream.id, "frame": frame, "truth": truth, "asserted": asserted }).to_string());
+            text.push('\n');
+        }
+        for &(first, end, asserted) in &d.segments {
+            text.push_str(&serde_json::json!({ "stream": stream.id, "segment": [first, end], "final": asserted }).to_string());
+            text.push('\n');
+        }
+    }
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
