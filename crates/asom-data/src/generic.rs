@@ -183,58 +183,6 @@ pub fn load(path: &Path) -> Result<(Dataset, LoadReport), LoadError> {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn florence_joints(offset: f32) -> String {
-        (0..15).map(|j| format!("[{}, {}, 2.5]", j as f32 * 0.1 + offset, j as f32 * 0.05)).collect::<Vec<_>>().join(", ")
-    }
-
-    #[test]
-    fn json_lines_group_frames_by_sequence() {
-        let text = format!(
-            "{{\"sequence\": \"a\", \"label\": \"wave\", \"subject\": 1, \"layout\": \"florence\", \"joints\": [{}]}}\n\
-             {{\"sequence\": \"b\", \"label\": \"bow\", \"subject\": 2, \"layout\": \"florence\", \"joints\": [{}]}}\n\
-             {{\"sequence\": \"a\", \"label\": \"wave\", \"subject\": 1, \"layout\": \"florence\", \"joints\": [{}]}}\n",
-            florence_joints(0.0), florence_joints(0.1), florence_joints(0.2)
-        );
-        let (data, report) = parse_jsonl(&text, "r.jsonl").unwrap();
-        assert_eq!(data.class_names, vec!["bow", "wave"]);
-        assert_eq!(data.sequences.len(), 2);
-        assert_eq!((data.sequences[0].sequence.id.as_str(), data.sequences[0].sequence.frames.len()), ("a", 2));
-        assert_eq!(data.sequences[0].label, 1);
-        assert_eq!(report.frames_kept, 3);
-    }
-
-    #[test]
-    fn json_errors_name_file_and_line() {
-        let e = parse_jsonl("\n{\"sequence\": 1}\n", "r.jsonl").unwrap_err().to_string();
-        assert!(e.contains("r.jsonl:2"), "{e}");
-        let wrong = format!("{{\"sequence\": \"a\", \"label\": \"x\", \"layout\": \"kinect-v1\", \"joints\": [{}]}}", florence_joints(0.0));
-        let e = parse_jsonl(&wrong, "r.jsonl").unwrap_err().to_string();
-        assert!(e.contains("15 joints") && e.contains("20"), "{e}");
-        let unknown = "{\"sequence\": \"a\", \"label\": \"x\", \"layout\": \"mocap-9\", \"joints\": [[0, 0, 0]]}";
-        assert!(parse_jsonl(unknown, "r.jsonl").unwrap_err().to_string().contains("mocap-9"));
-    }
-
-    #[test]
-    fn csv_reads_and_reports_bad_cells() {
-        let header = format!("sequence,label,subject,layout,{}", (0..15).map(|j| format!("x{j},y{j},z{j}")).collect::<Vec<_>>().join(","));
-        let row = |seq: &str, v: f32| format!("{seq},clap,4,florence,{}", (0..45).map(|k| format!("{}", v + k as f32)).collect::<Vec<_>>().join(","));
-        let text = format!("# recorded in the lab\n{header}\n{}\n{}\n", row("s1", 0.0), row("s1", 1.0));
-        let (data, _) = parse_csv(&text, "r.csv").unwrap();
-        assert_eq!(data.sequences[0].sequence.frames.len(), 2);
-        assert_eq!(data.sequences[0].subject, 4);
-        let bad = format!("{header}\n{}\n", row("s1", 0.0).replacen(",0,", ",zero,", 1));
-        let e = parse_csv(&bad, "r.csv").unwrap_err().to_string();
-        assert!(e.contains("r.csv:2") && e.contains("zero"), "{e}");
-        let short = format!("{header}\ns1,clap,4,florence,1,2\n");
-        assert!(parse_csv(&short, "r.csv").unwrap_err().to_string().contains("cells"));
-        assert!(parse_csv("a,b\n", "r.csv").unwrap_err().to_string().contains("header"));
-    }
-}
-
 /// Loads a `.csv` or `.jsonl` file of continuous streams: the same rows, one `sequence` per
 /// stream in frame order, `label` the action each frame belongs to and empty for frames that
 /// belong to none.
@@ -300,4 +248,56 @@ pub fn write_continuous_jsonl(data: &ContinuousDataset, out: &mut dyn std::io::W
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn florence_joints(offset: f32) -> String {
+        (0..15).map(|j| format!("[{}, {}, 2.5]", j as f32 * 0.1 + offset, j as f32 * 0.05)).collect::<Vec<_>>().join(", ")
+    }
+
+    #[test]
+    fn json_lines_group_frames_by_sequence() {
+        let text = format!(
+            "{{\"sequence\": \"a\", \"label\": \"wave\", \"subject\": 1, \"layout\": \"florence\", \"joints\": [{}]}}\n\
+             {{\"sequence\": \"b\", \"label\": \"bow\", \"subject\": 2, \"layout\": \"florence\", \"joints\": [{}]}}\n\
+             {{\"sequence\": \"a\", \"label\": \"wave\", \"subject\": 1, \"layout\": \"florence\", \"joints\": [{}]}}\n",
+            florence_joints(0.0), florence_joints(0.1), florence_joints(0.2)
+        );
+        let (data, report) = parse_jsonl(&text, "r.jsonl").unwrap();
+        assert_eq!(data.class_names, vec!["bow", "wave"]);
+        assert_eq!(data.sequences.len(), 2);
+        assert_eq!((data.sequences[0].sequence.id.as_str(), data.sequences[0].sequence.frames.len()), ("a", 2));
+        assert_eq!(data.sequences[0].label, 1);
+        assert_eq!(report.frames_kept, 3);
+    }
+
+    #[test]
+    fn json_errors_name_file_and_line() {
+        let e = parse_jsonl("\n{\"sequence\": 1}\n", "r.jsonl").unwrap_err().to_string();
+        assert!(e.contains("r.jsonl:2"), "{e}");
+        let wrong = format!("{{\"sequence\": \"a\", \"label\": \"x\", \"layout\": \"kinect-v1\", \"joints\": [{}]}}", florence_joints(0.0));
+        let e = parse_jsonl(&wrong, "r.jsonl").unwrap_err().to_string();
+        assert!(e.contains("15 joints") && e.contains("20"), "{e}");
+        let unknown = "{\"sequence\": \"a\", \"label\": \"x\", \"layout\": \"mocap-9\", \"joints\": [[0, 0, 0]]}";
+        assert!(parse_jsonl(unknown, "r.jsonl").unwrap_err().to_string().contains("mocap-9"));
+    }
+
+    #[test]
+    fn csv_reads_and_reports_bad_cells() {
+        let header = format!("sequence,label,subject,layout,{}", (0..15).map(|j| format!("x{j},y{j},z{j}")).collect::<Vec<_>>().join(","));
+        let row = |seq: &str, v: f32| format!("{seq},clap,4,florence,{}", (0..45).map(|k| format!("{}", v + k as f32)).collect::<Vec<_>>().join(","));
+        let text = format!("# recorded in the lab\n{header}\n{}\n{}\n", row("s1", 0.0), row("s1", 1.0));
+        let (data, _) = parse_csv(&text, "r.csv").unwrap();
+        assert_eq!(data.sequences[0].sequence.frames.len(), 2);
+        assert_eq!(data.sequences[0].subject, 4);
+        let bad = format!("{header}\n{}\n", row("s1", 0.0).replacen(",0,", ",zero,", 1));
+        let e = parse_csv(&bad, "r.csv").unwrap_err().to_string();
+        assert!(e.contains("r.csv:2") && e.contains("zero"), "{e}");
+        let short = format!("{header}\ns1,clap,4,florence,1,2\n");
+        assert!(parse_csv(&short, "r.csv").unwrap_err().to_string().contains("cells"));
+        assert!(parse_csv("a,b\n", "r.csv").unwrap_err().to_string().contains("header"));
+    }
 }

@@ -104,24 +104,6 @@ fn share(part: usize, whole: usize) -> f64 {
     if whole == 0 { f64::NAN } else { part as f64 / whole as f64 }
 }
 
-/// True actions of a frame labelling: (first, end exclusive, label) of each maximal run.
-fn runs(truth: &[Option<usize>]) -> Vec<(usize, usize, usize)> {
-    let mut out = Vec::new();
-    let mut t = 0;
-    while t < truth.len() {
-        if let Some(label) = truth[t] {
-            let start = t;
-            while t < truth.len() && truth[t] == Some(label) {
-                t += 1;
-            }
-            out.push((start, t, label));
-        } else {
-            t += 1;
-        }
-    }
-    out
-}
-
 fn iou(a: (usize, usize), b: (usize, usize)) -> f64 {
     let inter = a.1.min(b.1).saturating_sub(a.0.max(b.0));
     let union = a.1.max(b.1) - a.0.min(b.0);
@@ -149,7 +131,7 @@ impl ContinuousEvaluation {
                     }
                 }
             }
-            let truths = runs(&s.truth);
+            let truths = crate::sequence::label_runs(&s.truth);
             let found: Vec<&(usize, usize, Option<usize>)> = s.segments.iter().filter(|g| g.2.is_some()).collect();
             counts.true_segments += truths.len();
             counts.found_segments += found.len();

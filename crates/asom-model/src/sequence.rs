@@ -67,22 +67,27 @@ impl ContinuousStream {
     /// The true actions: (first frame, end frame exclusive, label) of every maximal run of
     /// frames with the same label.
     pub fn true_segments(&self) -> Vec<(usize, usize, usize)> {
-        let mut out = Vec::new();
-        let mut t = 0;
-        while t < self.labels.len() {
-            match self.labels[t] {
-                Some(label) => {
-                    let start = t;
-                    while t < self.labels.len() && self.labels[t] == Some(label) {
-                        t += 1;
-                    }
-                    out.push((start, t, label));
-                }
-                None => t += 1,
-            }
-        }
-        out
+        label_runs(&self.labels)
     }
+}
+
+/// (first, end exclusive, label) of every maximal run of frames with the same label.
+pub fn label_runs(labels: &[Option<usize>]) -> Vec<(usize, usize, usize)> {
+    let mut out = Vec::new();
+    let mut t = 0;
+    while t < labels.len() {
+        match labels[t] {
+            Some(label) => {
+                let start = t;
+                while t < labels.len() && labels[t] == Some(label) {
+                    t += 1;
+                }
+                out.push((start, t, label));
+            }
+            None => t += 1,
+        }
+    }
+    out
 }
 
 /// Continuous streams that share a joint layout and a class list.

@@ -126,7 +126,9 @@ struct Onset {
     time_ns: u64,
 }
 
-/// How the model reads a stream.
+/// How the model reads a stream. Both variants are large (a reader with its map state); one
+/// lives per stream, so boxing either would only add an allocation per stream.
+#[allow(clippy::large_enum_variant)]
 enum Reading<'m> {
     /// One sequence, START to END.
     Marked { reader: SequenceReader<'m>, onset: Onset },
