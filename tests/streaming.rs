@@ -296,6 +296,76 @@ fn bad_frames_and_payloads_are_counted_while_other_streams_carry_on() {
     assert!(!all.iter().any(|p| p["stream_id"] == 904), "a final for a stream in which no action began");
 }
 
+/// A continuous stream nobody cut into sequences, through `asom ingest` (JSON Lines on stdin,
+/// no START / END): the recognizer finds the same segments and gives every frame the answer
+/// `asom eval --continuous` gives it offline.
+#[test]
+fn a_continuous_stream_through_the_ingest_gets_the_answers_asom_eval_gives_it() {
+    let net = net("continuous");
+    let model = &trained().model;
+    let streams = net.dir.join("streams.jsonl");
+    run(asom().args(["streams", "--out", streams.to_str().unwrap(), "--continuous-streams", "1"]).args(DATA));
+    let decisions = net.dir.join("continuous-decisions.jsonl");
+    let eval = ["eval", "--model", model, "--continuous", "--split", "all", "--dataset", streams.to_str().unwrap()];
+    run(asom().args(eval).args(["--decisions", decisions.to_str().unwrap()]));
+    let offline: Vec<serde_json::Value> =
+        std::fs::read_to_string(&decisions).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let answers: Vec<serde_json::Value> = offline.iter().filter(|d| d.get("frame").is_some()).map(|d| d["asserted"].clone()).collect();
+    let segments: Vec<(u64, serde_json::Value)> =
+        offline.iter().filter_map(|d| Some((d.get("segment")?[0].as_u64()?, d["final"].clone()))).collect();
+    // The same frames as ingest lines: one stream, no marks.
+    let lines: String = std::fs::read_to_string(&streams)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let row: serde_json::Value = serde_json::from_str(l).unwrap();
+            format!("{}\n", serde_json::json!({ "stream": 1, "layout": row["layout"], "joints": row["joints"] }))
+        })
+        .collect();
+    assert_eq!(lines.lines().count(), answers.len());
+
+    let mut recognizer = net.recognizer(&[]);
+    let out = net.dir.join("all-predictions.jsonl");
+    let mut record = Proc(
+        asom()
+            .args(["record", "--exit-with-recognizer", "--connect", &net.endpoint, "--duration", "120", "--out", out.to_str().unwrap()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let until = Instant::now() + Duration::from_secs(30);
+    while !std::fs::read_to_string(&out).unwrap_or_default().contains("\"alive\":true") {
+        assert!(Instant::now() < until, "record never saw the recognizer");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let mut ingest = net.ingest(&["--source", "stdin"]).stdin(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
+    std::io::Write::write_all(ingest.stdin.as_mut().unwrap(), lines.as_bytes()).unwrap();
+    drop(ingest.stdin.take());
+    assert!(ingest.wait().unwrap().success());
+    net.wait_accepted(answers.len() as u64);
+    recognizer.signal(libc::SIGTERM);
+    assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
+    assert!(record.wait_exit(Duration::from_secs(10)).success());
+
+    let mut live: Vec<serde_json::Value> = finals(&out).into_iter().filter(|p| p["stream_id"] == 1).collect();
+    live.sort_by_key(|p| p["frame_sequence"].as_u64().unwrap());
+    let per_frame: Vec<&serde_json::Value> = live.iter().filter(|p| p["kind"] == "partial" || p["kind"] == "final_segment").collect();
+    assert_eq!(per_frame.len(), answers.len(), "one answer per frame");
+    for (i, (p, offline)) in per_frame.iter().zip(&answers).enumerate() {
+        assert_eq!(p["frame_sequence"].as_u64().unwrap(), i as u64);
+        let asserted = if p["state"] == "action" { p["action"].clone() } else { serde_json::Value::Null };
+        assert_eq!(&asserted, offline, "frame {i}: {p}");
+    }
+    let live_segments: Vec<(u64, serde_json::Value)> = live
+        .iter()
+        .filter(|p| p["kind"] == "final_segment" || p["kind"] == "final_source_stopped" || p["kind"] == "final_expired")
+        .map(|p| (p["segment_onset_sequence"].as_u64().unwrap(), if p["state"] == "action" { p["action"].clone() } else { serde_json::Value::Null }))
+        .collect();
+    assert_eq!(live_segments, segments, "the same segments with the same finals");
+    assert!(segments.len() >= 3, "{segments:?}");
+}
+
 #[test]
 fn either_process_restarts_after_kill_9_without_clean_up() {
     let net = net("restart");
