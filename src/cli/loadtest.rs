@@ -35,6 +35,10 @@ pub struct LoadtestArgs {
     /// Where loadtest.json, latency.png and the process logs go.
     #[arg(long, default_value = "out/loadtest")]
     pub out_dir: PathBuf,
+    /// Continuous synthetic performers with no START / END marks (walking in, idle, actions
+    /// in a row, pauses): the recognizer segments them.
+    #[arg(long)]
+    pub continuous: bool,
     /// Print the report as JSON on stdout.
     #[arg(long)]
     pub json: bool,
@@ -50,6 +54,7 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         predict_every: args.predict_every,
         workers: args.workers,
         port: args.port,
+        continuous: args.continuous,
         out_dir: args.out_dir.clone(),
     };
     let outcome = loadtest::run(&plan).with_context(|| format!("the load test of {} (run `asom demo` first, or pass --model)", args.model.display()))?;

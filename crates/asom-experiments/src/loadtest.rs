@@ -40,6 +40,8 @@ pub struct Plan {
     pub workers: usize,
     /// Loopback TCP port of the recognizer's Zenoh endpoint.
     pub port: u16,
+    /// Continuous synthetic performers without START / END (the recognizer segments them).
+    pub continuous: bool,
     /// Where loadtest.json, the figures and the process logs go.
     pub out_dir: PathBuf,
 }
@@ -134,7 +136,8 @@ pub fn run(plan: &Plan) -> Result<Outcome> {
     let report = collect(plan, recognizer, load)?;
     let json_path = plan.out_dir.join("loadtest.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&report)?).map_err(ExperimentError::io(&json_path))?;
-    let title = format!("{} streams x {} fps, prediction every {} frame(s)", plan.streams, plan.fps, plan.predict_every);
+    let what = if plan.continuous { "continuous streams" } else { "streams" };
+    let title = format!("{} {what} x {} fps, prediction every {} frame(s)", plan.streams, plan.fps, plan.predict_every);
     // The figures are a convenience: without a font the JSON report still stands.
     let figures = draw(&report, &title, &plan.out_dir);
     if let Err(e) = &figures {
@@ -173,7 +176,8 @@ pub fn start_recognizer(plan: &Plan, iceoryx_prefix: &str) -> Result<Recognizer>
             if let Ok(p) = decode::<Prediction>(&sample.payload().to_bytes(), format) {
                 // Latency is about frames: finals that a timer or a stop event triggered (idle
                 // expiry, source stopped) are counted as received but not timed.
-                let frame_triggered = matches!(p.kind, PredictionKind::Partial | PredictionKind::FinalEnd | PredictionKind::FinalLengthCap);
+                let frame_triggered =
+                    matches!(p.kind, PredictionKind::Partial | PredictionKind::FinalEnd | PredictionKind::FinalLengthCap | PredictionKind::FinalSegment);
                 let _ = arrivals_tx.send((p.capture_time_ns, received, frame_triggered));
             }
         })
@@ -233,6 +237,7 @@ pub fn drive(plan: &Plan, iceoryx_prefix: &str, recognizer_pid: u32) -> Result<L
     let mut ingest = Command::new(&plan.exe)
         .args(["ingest", "--source", "synthetic", "--iceoryx-prefix", iceoryx_prefix])
         .args(["--streams", &plan.streams.to_string(), "--fps", &plan.fps.to_string(), "--duration", &plan.seconds.to_string()])
+        .args(plan.continuous.then_some("--continuous"))
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(log_file(&plan.out_dir, "ingest.log")?)

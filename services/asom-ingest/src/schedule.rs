@@ -12,13 +12,25 @@ use std::time::Duration;
 use asom_model::Frame;
 use asom_proto::{LayoutId, SkeletonFrame, MAX_JOINTS};
 
-/// One sequence to send on a stream.
+/// One sequence to send on a stream, or a stretch of a continuous stream.
 #[derive(Clone, Debug)]
 pub struct Take {
     pub stream_id: u64,
     pub frames: Vec<Frame>,
     /// Ground truth when known (replay, synthetic), else -1.
     pub label: i32,
+    /// Per-frame ground truth (continuous streams: -1 where no action); empty: `label`.
+    pub frame_labels: Vec<i32>,
+    /// The first frame carries START and the last END (a sequence); false: a continuous
+    /// stretch, no marks.
+    pub marked: bool,
+}
+
+impl Take {
+    /// A whole sequence, START to END.
+    pub fn sequence(stream_id: u64, frames: Vec<Frame>, label: i32) -> Self {
+        Take { stream_id, frames, label, frame_labels: Vec::new(), marked: true }
+    }
 }
 
 /// What a stream slot sends, one sequence after another.
@@ -127,16 +139,16 @@ impl Schedule {
             *sequence += 1;
             frame.source_id = self.source_id;
             frame.body_id = self.body_id;
-            frame.true_label = take.label;
+            frame.true_label = take.frame_labels.get(slot.position).copied().unwrap_or(take.label);
             let n = joints.len().min(MAX_JOINTS);
             frame.joint_count = n as u32;
             for (slot_joint, j) in frame.positions.iter_mut().zip(&joints[..n]) {
                 *slot_joint = j.to_array();
             }
-            if slot.position == 0 {
+            if take.marked && slot.position == 0 {
                 frame.flags |= SkeletonFrame::START;
             }
-            if slot.position + 1 == take.frames.len() {
+            if take.marked && slot.position + 1 == take.frames.len() {
                 frame.flags |= SkeletonFrame::END;
             }
             slot.position += 1;
@@ -154,7 +166,7 @@ mod tests {
     use asom_model::Vec3;
 
     fn take(stream: u64, frames: usize) -> Take {
-        Take { stream_id: stream, frames: vec![vec![Vec3::new(stream as f32, 0.0, 1.0); 20]; frames], label: stream as i32 }
+        Take::sequence(stream, vec![vec![Vec3::new(stream as f32, 0.0, 1.0); 20]; frames], stream as i32)
     }
 
     #[test]

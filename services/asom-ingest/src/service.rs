@@ -53,6 +53,10 @@ pub struct IngestArgs {
     /// Synthetic: seed of the streams' subjects and actions.
     #[arg(long, default_value_t = 1000)]
     pub stream_seed: u64,
+    /// Synthetic: continuous performers (walking in, idle, actions in a row, pauses,
+    /// turning) with no START / END marks, instead of one marked performance after another.
+    #[arg(long)]
+    pub continuous: bool,
     /// Replay: sequences sent at the same time, one stream each.
     #[arg(long, default_value_t = 8)]
     pub concurrency: usize,
@@ -89,15 +93,22 @@ struct SynthFeed {
     rng: asom_model::rng::Rng,
     subject: Subject,
     repetition: u32,
+    continuous: bool,
 }
 
 impl Feed for SynthFeed {
     fn next_take(&mut self) -> Option<Take> {
+        self.repetition += 1;
+        if self.continuous {
+            // One continuous performer after another on the same stream: no marks between.
+            let performer = synth::continuous::stream(&self.config, &Default::default(), &self.subject, self.repetition);
+            let frame_labels = performer.labels.iter().map(|l| l.map_or(-1, |l| l as i32)).collect();
+            return Some(Take { stream_id: self.stream_id, frames: performer.frames, label: -1, frame_labels, marked: false });
+        }
         let label = (self.rng.next_u64() % self.config.actions.len() as u64) as usize;
         let action: Action = self.config.actions[label];
-        self.repetition += 1;
         let sequence = synth::performance(&self.config, &self.subject, action, self.repetition);
-        Some(Take { stream_id: self.stream_id, frames: sequence.frames, label: label as i32 })
+        Some(Take::sequence(self.stream_id, sequence.frames, label as i32))
     }
 }
 
@@ -245,6 +256,7 @@ fn synthetic_schedule(args: &IngestArgs, source_id: u64) -> Result<Schedule> {
                 rng: asom_model::rng::Rng::derive(args.stream_seed, i),
                 subject,
                 repetition: 0,
+                continuous: args.continuous,
             }) as Box<dyn Feed + Send>
         })
         .collect();
@@ -260,11 +272,7 @@ fn replay_schedule(args: &IngestArgs, source_id: u64) -> Result<Schedule> {
     let mut feeds: Vec<std::collections::VecDeque<Take>> = vec![Default::default(); args.concurrency.min(test.sequences.len())];
     let slots = feeds.len();
     for (index, s) in test.sequences.into_iter().enumerate() {
-        feeds[index % slots].push_back(Take {
-            stream_id: args.stream_base + index as u64,
-            frames: s.sequence.frames,
-            label: s.label as i32,
-        });
+        feeds[index % slots].push_back(Take::sequence(args.stream_base + index as u64, s.sequence.frames, s.label as i32));
     }
     info!(sequences = feeds.iter().map(|f| f.len()).sum::<usize>(), streams = slots, "replaying the test split");
     let feeds = feeds.into_iter().map(|f| Box::new(ListFeed(f)) as Box<dyn Feed + Send>).collect();
