@@ -244,6 +244,9 @@ struct WatchState {
     latencies_ms: Vec<f64>,
     recognizers: Recognizers,
     events: Vec<String>,
+    /// Per stream, the open action segment of a continuous stream: its id and the (asserted
+    /// action, truth) of each answer inside it so far.
+    segments: BTreeMap<u64, (u64, Vec<(Option<u32>, i32)>)>,
 }
 
 impl WatchState {
@@ -253,9 +256,27 @@ impl WatchState {
         if self.latencies_ms.len() < 1_000_000 {
             self.latencies_ms.push(latency);
         }
+        match p.kind {
+            PredictionKind::Partial if p.segment_id != 0 && p.state != asom_proto::ActivityState::NoAction => {
+                let entry = self.segments.entry(p.stream_id).or_insert((p.segment_id, Vec::new()));
+                if entry.0 != p.segment_id {
+                    *entry = (p.segment_id, Vec::new());
+                }
+                if entry.1.len() < 100_000 {
+                    let asserted = (p.state == asom_proto::ActivityState::Action).then_some(p.action);
+                    entry.1.push((asserted, p.true_label));
+                }
+            }
+            kind if kind.is_final() => {
+                self.segments.remove(&p.stream_id);
+            }
+            _ => {}
+        }
         if p.kind.is_final() {
             self.finals += 1;
-            if p.kind != PredictionKind::FinalEnd {
+            if p.kind == PredictionKind::FinalSegment {
+                // An action found in a continuous stream: scored by `first_right`, not here.
+            } else if p.kind != PredictionKind::FinalEnd {
                 self.finals_cut += 1;
             } else if p.true_label >= 0 {
                 self.finals_labelled += 1;
@@ -304,9 +325,30 @@ impl WatchState {
             PredictionKind::FinalSourceStopped => ", capture stopped".into(),
             PredictionKind::FinalLengthCap => ", length cap".into(),
             PredictionKind::Partial => ", partial".into(),
-            PredictionKind::FinalSegment => format!(", an action found from frame {}", p.segment_onset_sequence),
+            PredictionKind::FinalSegment => format!(", an action found from frame {}{}", p.segment_onset_sequence, self.first_right(p)),
         };
         format!("stream {:>4}: {} after {} frames{how}{truth}", p.stream_id, shown_action(p), p.frames_observed)
+    }
+
+    /// When the answers inside an action segment became right and stayed right, as a share of
+    /// the answers given in it (the truth: what most of its frames say they are).
+    fn first_right(&self, p: &Prediction) -> String {
+        let Some((id, answers)) = self.segments.get(&p.stream_id) else { return String::new() };
+        if *id != p.segment_id || answers.is_empty() {
+            return String::new();
+        }
+        let mut counts: BTreeMap<i32, usize> = BTreeMap::new();
+        for (_, truth) in answers.iter().filter(|a| a.1 >= 0) {
+            *counts.entry(*truth).or_default() += 1;
+        }
+        let Some((&truth, _)) = counts.iter().max_by_key(|(_, n)| **n) else { return String::new() };
+        let right = |a: &(Option<u32>, i32)| a.0 == Some(truth as u32);
+        let stays_right_from = answers.iter().rposition(|a| !right(a)).map_or(0, |k| k + 1);
+        if stays_right_from == answers.len() {
+            format!(", never right (truth {})", self.class_name(truth))
+        } else {
+            format!(", right from {:.0} % of it on (truth: {})", 100.0 * (stays_right_from + 1) as f64 / answers.len() as f64, self.class_name(truth))
+        }
     }
 
     fn render(&self, rows: usize) -> String {

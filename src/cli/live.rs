@@ -42,8 +42,8 @@ pub fn run(plan: &LivePlan) -> Result<()> {
         return with_dashboard(plan, &exe, &endpoint, &prefix, &model, &synthetic, address, children);
     }
     if !plan.quiet {
-        println!("\nlive: recognizer, ingest ({} synthetic streams of new subjects, {} s at 30 fps) and watch on {endpoint}", plan.streams, plan.seconds);
-        println!("      process logs in {}/{{recognizer,ingest}}.log\n", plan.out_dir.display());
+        println!("\nlive: recognizer, ingest ({} synthetic streams of new subjects and one continuous performer, stream 1000, {} s at 30 fps) and watch on {endpoint}", plan.streams, plan.seconds);
+        println!("      process logs in {}/{{recognizer,ingest,ingest-continuous}}.log\n", plan.out_dir.display());
     }
     children.spawn(
         "recognizer",
@@ -62,6 +62,18 @@ pub fn run(plan: &LivePlan) -> Result<()> {
             .stdin(Stdio::null())
             .stdout(watch_out),
     )?;
+    // Beside the marked performances, one continuous performer (stream 1000, no START / END):
+    // the recognizer finds its actions, the watch names each with when it became right.
+    children.spawn(
+        "continuous ingest",
+        Command::new(&exe)
+            .args(["ingest", "--source", "synthetic", "--continuous", "--iceoryx-prefix", &prefix])
+            .args(["--streams", "1", "--stream-base", "1000", "--duration", &plan.seconds.to_string()])
+            .args(&synthetic)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(log_file(&plan.out_dir, "ingest-continuous.log")?),
+    )?;
     let ingest = Command::new(&exe)
         .args(["ingest", "--source", "synthetic", "--iceoryx-prefix", &prefix])
         .args(["--streams", &plan.streams.to_string(), "--duration", &plan.seconds.to_string()])
@@ -73,6 +85,11 @@ pub fn run(plan: &LivePlan) -> Result<()> {
         .context("running the ingest")?;
     if !ingest.success() {
         bail!("the ingest failed ({ingest}); see {}/ingest.log", plan.out_dir.display());
+    }
+    let continuous = children.get("continuous ingest").context("the continuous ingest was started")?;
+    match wait_for(continuous, Duration::from_secs(30)) {
+        Some(status) if status.success() => {}
+        other => bail!("the continuous ingest failed ({other:?}); see {}/ingest-continuous.log", plan.out_dir.display()),
     }
     // The ingest is done: stop the recognizer the way an operator would, and let the watch
     // see its liveliness token go.
