@@ -744,6 +744,14 @@ fn the_dashboard_shows_live_streams_predictions_and_trajectories_in_a_browser() 
     let _ingest = Proc(
         net.ingest(&["--source", "synthetic", "--streams", "4", "--duration", "60"]).args(DATA).stderr(Stdio::null()).spawn().unwrap(),
     );
+    // And one continuous performer (stream 500, no START / END): its timeline holds "no action".
+    let _continuous = Proc(
+        net.ingest(&["--source", "synthetic", "--continuous", "--streams", "1", "--stream-base", "500", "--duration", "60"])
+            .args(DATA)
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
 
     let browser = webdriver::Browser::start(&chromium, &chromedriver, &net.dir.join("chromium-profile"));
     browser.open(&url);
@@ -765,6 +773,13 @@ fn the_dashboard_shows_live_streams_predictions_and_trajectories_in_a_browser() 
     wait_until(Duration::from_secs(20), "the prediction to update", || {
         let now = page();
         now["stream"] != first["stream"] || now["sequence"] != first["sequence"]
+    });
+    // The selected stream's last minute is drawn: spans of predictions, and the truth.
+    wait_until(Duration::from_secs(20), "the timeline to be drawn", || {
+        browser.eval(r##"return Number(document.getElementById("timeline").dataset.spans);"##).as_u64().unwrap_or(0) >= 2
+    });
+    wait_until(Duration::from_secs(30), "the continuous stream to be listed, answering no action at times", || {
+        browser.eval(r##"return window.asomDashboard.snapshot.streams.some((s) => s.stream_id === 500);"##) == true
     });
     // Hostile peers on the router: junk on the prediction and trace keys, a trace pointing
     // off its own map. Each is counted and shown; the page goes on updating.

@@ -205,6 +205,7 @@ function renderSelected(d) {
     $("prediction-meta").textContent = "";
     drawMap(null);
     drawHistory(null);
+    drawTimeline(null);
     $("bars").replaceChildren();
     return;
   }
@@ -213,7 +214,7 @@ function renderSelected(d) {
   box.dataset.frameSequence = String(p.frame_sequence);
   box.dataset.action = p.action_name;
   $("stream-title").textContent = `stream ${d.stream_key}, body ${p.body_id}`;
-  $("action").textContent = p.action_name;
+  $("action").textContent = p.state === "no_action" ? "no action" : p.state === "unknown" ? `unknown (${p.action_name}?)` : p.action_name;
   const total = p.frames_observed + p.frames_simulated;
   const truth = p.true_label >= 0 ? ` · truth: ${className(d.classes, p.true_label)}` : "";
   $("prediction-meta").textContent =
@@ -225,6 +226,42 @@ function renderSelected(d) {
   renderBars(p, d.classes);
   drawMap(d.trace);
   drawHistory(d);
+  drawTimeline(d);
+}
+
+// The last minute as two lanes: what the recognizer said (an action's colour, grey for no
+// action, striped for unknown) and, below, the truth the frames carry.
+function drawTimeline(d) {
+  const canvas = $("timeline");
+  const width = Math.max(300, Math.floor(canvas.parentElement.clientWidth));
+  if (canvas.width !== width) canvas.width = width;
+  const ctx = canvas.getContext("2d");
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  const spans = d && Array.isArray(d.timeline) ? d.timeline : [];
+  canvas.dataset.spans = String(spans.length);
+  if (spans.length === 0) return;
+  const pad = { l: 64, r: 8 };
+  const w = canvas.width - pad.l - pad.r;
+  const t1 = Math.max(...spans.map((s) => s.end_ms)), t0 = t1 - 60000;
+  const x = (t) => pad.l + Math.max(0, Math.min(1, (t - t0) / 60000)) * w;
+  const lanes = [{ y: 6, label: "predicted" }, { y: 38, label: "truth" }];
+  ctx.fillStyle = "#6b7280"; ctx.font = "11px sans-serif";
+  for (const lane of lanes) ctx.fillText(lane.label, 2, lane.y + 15);
+  for (const s of spans) {
+    const a = x(s.start_ms), b = Math.max(x(s.end_ms) + 2, a + 2);
+    if (s.state === "no_action") ctx.fillStyle = "#e5e7eb";
+    else ctx.fillStyle = PALETTE[s.action % PALETTE.length];
+    ctx.fillRect(a, lanes[0].y, b - a, 22);
+    if (s.state === "unknown") {
+      ctx.strokeStyle = "#ffffff"; ctx.lineWidth = 1;
+      for (let k = a; k < b; k += 6) { ctx.beginPath(); ctx.moveTo(k, lanes[0].y + 22); ctx.lineTo(Math.min(k + 6, b), lanes[0].y); ctx.stroke(); }
+    }
+    if (s.truth >= 0) { ctx.fillStyle = PALETTE[s.truth % PALETTE.length]; ctx.fillRect(a, lanes[1].y, b - a, 22); }
+    if (b - a > 60 && s.state !== "no_action") {
+      ctx.fillStyle = "#111827";
+      ctx.fillText(className(d.classes, s.action), a + 3, lanes[0].y + 15);
+    }
+  }
 }
 
 function renderBars(p, classes) {

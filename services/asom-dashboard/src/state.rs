@@ -61,10 +61,34 @@ pub struct HistoryPoint {
     pub is_final: bool,
 }
 
+/// One stretch of a stream's timeline: consecutive predictions that agree on what the stream
+/// is doing (state and action) and on the truth the frames carry.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TimelineSpan {
+    pub start_ms: u64,
+    pub end_ms: u64,
+    pub state: asom_proto::ActivityState,
+    /// The action named (`u32::MAX` for no action).
+    pub action: u32,
+    /// The highest confidence (score margin) seen in the span.
+    pub confidence: f32,
+    /// The frames' ground truth, -1 when they carry none.
+    pub truth: i32,
+    /// The span ended with its segment's or sequence's final recognition.
+    #[serde(rename = "final")]
+    pub is_final: bool,
+}
+
+/// How long a stream's timeline reaches back.
+pub const TIMELINE_MS: u64 = 60_000;
+/// At most this many spans a stream (a flickering answer cannot grow it without bound).
+const TIMELINE_SPANS: usize = 600;
+
 struct StreamState {
     last: Prediction,
     updated_ms: u64,
     history: VecDeque<HistoryPoint>,
+    timeline: VecDeque<TimelineSpan>,
     trace: Option<SimulatedTrace>,
     finals: u64,
     finals_labelled: u64,
@@ -165,6 +189,8 @@ pub struct StreamDetail {
     /// status named them).
     pub classes: Vec<String>,
     pub history: Vec<HistoryPoint>,
+    /// The last minute: predicted states and actions, and the truth where frames carry it.
+    pub timeline: Vec<TimelineSpan>,
     pub trace: Option<TraceView>,
 }
 
@@ -234,12 +260,14 @@ impl Dashboard {
             last: prediction.clone(),
             updated_ms: now_ms,
             history: VecDeque::new(),
+            timeline: VecDeque::new(),
             trace: None,
             finals: 0,
             finals_labelled: 0,
             finals_correct: 0,
         });
         let is_final = prediction.kind.is_final();
+        extend_timeline(&mut stream.timeline, &prediction, now_ms);
         let due = stream.history.back().is_none_or(|p| now_ms.saturating_sub(p.t_ms) >= config.history_spacing_ms);
         if is_final || due {
             if stream.history.len() >= config.history_points {
@@ -391,6 +419,7 @@ impl Dashboard {
                 .map(|m| m.classes.clone())
                 .unwrap_or_default(),
             history: s.history.iter().cloned().collect(),
+            timeline: s.timeline.iter().cloned().collect(),
             trace: s.trace.as_ref().map(|t| TraceView {
                 frame_sequence: t.frame_sequence,
                 map_rows: t.map_rows,
@@ -425,6 +454,37 @@ impl Dashboard {
             recent_finals: self.recent_finals.iter().cloned().collect(),
             received: self.received.clone(),
         }
+    }
+}
+
+/// Adds a prediction to a stream's timeline: it lengthens the last span when it agrees with
+/// it, else starts a new one; spans older than [`TIMELINE_MS`] fall off.
+fn extend_timeline(timeline: &mut VecDeque<TimelineSpan>, p: &Prediction, now_ms: u64) {
+    let action = if p.state == asom_proto::ActivityState::NoAction { u32::MAX } else { p.action };
+    let confidence = if p.confidence.is_finite() { p.confidence } else { 0.0 };
+    match timeline.back_mut() {
+        Some(last) if !last.is_final && last.state == p.state && last.action == action && last.truth == p.true_label => {
+            last.end_ms = now_ms.max(last.end_ms);
+            last.confidence = last.confidence.max(confidence);
+            last.is_final = p.kind.is_final();
+        }
+        _ => {
+            if timeline.len() >= TIMELINE_SPANS {
+                timeline.pop_front();
+            }
+            timeline.push_back(TimelineSpan {
+                start_ms: now_ms,
+                end_ms: now_ms,
+                state: p.state,
+                action,
+                confidence,
+                truth: p.true_label,
+                is_final: p.kind.is_final(),
+            });
+        }
+    }
+    while timeline.front().is_some_and(|s| now_ms.saturating_sub(s.end_ms) > TIMELINE_MS) {
+        timeline.pop_front();
     }
 }
 
@@ -614,5 +674,30 @@ mod tests {
         assert_eq!(v["selected"]["prediction"]["scores"][0], serde_json::Value::Null);
         assert_eq!(v["selected"]["prediction"]["kind"], "final_end");
         assert_eq!(v["selected"]["history"][0]["final"], true);
+    }
+
+    #[test]
+    fn the_timeline_merges_agreeing_predictions_and_forgets_what_is_older_than_a_minute() {
+        let mut d = Dashboard::new(DashboardConfig::default());
+        let mut p = prediction(1, 0, PredictionKind::Partial, 2, -1);
+        p.state = asom_proto::ActivityState::NoAction;
+        for t in 0..5 {
+            d.take_prediction(p.clone(), 1000 + 100 * t);
+        }
+        p.state = asom_proto::ActivityState::Action;
+        p.true_label = 2;
+        for t in 5..10 {
+            d.take_prediction(p.clone(), 1000 + 100 * t);
+        }
+        p.kind = PredictionKind::FinalSegment;
+        d.take_prediction(p.clone(), 2000);
+        p.kind = PredictionKind::Partial;
+        d.take_prediction(p.clone(), 2100);
+        let spans = d.snapshot(Some(1), 10, 2100).selected.unwrap().timeline;
+        let summary: Vec<(u64, u64, u32, bool)> = spans.iter().map(|s| (s.start_ms, s.end_ms, s.action, s.is_final)).collect();
+        assert_eq!(summary, vec![(1000, 1400, u32::MAX, false), (1500, 2000, 2, true), (2100, 2100, 2, false)], "a final closes its span");
+        d.take_prediction(p.clone(), 2100 + TIMELINE_MS + 1);
+        let spans = d.snapshot(Some(1), 10, 2100 + TIMELINE_MS + 1).selected.unwrap().timeline;
+        assert_eq!(spans.len(), 1, "older than a minute: gone");
     }
 }
