@@ -153,7 +153,7 @@ function renderStreams(s, classes) {
     }
     const [id, action, score, observed, ahead, truth] = entry.cells;
     setText(id, r.stream_key);
-    setText(action, r.action_name);
+    setText(action, r.state === "no_action" ? "no action" : r.state === "unknown" ? `unknown (${r.action_name}?)` : r.action_name);
     setText(score, fmt(r.score, 3));
     setText(observed, r.frames_observed);
     setText(ahead, r.frames_simulated);

@@ -156,6 +156,8 @@ pub struct StreamRow {
     pub stream_key: String,
     pub action: u32,
     pub action_name: String,
+    /// Action, unknown, or no action (continuous streams between actions).
+    pub state: asom_proto::ActivityState,
     pub score: Option<f32>,
     pub kind: PredictionKind,
     pub frames_observed: u32,
@@ -388,6 +390,7 @@ impl Dashboard {
                     stream_key: p.stream_id.to_string(),
                     action: p.action,
                     action_name: p.action_name.clone(),
+                    state: p.state,
                     score: p.scores.get(p.action as usize).copied(),
                     kind: p.kind,
                     frames_observed: p.frames_observed,
