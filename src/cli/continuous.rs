@@ -61,7 +61,16 @@ fn in_model_classes(mut data: ContinuousDataset, model: &Pipeline) -> Continuous
     data
 }
 
+/// The model with the continuous-stream settings of a `--segment-config` file, if one is given.
+pub fn with_segment_config(model: &Pipeline, file: Option<&std::path::Path>) -> Result<Option<Pipeline>> {
+    let Some(path) = file else { return Ok(None) };
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    Ok(Some(model.with_segment_overrides(&text).with_context(|| format!("in {}", path.display()))?))
+}
+
 pub fn eval(args: &EvalArgs, model: &Pipeline) -> Result<()> {
+    let tuned = with_segment_config(model, args.segment_config.as_deref())?;
+    let model = tuned.as_ref().unwrap_or(model);
     anyhow::ensure!(args.simulated == [0], "--simulated does not apply to --continuous: predictions simulate up to --horizon");
     anyhow::ensure!(args.horizon != Some(0), "--horizon must be at least 1");
     let data = in_model_classes(args.data.continuous_test()?, model);

@@ -66,6 +66,11 @@ pub struct EvalArgs {
     /// (default: the model's mean training length).
     #[arg(long)]
     pub horizon: Option<u32>,
+    /// With --continuous: a TOML file with a [segment] table changing the model's
+    /// continuous-stream settings (e.g. `onset = 0.7`), to choose them on validation streams
+    /// without refitting; the recognizer takes the same file.
+    #[arg(long, value_name = "FILE")]
+    pub segment_config: Option<PathBuf>,
     /// Print the evaluations as JSON on stdout.
     #[arg(long)]
     pub json: bool,

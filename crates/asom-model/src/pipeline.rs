@@ -468,6 +468,26 @@ impl Pipeline {
         Ok(model)
     }
 
+    /// This model with some `segment.*` settings changed by a TOML text holding a `[segment]`
+    /// table (e.g. `[segment]\nonset = 0.7`); the settings it does not name keep the model's
+    /// values. Unknown keys are errors.
+    pub fn with_segment_overrides(&self, text: &str) -> Result<Pipeline> {
+        let invalid = |reason: String| ModelError::InvalidConfig { field: "segment".into(), reason };
+        let mut file: toml::Table = text.parse().map_err(|e: toml::de::Error| invalid(e.to_string()))?;
+        let overrides = match file.remove("segment") {
+            Some(toml::Value::Table(t)) => t,
+            Some(_) => return Err(invalid("`segment` must be a table: [segment]".into())),
+            None => return Err(invalid("no [segment] table".into())),
+        };
+        if let Some(other) = file.keys().next() {
+            return Err(invalid(format!("only a [segment] table can be changed on a fitted model, not {other:?}")));
+        }
+        let mut merged = toml::Table::try_from(&self.config.segment).map_err(|e| invalid(e.to_string()))?;
+        merged.extend(overrides);
+        let segment: crate::config::SegmentConfig = toml::Value::Table(merged).try_into().map_err(|e: toml::de::Error| invalid(e.to_string()))?;
+        self.with_segment_config(segment)
+    }
+
     /// A reader for a continuous stream: it finds the actions and reads each from its onset
     /// (see [`crate::segment`]).
     pub fn continuous_reader(&self) -> ContinuousReader<'_> {

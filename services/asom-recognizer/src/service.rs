@@ -55,6 +55,10 @@ pub struct RecognizerArgs {
     /// A sequence without an END is recognised after this many frames and restarted.
     #[arg(long, default_value_t = 3000)]
     pub max_sequence_frames: u32,
+    /// A TOML file with a [segment] table changing the model's continuous-stream settings
+    /// (e.g. `onset = 0.7`, chosen with `asom eval --continuous --segment-config`).
+    #[arg(long, value_name = "FILE")]
+    pub segment_config: Option<PathBuf>,
     /// Read a stream without START / END marks as one growing sequence (cut by
     /// --max-sequence-frames) instead of finding the actions in it (continuous streams:
     /// segments, "no action" between them, "unknown" for an action the model cannot tell).
@@ -115,8 +119,12 @@ const HOUSEKEEPING: Duration = Duration::from_millis(100);
 const IDLE_POLL: Duration = Duration::from_micros(200);
 
 pub fn run(args: RecognizerArgs) -> Result<()> {
-    let (model, model_id) =
+    let (mut model, model_id) =
         Pipeline::load_with_id(&args.model).with_context(|| format!("loading the model {}", args.model.display()))?;
+    if let Some(path) = &args.segment_config {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        model = model.with_segment_overrides(&text).with_context(|| format!("in {}", path.display()))?;
+    }
     let keys = args.keys.keys()?;
     let id = args.id.clone().unwrap_or_else(|| format!("r{}", std::process::id()));
     Keys::check_id(&id)?;
