@@ -244,10 +244,13 @@ struct WatchState {
     latencies_ms: Vec<f64>,
     recognizers: Recognizers,
     events: Vec<String>,
-    /// Per stream, the open action segment of a continuous stream: its id and the (asserted
-    /// action, truth) of each answer inside it so far.
-    segments: BTreeMap<u64, (u64, Vec<(Option<u32>, i32)>)>,
+    /// Per stream, the open action segment of a continuous stream.
+    segments: BTreeMap<u64, OpenSegment>,
 }
+
+/// An action segment of a continuous stream as the watch follows it: its id and the
+/// (asserted action, truth) of each answer inside it so far.
+type OpenSegment = (u64, Vec<(Option<u32>, i32)>);
 
 impl WatchState {
     fn take(&mut self, p: Prediction) {
