@@ -113,9 +113,15 @@ impl Net {
 
     /// `asom record` of final recognitions, waiting until it has seen the recognizer.
     fn record(&self, file: &str) -> (Proc, PathBuf) {
+        self.record_with(file, &["--finals-only"])
+    }
+
+    /// `asom record` with these extra flags, waiting until it has seen the recognizer.
+    fn record_with(&self, file: &str, extra: &[&str]) -> (Proc, PathBuf) {
         let out = self.dir.join(file);
         let child = asom()
-            .args(["record", "--finals-only", "--exit-with-recognizer", "--connect", &self.endpoint, "--duration", "120"])
+            .args(["record", "--exit-with-recognizer", "--connect", &self.endpoint, "--duration", "120"])
+            .args(extra)
             .args(["--out", out.to_str().unwrap()])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -325,20 +331,8 @@ fn a_continuous_stream_through_the_ingest_gets_the_answers_asom_eval_gives_it() 
     assert_eq!(lines.lines().count(), answers.len());
 
     let mut recognizer = net.recognizer(&[]);
-    let out = net.dir.join("all-predictions.jsonl");
-    let mut record = Proc(
-        asom()
-            .args(["record", "--exit-with-recognizer", "--connect", &net.endpoint, "--duration", "120", "--out", out.to_str().unwrap()])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    let until = Instant::now() + Duration::from_secs(30);
-    while !std::fs::read_to_string(&out).unwrap_or_default().contains("\"alive\":true") {
-        assert!(Instant::now() < until, "record never saw the recognizer");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    // Every prediction, not only the finals.
+    let (mut record, out) = net.record_with("all-predictions.jsonl", &[]);
     let mut ingest = net.ingest(&["--source", "stdin"]).stdin(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
     std::io::Write::write_all(ingest.stdin.as_mut().unwrap(), lines.as_bytes()).unwrap();
     drop(ingest.stdin.take());
