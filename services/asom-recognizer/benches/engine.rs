@@ -105,6 +105,13 @@ fn main() {
         let best = (0..3).map(|_| time(&model, &frames, config.clone())).min_by(|a, b| a.0.total_cmp(&b.0)).unwrap();
         println!("{name:<44} {:>12.1} {:>9}", best.0, best.1);
     }
+    // Like for like: the very frames above with their START / END marks removed, so the
+    // engine segments them (the performances are back to back per stream, no rest between).
+    let unmarked: Vec<SkeletonFrame> = frames.iter().map(|f| SkeletonFrame { flags: 0, ..*f }).collect();
+    for (name, config) in [("same frames unmarked: answer every frame", every(1)), ("same frames unmarked: answer every 5th", every(5))] {
+        let best = (0..3).map(|_| time(&model, &unmarked, config.clone())).min_by(|a, b| a.0.total_cmp(&b.0)).unwrap();
+        println!("{name:<44} {:>12.1} {:>9}", best.0, best.1);
+    }
     let continuous = continuous_frames(20);
     let actions = continuous.len();
     println!("{actions} frames of 20 continuous synthetic performers (no START / END)");
