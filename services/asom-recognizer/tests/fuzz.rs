@@ -76,7 +76,14 @@ proptest! {
         prop_assert_eq!(c.frames_accepted + c.frames_rejected.values().sum::<u64>(), c.frames_received);
         for o in &out {
             prop_assert!(o.prediction.scores.iter().all(|s| s.is_finite()));
-            prop_assert!((o.prediction.action as usize) < model().class_names().len());
+            if o.prediction.state == asom_proto::ActivityState::NoAction {
+                // Between the actions of a continuous stream: no class, no scores, no trace.
+                prop_assert_eq!(o.prediction.action, u32::MAX);
+                prop_assert!(o.prediction.scores.is_empty() && o.trace.is_none());
+            } else {
+                prop_assert!((o.prediction.action as usize) < model().class_names().len());
+                prop_assert!(o.trace.is_some());
+            }
         }
         engine.expire_idle(start + Duration::from_secs(3600), &mut out);
         prop_assert_eq!(engine.live_streams(), 0);
