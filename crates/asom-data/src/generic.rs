@@ -172,27 +172,34 @@ fn assemble(rows: Vec<(usize, Row)>, source: &str) -> Result<(Dataset, LoadRepor
     Ok((Dataset { name, layout, class_names, sequences }, report))
 }
 
-/// Loads a `.csv` or `.jsonl` file.
-pub fn load(path: &Path) -> Result<(Dataset, LoadReport), LoadError> {
+/// Whether a `--dataset` names a file of this format (`.csv`, `.jsonl` or `.ndjson`).
+pub fn is_recordings_file(name: &str) -> bool {
+    name.ends_with(".csv") || name.ends_with(".jsonl") || name.ends_with(".ndjson")
+}
+
+/// The rows of a `.csv` or `.jsonl` file, and the name errors give it.
+fn read_rows(path: &Path) -> Result<(Vec<(usize, Row)>, String), LoadError> {
     let text = std::fs::read_to_string(path).map_err(|e| LoadError::io(path, e))?;
     let source = path.display().to_string();
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("csv") => parse_csv(&text, &source),
-        Some("jsonl") | Some("ndjson") => parse_jsonl(&text, &source),
-        _ => Err(LoadError::Malformed { location: source, reason: "expected a .csv or .jsonl file".into() }),
-    }
+    let rows = match path.extension().and_then(|e| e.to_str()) {
+        Some("csv") => csv_rows(&text, &source)?,
+        Some("jsonl") | Some("ndjson") => jsonl_rows(&text, &source)?,
+        _ => return Err(LoadError::Malformed { location: source, reason: "expected a .csv or .jsonl file".into() }),
+    };
+    Ok((rows, source))
+}
+
+/// Loads a `.csv` or `.jsonl` file.
+pub fn load(path: &Path) -> Result<(Dataset, LoadReport), LoadError> {
+    let (rows, source) = read_rows(path)?;
+    assemble(rows, &source)
 }
 
 /// Loads a `.csv` or `.jsonl` file of continuous streams: the same rows, one `sequence` per
 /// stream in frame order, `label` the action each frame belongs to and empty for frames that
 /// belong to none.
 pub fn load_continuous(path: &Path) -> Result<(ContinuousDataset, LoadReport), LoadError> {
-    let text = std::fs::read_to_string(path).map_err(|e| LoadError::io(path, e))?;
-    let source = path.display().to_string();
-    let rows = match path.extension().and_then(|e| e.to_str()) {
-        Some("csv") => csv_rows(&text, &source)?,
-        _ => jsonl_rows(&text, &source)?,
-    };
+    let (rows, source) = read_rows(path)?;
     assemble_continuous(rows, &source)
 }
 

@@ -134,7 +134,7 @@ impl DataArgs {
                 let (data, report) = florence::load(&root).map_err(failed)?;
                 (data, Some(report), Some(florence::PUBLISHED_COUNT))
             }
-            file if file.ends_with(".csv") || file.ends_with(".jsonl") || file.ends_with(".ndjson") => {
+            file if generic::is_recordings_file(file) => {
                 let (data, report) = generic::load(Path::new(file)).map_err(failed)?;
                 (data, Some(report), None)
             }
@@ -191,8 +191,7 @@ impl DataArgs {
     /// continuous synthetic performers of the test subjects; or the test subjects' sequences
     /// of a benchmark joined back to back ([`crate::continuous`], seeded by `--split-seed`).
     pub fn continuous_test(&self) -> Result<ContinuousDataset> {
-        let file = self.dataset.ends_with(".csv") || self.dataset.ends_with(".jsonl") || self.dataset.ends_with(".ndjson");
-        let data = if file {
+        let data = if generic::is_recordings_file(&self.dataset) {
             let (mut data, report) = generic::load_continuous(Path::new(&self.dataset))
                 .map_err(|source| SelectError::Load { dataset: self.dataset.clone(), source })?;
             eprintln!("{}: {} streams; {}", data.name, data.streams.len(), report.summary_lines().join("; "));

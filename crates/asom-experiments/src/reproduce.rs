@@ -120,8 +120,8 @@ pub fn run(plan: &Plan, progress: &(dyn Fn(Event) + Sync)) -> Result<Outcome> {
     let (runs, jobs) = plan_jobs(plan);
     std::fs::create_dir_all(&plan.out_dir).map_err(ExperimentError::io(&plan.out_dir))?;
     let keys = JobKeys::new(plan, &runs);
-    let checkpoints = Checkpoints::open(&plan.out_dir.join("progress.jsonl"), plan.resume)?;
-    let mut done = checkpoints.done.clone();
+    let mut checkpoints = Checkpoints::open(&plan.out_dir.join("progress.jsonl"), plan.resume)?;
+    let mut done = std::mem::take(&mut checkpoints.done);
     let todo: Vec<&Job> = jobs.iter().filter(|j| !done.contains_key(&keys.of(j))).collect();
     info!(runs = runs.len(), models = jobs.len(), resumed = jobs.len() - todo.len(), "reproduction planned");
     progress(Event::Planned { runs: runs.len(), models: todo.len(), resumed: jobs.len() - todo.len() });

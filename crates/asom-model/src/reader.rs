@@ -134,11 +134,6 @@ impl<'m> SequenceReader<'m> {
         self.track().winners.len()
     }
 
-    /// The first layer's winners of the observed frames, on the side predictions use.
-    pub fn observed_winners(&self) -> &[usize] {
-        &self.track().winners
-    }
-
     /// The intended action: the observed winners continued by internal simulation until the
     /// trajectory is `horizon` steps long, classified by layers 3-5 (the readout the
     /// simulated share picks). The SOM baseline has no feedback: it classifies what it saw.

@@ -73,8 +73,6 @@ pub struct EndedSegment {
 /// What one pushed frame did to the stream.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Step {
-    /// Index of this frame among the stream's accepted frames.
-    pub index: u64,
     /// The segment that ended before or with this frame (at most one per frame).
     pub ended: Option<EndedSegment>,
     /// True when this frame began a new segment.
@@ -137,8 +135,6 @@ pub struct ContinuousReader<'m> {
     recent: VecDeque<Vec<Vec3>>,
     /// Consecutive frames above the onset threshold (idle) or below the offset one (in a segment).
     run: usize,
-    /// The last frame's averaged energy.
-    last_energy: f32,
     open: Option<Open<'m>>,
     segments: u64,
     accepted: u64,
@@ -161,7 +157,6 @@ impl<'m> ContinuousReader<'m> {
             walking_metres: config.walking_metres,
             recent: VecDeque::with_capacity(config.pre_roll + config.onset_frames + 1),
             run: 0,
-            last_energy: 0.0,
             open: None,
             segments: 0,
             accepted: 0,
@@ -177,16 +172,20 @@ impl<'m> ContinuousReader<'m> {
         // was going on ends.
         let walking = self.walking_metres > 0.0 && motion.travel > self.walking_metres;
         let energy = if walking { 0.0 } else { motion.energy };
-        self.last_energy = energy;
         let index = self.accepted;
         self.accepted += 1;
-        let mut step = Step { index, ..Step::default() };
+        let mut step = Step::default();
         match self.open.as_mut() {
             None => {
-                self.recent.push_back(frame.to_vec());
-                if self.recent.len() > self.config.pre_roll + self.config.onset_frames {
-                    self.recent.pop_front();
-                }
+                // The oldest buffered frame's storage takes the new one once the buffer is full.
+                let mut slot = if self.recent.len() >= self.config.pre_roll + self.config.onset_frames {
+                    self.recent.pop_front().unwrap_or_default()
+                } else {
+                    Vec::with_capacity(frame.len())
+                };
+                slot.clear();
+                slot.extend_from_slice(frame);
+                self.recent.push_back(slot);
                 self.run = if energy > self.onset_energy { self.run + 1 } else { 0 };
                 if self.run >= self.config.onset_frames {
                     step.began = true;
@@ -241,12 +240,6 @@ impl<'m> ContinuousReader<'m> {
     /// Ends the open segment (the stream stopped or restarted): its final recognition.
     pub fn close(&mut self) -> Option<EndedSegment> {
         self.end()
-    }
-
-    /// The motion energy at the last frame, as a multiple of the training frames' median:
-    /// what `segment.onset` and `segment.offset` are compared with.
-    pub fn motion(&self) -> f32 {
-        self.last_energy / self.model.motion_median()
     }
 
     /// Frames accepted so far.
@@ -332,25 +325,33 @@ pub(crate) struct MotionMeter {
     window: usize,
     /// (centroid-relative joints, centroid) of the last window + smoothing frames.
     recent: VecDeque<(Vec<Vec3>, Vec3)>,
+    /// Sums of the oldest and the newest frames' joints, kept to spare an allocation a frame.
+    old_sum: Vec<Vec3>,
+    new_sum: Vec<Vec3>,
 }
 
 impl MotionMeter {
     pub(crate) fn new(window: usize) -> Self {
-        MotionMeter { window, recent: VecDeque::with_capacity(window + MOTION_SMOOTHING + 1) }
+        MotionMeter { window, recent: VecDeque::with_capacity(window + MOTION_SMOOTHING + 1), old_sum: Vec::new(), new_sum: Vec::new() }
     }
 
     pub(crate) fn push(&mut self, frame: &[Vec3]) -> Motion {
         let centroid = frame.iter().copied().sum::<Vec3>() / frame.len().max(1) as f32;
-        self.recent.push_back((frame.iter().map(|p| *p - centroid).collect(), centroid));
-        if self.recent.len() > self.window + MOTION_SMOOTHING {
-            self.recent.pop_front();
-        }
+        // Once the window is full, the oldest frame's storage takes the new one.
+        let mut rel = if self.recent.len() >= self.window + MOTION_SMOOTHING {
+            self.recent.pop_front().map(|(r, _)| r).unwrap_or_default()
+        } else {
+            Vec::with_capacity(frame.len())
+        };
+        rel.clear();
+        rel.extend(frame.iter().map(|p| *p - centroid));
+        self.recent.push_back((rel, centroid));
         let n = self.recent.len();
         let m = MOTION_SMOOTHING.min(n);
         // The newest m frames against the oldest m (the window ago once it is full).
-        let (old, new) = (self.recent.range(..m), self.recent.range(n - m..));
-        let mean = |frames: std::collections::vec_deque::Iter<'_, (Vec<Vec3>, Vec3)>| {
-            let mut joints = vec![Vec3::ZERO; frame.len()];
+        let sum = |frames: std::collections::vec_deque::Iter<'_, (Vec<Vec3>, Vec3)>, joints: &mut Vec<Vec3>| {
+            joints.clear();
+            joints.resize(frame.len(), Vec3::ZERO);
             let mut centre = Vec3::ZERO;
             for (rel, c) in frames {
                 for (j, p) in joints.iter_mut().zip(rel) {
@@ -358,11 +359,13 @@ impl MotionMeter {
                 }
                 centre += *c;
             }
-            (joints, centre)
+            centre
         };
-        let ((a, ca), (b, cb)) = (mean(old), mean(new));
+        let ca = sum(self.recent.range(..m), &mut self.old_sum);
+        let cb = sum(self.recent.range(n - m..), &mut self.new_sum);
+        let (a, b) = (&self.old_sum, &self.new_sum);
         let scale = 1.0 / m as f32;
-        let energy = a.iter().zip(&b).map(|(x, y)| ((*y - *x) * scale).length()).sum::<f32>() / frame.len().max(1) as f32;
+        let energy = a.iter().zip(b).map(|(x, y)| ((*y - *x) * scale).length()).sum::<f32>() / frame.len().max(1) as f32;
         let d = (cb - ca) * scale;
         Motion { energy, travel: (d.x * d.x + d.z * d.z).sqrt() }
     }
