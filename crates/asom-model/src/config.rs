@@ -302,13 +302,15 @@ pub struct DecayConfig {
 }
 
 /// Finding actions in a continuous stream nobody cut into sequences (not in the paper, whose
-/// sequences are cut by hand): a causal motion-energy detector. The energy of a frame is how
-/// far the joints moved about the body's centroid over the last `energy_frames` frames
-/// (camera space, both ends averaged over 3 frames); thresholds are relative to the median
-/// energy of the training frames.
+/// sequences are cut by hand), causally. The motion energy of a frame is how far the joints
+/// moved about the body's centroid over the last `energy_frames` frames (camera space, both
+/// ends averaged over 3 frames), relative to the median energy of the training frames; the
+/// `posture` detector also measures how far the posture is from the person's rest posture.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SegmentConfig {
+    /// What tells an action from no action: `posture` (default) or `motion`.
+    pub detector: Detector,
     /// Frames the motion energy is measured over.
     pub energy_frames: usize,
     /// An action begins when the energy stays above `onset` x the training median for
@@ -333,6 +335,33 @@ pub struct SegmentConfig {
     /// Below this confidence (the margin between the two best output activities, eq. 9) the
     /// action of a segment is "unknown": chosen on validation subjects.
     pub unknown_below: f32,
+    /// `posture` detector: an action begins when the posture stays further than `rest_onset`
+    /// from the person's rest posture (mean joint distance after turning it to the same
+    /// heading, in units of the rest posture's mean joint distance from its centroid) for
+    /// `onset_frames` frames while something moves (energy above `offset`).
+    pub rest_onset: f32,
+    /// ... and ends when it stays closer than `rest_offset` for `offset_frames` frames.
+    pub rest_offset: f32,
+    /// How fast the rest posture follows the quiet frames between actions (the weight of a
+    /// new frame once the first 1 / rate frames have been averaged).
+    pub rest_rate: f32,
+    /// After a segment ends, its action is still the answer for this many frames (unless the
+    /// next begins or the person walks): the settling frames at an action's end look like
+    /// rest, yet belong to it. 0: "no action" from the frame after the end.
+    pub linger: usize,
+}
+
+/// How a continuous stream's actions are told from the rest of it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Detector {
+    /// Away from the person's own rest posture, learned from the stream's quiet frames: an
+    /// action that holds a pose stays one action, and two actions with no pause between them
+    /// part where the posture passes through rest.
+    #[default]
+    Posture,
+    /// Motion energy alone (session 7's detector): above `onset` begins, below `offset` ends.
+    Motion,
 }
 
 impl SegmentConfig {
@@ -343,8 +372,10 @@ impl SegmentConfig {
                 return Err(invalid_config(field, format!("{frames} must be between 1 and 300 frames")));
             }
         }
-        if g.pre_roll > 300 {
-            return Err(invalid_config("segment.pre_roll", format!("{} must be at most 300 frames", g.pre_roll)));
+        for (field, frames) in [("segment.pre_roll", g.pre_roll), ("segment.linger", g.linger)] {
+            if frames > 300 {
+                return Err(invalid_config(field, format!("{frames} must be at most 300 frames")));
+            }
         }
         positive("segment.onset", g.onset)?;
         positive("segment.offset", g.offset)?;
@@ -358,6 +389,14 @@ impl SegmentConfig {
         if !(g.walking_metres.is_finite() && g.walking_metres >= 0.0) {
             return Err(invalid_config("segment.walking_metres", format!("{} must be a finite number >= 0", g.walking_metres)));
         }
+        positive("segment.rest_onset", g.rest_onset)?;
+        positive("segment.rest_offset", g.rest_offset)?;
+        if g.rest_offset > g.rest_onset {
+            return Err(invalid_config("segment.rest_offset", format!("{} is above segment.rest_onset {}: a segment would end as it begins", g.rest_offset, g.rest_onset)));
+        }
+        if !(g.rest_rate.is_finite() && g.rest_rate > 0.0 && g.rest_rate <= 1.0) {
+            return Err(invalid_config("segment.rest_rate", format!("{} must be within (0, 1]", g.rest_rate)));
+        }
         if !(g.unknown_below.is_finite() && (0.0..=2.0).contains(&g.unknown_below)) {
             return Err(invalid_config("segment.unknown_below", format!("{} must be within [0, 2] (a margin of cosine activities)", g.unknown_below)));
         }
@@ -368,9 +407,10 @@ impl SegmentConfig {
 impl Default for SegmentConfig {
     fn default() -> Self {
         SegmentConfig {
+            detector: Detector::Posture,
             energy_frames: 6,
             onset: 0.9,
-            onset_frames: 3,
+            onset_frames: 2,
             pre_roll: 6,
             offset: 0.3,
             offset_frames: 3,
@@ -378,6 +418,10 @@ impl Default for SegmentConfig {
             min_length: 0.25,
             walking_metres: 0.08,
             unknown_below: 0.0,
+            rest_onset: 0.1,
+            rest_offset: 0.06,
+            rest_rate: 0.1,
+            linger: 2,
         }
     }
 }

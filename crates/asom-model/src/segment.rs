@@ -21,7 +21,7 @@ use std::collections::VecDeque;
 
 use glam::Vec3;
 
-use crate::config::SegmentConfig;
+use crate::config::{Detector, SegmentConfig};
 use crate::metrics::StreamDecisions;
 use crate::pipeline::{Pipeline, Prediction};
 use crate::sequence::ContinuousStream;
@@ -111,6 +111,23 @@ pub fn read_stream(model: &Pipeline, stream: &ContinuousStream, horizon: usize) 
     out
 }
 
+/// An ended segment's answer, still given for `frames` more frames.
+#[derive(Clone, Debug)]
+struct Linger {
+    activity: Activity,
+    prediction: Option<Prediction>,
+    frames: usize,
+}
+
+/// Why a segment ends.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Ending {
+    /// The motion stopped, the segment grew too long, or the stream ended.
+    Stopped,
+    /// The person walked off: the segment was the first steps, no action.
+    Walked,
+}
+
 /// A segment being read.
 struct Open<'m> {
     info: SegmentInfo,
@@ -130,12 +147,15 @@ pub struct ContinuousReader<'m> {
     /// (a segment's reader starts afresh at its onset).
     encoder: FrameEncoder<'m>,
     meter: MotionMeter,
+    rest: RestPosture,
     walking_metres: f32,
     /// The last raw frames since the previous segment ended: a new segment starts on them.
     recent: VecDeque<Vec<Vec3>>,
     /// Consecutive frames above the onset threshold (idle) or below the offset one (in a segment).
     run: usize,
     open: Option<Open<'m>>,
+    /// The last segment's final answer, held for `segment.linger` frames after it ended.
+    linger: Option<Linger>,
     segments: u64,
     accepted: u64,
 }
@@ -153,11 +173,13 @@ impl<'m> ContinuousReader<'m> {
             max_frames: ((config.max_length * mean).round() as usize).max(2),
             min_frames: (config.min_length * mean).round() as usize,
             encoder: model.preprocessor().encoder(),
-            meter: MotionMeter::new(config.energy_frames),
+            meter: MotionMeter::new(config.energy_frames, Pelvis::of(model.preprocessor().layout())),
+            rest: RestPosture::new(config.rest_rate),
             walking_metres: config.walking_metres,
             recent: VecDeque::with_capacity(config.pre_roll + config.onset_frames + 1),
             run: 0,
             open: None,
+            linger: None,
             segments: 0,
             accepted: 0,
         }
@@ -172,8 +194,13 @@ impl<'m> ContinuousReader<'m> {
         // was going on ends.
         let walking = self.walking_metres > 0.0 && motion.travel > self.walking_metres;
         let energy = if walking { 0.0 } else { motion.energy };
+        let (active, quiet) = match self.config.detector {
+            Detector::Motion => (energy > self.onset_energy, energy < self.offset_energy),
+            Detector::Posture => self.posture_state(frame, walking, energy),
+        };
         let index = self.accepted;
         self.accepted += 1;
+        self.linger = self.linger.take().filter(|l| l.frames > 0 && !walking).map(|l| Linger { frames: l.frames - 1, ..l });
         let mut step = Step::default();
         match self.open.as_mut() {
             None => {
@@ -186,7 +213,10 @@ impl<'m> ContinuousReader<'m> {
                 slot.clear();
                 slot.extend_from_slice(frame);
                 self.recent.push_back(slot);
-                self.run = if energy > self.onset_energy { self.run + 1 } else { 0 };
+                // Nothing begins before the meter has a full window (its first readings see too
+                // few frames to tell a step from a gesture).
+                let measured = self.accepted > self.meter.span() as u64;
+                self.run = if active && measured { self.run + 1 } else { 0 };
                 if self.run >= self.config.onset_frames {
                     step.began = true;
                     self.begin(index);
@@ -198,13 +228,34 @@ impl<'m> ContinuousReader<'m> {
                 let _ = open.reader.push(frame);
                 open.info.frames += 1;
                 let long = open.info.frames >= self.max_frames;
-                self.run = if energy < self.offset_energy { self.run + 1 } else { 0 };
-                if self.run >= self.config.offset_frames || long {
-                    step.ended = self.end();
+                self.run = if quiet { self.run + 1 } else { 0 };
+                if walking {
+                    // What moved was the start of a walk, not an action.
+                    step.ended = self.end(Ending::Walked);
+                } else if self.run >= self.config.offset_frames || long {
+                    step.ended = self.end(Ending::Stopped);
                 }
             }
         }
         Ok(step)
+    }
+
+    /// The posture detector's reading of a frame: (away from rest while something moves,
+    /// back at rest). Between segments, quiet frames teach it the rest posture; until it has
+    /// seen one, nothing begins.
+    fn posture_state(&mut self, frame: &[Vec3], walking: bool, energy: f32) -> (bool, bool) {
+        if walking {
+            return (false, true);
+        }
+        let deviation = self.rest.deviation(frame);
+        let moving = energy >= self.offset_energy;
+        if self.open.is_none() && !moving {
+            self.rest.learn();
+        }
+        match deviation {
+            Some(d) => (d > self.config.rest_onset && moving, d < self.config.rest_offset),
+            None => (false, true),
+        }
     }
 
     /// Reads the next frame and answers at it: [`push`](Self::push), then
@@ -224,7 +275,10 @@ impl<'m> ContinuousReader<'m> {
     /// The prediction is the model's (for traces); `None` between segments.
     pub fn current(&self, horizon: usize) -> (Activity, Option<Prediction>) {
         match &self.open {
-            None => (Activity::NoAction, None),
+            None => match &self.linger {
+                Some(l) => (l.activity, l.prediction.clone()),
+                None => (Activity::NoAction, None),
+            },
             Some(open) => match open.reader.predict(horizon) {
                 Some(p) => (self.activity_of(&p), Some(p)),
                 None => (Activity::NoAction, None),
@@ -239,7 +293,7 @@ impl<'m> ContinuousReader<'m> {
 
     /// Ends the open segment (the stream stopped or restarted): its final recognition.
     pub fn close(&mut self) -> Option<EndedSegment> {
-        self.end()
+        self.end(Ending::Stopped)
     }
 
     /// Frames accepted so far.
@@ -257,10 +311,11 @@ impl<'m> ContinuousReader<'m> {
         self.segments += 1;
         let info = SegmentInfo { id: self.segments, onset: index + 1 - frames as u64, frames };
         self.open = Some(Open { info, reader });
+        self.linger = None;
         self.run = 0;
     }
 
-    fn end(&mut self) -> Option<EndedSegment> {
+    fn end(&mut self, ending: Ending) -> Option<EndedSegment> {
         let mut open = self.open.take()?;
         // The action ended where the motion stopped: the quiet frames that confirmed it are
         // not counted in it (its reader saw them, as training sequences end at rest).
@@ -268,11 +323,14 @@ impl<'m> ContinuousReader<'m> {
         open.info.frames -= quiet;
         self.run = 0;
         self.recent.clear();
-        if open.info.frames < self.min_frames {
+        if open.info.frames < self.min_frames || ending == Ending::Walked {
             return Some(EndedSegment { info: open.info, activity: Activity::NoAction, prediction: None });
         }
         let prediction = open.reader.finish();
         let activity = prediction.as_ref().map_or(Activity::NoAction, |p| self.activity_of(p));
+        if self.config.linger > 0 && activity != Activity::NoAction {
+            self.linger = Some(Linger { activity, prediction: prediction.clone(), frames: self.config.linger });
+        }
         Some(EndedSegment { info: open.info, activity, prediction })
     }
 
@@ -303,6 +361,76 @@ pub fn margin(scores: &[f32]) -> f32 {
     if second.is_finite() { best - second } else { best.max(0.0) }
 }
 
+/// The person's rest posture, learned from the quiet frames between actions, and how far a
+/// frame's posture is from it: the mean distance of the joints about the centroid, after the
+/// frame is turned about the vertical (y) axis to the rest's heading (so turning on the spot
+/// is not an action), in units of the rest posture's mean joint distance from its centroid
+/// (so the thresholds fit a child and an adult alike).
+#[derive(Clone, Debug)]
+pub(crate) struct RestPosture {
+    rate: f32,
+    /// Centroid-relative joints of the rest posture; empty until a quiet frame was seen.
+    rest: Vec<Vec3>,
+    /// Its mean distance from the centroid.
+    size: f32,
+    /// Quiet frames averaged so far (the first 1 / rate are weighed equally).
+    seen: u32,
+    /// The last frame, centred and turned to the rest's heading.
+    aligned: Vec<Vec3>,
+}
+
+impl RestPosture {
+    pub(crate) fn new(rate: f32) -> Self {
+        RestPosture { rate, rest: Vec::new(), size: 0.0, seen: 0, aligned: Vec::new() }
+    }
+
+    /// How far `frame` is from the rest posture (`None` before one is known).
+    pub(crate) fn deviation(&mut self, frame: &[Vec3]) -> Option<f32> {
+        let centroid = frame.iter().copied().sum::<Vec3>() / frame.len().max(1) as f32;
+        self.aligned.clear();
+        self.aligned.extend(frame.iter().map(|p| *p - centroid));
+        if self.rest.len() != frame.len() || self.size <= 0.0 {
+            return None;
+        }
+        turn_to(&mut self.aligned, &self.rest);
+        let distance = self.aligned.iter().zip(&self.rest).map(|(p, r)| (*p - *r).length()).sum::<f32>();
+        Some(distance / frame.len() as f32 / self.size)
+    }
+
+    /// Folds the last frame given to [`deviation`](Self::deviation) into the rest posture.
+    pub(crate) fn learn(&mut self) {
+        if self.aligned.is_empty() {
+            return;
+        }
+        if self.rest.len() != self.aligned.len() {
+            self.rest.clone_from(&self.aligned);
+            self.seen = 1;
+        } else {
+            self.seen = self.seen.saturating_add(1);
+            let weight = (1.0 / self.seen as f32).max(self.rate);
+            for (r, p) in self.rest.iter_mut().zip(&self.aligned) {
+                *r += (*p - *r) * weight;
+            }
+        }
+        self.size = self.rest.iter().map(|r| r.length()).sum::<f32>() / self.rest.len() as f32;
+    }
+}
+
+/// Turns centred joints about the vertical axis to the heading that brings them closest to
+/// `target` (least squares: the angle is atan2 of the summed cross and dot products of their
+/// ground-plane (x, z) parts).
+fn turn_to(joints: &mut [Vec3], target: &[Vec3]) {
+    let (mut dot, mut cross) = (0.0f32, 0.0f32);
+    for (p, r) in joints.iter().zip(target) {
+        dot += p.x * r.x + p.z * r.z;
+        cross += p.z * r.x - p.x * r.z;
+    }
+    let (sin, cos) = cross.atan2(dot).sin_cos();
+    for p in joints.iter_mut() {
+        *p = Vec3::new(cos * p.x + sin * p.z, p.y, -sin * p.x + cos * p.z);
+    }
+}
+
 /// Frames averaged at each end of the motion window, against tracking noise.
 const MOTION_SMOOTHING: usize = 3;
 
@@ -312,8 +440,25 @@ pub struct Motion {
     /// Mean displacement of the joints about the body's centroid over the window, metres:
     /// posture change, whatever the body's place and heading.
     pub energy: f32,
-    /// Ground-plane (x, z) displacement of the centroid over the window, metres.
+    /// Ground-plane (x, z) displacement of the pelvis over the window, metres.
     pub travel: f32,
+}
+
+/// The joints whose mean is the pelvis: the hips and the body centre. The travel is measured
+/// there, not at the centroid, which a punch or a side kick moves by a tenth of a metre.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Pelvis {
+    joints: [usize; 3],
+}
+
+impl Pelvis {
+    pub(crate) fn of(layout: &crate::layout::JointLayout) -> Self {
+        Pelvis { joints: [layout.right_hip, layout.left_hip, layout.centre] }
+    }
+
+    fn at(&self, frame: &[Vec3]) -> Vec3 {
+        self.joints.iter().map(|&j| frame.get(j).copied().unwrap_or_default()).sum::<Vec3>() / 3.0
+    }
 }
 
 /// Measures motion in camera space over a window of frames: the centroid-relative posture and
@@ -323,7 +468,8 @@ pub struct Motion {
 #[derive(Clone, Debug)]
 pub(crate) struct MotionMeter {
     window: usize,
-    /// (centroid-relative joints, centroid) of the last window + smoothing frames.
+    pelvis: Pelvis,
+    /// (centroid-relative joints, pelvis) of the last window + smoothing frames.
     recent: VecDeque<(Vec<Vec3>, Vec3)>,
     /// Sums of the oldest and the newest frames' joints, kept to spare an allocation a frame.
     old_sum: Vec<Vec3>,
@@ -331,8 +477,13 @@ pub(crate) struct MotionMeter {
 }
 
 impl MotionMeter {
-    pub(crate) fn new(window: usize) -> Self {
-        MotionMeter { window, recent: VecDeque::with_capacity(window + MOTION_SMOOTHING + 1), old_sum: Vec::new(), new_sum: Vec::new() }
+    pub(crate) fn new(window: usize, pelvis: Pelvis) -> Self {
+        MotionMeter { window, pelvis, recent: VecDeque::with_capacity(window + MOTION_SMOOTHING + 1), old_sum: Vec::new(), new_sum: Vec::new() }
+    }
+
+    /// Frames a full reading spans: the window and the smoothing at its far end.
+    pub(crate) fn span(&self) -> usize {
+        self.window + MOTION_SMOOTHING - 1
     }
 
     pub(crate) fn push(&mut self, frame: &[Vec3]) -> Motion {
@@ -345,7 +496,7 @@ impl MotionMeter {
         };
         rel.clear();
         rel.extend(frame.iter().map(|p| *p - centroid));
-        self.recent.push_back((rel, centroid));
+        self.recent.push_back((rel, self.pelvis.at(frame)));
         let n = self.recent.len();
         let m = MOTION_SMOOTHING.min(n);
         // The newest m frames against the oldest m (the window ago once it is full).
@@ -376,7 +527,7 @@ impl MotionMeter {
 pub(crate) fn median_energy(sequences: &[&crate::sequence::Sequence], window: usize) -> f32 {
     let mut energies: Vec<f32> = Vec::new();
     for s in sequences {
-        let mut meter = MotionMeter::new(window);
+        let mut meter = MotionMeter::new(window, Pelvis::default());
         for (t, f) in s.frames.iter().enumerate() {
             let e = meter.push(f).energy;
             if t >= window + MOTION_SMOOTHING - 1 {
@@ -390,4 +541,52 @@ pub(crate) fn median_energy(sequences: &[&crate::sequence::Sequence], window: us
     let middle = energies.len() / 2;
     let (_, median, _) = energies.select_nth_unstable_by(middle, f32::total_cmp);
     median.max(1e-6)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Quat;
+
+    fn body(scale: f32) -> Vec<Vec3> {
+        [[0.0, 1.5, 0.0], [0.2, 1.3, 0.05], [-0.2, 1.3, 0.0], [0.25, 0.9, 0.1], [-0.25, 0.9, 0.0], [0.1, 0.0, 0.0], [-0.1, 0.0, 0.02]]
+            .iter()
+            .map(|p| Vec3::from_array(*p) * scale)
+            .collect()
+    }
+
+    #[test]
+    fn the_rest_posture_is_the_same_wherever_the_person_stands_and_whichever_way_they_face() {
+        let mut rest = RestPosture::new(0.1);
+        assert_eq!(rest.deviation(&body(1.0)), None, "no rest posture before a quiet frame");
+        rest.learn();
+        let moved: Vec<Vec3> = body(1.0).iter().map(|p| Quat::from_rotation_y(1.1) * *p + Vec3::new(2.0, 0.0, -1.0)).collect();
+        assert!(rest.deviation(&moved).unwrap() < 1e-5);
+        // A raised hand is away from rest by the same share on a child as on an adult.
+        let raised = |scale: f32| {
+            let mut b = body(scale);
+            b[3] = Vec3::new(0.25, 1.8, 0.1) * scale;
+            b
+        };
+        let adult = rest.deviation(&raised(1.0)).unwrap();
+        let mut child_rest = RestPosture::new(0.1);
+        child_rest.deviation(&body(0.6));
+        child_rest.learn();
+        let child = child_rest.deviation(&raised(0.6)).unwrap();
+        assert!(adult > 0.1 && (adult - child).abs() < 1e-5, "{adult} {child}");
+    }
+
+    #[test]
+    fn the_rest_posture_follows_the_quiet_frames() {
+        let mut rest = RestPosture::new(0.5);
+        rest.deviation(&body(1.0));
+        rest.learn();
+        let mut lowered = body(1.0);
+        lowered[0].y -= 0.2;
+        let before = rest.deviation(&lowered).unwrap();
+        rest.learn();
+        let after = rest.deviation(&lowered).unwrap();
+        // Two frames averaged equally, then the new one weighed by the rate.
+        assert!(after < before * 0.6 && after > 0.0, "{before} {after}");
+    }
 }

@@ -3,7 +3,8 @@
 use asom_model::metrics::ContinuousEvaluation;
 use asom_model::{Pipeline, PipelineConfig};
 use asom_synth::continuous::{self, ContinuousConfig};
-use asom_synth::{dataset, SynthConfig};
+use asom_synth::{dataset, performance, pose, Action, Subject, SynthConfig};
+use glam::Vec3;
 
 fn model() -> Pipeline {
     let config = PipelineConfig::from_toml("[preprocess]\nattention = \"all\"\n[asom]\nrows = 10\ncols = 10\nepochs = 3\n[som]\nrows = 10\ncols = 10\nepochs = 20\n").unwrap();
@@ -42,9 +43,88 @@ fn a_higher_onset_finds_no_more_segments_and_an_unknown_margin_asserts_no_more_f
         (counts.found_segments + d.iter().map(|x| x.segments.iter().filter(|s| s.2.is_none()).count()).sum::<usize>(), asserted)
     };
     let (segments, asserted) = score(&model);
-    let (fewer, _) = score(&model.with_segment_overrides("[segment]\nonset = 3.0\n").unwrap());
+    let (fewer, _) = score(&model.with_segment_overrides("[segment]\nrest_onset = 0.5\nrest_offset = 0.4\n").unwrap());
     let (_, unsure) = score(&model.with_segment_overrides("[segment]\nunknown_below = 0.2\n").unwrap());
     assert!(segments > 0 && asserted > 0, "{segments} {asserted}");
     assert!(fewer <= segments && unsure <= asserted, "{fewer} <= {segments}, {unsure} <= {asserted}");
     assert!(fewer < segments || unsure < asserted, "the settings change something");
+}
+
+/// The segments `model` finds in `frames`, as (first, end) frame ranges of those it took for
+/// actions, and the answers it gave at every frame.
+fn segments_of(model: &Pipeline, frames: &[Vec<Vec3>]) -> (Vec<(usize, usize)>, Vec<Option<usize>>) {
+    let stream = asom_model::sequence::ContinuousStream { id: "test".into(), subject: 1, frames: frames.to_vec(), labels: vec![None; frames.len()] };
+    let d = asom_model::segment::read_stream(model, &stream, 40);
+    (d.segments.iter().filter(|s| s.2.is_some()).map(|s| (s.0, s.1)).collect(), d.asserted)
+}
+
+/// A subject standing at rest for `frames` frames (tracking noise only).
+fn standing(subject: &Subject, frames: usize, seed: u64) -> Vec<Vec<Vec3>> {
+    let mut rng = asom_model::rng::Rng::derive(seed, 1);
+    (0..frames)
+        .map(|_| pose(subject, Action::HighWave, 0.0, 1.0).into_iter().map(|p| p + Vec3::new(rng.normal() as f32, rng.normal() as f32, rng.normal() as f32) * 0.004).collect())
+        .collect()
+}
+
+#[test]
+fn two_actions_with_no_pause_between_them_are_two_segments() {
+    let model = model();
+    let config = SynthConfig { subjects: 10, ..Default::default() };
+    let subject = Subject::new(config.seed, 9);
+    let first = performance(&config, &subject, Action::TwoHandWave, 1).frames;
+    let second = performance(&config, &subject, Action::Punch, 2).frames;
+    let boundary = 30 + first.len();
+    let frames: Vec<_> = [standing(&subject, 30, 1), first, second, standing(&subject, 30, 2)].concat();
+    let (segments, _) = segments_of(&model, &frames);
+    assert_eq!(segments.len(), 2, "{segments:?}");
+    // They part where the posture passes through rest, within a few frames of the join.
+    assert!(segments[0].1.abs_diff(boundary) <= 6 && segments[1].0.abs_diff(boundary) <= 6, "{segments:?} around {boundary}");
+    // The motion detector (session 7's) runs them together.
+    let motion = model.with_segment_overrides("[segment]\ndetector = \"motion\"\nonset_frames = 3\n").unwrap();
+    assert_eq!(segments_of(&motion, &frames).0.len(), 1);
+}
+
+#[test]
+fn a_pose_held_after_an_action_is_one_segment_then_the_new_rest() {
+    let model = model();
+    let config = SynthConfig { subjects: 10, ..Default::default() };
+    let subject = Subject::new(config.seed, 9);
+    let raise = performance(&config, &subject, Action::HighWave, 1).frames;
+    let raised = raise[raise.len() / 2].clone();
+    let mut frames = standing(&subject, 30, 1);
+    frames.extend(raise[..raise.len() / 2].iter().cloned());
+    frames.extend((0..300).map(|k| raised.iter().map(|p| *p + Vec3::splat(0.002 * ((k % 3) as f32 - 1.0))).collect::<Vec<_>>()));
+    let (segments, asserted) = segments_of(&model, &frames);
+    assert_eq!(segments.len(), 1, "holding the arm up begins nothing new: {segments:?}");
+    assert!(asserted[frames.len() - 100..].iter().all(Option::is_none), "the held pose became the rest");
+}
+
+#[test]
+fn turning_on_the_spot_and_walking_through_are_no_action() {
+    let model = model();
+    let config = SynthConfig { subjects: 10, ..Default::default() };
+    let subject = Subject::new(config.seed, 9);
+    let still = standing(&subject, 120, 3);
+    // A quarter turn about the vertical axis through the body's centre over 40 frames.
+    let turned: Vec<Vec<Vec3>> = still
+        .iter()
+        .enumerate()
+        .map(|(t, f)| {
+            let angle = std::f32::consts::FRAC_PI_2 * ((t as f32 - 40.0) / 40.0).clamp(0.0, 1.0);
+            let centre = f.iter().copied().sum::<Vec3>() / f.len() as f32;
+            f.iter().map(|p| centre + glam::Quat::from_rotation_y(angle) * (*p - centre)).collect()
+        })
+        .collect();
+    assert_eq!(segments_of(&model, &turned).1.iter().flatten().count(), 0);
+    // A performer's walk in and walk out (60 frames each): no action is found there. The
+    // first steps look like a gesture until the body travels, so a few frames may be answered.
+    let data = continuous::dataset(&config, &ContinuousConfig::default(), &[8, 9, 10], 2);
+    for stream in &data.streams {
+        let (segments, asserted) = segments_of(&model, &stream.frames);
+        let n = asserted.len();
+        let walking = |t: usize| t < 60 || t >= n - 60;
+        let answered = (0..n).filter(|&t| walking(t) && asserted[t].is_some()).count();
+        assert!(segments.iter().all(|&(a, b)| !(walking(a) && walking(b - 1))), "{}: {segments:?}", stream.id);
+        assert!(answered <= 12, "{}: {answered} walking frames answered", stream.id);
+    }
 }

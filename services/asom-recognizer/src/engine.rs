@@ -391,7 +391,9 @@ impl<'m> Engine<'m> {
         }
         let output = match (step.ended, answer) {
             (Some(ended), _) => {
-                let mark = onset.take().unwrap_or_default();
+                // The onset stays until the next segment begins: the answers that linger
+                // after the final (`segment.linger`) name the segment they belong to.
+                let mark = onset.unwrap_or_default();
                 self.counters.finals_published += 1;
                 Some(ended_output(&self.info, self.config.trace_activity, frame.stream_id, stream, PredictionKind::FinalSegment, ended, mark))
             }
