@@ -3,8 +3,11 @@
 //! joined by the subject's own rest posture and smooth transitions of random length, never by
 //! a cut.
 //!
-//! Per subject: the rest posture is the mean of the first frames of all its sequences (where
-//! every recording starts: standing, arms down). A stream opens with the subject at rest; each
+//! Per subject: every sequence is first moved (translated, not turned) so that the pelvis of
+//! its first frame (the mean of the hips and the body centre) stands at the mean of those
+//! places: the person stays on one spot, as a person being watched does, instead of sliding
+//! between where each recording happened to be made. The rest posture is then the mean of
+//! the first frames (where every recording starts: standing, arms down). A stream opens with the subject at rest; each
 //! sequence is reached from rest and left for rest by a smoothstep interpolation of the joints
 //! over 8-20 frames, and rest is held for 0-30 frames between two sequences (a fifth of the
 //! pauses are none), with 4 mm of Gaussian jitter per coordinate while held. Frames of a
@@ -35,7 +38,17 @@ pub fn join_by_subject(data: &Dataset, seed: u64) -> ContinuousDataset {
 }
 
 fn join(data: &Dataset, order: &[usize], subject: u32, rng: &mut Rng) -> ContinuousStream {
-    let rest = rest_posture(order.iter().map(|&i| &data.sequences[i].sequence.frames[0]));
+    let pelvis = |f: &Frame| [data.layout.right_hip, data.layout.left_hip, data.layout.centre].iter().map(|&j| f[j]).sum::<Vec3>() / 3.0;
+    let place = order.iter().map(|&i| pelvis(&data.sequences[i].sequence.frames[0])).sum::<Vec3>() / order.len().max(1) as f32;
+    let placed: Vec<Vec<Frame>> = order
+        .iter()
+        .map(|&i| {
+            let frames = &data.sequences[i].sequence.frames;
+            let shift = place - pelvis(&frames[0]);
+            frames.iter().map(|f| f.iter().map(|p| *p + shift).collect()).collect()
+        })
+        .collect();
+    let rest = rest_posture(placed.iter().map(|frames| &frames[0]));
     let mut frames: Vec<Frame> = Vec::new();
     let mut labels: Vec<Option<usize>> = Vec::new();
     let hold = |frames: &mut Vec<Frame>, labels: &mut Vec<Option<usize>>, n: usize, rng: &mut Rng| {
@@ -45,13 +58,13 @@ fn join(data: &Dataset, order: &[usize], subject: u32, rng: &mut Rng) -> Continu
         }
     };
     hold(&mut frames, &mut labels, 20, rng);
-    for (k, &i) in order.iter().enumerate() {
-        let s = &data.sequences[i];
-        let (first, last) = (&s.sequence.frames[0], s.sequence.frames.last().expect("sequences have frames"));
+    for (k, (&i, sequence)) in order.iter().zip(&placed).enumerate() {
+        let label = data.sequences[i].label;
+        let (first, last) = (&sequence[0], sequence.last().expect("sequences have frames"));
         let from = frames.last().cloned().unwrap_or_else(|| rest.clone());
         transition(&mut frames, &mut labels, &from, first, 8 + rng.below(13));
-        frames.extend(s.sequence.frames.iter().cloned());
-        labels.extend(std::iter::repeat_n(Some(s.label), s.sequence.frames.len()));
+        frames.extend(sequence.iter().cloned());
+        labels.extend(std::iter::repeat_n(Some(label), sequence.len()));
         transition(&mut frames, &mut labels, last, &rest, 8 + rng.below(13));
         let pause = if k + 1 == order.len() { 20 } else if rng.next_f64() < 0.2 { 0 } else { rng.below(31) };
         hold(&mut frames, &mut labels, pause, rng);
@@ -115,6 +128,10 @@ mod tests {
                 let jump = w[0].iter().zip(&w[1]).map(|(a, b)| (*a - *b).length()).fold(0.0, f32::max);
                 assert!(jump <= largest_own.max(0.05), "a cut: {jump} m");
             }
+            // Every action starts on the same spot: the pelvis of each one's first frame.
+            let pelvis = |f: &Frame| (f[data.layout.right_hip] + f[data.layout.left_hip] + f[data.layout.centre]) / 3.0;
+            let starts: Vec<Vec3> = segments.iter().map(|&(a, _, _)| pelvis(&stream.frames[a])).collect();
+            assert!(starts.iter().all(|p| p.distance(starts[0]) < 1e-4), "{starts:?}");
         }
     }
 }

@@ -329,9 +329,14 @@ pub struct SegmentConfig {
     pub max_length: f32,
     /// A segment that ends shorter than this share of the mean training length was no action.
     pub min_length: f32,
-    /// Ground-plane travel of the body's centroid over `energy_frames` (metres) above which
-    /// the person is walking through, not acting: nothing begins then (0: off).
+    /// Ground-plane travel of the pelvis over `energy_frames` (metres) above which the body
+    /// is stepping, not acting: nothing begins then (0: off; the `motion` detector also ends
+    /// what was going on).
     pub walking_metres: f32,
+    /// `posture` detector: the pelvis covering more than `walking_distance` metres on the
+    /// ground within `walking_frames` frames is a walk: what it interrupts was no action.
+    pub walking_frames: usize,
+    pub walking_distance: f32,
     /// Below this confidence (the margin between the two best output activities, eq. 9) the
     /// action of a segment is "unknown": chosen on validation subjects.
     pub unknown_below: f32,
@@ -345,6 +350,9 @@ pub struct SegmentConfig {
     /// How fast the rest posture follows the quiet frames between actions (the weight of a
     /// new frame once the first 1 / rate frames have been averaged).
     pub rest_rate: f32,
+    /// Quiet frames away from rest become the new rest only after this many in a row (a pose
+    /// held still, e.g. sitting); quiet frames near rest refine it at once.
+    pub rest_hold: usize,
     /// After a segment ends, its action is still the answer for this many frames (unless the
     /// next begins or the person walks): the settling frames at an action's end look like
     /// rest, yet belong to it. 0: "no action" from the frame after the end.
@@ -367,12 +375,12 @@ pub enum Detector {
 impl SegmentConfig {
     fn validate(&self) -> Result<()> {
         let g = self;
-        for (field, frames) in [("segment.energy_frames", g.energy_frames), ("segment.onset_frames", g.onset_frames), ("segment.offset_frames", g.offset_frames)] {
+        for (field, frames) in [("segment.energy_frames", g.energy_frames), ("segment.onset_frames", g.onset_frames), ("segment.offset_frames", g.offset_frames), ("segment.walking_frames", g.walking_frames)] {
             if !(1..=300).contains(&frames) {
                 return Err(invalid_config(field, format!("{frames} must be between 1 and 300 frames")));
             }
         }
-        for (field, frames) in [("segment.pre_roll", g.pre_roll), ("segment.linger", g.linger)] {
+        for (field, frames) in [("segment.pre_roll", g.pre_roll), ("segment.linger", g.linger), ("segment.rest_hold", g.rest_hold)] {
             if frames > 300 {
                 return Err(invalid_config(field, format!("{frames} must be at most 300 frames")));
             }
@@ -389,6 +397,7 @@ impl SegmentConfig {
         if !(g.walking_metres.is_finite() && g.walking_metres >= 0.0) {
             return Err(invalid_config("segment.walking_metres", format!("{} must be a finite number >= 0", g.walking_metres)));
         }
+        positive("segment.walking_distance", g.walking_distance)?;
         positive("segment.rest_onset", g.rest_onset)?;
         positive("segment.rest_offset", g.rest_offset)?;
         if g.rest_offset > g.rest_onset {
@@ -417,10 +426,13 @@ impl Default for SegmentConfig {
             max_length: 2.5,
             min_length: 0.25,
             walking_metres: 0.08,
+            walking_frames: 30,
+            walking_distance: 0.3,
             unknown_below: 0.0,
             rest_onset: 0.1,
             rest_offset: 0.06,
             rest_rate: 0.1,
+            rest_hold: 30,
             linger: 2,
         }
     }
@@ -437,7 +449,34 @@ pub struct PipelineConfig {
     pub som: SomConfig,
     pub output: OutputConfig,
     pub decay: DecayConfig,
+    /// In a model file this table is stored as its TOML text, so a setting added later takes
+    /// its default in an older file instead of making it unreadable.
+    #[serde(with = "segment_text")]
     pub segment: SegmentConfig,
+}
+
+/// `segment` as a table in human-readable formats (TOML, JSON) and as TOML text in binary ones
+/// (the model file's bincode).
+mod segment_text {
+    use super::SegmentConfig;
+    use serde::{de::Error as _, ser::Error as _, Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(config: &SegmentConfig, out: S) -> std::result::Result<S::Ok, S::Error> {
+        if out.is_human_readable() {
+            config.serialize(out)
+        } else {
+            toml::to_string(config).map_err(S::Error::custom)?.serialize(out)
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(input: D) -> std::result::Result<SegmentConfig, D::Error> {
+        if input.is_human_readable() {
+            SegmentConfig::deserialize(input)
+        } else {
+            let text = String::deserialize(input)?;
+            toml::from_str(&text).map_err(|e| D::Error::custom(format!("segment settings: {e}")))
+        }
+    }
 }
 
 fn positive(field: &str, value: f32) -> Result<()> {

@@ -21,8 +21,9 @@ use crate::pipeline::Pipeline;
 pub const MAGIC: &[u8; 8] = b"ASOMMODL";
 /// 2: the config gained `ordered.embedding` and `som.simulated_training`; 3: it gained
 /// `som.simulated_readouts` and the pipeline their layers; 4: it gained `preprocess.mirror`;
-/// 5: the config gained `segment` and the pipeline the training motion scale; 6: `segment`
-/// gained the posture detector's fields (older files: retrain).
+/// 5: the config gained `segment` and the pipeline the training motion scale; 6: `segment` is
+/// stored as TOML text (settings added to it later need no new version) and gained the
+/// posture detector (older files: retrain).
 pub const FORMAT_VERSION: u32 = 6;
 pub const HEADER_LEN: usize = 24;
 /// The largest payload the loader accepts (and the decoder's allocation bound).

@@ -147,10 +147,13 @@ pub struct ContinuousReader<'m> {
     /// (a segment's reader starts afresh at its onset).
     encoder: FrameEncoder<'m>,
     meter: MotionMeter,
+    track: WalkTrack,
     rest: RestPosture,
     walking_metres: f32,
     /// The last raw frames since the previous segment ended: a new segment starts on them.
     recent: VecDeque<Vec<Vec3>>,
+    /// Consecutive quiet frames between segments.
+    still: usize,
     /// Consecutive frames above the onset threshold (idle) or below the offset one (in a segment).
     run: usize,
     open: Option<Open<'m>>,
@@ -174,10 +177,12 @@ impl<'m> ContinuousReader<'m> {
             min_frames: (config.min_length * mean).round() as usize,
             encoder: model.preprocessor().encoder(),
             meter: MotionMeter::new(config.energy_frames, Pelvis::of(model.preprocessor().layout())),
+            track: WalkTrack::new(config.walking_frames),
             rest: RestPosture::new(config.rest_rate),
             walking_metres: config.walking_metres,
             recent: VecDeque::with_capacity(config.pre_roll + config.onset_frames + 1),
             run: 0,
+            still: 0,
             open: None,
             linger: None,
             segments: 0,
@@ -190,17 +195,27 @@ impl<'m> ContinuousReader<'m> {
     pub fn push(&mut self, frame: &[Vec3]) -> Result<Step, FrameRejection> {
         self.encoder.push(frame)?;
         let motion = self.meter.push(frame);
-        // Walking through is not an action: while the body travels, nothing begins, and what
-        // was going on ends.
-        let walking = self.walking_metres > 0.0 && motion.travel > self.walking_metres;
-        let energy = if walking { 0.0 } else { motion.energy };
-        let (active, quiet) = match self.config.detector {
-            Detector::Motion => (energy > self.onset_energy, energy < self.offset_energy),
-            Detector::Posture => self.posture_state(frame, walking, energy),
+        // A body stepping over the ground (pelvis travel over the energy window) begins no
+        // action.
+        let stepping = self.walking_metres > 0.0 && motion.travel > self.walking_metres;
+        let (active, quiet, walked) = match self.config.detector {
+            // Session 7's: while stepping there is no energy, so what was going on ends.
+            Detector::Motion => {
+                let energy = if stepping { 0.0 } else { motion.energy };
+                (energy > self.onset_energy, energy < self.offset_energy, false)
+            }
+            // Sitting down or stepping aside moves the pelvis too; only a walk covers
+            // `walking_distance` within `walking_frames`, and it cancels the segment it
+            // interrupts (its first steps looked like a gesture).
+            Detector::Posture => {
+                let walked = self.track.push(motion.pelvis) > self.config.walking_distance;
+                let (active, quiet) = self.posture_state(frame, stepping || walked, motion.energy);
+                (active && !stepping && !walked, quiet, walked)
+            }
         };
         let index = self.accepted;
         self.accepted += 1;
-        self.linger = self.linger.take().filter(|l| l.frames > 0 && !walking).map(|l| Linger { frames: l.frames - 1, ..l });
+        self.linger = self.linger.take().filter(|l| l.frames > 0 && !walked).map(|l| Linger { frames: l.frames - 1, ..l });
         let mut step = Step::default();
         match self.open.as_mut() {
             None => {
@@ -229,11 +244,14 @@ impl<'m> ContinuousReader<'m> {
                 open.info.frames += 1;
                 let long = open.info.frames >= self.max_frames;
                 self.run = if quiet { self.run + 1 } else { 0 };
-                if walking {
-                    // What moved was the start of a walk, not an action.
+                // A stride passes through the rest posture too: a segment that ends while the
+                // pelvis still travels was steps, not an action (one followed by a walk ends at
+                // rest first).
+                let stepped = stepping && self.config.detector == Detector::Posture;
+                if walked {
                     step.ended = self.end(Ending::Walked);
                 } else if self.run >= self.config.offset_frames || long {
-                    step.ended = self.end(Ending::Stopped);
+                    step.ended = self.end(if stepped { Ending::Walked } else { Ending::Stopped });
                 }
             }
         }
@@ -241,15 +259,16 @@ impl<'m> ContinuousReader<'m> {
     }
 
     /// The posture detector's reading of a frame: (away from rest while something moves,
-    /// back at rest). Between segments, quiet frames teach it the rest posture; until it has
-    /// seen one, nothing begins.
-    fn posture_state(&mut self, frame: &[Vec3], walking: bool, energy: f32) -> (bool, bool) {
-        if walking {
-            return (false, true);
-        }
+    /// back at rest). Between segments, quiet frames teach it the rest posture (not while the
+    /// body travels); until it has seen one, nothing begins.
+    fn posture_state(&mut self, frame: &[Vec3], travelling: bool, energy: f32) -> (bool, bool) {
         let deviation = self.rest.deviation(frame);
-        let moving = energy >= self.offset_energy;
-        if self.open.is_none() && !moving {
+        let moving = energy >= self.offset_energy || travelling;
+        self.still = if moving || self.open.is_some() { 0 } else { self.still + 1 };
+        // Quiet frames near rest refine it; a pose away from it becomes the new rest only once
+        // held still for `rest_hold` frames (a slow start of an action is not learned away).
+        let near = deviation.is_none_or(|d| d < self.config.rest_onset);
+        if self.still > 0 && (near || self.still >= self.config.rest_hold) {
             self.rest.learn();
         }
         match deviation {
@@ -442,6 +461,32 @@ pub struct Motion {
     pub energy: f32,
     /// Ground-plane (x, z) displacement of the pelvis over the window, metres.
     pub travel: f32,
+    /// Where the pelvis is now.
+    pub pelvis: Vec3,
+}
+
+/// Where the pelvis was over the last frames: how far a walk has gone.
+#[derive(Clone, Debug)]
+pub(crate) struct WalkTrack {
+    frames: usize,
+    recent: VecDeque<Vec3>,
+}
+
+impl WalkTrack {
+    pub(crate) fn new(frames: usize) -> Self {
+        WalkTrack { frames, recent: VecDeque::with_capacity(frames + 1) }
+    }
+
+    /// Records where the pelvis is; returns its ground-plane (x, z) distance from where it was
+    /// `frames` frames ago (or at the first frame, before then), metres.
+    pub(crate) fn push(&mut self, pelvis: Vec3) -> f32 {
+        if self.recent.len() > self.frames {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(pelvis);
+        let d = pelvis - self.recent.front().copied().unwrap_or(pelvis);
+        (d.x * d.x + d.z * d.z).sqrt()
+    }
 }
 
 /// The joints whose mean is the pelvis: the hips and the body centre. The travel is measured
@@ -518,7 +563,7 @@ impl MotionMeter {
         let scale = 1.0 / m as f32;
         let energy = a.iter().zip(b).map(|(x, y)| ((*y - *x) * scale).length()).sum::<f32>() / frame.len().max(1) as f32;
         let d = (cb - ca) * scale;
-        Motion { energy, travel: (d.x * d.x + d.z * d.z).sqrt() }
+        Motion { energy, travel: (d.x * d.x + d.z * d.z).sqrt(), pelvis: self.pelvis.at(frame) }
     }
 }
 

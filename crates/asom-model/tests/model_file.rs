@@ -164,3 +164,41 @@ proptest! {
         let _ = Pipeline::from_bytes(&with_checksum(bytes));
     }
 }
+
+/// The model file with its `[segment]` text edited by `edit` (length prefix, payload length
+/// and checksum made to fit).
+fn with_segment_text(model: &Pipeline, edit: impl Fn(&str) -> String) -> Vec<u8> {
+    let bytes = model.to_bytes().unwrap();
+    let start = bytes.windows(11).position(|w| w == b"detector = ").expect("the segment settings are stored as text");
+    // bincode's standard length prefix of a string of 251 to 65535 bytes: 251, then u16 LE.
+    assert_eq!(bytes[start - 3], 251, "a length prefix of three bytes");
+    let len = u16::from_le_bytes([bytes[start - 2], bytes[start - 1]]) as usize;
+    let text = std::str::from_utf8(&bytes[start..start + len]).unwrap();
+    let edited = edit(text);
+    let mut out = bytes[..start - 2].to_vec();
+    out.extend_from_slice(&(edited.len() as u16).to_le_bytes());
+    out.extend_from_slice(edited.as_bytes());
+    out.extend_from_slice(&bytes[start + len..]);
+    let payload = (out.len() - HEADER_LEN) as u64;
+    out[12..20].copy_from_slice(&payload.to_le_bytes());
+    with_checksum(out)
+}
+
+#[test]
+fn segment_settings_are_stored_as_text_so_a_file_without_a_newer_setting_takes_its_default() {
+    let model = fit(1).with_segment_overrides("[segment]\nlinger = 7\nrest_onset = 0.2\n").unwrap();
+    let back = Pipeline::from_bytes(&model.to_bytes().unwrap()).unwrap();
+    assert_eq!(back.config().segment, model.config().segment);
+    // A file written before `linger` existed.
+    let older = with_segment_text(&model, |t| t.lines().filter(|l| !l.starts_with("linger")).map(|l| format!("{l}\n")).collect());
+    let read = Pipeline::from_bytes(&older).unwrap();
+    assert_eq!(read.config().segment.linger, asom_model::config::SegmentConfig::default().linger);
+    assert_eq!(read.config().segment.rest_onset, 0.2);
+    // A setting this version does not know, or a bad value, is refused by name.
+    let newer = with_segment_text(&model, |t| format!("{t}future_setting = 1\n"));
+    let e = Pipeline::from_bytes(&newer).unwrap_err().to_string();
+    assert!(e.contains("segment settings") && e.contains("future_setting"), "{e}");
+    let bad = with_segment_text(&model, |t| t.replace("rest_onset = 0.2", "rest_onset = -1.0"));
+    let e = Pipeline::from_bytes(&bad).unwrap_err().to_string();
+    assert!(e.contains("segment.rest_onset"), "{e}");
+}
