@@ -126,7 +126,8 @@ mod tests {
                 .fold(0.0, f32::max);
             for w in stream.frames.windows(2) {
                 let jump = w[0].iter().zip(&w[1]).map(|(a, b)| (*a - *b).length()).fold(0.0, f32::max);
-                assert!(jump <= largest_own.max(0.05), "a cut: {jump} m");
+                // (1e-4: moving a recording rounds its own jumps in the last digit)
+                assert!(jump <= largest_own.max(0.05) + 1e-4, "a cut: {jump} m");
             }
             // Every action starts on the same spot: the pelvis of each one's first frame.
             let pelvis = |f: &Frame| (f[data.layout.right_hip] + f[data.layout.left_hip] + f[data.layout.centre]) / 3.0;

@@ -117,7 +117,8 @@ fn turning_on_the_spot_and_walking_through_are_no_action() {
         .collect();
     assert_eq!(segments_of(&model, &turned).1.iter().flatten().count(), 0);
     // A performer's walk in and walk out (60 frames each): no action is found there. The
-    // first steps look like a gesture until the body travels, so a few frames may be answered.
+    // first steps look like a gesture until the pelvis has covered `walking_distance`, so up
+    // to `walking_frames` (30) of the walk's frames may be answered; never all of it.
     let data = continuous::dataset(&config, &ContinuousConfig::default(), &[8, 9, 10], 2);
     for stream in &data.streams {
         let (segments, asserted) = segments_of(&model, &stream.frames);
@@ -125,6 +126,6 @@ fn turning_on_the_spot_and_walking_through_are_no_action() {
         let walking = |t: usize| t < 60 || t >= n - 60;
         let answered = (0..n).filter(|&t| walking(t) && asserted[t].is_some()).count();
         assert!(segments.iter().all(|&(a, b)| !(walking(a) && walking(b - 1))), "{}: {segments:?}", stream.id);
-        assert!(answered <= 12, "{}: {answered} walking frames answered", stream.id);
+        assert!(answered <= 30, "{}: {answered} walking frames answered", stream.id);
     }
 }
