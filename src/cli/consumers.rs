@@ -328,6 +328,9 @@ impl WatchState {
             PredictionKind::FinalSourceStopped => ", capture stopped".into(),
             PredictionKind::FinalLengthCap => ", length cap".into(),
             PredictionKind::Partial => ", partial".into(),
+            PredictionKind::FinalSegment if p.state == asom_proto::ActivityState::NoAction => {
+                format!(", the movement from frame {} was no action", p.segment_onset_sequence)
+            }
             PredictionKind::FinalSegment => format!(", an action found from frame {}{}", p.segment_onset_sequence, self.first_right(p)),
         };
         format!("stream {:>4}: {} after {} frames{how}{truth}", p.stream_id, shown_action(p), p.frames_observed)

@@ -514,8 +514,14 @@ fn marked_activity(p: &asom_model::Prediction) -> Activity {
 }
 
 /// The final of an ended segment: its action, or no action for one too short to be one.
+/// It names its segment even when that was no action (too short, or the first steps of a
+/// walk), so a consumer can take back what the segment's partials asserted.
 fn ended_output(info: &ModelInfo, with_activity: bool, stream_id: u64, stream: &Stream<'_>, kind: PredictionKind, ended: EndedSegment, onset: Onset) -> Output {
-    wire_output(info, with_activity, stream_id, stream, kind, ended.activity, ended.prediction, onset)
+    let mut out = wire_output(info, with_activity, stream_id, stream, kind, ended.activity, ended.prediction, onset);
+    out.prediction.segment_id = onset.id;
+    out.prediction.segment_onset_sequence = onset.sequence;
+    out.prediction.segment_onset_time_ns = onset.time_ns;
+    out
 }
 
 /// The model's answer as the wire's prediction and trace.
