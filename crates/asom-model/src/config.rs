@@ -368,7 +368,8 @@ pub enum Detector {
     /// part where the posture passes through rest.
     #[default]
     Posture,
-    /// Motion energy alone (session 7's detector): above `onset` begins, below `offset` ends.
+    /// Motion energy alone (session 7's detector; its walking gate now measures the pelvis):
+    /// above `onset` begins, below `offset` ends.
     Motion,
 }
 
