@@ -101,7 +101,15 @@ impl Feed for SynthFeed {
         self.repetition += 1;
         if self.continuous {
             // One continuous performer after another on the same stream: no marks between.
-            let performer = synth::continuous::stream(&self.config, &Default::default(), &self.subject, self.repetition);
+            let mut performer = synth::continuous::stream(&self.config, &Default::default(), &self.subject, self.repetition);
+            // Each stream joins its first performer at a random point of it, as people in front
+            // of sensors are at different points of their day: otherwise every stream walks in
+            // and starts its first action in the same second.
+            if self.repetition == 1 {
+                let skip = self.rng.below(performer.frames.len());
+                performer.frames.drain(..skip);
+                performer.labels.drain(..skip);
+            }
             let frame_labels = performer.labels.iter().map(|l| l.map_or(-1, |l| l as i32)).collect();
             return Some(Take { stream_id: self.stream_id, frames: performer.frames, label: -1, frame_labels, marked: false });
         }
