@@ -94,7 +94,26 @@ pub fn eval(args: &EvalArgs, model: &Pipeline) -> Result<()> {
     println!("observed at first right {:6.1} % of the action (mean)", 100.0 * evaluation.observed_at_first_correct);
     let early: Vec<String> = evaluation.early_accuracy.iter().map(|(p, a)| format!("{p} %: {:.1}", 100.0 * a)).collect();
     println!("early accuracy          {}", early.join(", "));
+    if let Some(line) = open_set_line(&decisions, model.class_names().len()) {
+        println!("{line}");
+    }
     Ok(())
+}
+
+/// For streams holding actions the model was not trained on (labels from `known` on): how
+/// often it asserted one of its own actions on their frames, and how often it said "unknown"
+/// (not among the five scores: the issue defines them on the labelled actions).
+fn open_set_line(decisions: &[StreamDecisions], known: usize) -> Option<String> {
+    let (mut frames, mut asserted) = (0usize, 0usize);
+    for d in decisions {
+        for (truth, answer) in d.truth.iter().zip(&d.asserted) {
+            if truth.is_some_and(|t| t >= known) {
+                frames += 1;
+                asserted += usize::from(answer.is_some());
+            }
+        }
+    }
+    (frames > 0).then(|| format!("actions it does not know: {frames} frames, one of its own asserted on {:.1} %", 100.0 * asserted as f64 / frames as f64))
 }
 
 /// Every frame's answer (`asserted`: class index or null) and every segment found, as JSON

@@ -91,11 +91,17 @@ pub struct SyntheticArgs {
     /// Continuous streams per test subject (`--continuous` on the synthetic actions).
     #[arg(long, default_value_t = 2)]
     pub continuous_streams: u32,
+    /// How many of the ten built-in synthetic actions are performed (the first N: high wave,
+    /// two hand wave, clap, punch, forward kick, side kick, bend, jog, arm circle, squat).
+    /// Streams with more actions than a model was trained on test it open-set.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u8).range(1..=10))]
+    pub synthetic_actions: u8,
 }
 
 impl SyntheticArgs {
     pub fn config(&self) -> SynthConfig {
-        SynthConfig { seed: self.data_seed, subjects: self.subjects, repetitions: self.repetitions, ..Default::default() }
+        let actions = synth::Action::ALL[..self.synthetic_actions as usize].to_vec();
+        SynthConfig { seed: self.data_seed, subjects: self.subjects, repetitions: self.repetitions, actions, ..Default::default() }
     }
 }
 
