@@ -794,6 +794,38 @@ mod tests {
     }
 
     #[test]
+    fn unknown_answers_of_an_open_set_stream_are_the_offline_readers_frame_by_frame() {
+        let (model, _) = model();
+        // A margin that leaves some answers unknown on this small model, on a performer who
+        // also does actions it never learned (all ten built-in ones; it knows eight).
+        let model = model.with_segment_overrides("[segment]\nunknown_below = 0.05\n").unwrap();
+        let config = SynthConfig { subjects: 10, actions: synth::Action::ALL.to_vec(), ..Default::default() };
+        let stream = asom_data::synth::continuous::stream(&config, &Default::default(), &synth::Subject::new(config.seed, 9), 1);
+        let horizon = model.mean_training_frames().round() as usize;
+        let mut reader = model.continuous_reader();
+        let offline: Vec<(ActivityState, Option<usize>)> = stream
+            .frames
+            .iter()
+            .map(|f| match reader.read(f, horizon).unwrap().activity {
+                Activity::NoAction => (ActivityState::NoAction, None),
+                Activity::Unknown { class, .. } => (ActivityState::Unknown, Some(class)),
+                Activity::Action { class, .. } => (ActivityState::Action, Some(class)),
+            })
+            .collect();
+        let mut engine = Engine::new(&model, 43, EngineConfig::default()).unwrap();
+        let mut live = Vec::new();
+        for f in unmarked(&stream.frames, 5, 1) {
+            let mut out = Vec::new();
+            engine.on_frame(&f, 0, Instant::now(), &mut out).unwrap();
+            let p = &out[0].prediction;
+            live.push((p.state, (p.state != ActivityState::NoAction).then_some(p.action as usize)));
+        }
+        assert_eq!(live, offline);
+        let states = |s: ActivityState| live.iter().filter(|a| a.0 == s).count();
+        assert!(states(ActivityState::Unknown) > 0 && states(ActivityState::Action) > 0, "both answered: {live:?}");
+    }
+
+    #[test]
     fn a_still_person_is_no_action_and_a_new_body_starts_afresh() {
         let (model, data) = model();
         let mut engine = Engine::new(&model, 1, EngineConfig::default()).unwrap();
