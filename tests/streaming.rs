@@ -205,7 +205,7 @@ fn total_frames() -> u64 {
         split: asom_data::select::SplitArg::CrossSubject,
         split_seed: 1,
         test_subjects: vec![4],
-        synthetic: asom_data::select::SyntheticArgs { data_seed: 7, subjects: 4, repetitions: 3, continuous_streams: 2 },
+        synthetic: asom_data::select::SyntheticArgs { data_seed: 7, subjects: 4, repetitions: 3, continuous_streams: 2, synthetic_actions: 8 },
     };
     args.train_test().unwrap().1.frame_count() as u64
 }
