@@ -2,16 +2,19 @@
 //! sequences, and reading each action from its own onset (not in the paper, whose test
 //! sequences are cut by hand).
 //!
-//! A [`ContinuousReader`] watches the motion energy of the stream (how far the preprocessed
-//! joints moved since the previous frame, in body lengths, averaged over a few frames;
-//! [`SegmentConfig`](crate::config::SegmentConfig)). When it stays above the onset threshold
-//! for `onset_frames` frames an action has begun: a fresh [`SequenceReader`] is started on
-//! the buffered frames from a little before that run (the look-ahead is `onset_frames`), so
-//! that predictions of the action in progress simulate *that* action's continuation. When the
-//! energy stays below the offset threshold for `offset_frames` frames, or the segment grows
-//! past `max_length`, the segment ends with its final recognition. Between segments the
-//! answer is "no action"; inside one whose best class leads the next by less than
-//! `unknown_below` (the margin of eq. 9's activities) it is "unknown", not a forced choice.
+//! A [`ContinuousReader`] watches how far the posture is from the person's own rest posture
+//! (`RestPosture`, learned from the stream's quiet frames, heading and body size factored
+//! out), and the motion energy (how far the joints moved about the centroid over a few frames;
+//! [`SegmentConfig`](crate::config::SegmentConfig)). When the posture stays away from rest for
+//! `onset_frames` frames while something moves, an action has begun: a fresh
+//! [`SequenceReader`] is started on the buffered frames from a little before that run (the
+//! look-ahead is `onset_frames`), so that predictions of the action in progress simulate
+//! *that* action's continuation. When the posture stays back near rest for `offset_frames`
+//! frames, or the segment grows past `max_length`, the segment ends with its final
+//! recognition; a walk (the pelvis covering ground) makes it no action. Between segments the
+//! answer is "no action" (after an action's final lingers `linger` frames); inside one whose
+//! best class leads the next by less than `unknown_below` (the margin of eq. 9's activities)
+//! it is "unknown", not a forced choice. `detector = "motion"` uses the energy alone.
 //!
 //! Everything is causal and deterministic, so the recognizer on a live stream and
 //! `asom eval --continuous` on a file of the same frames find the same segments and make the
