@@ -333,6 +333,9 @@ impl WatchState {
             }
             PredictionKind::FinalSegment => format!(", an action found from frame {}{}", p.segment_onset_sequence, self.first_right(p)),
         };
+        // A segment's truth is what most of its frames are (the final's own frame may already
+        // belong to the next action); `first_right` names it.
+        let truth = if p.kind == PredictionKind::FinalSegment && how.contains("truth") { String::new() } else { truth };
         format!("stream {:>4}: {} after {} frames{how}{truth}", p.stream_id, shown_action(p), p.frames_observed)
     }
 
@@ -351,7 +354,7 @@ impl WatchState {
         let right = |a: &(Option<u32>, i32)| a.0 == Some(truth as u32);
         let stays_right_from = answers.iter().rposition(|a| !right(a)).map_or(0, |k| k + 1);
         if stays_right_from == answers.len() {
-            format!(", never right (truth {})", self.class_name(truth))
+            format!(", never right (truth: {})", self.class_name(truth))
         } else {
             format!(", right from {:.0} % of it on (truth: {})", 100.0 * (stays_right_from + 1) as f64 / answers.len() as f64, self.class_name(truth))
         }
