@@ -761,9 +761,11 @@ fn the_dashboard_shows_live_streams_predictions_and_trajectories_in_a_browser() 
         )
     };
     wait_until(Duration::from_secs(40), "the page to list a stream", || page()["rows"].as_u64().unwrap_or(0) >= 1);
-    let first = page();
+    // The stream shown may be the continuous performer between two actions ("no action"):
+    // wait for a predicted action.
     let classes = ["high wave", "two hand wave", "clap", "punch", "forward kick", "side kick", "bend", "jog"];
-    assert!(classes.contains(&first["action"].as_str().unwrap()), "the page names a predicted action: {first}");
+    wait_until(Duration::from_secs(30), "the page to name a predicted action", || classes.contains(&page()["action"].as_str().unwrap_or("")));
+    let first = page();
     wait_until(Duration::from_secs(20), "the prediction to update", || {
         let now = page();
         now["stream"] != first["stream"] || now["sequence"] != first["sequence"]
