@@ -330,8 +330,9 @@ pub struct SegmentConfig {
     /// A segment that ends shorter than this share of the mean training length was no action.
     pub min_length: f32,
     /// Ground-plane travel of the pelvis over `energy_frames` (metres) above which the body
-    /// is stepping, not acting: nothing begins then (0: off; the `motion` detector also ends
-    /// what was going on).
+    /// is stepping, not acting: nothing begins then (the `motion` detector also ends what was
+    /// going on). 0: no walking gate at all (neither this nor `walking_distance`), for people
+    /// who stay on one spot.
     pub walking_metres: f32,
     /// `posture` detector: the pelvis covering more than `walking_distance` metres on the
     /// ground within `walking_frames` frames is a walk: what it interrupts was no action.

@@ -211,7 +211,7 @@ impl<'m> ContinuousReader<'m> {
             // `walking_distance` within `walking_frames`, and it cancels the segment it
             // interrupts (its first steps looked like a gesture).
             Detector::Posture => {
-                let walked = self.track.push(motion.pelvis) > self.config.walking_distance;
+                let walked = self.walking_metres > 0.0 && self.track.push(motion.pelvis) > self.config.walking_distance;
                 let (active, quiet) = self.posture_state(frame, stepping || walked, motion.energy);
                 (active && !stepping && !walked, quiet, walked)
             }
