@@ -128,4 +128,18 @@ fn turning_on_the_spot_and_walking_through_are_no_action() {
         assert!(segments.iter().all(|&(a, b)| !(walking(a) && walking(b - 1))), "{}: {segments:?}", stream.id);
         assert!(answered <= 30, "{}: {answered} walking frames answered", stream.id);
     }
+    // `walking_metres = 0` turns the walking gates off (people who stay on one spot): the
+    // strides are then read as actions.
+    let off = model.with_segment_overrides("[segment]\nwalking_metres = 0.0\n").unwrap();
+    let walking_answers = |m: &Pipeline| -> usize {
+        data.streams
+            .iter()
+            .map(|s| {
+                let (_, asserted) = segments_of(m, &s.frames);
+                let n = asserted.len();
+                (0..n).filter(|&t| (t < 60 || t >= n - 60) && asserted[t].is_some()).count()
+            })
+            .sum()
+    };
+    assert!(walking_answers(&off) > walking_answers(&model) + 30, "{} {}", walking_answers(&off), walking_answers(&model));
 }
