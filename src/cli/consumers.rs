@@ -321,7 +321,7 @@ impl WatchState {
 
     /// One line for a final recognition (the plain-text view).
     fn final_line(&self, p: &Prediction) -> String {
-        let truth = if p.true_label >= 0 { format!(" (truth: {})", self.class_name(p.true_label)) } else { String::new() };
+        let mut truth = if p.true_label >= 0 { format!(" (truth: {})", self.class_name(p.true_label)) } else { String::new() };
         let how = match p.kind {
             PredictionKind::FinalEnd => String::new(),
             PredictionKind::FinalExpired => ", stream went idle".into(),
@@ -331,11 +331,16 @@ impl WatchState {
             PredictionKind::FinalSegment if p.state == asom_proto::ActivityState::NoAction => {
                 format!(", the movement from frame {} was no action", p.segment_onset_sequence)
             }
-            PredictionKind::FinalSegment => format!(", an action found from frame {}{}", p.segment_onset_sequence, self.first_right(p)),
+            PredictionKind::FinalSegment => {
+                let right = self.first_right(p);
+                // A segment's truth is what most of its frames are (the final's own frame may
+                // already belong to the next action); `first_right` names it when it can.
+                if !right.is_empty() {
+                    truth.clear();
+                }
+                format!(", an action found from frame {}{right}", p.segment_onset_sequence)
+            }
         };
-        // A segment's truth is what most of its frames are (the final's own frame may already
-        // belong to the next action); `first_right` names it.
-        let truth = if p.kind == PredictionKind::FinalSegment && how.contains("truth") { String::new() } else { truth };
         format!("stream {:>4}: {} after {} frames{how}{truth}", p.stream_id, shown_action(p), p.frames_observed)
     }
 

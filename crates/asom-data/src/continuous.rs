@@ -38,7 +38,7 @@ pub fn join_by_subject(data: &Dataset, seed: u64) -> ContinuousDataset {
 }
 
 fn join(data: &Dataset, order: &[usize], subject: u32, rng: &mut Rng) -> ContinuousStream {
-    let pelvis = |f: &Frame| [data.layout.right_hip, data.layout.left_hip, data.layout.centre].iter().map(|&j| f[j]).sum::<Vec3>() / 3.0;
+    let pelvis = |f: &Frame| data.layout.pelvis(f);
     let place = order.iter().map(|&i| pelvis(&data.sequences[i].sequence.frames[0])).sum::<Vec3>() / order.len().max(1) as f32;
     let placed: Vec<Vec<Frame>> = order
         .iter()
@@ -130,8 +130,7 @@ mod tests {
                 assert!(jump <= largest_own.max(0.05) + 1e-4, "a cut: {jump} m");
             }
             // Every action starts on the same spot: the pelvis of each one's first frame.
-            let pelvis = |f: &Frame| (f[data.layout.right_hip] + f[data.layout.left_hip] + f[data.layout.centre]) / 3.0;
-            let starts: Vec<Vec3> = segments.iter().map(|&(a, _, _)| pelvis(&stream.frames[a])).collect();
+            let starts: Vec<Vec3> = segments.iter().map(|&(a, _, _)| data.layout.pelvis(&stream.frames[a])).collect();
             assert!(starts.iter().all(|p| p.distance(starts[0]) < 1e-4), "{starts:?}");
         }
     }

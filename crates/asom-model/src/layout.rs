@@ -91,6 +91,12 @@ impl JointLayout {
         self.index_of(&partner)
     }
 
+    /// Where the pelvis of `frame` is: the mean of the hips and the body centre (a joint the
+    /// frame lacks counts as the origin; frames are checked against the layout before this).
+    pub fn pelvis(&self, frame: &[Vec3]) -> Vec3 {
+        [self.right_hip, self.left_hip, self.centre].iter().map(|&j| frame.get(j).copied().unwrap_or_default()).sum::<Vec3>() / 3.0
+    }
+
     /// The mirror image of a captured skeleton: reflected through the tracker's x = 0 plane,
     /// each sided joint taking its partner's place (a left-handed wave from a right-handed
     /// one; for tests and for checking a model on the other hand). `None` when the layout

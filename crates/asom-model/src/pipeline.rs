@@ -186,7 +186,7 @@ impl PipelineConfig {
         }
 
         let mean_training_frames = encoded.iter().map(|e| e.len()).sum::<usize>() as f32 / encoded.len() as f32;
-        let motion_median = crate::segment::median_energy(&sequences, self.segment.energy_frames);
+        let motion_median = crate::segment::median_energy(&sequences, self.segment.energy_frames, preprocessor.layout());
         let reading_mirror = reading_mirror(&preprocessor)?;
         Ok(Pipeline {
             reading_mirror,

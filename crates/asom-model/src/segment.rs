@@ -25,6 +25,7 @@ use std::collections::VecDeque;
 use glam::Vec3;
 
 use crate::config::{Detector, SegmentConfig};
+use crate::layout::JointLayout;
 use crate::metrics::StreamDecisions;
 use crate::pipeline::{Pipeline, Prediction};
 use crate::sequence::ContinuousStream;
@@ -149,10 +150,9 @@ pub struct ContinuousReader<'m> {
     /// The stream's own encoder: it accepts or refuses frames as a segment's reader would
     /// (a segment's reader starts afresh at its onset).
     encoder: FrameEncoder<'m>,
-    meter: MotionMeter,
+    meter: MotionMeter<'m>,
     track: WalkTrack,
     rest: RestPosture,
-    walking_metres: f32,
     /// The last raw frames since the previous segment ended: a new segment starts on them.
     recent: VecDeque<Vec<Vec3>>,
     /// Consecutive quiet frames between segments.
@@ -179,10 +179,9 @@ impl<'m> ContinuousReader<'m> {
             max_frames: ((config.max_length * mean).round() as usize).max(2),
             min_frames: (config.min_length * mean).round() as usize,
             encoder: model.preprocessor().encoder(),
-            meter: MotionMeter::new(config.energy_frames, Pelvis::of(model.preprocessor().layout())),
+            meter: MotionMeter::new(config.energy_frames, model.preprocessor().layout()),
             track: WalkTrack::new(config.walking_frames),
             rest: RestPosture::new(config.rest_rate),
-            walking_metres: config.walking_metres,
             recent: VecDeque::with_capacity(config.pre_roll + config.onset_frames + 1),
             run: 0,
             still: 0,
@@ -200,7 +199,8 @@ impl<'m> ContinuousReader<'m> {
         let motion = self.meter.push(frame);
         // A body stepping over the ground (pelvis travel over the energy window) begins no
         // action.
-        let stepping = self.walking_metres > 0.0 && motion.travel > self.walking_metres;
+        let walking_metres = self.config.walking_metres;
+        let stepping = walking_metres > 0.0 && motion.travel > walking_metres;
         let (active, quiet, walked) = match self.config.detector {
             // Session 7's: while stepping there is no energy, so what was going on ends.
             Detector::Motion => {
@@ -211,7 +211,7 @@ impl<'m> ContinuousReader<'m> {
             // `walking_distance` within `walking_frames`, and it cancels the segment it
             // interrupts (its first steps looked like a gesture).
             Detector::Posture => {
-                let walked = self.walking_metres > 0.0 && self.track.push(motion.pelvis) > self.config.walking_distance;
+                let walked = walking_metres > 0.0 && self.track.push(motion.pelvis) > self.config.walking_distance;
                 let (active, quiet) = self.posture_state(frame, stepping || walked, motion.energy);
                 (active && !stepping && !walked, quiet, walked)
             }
@@ -492,31 +492,16 @@ impl WalkTrack {
     }
 }
 
-/// The joints whose mean is the pelvis: the hips and the body centre. The travel is measured
-/// there, not at the centroid, which a punch or a side kick moves by a tenth of a metre.
-#[derive(Clone, Copy, Debug, Default)]
-pub(crate) struct Pelvis {
-    joints: [usize; 3],
-}
-
-impl Pelvis {
-    pub(crate) fn of(layout: &crate::layout::JointLayout) -> Self {
-        Pelvis { joints: [layout.right_hip, layout.left_hip, layout.centre] }
-    }
-
-    fn at(&self, frame: &[Vec3]) -> Vec3 {
-        self.joints.iter().map(|&j| frame.get(j).copied().unwrap_or_default()).sum::<Vec3>() / 3.0
-    }
-}
-
 /// Measures motion in camera space over a window of frames: the centroid-relative posture and
 /// the centroid, each averaged over [`MOTION_SMOOTHING`] frames, now against `window` frames
 /// ago. Tracking noise stays the same size over a longer window while real motion grows with
 /// it; subtracting the centroid keeps walking and the body's own sway out of the energy.
 #[derive(Clone, Debug)]
-pub(crate) struct MotionMeter {
+pub(crate) struct MotionMeter<'l> {
     window: usize,
-    pelvis: Pelvis,
+    /// Where the pelvis is in a frame (the travel is measured there, not at the centroid,
+    /// which a punch or a side kick moves by a tenth of a metre).
+    layout: &'l JointLayout,
     /// (centroid-relative joints, pelvis) of the last window + smoothing frames.
     recent: VecDeque<(Vec<Vec3>, Vec3)>,
     /// Sums of the oldest and the newest frames' joints, kept to spare an allocation a frame.
@@ -524,9 +509,9 @@ pub(crate) struct MotionMeter {
     new_sum: Vec<Vec3>,
 }
 
-impl MotionMeter {
-    pub(crate) fn new(window: usize, pelvis: Pelvis) -> Self {
-        MotionMeter { window, pelvis, recent: VecDeque::with_capacity(window + MOTION_SMOOTHING + 1), old_sum: Vec::new(), new_sum: Vec::new() }
+impl<'l> MotionMeter<'l> {
+    pub(crate) fn new(window: usize, layout: &'l JointLayout) -> Self {
+        MotionMeter { window, layout, recent: VecDeque::with_capacity(window + MOTION_SMOOTHING + 1), old_sum: Vec::new(), new_sum: Vec::new() }
     }
 
     /// Frames a full reading spans: the window and the smoothing at its far end.
@@ -544,7 +529,7 @@ impl MotionMeter {
         };
         rel.clear();
         rel.extend(frame.iter().map(|p| *p - centroid));
-        self.recent.push_back((rel, self.pelvis.at(frame)));
+        self.recent.push_back((rel, self.layout.pelvis(frame)));
         let n = self.recent.len();
         let m = MOTION_SMOOTHING.min(n);
         // The newest m frames against the oldest m (the window ago once it is full).
@@ -566,16 +551,16 @@ impl MotionMeter {
         let scale = 1.0 / m as f32;
         let energy = a.iter().zip(b).map(|(x, y)| ((*y - *x) * scale).length()).sum::<f32>() / frame.len().max(1) as f32;
         let d = (cb - ca) * scale;
-        Motion { energy, travel: (d.x * d.x + d.z * d.z).sqrt(), pelvis: self.pelvis.at(frame) }
+        Motion { energy, travel: (d.x * d.x + d.z * d.z).sqrt(), pelvis: self.layout.pelvis(frame) }
     }
 }
 
 /// The median motion energy of the training sequences' frames (each sequence measured from
 /// its own start): the scale `segment.onset` and `segment.offset` multiply.
-pub(crate) fn median_energy(sequences: &[&crate::sequence::Sequence], window: usize) -> f32 {
+pub(crate) fn median_energy(sequences: &[&crate::sequence::Sequence], window: usize, layout: &JointLayout) -> f32 {
     let mut energies: Vec<f32> = Vec::new();
     for s in sequences {
-        let mut meter = MotionMeter::new(window, Pelvis::default());
+        let mut meter = MotionMeter::new(window, layout);
         for (t, f) in s.frames.iter().enumerate() {
             let e = meter.push(f).energy;
             if t >= window + MOTION_SMOOTHING - 1 {
