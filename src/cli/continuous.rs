@@ -101,8 +101,8 @@ pub fn eval(args: &EvalArgs, model: &Pipeline) -> Result<()> {
 }
 
 /// For streams holding actions the model was not trained on (labels from `known` on): how
-/// often it asserted one of its own actions on their frames, and how often it said "unknown"
-/// (not among the five scores: the issue defines them on the labelled actions).
+/// often it asserted one of its own actions on their frames (not among the five scores,
+/// which are defined on the labelled actions).
 fn open_set_line(decisions: &[StreamDecisions], known: usize) -> Option<String> {
     let (mut frames, mut asserted) = (0usize, 0usize);
     for d in decisions {
