@@ -66,7 +66,7 @@ fn the_demo_trains_scores_and_reloads() {
 #[test]
 fn train_eval_and_info_work_on_one_model_file() {
     let dir = tempfile::tempdir().unwrap();
-    let config = write(dir.path(), "small.toml", SMALL);
+    let config = write(dir.path(), "small.toml", &format!("{SMALL}prefix_readouts = [0.25]\n"));
     let model = dir.path().join("m.asom").display().to_string();
     let data = ["--subjects", "3", "--test-subjects", "3", "--repetitions", "1"];
     let mut train = vec!["train", "--config", &config, "--out", &model, "--seed", "3", "--json"];
@@ -83,10 +83,21 @@ fn train_eval_and_info_work_on_one_model_file() {
     let results: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(results.as_array().unwrap().len(), 2);
     assert_eq!(results[1]["simulated_fraction"], 0.25);
+    // The prefix twin at every share (at 0 it is the whole sequence, the same decisions);
+    // the simulation's posture error against holding still and the nearest training prefix
+    // wherever something was simulated.
+    assert_eq!(results[0]["prefix_only_accuracy"], results[0]["accuracy"]);
+    assert!(results[1]["prefix_only_accuracy"].as_f64().is_some_and(|a| (0.0..=1.0).contains(&a)), "{}", results[1]);
+    assert!(results[0]["simulation_error_ratio"].is_null());
+    for key in ["simulation_error_ratio", "simulation_error_ratio_nearest"] {
+        assert!(results[1][key].as_f64().is_some_and(|r| r > 0.0), "{key}: {}", results[1]);
+    }
+    let steps = results[1]["simulation"]["error_by_step_simulated"].as_array().unwrap();
+    assert!(!steps.is_empty() && steps.len() <= 30);
 
     let o = asom(&["info", &model]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stdout(&o).contains("A-SOM 16 x 16"), "{}", stdout(&o));
+    assert!(stdout(&o).contains("A-SOM 16 x 16") && stdout(&o).contains("prefix        25 %"), "{}", stdout(&o));
 }
 
 #[test]
@@ -148,6 +159,11 @@ fn reproduce_writes_results_for_every_run() {
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();
     assert!(md.contains("## Table 2, paper protocol") && md.contains("## Table 3, cross-subject protocol"), "{md}");
     assert!(md.contains("| synthetic |"), "{md}");
+    // The prefix twin beside the simulation, for both architectures (the SOM on the same prefix).
+    assert!(md.contains("| synthetic (prefix only, A-SOM) |") && md.contains("| synthetic (prefix only, SOM) |"), "{md}");
+    for run in runs {
+        assert_eq!(run["prefix_only"].as_array().unwrap().len(), 11, "{run}");
+    }
     // The figures: Fig. 3 per protocol, a confusion matrix per architecture and protocol, and
     // from the refitted A-SOM Fig. 2 and the U-matrix.
     let figures = [

@@ -6,6 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use asom_model::config::Architecture;
 use asom_model::metrics::Evaluation;
+use asom_model::simulation_quality::{Continuation, SimulationQuality};
 use asom_model::{Dataset, LabelledSequence, Pipeline, PipelineConfig};
 use clap::{Args, ValueEnum};
 use indicatif::MultiProgress;
@@ -157,7 +158,7 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     if args.continuous {
         return super::continuous::eval(args, &pipeline);
     }
-    let (_, test) = args.data.train_test()?;
+    let (training, test) = args.data.train_test()?;
     anyhow::ensure!(!test.sequences.is_empty(), "the split leaves no test sequence");
     anyhow::ensure!(
         test.class_names == pipeline.class_names(),
@@ -172,15 +173,28 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
         anyhow::ensure!(percent <= 100, "--simulated {percent}: a percentage is at most 100");
         let fraction = percent as f32 / 100.0;
         let decisions = asom_experiments::parallel::decide(&pipeline, &test.sequences, fraction)?;
-        results.push(Evaluation::from_decisions(pipeline.class_names(), &decisions, fraction));
-        per_sequence.push((percent, decisions));
+        let prefix_decisions = asom_experiments::parallel::decide_prefix_only(&pipeline, &test.sequences, fraction)?;
+        let prefix_only = Evaluation::from_decisions(pipeline.class_names(), &prefix_decisions, fraction);
+        let simulation = simulation_quality(&pipeline, &training.sequences, &test.sequences, fraction)?;
+        results.push(EvalEntry {
+            evaluation: Evaluation::from_decisions(pipeline.class_names(), &decisions, fraction),
+            prefix_only_accuracy: prefix_only.accuracy,
+            simulation_error_ratio: simulation.as_ref().map(|q| q.simulation_error_ratio),
+            simulation_error_ratio_nearest: simulation.as_ref().and_then(|q| q.simulation_error_ratio_nearest),
+            simulation,
+        });
+        per_sequence.push((percent, decisions, prefix_decisions));
     }
     if let Some(path) = &args.decisions {
         let mut text = String::new();
         for (index, s) in test.sequences.iter().enumerate() {
             let predicted: serde_json::Map<String, serde_json::Value> =
-                per_sequence.iter().map(|(p, d)| (p.to_string(), d[index].1.into())).collect();
-            let line = serde_json::json!({ "index": index, "sequence": s.sequence.id, "label": s.label, "predicted": predicted });
+                per_sequence.iter().map(|(p, d, _)| (p.to_string(), d[index].1.into())).collect();
+            let prefix_only: serde_json::Map<String, serde_json::Value> =
+                per_sequence.iter().map(|(p, _, d)| (p.to_string(), d[index].1.into())).collect();
+            let line = serde_json::json!({
+                "index": index, "sequence": s.sequence.id, "label": s.label, "predicted": predicted, "prefix_only": prefix_only,
+            });
             text.push_str(&line.to_string());
             text.push('\n');
         }
@@ -190,16 +204,62 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
         return super::print_json(&results);
     }
     println!("{} test sequences from {}", test.sequences.len(), test.name);
-    for e in &results {
-        println!(
-            "simulated {:>3} %: accuracy {:6.2} % ({} of {})",
-            (e.simulated_fraction * 100.0).round(),
-            100.0 * e.accuracy,
-            e.correct,
-            e.sequences
-        );
+    let prefix_readouts = pipeline.prefix_readout_shares();
+    for entry in &results {
+        let e = &entry.evaluation;
+        let percent = (e.simulated_fraction * 100.0).round();
+        print!("simulated {percent:>3} %: accuracy {:6.2} % ({} of {})", 100.0 * e.accuracy, e.correct, e.sequences);
+        if percent > 0.0 {
+            print!("; that share cut off, the rest alone: {:6.2} %", 100.0 * entry.prefix_only_accuracy);
+        }
+        println!();
+        if let Some(q) = &entry.simulation {
+            let nearest = q.simulation_error_ratio_nearest.map_or(String::new(), |r| format!(", {r:.2} of the nearest training prefix's continuation"));
+            println!(
+                "    simulated postures: aligned error {:.3}, {:.2} of holding the last posture's{nearest}; {:.1} distinct winners imagined, {:.1} observed",
+                q.simulated_error, q.simulation_error_ratio, q.distinct_simulated_winners, q.distinct_real_winners
+            );
+        }
+    }
+    if prefix_readouts.is_empty() && results.iter().any(|e| e.evaluation.simulated_fraction > 0.0) {
+        println!("(the model has no prefix readouts, som.prefix_readouts: its whole-sequence readout read the prefixes)");
     }
     Ok(())
+}
+
+/// One `--simulated` share's evaluation, with its prefix twin.
+#[derive(Serialize)]
+struct EvalEntry {
+    #[serde(flatten)]
+    evaluation: Evaluation,
+    /// The same share cut off instead of simulated, the observed part classified by the
+    /// prefix readouts (`som.prefix_readouts`; the whole-sequence readout when there are none).
+    prefix_only_accuracy: f64,
+    /// Aligned posture error of the simulated continuation over holding the last posture's
+    /// (A-SOM models, a share above 0).
+    simulation_error_ratio: Option<f64>,
+    /// ... over the continuation of the nearest training prefix (when there is a training
+    /// split).
+    simulation_error_ratio_nearest: Option<f64>,
+    /// Everything measured about the simulated continuations.
+    simulation: Option<SimulationQuality>,
+}
+
+/// How well the A-SOM imagines the cut-off part of each test sequence (None for the SOM
+/// baseline and for nothing simulated). The training sequences, cut alike, are the
+/// nearest-prefix baseline.
+fn simulation_quality(pipeline: &Pipeline, training: &[LabelledSequence], test: &[LabelledSequence], fraction: f32) -> Result<Option<SimulationQuality>> {
+    let Some(asom) = pipeline.asom() else { return Ok(None) };
+    if fraction == 0.0 {
+        return Ok(None);
+    }
+    let cut = |sequences: &[LabelledSequence]| -> Result<Vec<Continuation>> {
+        asom_experiments::parallel::map(sequences, |s| pipeline.continuation(s, fraction).with_context(|| format!("simulating {}", s.sequence.id)))
+            .into_iter()
+            .collect()
+    };
+    let (test, training) = (cut(test)?, cut(training)?);
+    Ok(Some(SimulationQuality::measure(&test, &training, asom.native_weights(), asom.native_dim(), fraction)))
 }
 
 #[derive(Serialize)]
@@ -216,6 +276,8 @@ struct ModelInfo {
     /// The simulated share each readout (SOM layer + output layer) was trained on; 0 is the
     /// paper's, trained on observed trajectories.
     readout_shares: Vec<f32>,
+    /// The share each prefix readout was trained with cut off (`som.prefix_readouts`).
+    prefix_readout_shares: Vec<f32>,
     config_toml: String,
 }
 
@@ -237,6 +299,7 @@ pub fn info(args: &InfoArgs) -> Result<()> {
         k_max: p.k_max(),
         embedding: format!("{:?}", p.config().ordered.embedding).to_lowercase(),
         readout_shares: p.readout_shares(),
+        prefix_readout_shares: p.prefix_readout_shares(),
         config_toml: p.config().to_toml(),
     };
     if args.json {
@@ -250,6 +313,10 @@ pub fn info(args: &InfoArgs) -> Result<()> {
     println!("K_max         {} (activations placed by {})", info.k_max, info.embedding);
     let shares: Vec<String> = info.readout_shares.iter().map(|s| format!("{:.0} %", s * 100.0)).collect();
     println!("readouts      {} (trained with this share simulated)", shares.join(", "));
+    if !info.prefix_readout_shares.is_empty() {
+        let shares: Vec<String> = info.prefix_readout_shares.iter().map(|s| format!("{:.0} %", s * 100.0)).collect();
+        println!("prefix        {} (trained on prefixes with this share cut off)", shares.join(", "));
+    }
     println!("\n{}", info.config_toml);
     Ok(())
 }

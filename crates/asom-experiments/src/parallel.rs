@@ -34,7 +34,20 @@ pub fn map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> 
 /// (truth, prediction) of every sequence with `fraction` of it simulated, in order, spread
 /// over the machine's cores.
 pub fn decide(pipeline: &Pipeline, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<(usize, usize)>> {
-    let decisions = map(sequences, |s| pipeline.decide(std::slice::from_ref(s), fraction));
+    decide_each(sequences, |s| pipeline.decide(std::slice::from_ref(s), fraction))
+}
+
+/// The prefix twin of [`decide`]: `fraction` of each sequence cut off, the observed part
+/// classified by the prefix readouts (`Pipeline::decide_prefix_only`).
+pub fn decide_prefix_only(pipeline: &Pipeline, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<(usize, usize)>> {
+    decide_each(sequences, |s| pipeline.decide_prefix_only(std::slice::from_ref(s), fraction))
+}
+
+fn decide_each(
+    sequences: &[LabelledSequence],
+    decide_one: impl Fn(&LabelledSequence) -> Result<Vec<(usize, usize)>, asom_model::ModelError> + Sync,
+) -> Result<Vec<(usize, usize)>> {
+    let decisions = map(sequences, decide_one);
     let mut out = Vec::with_capacity(sequences.len());
     for (s, d) in sequences.iter().zip(decisions) {
         out.extend(d.map_err(ExperimentError::model(format!("predicting test sequence {}", s.sequence.id)))?);

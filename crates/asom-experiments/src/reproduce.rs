@@ -95,6 +95,11 @@ pub struct JobResult {
     validation_accuracy: Option<f64>,
     /// (true, predicted) labels of the test sequences, one list per simulated percentage.
     decisions: Vec<Vec<(usize, usize)>>,
+    /// The same with each share cut off instead of simulated, the observed part classified
+    /// by the prefix readouts (`som.prefix_readouts`), at every percentage of Table 3 for
+    /// either architecture. Empty in checkpoints written before it existed.
+    #[serde(default)]
+    prefix_decisions: Vec<Vec<(usize, usize)>>,
     fit_seconds: f64,
 }
 
@@ -307,7 +312,12 @@ fn fit_and_score(job: &Job, run: &PlannedRun, data: &Dataset) -> Result<JobResul
         .map(|&p| model.decide(&test.sequences, p as f32 / 100.0))
         .collect::<Result<Vec<_>, _>>()
         .map_err(ExperimentError::model(scoring()))?;
-    Ok(JobResult { validation_accuracy, decisions, fit_seconds })
+    let prefix_decisions = SIMULATED_PERCENT
+        .iter()
+        .map(|&p| model.decide_prefix_only(&test.sequences, p as f32 / 100.0))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(ExperimentError::model(scoring()))?;
+    Ok(JobResult { validation_accuracy, decisions, prefix_decisions, fit_seconds })
 }
 
 /// Each run's test evaluations: under the paper protocol the best model on validation (the
@@ -320,22 +330,22 @@ pub fn aggregate(plan: &Plan, runs: &[PlannedRun], jobs: &[Job], keys: &JobKeys<
         let parts: Vec<&JobResult> = jobs.iter().filter(|j| j.run == run_index).map(|j| &done[&keys.of(j)]).collect();
         let fit_seconds = parts.iter().map(|p| p.fit_seconds).sum();
         let percents = percents(run.architecture);
-        let (chosen, pooled): (Option<usize>, Vec<Vec<(usize, usize)>>) = match run.protocol {
+        let chosen = match run.protocol {
             Protocol::Paper => {
                 let accuracy = |i: usize| parts[i].validation_accuracy.unwrap_or(0.0);
-                let best = (0..parts.len()).fold(0, |b, i| if accuracy(i) > accuracy(b) { i } else { b });
-                (Some(best), parts[best].decisions.clone())
+                Some((0..parts.len()).fold(0, |b, i| if accuracy(i) > accuracy(b) { i } else { b }))
             }
-            Protocol::CrossSubject => {
-                let pooled = (0..percents.len()).map(|k| parts.iter().flat_map(|p| p.decisions[k].iter().copied()).collect()).collect();
-                (None, pooled)
-            }
+            Protocol::CrossSubject => None,
         };
-        let test: Vec<Evaluation> = pooled
-            .iter()
-            .zip(percents)
-            .map(|(decisions, &p)| Evaluation::from_decisions(&data.class_names, decisions, p as f32 / 100.0))
-            .collect();
+        let evaluations = |of: fn(&JobResult) -> &Vec<Vec<(usize, usize)>>, percents: &[u32]| -> Vec<Evaluation> {
+            let pooled: Vec<Vec<(usize, usize)>> = match chosen {
+                Some(best) => of(parts[best]).clone(),
+                None => (0..of(parts[0]).len()).map(|k| parts.iter().flat_map(|p| of(p)[k].iter().copied()).collect()).collect(),
+            };
+            pooled.iter().zip(percents).map(|(decisions, &p)| Evaluation::from_decisions(&data.class_names, decisions, p as f32 / 100.0)).collect()
+        };
+        let test = evaluations(|p| &p.decisions, percents);
+        let prefix_only = evaluations(|p| &p.prefix_decisions, &SIMULATED_PERCENT);
         results.push(Run {
             dataset: data.name.clone(),
             protocol: run.protocol,
@@ -346,6 +356,7 @@ pub fn aggregate(plan: &Plan, runs: &[PlannedRun], jobs: &[Job], keys: &JobKeys<
             validation_accuracy: parts.iter().filter_map(|p| p.validation_accuracy).collect(),
             chosen_fold: chosen,
             test,
+            prefix_only,
             fit_seconds,
         });
     }

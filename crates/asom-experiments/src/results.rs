@@ -49,6 +49,11 @@ pub struct Run {
     pub chosen_fold: Option<usize>,
     /// Test accuracy with 0, 5, ..., 50 % simulated (A-SOM), or just 0 % (SOM).
     pub test: Vec<Evaluation>,
+    /// Test accuracy with 0, 5, ..., 50 % of each sequence cut off instead of simulated,
+    /// the observed part classified by the prefix readouts (Table 3's "prefix only" rows;
+    /// empty in results written before them).
+    #[serde(default)]
+    pub prefix_only: Vec<Evaluation>,
     pub fit_seconds: f64,
 }
 
@@ -63,9 +68,18 @@ pub fn protocols_of(runs: &[Run]) -> Vec<Protocol> {
 /// Test accuracy in % of each seed's run of `dataset` and `architecture` at simulated
 /// percentage index `k` (runs of one protocol).
 pub fn accuracies(runs: &[&Run], dataset: &str, architecture: &str, k: usize) -> Vec<f64> {
+    accuracies_of(runs, dataset, architecture, |r| r.test.get(k))
+}
+
+/// The same for the prefix twin: percentage index `k` cut off, the rest classified alone.
+pub fn prefix_only_accuracies(runs: &[&Run], dataset: &str, architecture: &str, k: usize) -> Vec<f64> {
+    accuracies_of(runs, dataset, architecture, |r| r.prefix_only.get(k))
+}
+
+fn accuracies_of(runs: &[&Run], dataset: &str, architecture: &str, pick: impl Fn(&Run) -> Option<&Evaluation>) -> Vec<f64> {
     runs.iter()
         .filter(|r| r.dataset == dataset && r.architecture == architecture)
-        .filter_map(|r| r.test.get(k).map(|e| 100.0 * e.accuracy))
+        .filter_map(|r| pick(r).map(|e| 100.0 * e.accuracy))
         .collect()
 }
 
@@ -92,14 +106,16 @@ pub fn markdown(report: &Report) -> String {
     let mut datasets: Vec<&str> = report.runs.iter().map(|r| r.dataset.as_str()).collect();
     datasets.dedup();
     let protocols = protocols_of(&report.runs);
-    let cell = |dataset: &str, protocol: Protocol, arch: &str, k: usize| -> Option<(f64, f64, usize)> {
+    let cell_of = |of: fn(&[&Run], &str, &str, usize) -> Vec<f64>, dataset: &str, protocol: Protocol, arch: &str, k: usize| -> Option<(f64, f64, usize)> {
         let of_protocol: Vec<&Run> = report.runs.iter().filter(|r| r.protocol == protocol).collect();
-        let values = accuracies(&of_protocol, dataset, arch, k);
+        let values = of(&of_protocol, dataset, arch, k);
         (!values.is_empty()).then(|| {
             let (m, s) = mean_std(&values);
             (m, s, values.len())
         })
     };
+    let cell = |dataset: &str, protocol: Protocol, arch: &str, k: usize| cell_of(accuracies, dataset, protocol, arch, k);
+    let prefix_cell = |dataset: &str, protocol: Protocol, arch: &str, k: usize| cell_of(prefix_only_accuracies, dataset, protocol, arch, k);
     let show = |c: Option<(f64, f64, usize)>| c.map_or("-".to_string(), |(m, s, _)| format!("{m:.2} ± {s:.2}"));
     for protocol in protocols {
         let name = match protocol {
@@ -125,7 +141,12 @@ pub fn markdown(report: &Report) -> String {
             );
         }
         if report.runs.iter().any(|r| r.protocol == protocol && r.architecture == "asom") {
-            let _ = writeln!(out, "\n## Table 3, {name}\n\nA-SOM test accuracy in % with the last p % of each test sequence internally simulated; each dataset's second row is the paper's.\n");
+            let _ = writeln!(
+                out,
+                "\n## Table 3, {name}\n\nA-SOM test accuracy in % with the last p % of each test sequence internally simulated; each dataset's second row is the paper's. \
+                 \"Prefix only\" rows: the same share cut off instead, the observed part classified alone by readouts trained on training prefixes cut alike \
+                 (`som.prefix_readouts`; the whole-sequence readout where the config has none): the fair twin of internal simulation, and the SOM baseline on the same prefix.\n"
+            );
             let header: Vec<String> = SIMULATED_PERCENT.iter().map(|p| p.to_string()).collect();
             let _ = writeln!(out, "| dataset | {} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()));
             for d in &datasets {
@@ -134,6 +155,13 @@ pub fn markdown(report: &Report) -> String {
                 if let Some((_, row)) = PAPER_TABLE_3.iter().find(|(n, _)| n == d) {
                     let paper: Vec<String> = row.iter().map(|v| format!("{v:.2}")).collect();
                     let _ = writeln!(out, "| {d} (paper) | {} |", paper.join(" | "));
+                }
+                for (arch, label) in [("asom", "A-SOM"), ("som", "SOM")] {
+                    let row: Vec<Option<(f64, f64, usize)>> = (0..SIMULATED_PERCENT.len()).map(|k| prefix_cell(d, protocol, arch, k)).collect();
+                    if row.iter().any(Option::is_some) {
+                        let cells: Vec<String> = row.iter().map(|c| c.map_or("-".into(), |(m, _, _)| format!("{m:.2}"))).collect();
+                        let _ = writeln!(out, "| {d} (prefix only, {label}) | {} |", cells.join(" | "));
+                    }
                 }
             }
         }

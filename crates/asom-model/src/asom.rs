@@ -11,7 +11,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{AsomConfig, ExternalActivity, SimulationMode, TrainingWinner};
+use crate::config::{AsomConfig, ExternalActivity, Recurrence, SimulationMode, TrainingWinner};
 use crate::map::{argmax, contrast_activity, pull_towards, squared_distances, Grid};
 use crate::rng::Rng;
 
@@ -101,12 +101,15 @@ pub struct AsomState {
     delta: Vec<f32>,
     /// The native input of the zero-padding simulation.
     zero_input: Vec<f32>,
+    /// The previous training step's winner (`asom.recurrence = "on-change"`).
+    previous_winner: Option<usize>,
 }
 
 impl AsomState {
     /// Forgets the previous activity: the start of a new sequence.
     pub fn reset(&mut self) {
         self.feedback.clear();
+        self.previous_winner = None;
     }
 }
 
@@ -123,6 +126,7 @@ pub struct Asom {
     feedback_max_entries: usize,
     simulation: SimulationMode,
     training_winner: TrainingWinner,
+    recurrence: Recurrence,
     /// w^n, neuron-major: `native_weights[n * native_dim + d]`.
     native_weights: Vec<f32>,
     /// w^e, input-major: `external_weights[q * neurons + n]`.
@@ -160,6 +164,7 @@ impl Asom {
             feedback_max_entries: config.feedback_max_entries,
             simulation: config.simulation,
             training_winner: config.training_winner,
+            recurrence: config.recurrence,
             native_weights,
             external_weights,
             external_sq_norms: Vec::new(),
@@ -227,6 +232,7 @@ impl Asom {
             col_factor: Vec::with_capacity(self.grid.cols),
             delta: vec![0.0; n],
             zero_input: vec![0.0; self.native_dim],
+            previous_winner: None,
         }
     }
 
@@ -312,6 +318,15 @@ impl Asom {
                 state.zero_input = zeros;
                 winner
             }
+            SimulationMode::Reperceive => {
+                self.external_activity(state);
+                let pointed = argmax(&state.external);
+                let posture = &self.native_weights[pointed * self.native_dim..(pointed + 1) * self.native_dim];
+                squared_distances(&self.native_weights, posture, &mut state.distances);
+                contrast_activity(&state.distances, self.sigma, self.s_exp, &mut state.native);
+                Self::combine(state);
+                self.finish_step(state)
+            }
         }
     }
 
@@ -328,6 +343,11 @@ impl Asom {
         // Eq. 7.
         self.grid.neighbourhood(winner, rho, &mut state.row_factor, &mut state.col_factor);
         pull_towards(&mut self.native_weights, native_input, alpha, &state.row_factor, &state.col_factor);
+        let moved = state.previous_winner.replace(winner) != Some(winner);
+        if self.recurrence == Recurrence::OnChange && !moved {
+            state.feedback.set_from(&state.total, self.feedback_threshold, self.feedback_max_entries);
+            return winner;
+        }
         // Eq. 8: w^e_q += beta x^e_q (y^n - y^e) for every active input q.
         let n = self.grid.neurons();
         for ((d, &yn), &ye) in state.delta.iter_mut().zip(&state.native).zip(&state.external) {
@@ -487,6 +507,44 @@ mod tests {
             assert!((asom.external_weights[4 + n] - expected).abs() < 1e-6);
             assert_eq!(asom.external_weights[n], before[n]);
         }
+    }
+
+    #[test]
+    fn on_change_recurrence_learns_only_when_the_winner_moves() {
+        for (recurrence, learns_while_staying) in [(Recurrence::EveryFrame, true), (Recurrence::OnChange, false)] {
+            let (mut asom, _) = tiny(ExternalActivity::Cosine);
+            asom.recurrence = recurrence;
+            let mut s = asom.start();
+            // Neuron 2's posture twice: the second step has feedback but the same winner.
+            asom.train_step(&mut s, &[0.0, 1.0], 0.0, 1.0, 0.5);
+            let before = asom.external_weights.clone();
+            asom.train_step(&mut s, &[0.0, 1.0], 0.0, 1.0, 0.5);
+            assert_eq!(asom.external_weights != before, learns_while_staying, "{recurrence:?}");
+            // Then neuron 1's posture: the winner moved, and both rules learn the move.
+            let before = asom.external_weights.clone();
+            asom.train_step(&mut s, &[1.0, 0.0], 0.0, 1.0, 0.5);
+            assert_ne!(asom.external_weights, before, "{recurrence:?}");
+            // A new sequence forgets the previous winner.
+            s.reset();
+            assert_eq!(s.previous_winner, None);
+        }
+    }
+
+    #[test]
+    fn reperceiving_perceives_the_posture_the_external_activity_points_at() {
+        let (mut asom, _) = tiny(ExternalActivity::Cosine);
+        asom.simulation = SimulationMode::Reperceive;
+        let mut s = asom.start();
+        s.feedback = Feedback { indices: vec![3], values: vec![1.0] };
+        // Row 3 of the external weights points at neuron 0 (weight 1.0, the others 0).
+        let winner = asom.imagine(&mut s);
+        let mut seen = asom.start();
+        asom.native_activity(&[0.0, 0.0], &mut seen);
+        assert_eq!(s.native, seen.native, "neuron 0's posture (0, 0), perceived");
+        for n in 0..4 {
+            assert!((s.total[n] - 0.5 * (s.native[n] + s.external[n])).abs() < 1e-7);
+        }
+        assert_eq!(winner, 0);
     }
 
     #[test]

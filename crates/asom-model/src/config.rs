@@ -137,6 +137,10 @@ pub enum SimulationMode {
     ExternalOnly,
     /// The paper's literal wording: the native input is a zero vector and eqs. 2-5 run as usual.
     ZeroPadding,
+    /// The posture the external activity points at is perceived as if it were seen: the
+    /// native input is the external winner's native weights and eqs. 2-5 run as usual, so the
+    /// fed-back activity stays as peaked as an observed one instead of spreading step by step.
+    Reperceive,
 }
 
 /// Which activity picks the neuron whose neighbourhood learns (eq. 7) during training.
@@ -149,6 +153,19 @@ pub enum TrainingWinner {
     Native,
     /// The total activity of eq. 5, a literal reading of eq. 6.
     Total,
+}
+
+/// When eq. 8 teaches the external weights (`asom.recurrence`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Recurrence {
+    /// At every training frame, as the paper does. At 30 fps consecutive frames mostly share
+    /// a winner, so the weights mostly learn "stay where you are".
+    #[default]
+    EveryFrame,
+    /// Only at frames whose training winner differs from the previous frame's: the weights
+    /// learn where a posture goes next, and simulation moves one learned posture per step.
+    OnChange,
 }
 
 /// Layer 2: the A-SOM (eqs. 1-8), or the plain first-layer SOM of the baseline.
@@ -177,6 +194,7 @@ pub struct AsomConfig {
     pub feedback_max_entries: usize,
     pub simulation: SimulationMode,
     pub training_winner: TrainingWinner,
+    pub recurrence: Recurrence,
 }
 
 impl Default for AsomConfig {
@@ -196,6 +214,7 @@ impl Default for AsomConfig {
             feedback_max_entries: 256,
             simulation: SimulationMode::ExternalOnly,
             training_winner: TrainingWinner::Native,
+            recurrence: Recurrence::EveryFrame,
         }
     }
 }
@@ -238,6 +257,13 @@ pub struct SomConfig {
     /// trajectories, count as share 0), so a mostly imagined trajectory is not judged
     /// against fully observed ones. Empty (the paper): one readout.
     pub simulated_readouts: Vec<f32>,
+    /// One more SOM layer and output layer per entry, trained on the *observed prefixes* of
+    /// the training sequences with that share of their end cut off (nothing simulated): the
+    /// fair twin of internal simulation, which classifies the observed part alone. A prefix
+    /// is read by the readout whose share is nearest its own cut share (the paper's layers
+    /// count as share 0). Used by `asom eval`'s `prefix_only_accuracy` and, with
+    /// `segment.in_progress = "prefix"`, by continuous streams. Empty (the paper): none.
+    pub prefix_readouts: Vec<f32>,
 }
 
 impl Default for SomConfig {
@@ -253,6 +279,7 @@ impl Default for SomConfig {
             distance: SomDistance::SquaredEuclidean,
             simulated_training: Vec::new(),
             simulated_readouts: Vec::new(),
+            prefix_readouts: Vec::new(),
         }
     }
 }
@@ -358,6 +385,23 @@ pub struct SegmentConfig {
     /// next begins or the person walks): the settling frames at an action's end look like
     /// rest, yet belong to it. 0: "no action" from the frame after the end.
     pub linger: usize,
+    /// How an action in progress is predicted: `simulate` (default, the paper) continues the
+    /// observed part by internal simulation up to the horizon; `prefix` classifies the
+    /// observed part alone with the readout trained on prefixes cut as much
+    /// (`som.prefix_readouts`). A segment's final is the observed whole either way.
+    pub in_progress: InProgress,
+}
+
+/// How the answer to an action in progress is made (`segment.in_progress`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InProgress {
+    /// The observed winners continued by internal simulation up to the horizon, classified
+    /// by the readout for that simulated share.
+    #[default]
+    Simulate,
+    /// The observed winners alone, classified by the prefix readout nearest their cut share.
+    Prefix,
 }
 
 /// How a continuous stream's actions are told from the rest of it.
@@ -436,6 +480,7 @@ impl Default for SegmentConfig {
             rest_rate: 0.1,
             rest_hold: 30,
             linger: 2,
+            in_progress: InProgress::Simulate,
         }
     }
 }
@@ -479,6 +524,22 @@ mod segment_text {
             toml::from_str(&text).map_err(|e| D::Error::custom(format!("segment settings: {e}")))
         }
     }
+}
+
+/// At most ten shares, each within (0, 1), none twice: one extra readout per share.
+fn readout_shares(field: &str, shares: &[f32]) -> Result<()> {
+    if shares.len() > 10 {
+        return Err(invalid_config(field, "at most 10 readouts"));
+    }
+    for (i, share) in shares.iter().enumerate() {
+        if !(share.is_finite() && *share > 0.0 && *share < 1.0) {
+            return Err(invalid_config(field, format!("{share} must be within (0, 1)")));
+        }
+        if shares[..i].contains(share) {
+            return Err(invalid_config(field, format!("{share} is listed twice")));
+        }
+    }
+    Ok(())
 }
 
 fn positive(field: &str, value: f32) -> Result<()> {
@@ -568,17 +629,8 @@ impl PipelineConfig {
         if let Some(bad) = s.simulated_training.iter().find(|f| !(f.is_finite() && **f > 0.0 && **f < 1.0)) {
             return Err(invalid_config("som.simulated_training", format!("{bad} must be within (0, 1)")));
         }
-        if s.simulated_readouts.len() > 10 {
-            return Err(invalid_config("som.simulated_readouts", "at most 10 readouts"));
-        }
-        for (i, share) in s.simulated_readouts.iter().enumerate() {
-            if !(share.is_finite() && *share > 0.0 && *share < 1.0) {
-                return Err(invalid_config("som.simulated_readouts", format!("{share} must be within (0, 1)")));
-            }
-            if s.simulated_readouts[..i].contains(share) {
-                return Err(invalid_config("som.simulated_readouts", format!("{share} is listed twice")));
-            }
-        }
+        readout_shares("som.simulated_readouts", &s.simulated_readouts)?;
+        readout_shares("som.prefix_readouts", &s.prefix_readouts)?;
         positive("output.gamma", self.output.gamma)?;
         self.segment.validate()
     }
@@ -633,5 +685,7 @@ mod tests {
         assert!(e.contains("som.simulated_readouts") && e.contains('0'), "{e}");
         let e = PipelineConfig::from_toml("[som]\nsimulated_readouts = [0.5, 0.25, 0.5]\n").unwrap_err().to_string();
         assert!(e.contains("som.simulated_readouts") && e.contains("twice"), "{e}");
+        let e = PipelineConfig::from_toml("[som]\nprefix_readouts = [0.3, 1.0]\n").unwrap_err().to_string();
+        assert!(e.contains("som.prefix_readouts") && e.contains('1'), "{e}");
     }
 }

@@ -15,7 +15,8 @@
 //! internally simulated, and saves itself as a versioned, checksummed [`model_file`]. Every
 //! use of a fitted model, live or offline, reads sequences through one [`reader`], so a
 //! stream and a file of the same frames get the same decisions; [`segment`] finds the actions
-//! of a continuous stream (no START / END) and reads each through its own reader.
+//! of a continuous stream (no START / END) and reads each through its own reader;
+//! [`simulation_quality`] measures how well the internal simulation continues an action.
 
 pub mod asom;
 pub mod config;
@@ -33,6 +34,7 @@ pub mod rng;
 pub mod schedule;
 pub mod segment;
 pub mod sequence;
+pub mod simulation_quality;
 pub mod som;
 
 pub use config::PipelineConfig;

@@ -23,8 +23,9 @@ pub const MAGIC: &[u8; 8] = b"ASOMMODL";
 /// `som.simulated_readouts` and the pipeline their layers; 4: it gained `preprocess.mirror`;
 /// 5: the config gained `segment` and the pipeline the training motion scale; 6: `segment` is
 /// stored as TOML text (settings added to it later need no new version) and gained the
-/// posture detector (older files: retrain).
-pub const FORMAT_VERSION: u32 = 6;
+/// posture detector (older files: retrain); 7: the config gained `som.prefix_readouts` and
+/// the pipeline their layers.
+pub const FORMAT_VERSION: u32 = 7;
 pub const HEADER_LEN: usize = 24;
 /// The largest payload the loader accepts (and the decoder's allocation bound).
 pub const MAX_PAYLOAD: u64 = 1 << 30;

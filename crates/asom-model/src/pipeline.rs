@@ -19,6 +19,7 @@ use crate::output::OutputLayer;
 use crate::preprocess::{FrameMirror, Handedness, Preprocessor};
 use crate::reader::{SequenceReader, Side};
 use crate::segment::ContinuousReader;
+use crate::simulation_quality::Continuation;
 use crate::rng::Rng;
 use crate::schedule::{DecayEvery, Decaying};
 use crate::sequence::{Dataset, LabelledSequence, Sequence};
@@ -86,7 +87,9 @@ pub struct Pipeline {
     output: OutputLayer,
     /// Extra readouts for partly simulated trajectories (`som.simulated_readouts`), in config
     /// order.
-    simulated_readouts: Vec<SimulatedReadout>,
+    simulated_readouts: Vec<Readout>,
+    /// Extra readouts for observed prefixes (`som.prefix_readouts`), in config order.
+    prefix_readouts: Vec<Readout>,
     /// Mean number of usable frames of a training sequence: a live stream's default horizon.
     mean_training_frames: f32,
     /// Median motion energy of a training frame (mean joint displacement about the centroid
@@ -99,9 +102,10 @@ pub struct Pipeline {
     reading_mirror: Option<FrameMirror>,
 }
 
-/// A SOM layer and output layer trained on trajectories with `share` of their end simulated.
+/// A SOM layer and output layer trained on trajectories with `share` of their end simulated
+/// (`som.simulated_readouts`) or cut off (`som.prefix_readouts`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SimulatedReadout {
+pub struct Readout {
     pub share: f32,
     som: Som,
     output: OutputLayer,
@@ -167,10 +171,12 @@ impl PipelineConfig {
             }
         }
 
-        // Phase II: the paper's readout, then one per `simulated_readouts` share.
+        // Phase II: the paper's readout, then one per `simulated_readouts` share, then one per
+        // `prefix_readouts` share.
         let som_input = ordered_dim(self.ordered.embedding, &first_layer, k_max);
         let classes = data.class_names.len();
-        let readouts = 1 + if matches!(first_layer, FirstLayer::Asom(_)) { self.som.simulated_readouts.len() } else { 0 };
+        let simulated_count = if matches!(first_layer, FirstLayer::Asom(_)) { self.som.simulated_readouts.len() } else { 0 };
+        let readouts = 1 + simulated_count + self.som.prefix_readouts.len();
         let mut report = |epoch: usize, readout: usize| {
             let epochs = self.som.epochs * readouts;
             progress(Progress { phase: Phase::SomAndOutput, epoch: readout * self.som.epochs + epoch, epochs });
@@ -181,8 +187,15 @@ impl PipelineConfig {
             for (r, &share) in self.som.simulated_readouts.iter().enumerate() {
                 let share_vectors = self.simulated_vectors(asom, &first_layer, &encoded, share, k_max);
                 let (som, output) = self.fit_readout(&share_vectors, &observed_labels, classes, som_input, seed, &mut |e| report(e, r + 1));
-                simulated_readouts.push(SimulatedReadout { share, som, output });
+                simulated_readouts.push(Readout { share, som, output });
             }
+        }
+        let mut prefix_readouts = Vec::new();
+        for (r, &share) in self.som.prefix_readouts.iter().enumerate() {
+            let prefix_vectors = self.prefix_vectors(&first_layer, &trajectories, share, k_max);
+            let (som, output) =
+                self.fit_readout(&prefix_vectors, &observed_labels, classes, som_input, seed, &mut |e| report(e, 1 + simulated_count + r));
+            prefix_readouts.push(Readout { share, som, output });
         }
 
         let mean_training_frames = encoded.iter().map(|e| e.len()).sum::<usize>() as f32 / encoded.len() as f32;
@@ -199,8 +212,21 @@ impl PipelineConfig {
             som,
             output,
             simulated_readouts,
+            prefix_readouts,
             mean_training_frames,
         })
+    }
+
+    /// The ordered vector of every training sequence's observed prefix with `share` of its
+    /// end cut off (the first layer is causal: a prefix's winners begin its whole trajectory).
+    fn prefix_vectors(&self, first_layer: &FirstLayer, trajectories: &[Vec<usize>], share: f32, k_max: usize) -> Vec<Vec<f32>> {
+        trajectories
+            .iter()
+            .map(|winners| {
+                let observed = winners.len() - simulated_steps(winners.len(), share);
+                ordered_vector(self.ordered.embedding, first_layer, &winners[..observed], k_max)
+            })
+            .collect()
     }
 
     /// The ordered vector of every training sequence with `share` of its end simulated.
@@ -344,6 +370,14 @@ fn unit_length(v: &mut [f32]) {
     }
 }
 
+fn check_fraction(fraction: f32) -> Result<()> {
+    if (0.0..=1.0).contains(&fraction) {
+        Ok(())
+    } else {
+        Err(ModelError::InvalidConfig { field: "simulated fraction".into(), reason: format!("{fraction} is outside [0, 1]") })
+    }
+}
+
 /// Table 3's cut: the last `fraction` of `frames` steps simulated, at least one observed.
 fn simulated_steps(frames: usize, fraction: f32) -> usize {
     ((fraction * frames as f32).round() as usize).min(frames.saturating_sub(1))
@@ -425,14 +459,18 @@ impl Pipeline {
         SequenceReader::new(self, if self.reading_mirror.is_some() { Side::Both } else { Side::Captured })
     }
 
+    /// The side a canonical-mirror model reads a sequence on, knowing its observed frames.
+    fn side_for(&self, observed: &[Vec<f32>]) -> Side {
+        match &self.reading_mirror {
+            Some(mirror) if Handedness::of(mirror, observed).prefers_mirror() => Side::Mirrored,
+            _ => Side::Captured,
+        }
+    }
+
     /// A reader that has read these encoded frames, the whole observed part of a sequence:
     /// knowing it, a canonical-mirror model picks the side first and reads only that one.
     fn read_observed(&self, frames: &[Vec<f32>]) -> SequenceReader<'_> {
-        let side = match &self.reading_mirror {
-            Some(mirror) if Handedness::of(mirror, frames).prefers_mirror() => Side::Mirrored,
-            _ => Side::Captured,
-        };
-        let mut reader = SequenceReader::new(self, side);
+        let mut reader = SequenceReader::new(self, self.side_for(frames));
         for frame in frames {
             reader.push_encoded(frame);
         }
@@ -521,13 +559,44 @@ impl Pipeline {
         best
     }
 
+    /// The share each prefix readout was trained with cut off (`som.prefix_readouts`), in
+    /// config order; empty when the model has none.
+    pub fn prefix_readout_shares(&self) -> Vec<f32> {
+        self.prefix_readouts.iter().map(|r| r.share).collect()
+    }
+
+    /// The prefix readout trained on the cut share nearest `cut_share` (the paper's layers
+    /// count as share 0; on a tie the smaller share).
+    fn prefix_readout_for(&self, cut_share: f32) -> (&Som, &OutputLayer) {
+        let mut best = (&self.som, &self.output);
+        let mut best_gap = cut_share.abs();
+        for r in &self.prefix_readouts {
+            let gap = (r.share - cut_share).abs();
+            if gap < best_gap {
+                best = (&r.som, &r.output);
+                best_gap = gap;
+            }
+        }
+        best
+    }
+
     /// Layers 3-5 on a first-layer winner trajectory whose first `observed` winners came from
     /// native input and the rest from internal simulation.
     pub fn classify_trajectory(&self, winners: &[usize], observed: usize) -> Recognition {
-        let vector = ordered_vector(self.config.ordered.embedding, &self.first_layer, winners, self.k_max);
         let simulated = winners.len().saturating_sub(observed);
         let share = if winners.is_empty() { 0.0 } else { simulated as f32 / winners.len() as f32 };
-        let (som, output) = self.readout_for(share);
+        self.read_out(winners, self.readout_for(share))
+    }
+
+    /// Layers 3-5 on the winners of an observed prefix believed to miss `cut_share` of its
+    /// action (nothing simulated): the prefix twin of [`Pipeline::classify_trajectory`].
+    pub fn classify_prefix(&self, winners: &[usize], cut_share: f32) -> Recognition {
+        self.read_out(winners, self.prefix_readout_for(cut_share))
+    }
+
+    /// Layer 3's ordered vector of `winners`, read by one SOM layer and its output layer.
+    fn read_out(&self, winners: &[usize], (som, output): (&Som, &OutputLayer)) -> Recognition {
+        let vector = ordered_vector(self.config.ordered.embedding, &self.first_layer, winners, self.k_max);
         let mut activity = vec![0.0; som.grid().neurons()];
         som.activity(&vector, &mut SomScratch::default(), &mut activity);
         unit_length(&mut activity);
@@ -554,12 +623,7 @@ impl Pipeline {
     /// Table 3's experiment on one sequence: the last `fraction` of its usable frames is
     /// internally simulated instead of observed (at least one frame stays observed).
     pub fn predict_with_simulated_fraction(&self, sequence: &Sequence, fraction: f32) -> Result<Prediction> {
-        if !(0.0..=1.0).contains(&fraction) {
-            return Err(ModelError::InvalidConfig {
-                field: "simulated fraction".into(),
-                reason: format!("{fraction} is outside [0, 1]"),
-            });
-        }
+        check_fraction(fraction)?;
         let frames = self.preprocessor.encode(sequence)?;
         let simulated = simulated_steps(frames.len(), fraction);
         if simulated > 0 && self.asom().is_none() {
@@ -568,6 +632,51 @@ impl Pipeline {
         // Whether to mirror is decided on the observed frames alone.
         let observed = frames.len() - simulated;
         Ok(self.read_observed(&frames[..observed]).simulate(simulated).expect("at least one frame observed"))
+    }
+
+    /// The prefix twin of [`Pipeline::predict_with_simulated_fraction`]: the last `fraction`
+    /// of the usable frames is cut off, not simulated, and the observed part alone is
+    /// classified by the prefix readout for that share.
+    pub fn predict_prefix_only(&self, sequence: &Sequence, fraction: f32) -> Result<Prediction> {
+        check_fraction(fraction)?;
+        let frames = self.preprocessor.encode(sequence)?;
+        let observed = frames.len() - simulated_steps(frames.len(), fraction);
+        Ok(self.read_observed(&frames[..observed]).prefix(fraction).expect("at least one frame observed"))
+    }
+
+    /// (true label, predicted class) of every sequence with `fraction` of its end cut off and
+    /// the rest classified by the prefix readouts ([`Pipeline::predict_prefix_only`]).
+    pub fn decide_prefix_only(&self, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<(usize, usize)>> {
+        self.decide_each(sequences, |s| self.predict_prefix_only(s, fraction))
+    }
+
+    /// Table 3's cut on one sequence, kept for judging the simulation
+    /// ([`crate::simulation_quality`]): the frames as read, the winners imagined for the last
+    /// `fraction` and the winners observing those frames gives. Needs the A-SOM.
+    pub fn continuation(&self, sequence: &LabelledSequence, fraction: f32) -> Result<Continuation> {
+        check_fraction(fraction)?;
+        let asom = self.asom().ok_or_else(|| ModelError::Unsupported("internal simulation (the SOM baseline has no feedback)".into()))?;
+        let mut frames = self.preprocessor.encode(&sequence.sequence)?;
+        let simulated = simulated_steps(frames.len(), fraction);
+        let observed = frames.len() - simulated;
+        if let (Side::Mirrored, Some(mirror)) = (self.side_for(&frames[..observed]), &self.reading_mirror) {
+            frames = frames.iter().map(|f| mirror.apply(f)).collect();
+        }
+        let mut state = asom.start();
+        let mut real_winners: Vec<usize> = frames.iter().map(|f| asom.observe(&mut state, f)).collect();
+        let simulated_winners = self.read_observed_side(&frames[..observed]).simulate(simulated).expect("at least one frame observed").trajectory.winners;
+        let simulated_winners = simulated_winners[observed..].to_vec();
+        real_winners.drain(..observed);
+        Ok(Continuation { label: sequence.label, frames, observed, simulated_winners, real_winners })
+    }
+
+    /// A reader of frames already turned to the side they are read on.
+    fn read_observed_side(&self, frames: &[Vec<f32>]) -> SequenceReader<'_> {
+        let mut reader = SequenceReader::new(self, Side::Captured);
+        for frame in frames {
+            reader.push_encoded(frame);
+        }
+        reader
     }
 
     /// Scores the pipeline on labelled sequences with `fraction` of each internally simulated.
@@ -579,6 +688,10 @@ impl Pipeline {
     /// (true label, predicted class) of every sequence with `fraction` of it simulated: what
     /// an [`Evaluation`] is made of, for callers that pool or split the work.
     pub fn decide(&self, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<(usize, usize)>> {
+        self.decide_each(sequences, |s| self.predict_with_simulated_fraction(s, fraction))
+    }
+
+    fn decide_each(&self, sequences: &[LabelledSequence], predict: impl Fn(&Sequence) -> Result<Prediction>) -> Result<Vec<(usize, usize)>> {
         let mut decisions = Vec::with_capacity(sequences.len());
         for s in sequences {
             if s.label >= self.class_names.len() {
@@ -587,8 +700,7 @@ impl Pipeline {
                     reason: format!("label {} but the model knows {} classes", s.label, self.class_names.len()),
                 });
             }
-            let p = self.predict_with_simulated_fraction(&s.sequence, fraction)?;
-            decisions.push((s.label, p.recognition.class));
+            decisions.push((s.label, predict(&s.sequence)?.recognition.class));
         }
         Ok(decisions)
     }
@@ -629,8 +741,12 @@ impl Pipeline {
         if shares != expected_shares {
             return Err(format!("readouts for simulated shares {shares:?}, the config asks for {expected_shares:?}"));
         }
+        let prefix_shares: Vec<f32> = self.prefix_readouts.iter().map(|r| r.share).collect();
+        if prefix_shares != self.config.som.prefix_readouts {
+            return Err(format!("prefix readouts for shares {prefix_shares:?}, the config asks for {:?}", self.config.som.prefix_readouts));
+        }
         let readouts = std::iter::once((0.0, &self.som, &self.output))
-            .chain(self.simulated_readouts.iter().map(|r| (r.share, &r.som, &r.output)));
+            .chain(self.simulated_readouts.iter().chain(&self.prefix_readouts).map(|r| (r.share, &r.som, &r.output)));
         for (share, som, output) in readouts {
             som.check(&format!("SOM layer (share {share})"))?;
             if som.dim() != expected_input || som.grid() != self.som.grid() {

@@ -142,6 +142,27 @@ impl<'m> SequenceReader<'m> {
         self.simulate(horizon.saturating_sub(self.observed()))
     }
 
+    /// The prefix twin of [`SequenceReader::predict`]: the observed winners alone, classified
+    /// by the prefix readout (`som.prefix_readouts`) for the share of a `horizon`-step action
+    /// still to come. `None` before the first observed frame.
+    pub fn predict_prefix(&self, horizon: usize) -> Option<Prediction> {
+        let observed = self.observed();
+        let cut_share = if horizon > observed { 1.0 - observed as f32 / horizon as f32 } else { 0.0 };
+        self.prefix(cut_share)
+    }
+
+    /// The observed winners classified as a prefix missing `cut_share` of its action.
+    pub(crate) fn prefix(&self, cut_share: f32) -> Option<Prediction> {
+        let track = self.track();
+        if track.winners.is_empty() {
+            return None;
+        }
+        let recognition = self.model.classify_prefix(&track.winners, cut_share);
+        let observed = track.winners.len();
+        let activity = track.asom_state.as_ref().map(|state| state.total.clone());
+        Some(Prediction { recognition, trajectory: Trajectory { winners: track.winners.clone(), observed, activities: Vec::new() }, activity })
+    }
+
     /// The recognition of what was observed, nothing simulated. `None` before the first
     /// observed frame.
     pub fn finish(&self) -> Option<Prediction> {

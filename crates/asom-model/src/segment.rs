@@ -24,7 +24,7 @@ use std::collections::VecDeque;
 
 use glam::Vec3;
 
-use crate::config::{Detector, SegmentConfig};
+use crate::config::{Detector, InProgress, SegmentConfig};
 use crate::layout::JointLayout;
 use crate::metrics::StreamDecisions;
 use crate::pipeline::{Pipeline, Prediction};
@@ -301,10 +301,18 @@ impl<'m> ContinuousReader<'m> {
                 Some(l) => (l.activity, l.prediction.clone()),
                 None => (Activity::NoAction, None),
             },
-            Some(open) => match open.reader.predict(horizon) {
+            Some(open) => match self.predict_in_progress(&open.reader, horizon) {
                 Some(p) => (self.activity_of(&p), Some(p)),
                 None => (Activity::NoAction, None),
             },
+        }
+    }
+
+    /// An action in progress, as `segment.in_progress` says.
+    fn predict_in_progress(&self, reader: &SequenceReader<'m>, horizon: usize) -> Option<Prediction> {
+        match self.config.in_progress {
+            InProgress::Simulate => reader.predict(horizon),
+            InProgress::Prefix => reader.predict_prefix(horizon),
         }
     }
 

@@ -79,3 +79,67 @@ fn a_model_with_readouts_round_trips_and_the_som_baseline_has_none() {
     let loaded = Pipeline::from_bytes(&baseline.to_bytes().unwrap()).expect("loads");
     assert!(loaded == baseline);
 }
+
+fn fit_prefix(prefix: &[f32], architecture: asom_model::config::Architecture) -> (Pipeline, asom_model::Dataset) {
+    let data = dataset(&SynthConfig { subjects: 2, repetitions: 1, ..Default::default() });
+    let mut c = common::small_config();
+    c.architecture = architecture;
+    c.som.prefix_readouts = prefix.to_vec();
+    (c.fit(&data, 1, &mut |_| {}).expect("fits"), data)
+}
+
+#[test]
+fn a_prefix_is_read_by_the_prefix_readout_nearest_its_cut_and_nothing_is_simulated() {
+    use asom_model::config::Architecture;
+    let (plain, data) = fit_prefix(&[], Architecture::Asom);
+    let (with, _) = fit_prefix(&[0.3, 0.6], Architecture::Asom);
+    assert_eq!(with.prefix_readout_shares(), vec![0.3, 0.6]);
+    assert!(plain.prefix_readout_shares().is_empty());
+    let mut differed = false;
+    for s in &data.sequences {
+        let frames = with.preprocessor().encode(&s.sequence).unwrap();
+        for fraction in [0.0f32, 0.1, 0.3, 0.5] {
+            let cut = with.predict_prefix_only(&s.sequence, fraction).unwrap();
+            // Only the observed part: no step imagined.
+            let observed = frames.len() - ((fraction * frames.len() as f32).round() as usize).min(frames.len() - 1);
+            assert_eq!((cut.trajectory.observed, cut.trajectory.winners.len()), (observed, observed), "{fraction}");
+            // Without prefix readouts the paper's layers read the prefix; so do they with
+            // them while the cut is nearer 0 than 0.3.
+            let bare = plain.predict_prefix_only(&s.sequence, fraction).unwrap();
+            assert_eq!(bare.trajectory, cut.trajectory);
+            if fraction < 0.15 {
+                assert_eq!(bare.recognition, cut.recognition, "{} at {fraction}", s.sequence.id);
+            } else {
+                differed |= bare.recognition.scores != cut.recognition.scores;
+            }
+        }
+        // The nearest share reads: 0.5 is nearer 0.6 than 0.3.
+        let winners = &with.predict_prefix_only(&s.sequence, 0.5).unwrap().trajectory.winners;
+        assert_eq!(with.classify_prefix(winners, 0.5), with.classify_prefix(winners, 0.6));
+        assert_ne!(with.classify_prefix(winners, 0.5).scores, with.classify_prefix(winners, 0.3).scores);
+    }
+    assert!(differed, "the prefix readouts were never used");
+    let loaded = Pipeline::from_bytes(&with.to_bytes().unwrap()).expect("loads");
+    assert!(loaded == with, "the loaded model differs from the saved one");
+    // The SOM baseline has prefix readouts too: the SOM on the same prefix, trained alike.
+    let (baseline, _) = fit_prefix(&[0.3], Architecture::Som);
+    assert_eq!(baseline.prefix_readout_shares(), vec![0.3]);
+    assert!(baseline.predict_prefix_only(&data.sequences[0].sequence, 0.3).is_ok());
+}
+
+#[test]
+fn a_live_readers_prefix_prediction_is_the_offline_one_on_the_same_frames() {
+    use asom_model::config::Architecture;
+    let (with, data) = fit_prefix(&[0.25, 0.5, 0.75], Architecture::Asom);
+    let s = &data.sequences[0].sequence;
+    let frames = with.preprocessor().encode(s).unwrap().len();
+    let mut reader = with.reader();
+    for (i, frame) in s.frames.iter().enumerate() {
+        reader.push(frame).expect("a synthetic frame is valid");
+        // A horizon of the whole sequence: the prefix of i + 1 frames misses the rest.
+        let live = reader.predict_prefix(frames).unwrap();
+        let cut = 1.0 - (i + 1) as f32 / frames as f32;
+        assert_eq!(live.recognition, with.classify_prefix(&live.trajectory.winners, cut));
+    }
+    assert_eq!(reader.predict_prefix(frames).unwrap().recognition, with.recognise(s).unwrap());
+}

@@ -764,12 +764,27 @@ mod tests {
     #[test]
     fn a_continuous_stream_gets_the_segments_and_answers_asom_eval_gives_it() {
         let (model, _) = model();
+        continuous_online_equals_offline(&model);
+    }
+
+    #[test]
+    fn with_prefix_answers_a_continuous_stream_gets_the_answers_asom_eval_gives_it() {
+        let (model, _) = small_model("", "prefix_readouts = [0.3, 0.6, 0.9]\n");
+        let prefix = model.with_segment_overrides("[segment]\nin_progress = \"prefix\"\n").unwrap();
+        let simulated = continuous_online_equals_offline(&model);
+        let answers = continuous_online_equals_offline(&prefix);
+        assert_ne!(answers, simulated, "the prefix readouts answered nothing differently");
+    }
+
+    /// Every frame's answer and every final the engine gives a continuous performer, checked
+    /// against the offline reader; returns the answers.
+    fn continuous_online_equals_offline(model: &Pipeline) -> Vec<Option<usize>> {
         let config = SynthConfig { subjects: 10, ..Default::default() };
         let continuous = asom_data::synth::continuous::ContinuousConfig { actions_per_stream: 4, ..Default::default() };
         let stream = asom_data::synth::continuous::stream(&config, &continuous, &synth::Subject::new(config.seed, 9), 0);
         let horizon = model.mean_training_frames().round() as usize;
-        let offline = asom_model::segment::read_stream(&model, &stream, horizon);
-        let mut engine = Engine::new(&model, 42, EngineConfig::default()).unwrap();
+        let offline = asom_model::segment::read_stream(model, &stream, horizon);
+        let mut engine = Engine::new(model, 42, EngineConfig::default()).unwrap();
         let (mut answers, mut finals) = (Vec::new(), Vec::new());
         for f in unmarked(&stream.frames, 3, 1) {
             let mut out = Vec::new();
@@ -791,6 +806,7 @@ mod tests {
         let offline_finals: Vec<(usize, Option<usize>)> = offline.segments.iter().map(|s| (s.0, s.2)).collect();
         assert_eq!(finals, offline_finals, "the same segments, begun at the same frames, with the same finals");
         assert!(finals.len() >= 3 && answers.iter().any(|a| a.is_some()) && answers.iter().any(|a| a.is_none()), "{finals:?}");
+        answers
     }
 
     #[test]
