@@ -89,17 +89,20 @@ pub struct Job {
     pub test: Vec<usize>,
 }
 
+/// (true, predicted) labels of the test sequences, one list per percentage.
+type Decisions = Vec<Vec<(usize, usize)>>;
+
 /// What a fitted model contributes to its run.
 #[derive(Clone, Serialize, Deserialize)]
 pub struct JobResult {
     validation_accuracy: Option<f64>,
     /// (true, predicted) labels of the test sequences, one list per simulated percentage.
-    decisions: Vec<Vec<(usize, usize)>>,
+    decisions: Decisions,
     /// The same with each share cut off instead of simulated, the observed part classified
     /// by the prefix readouts (`som.prefix_readouts`), at every percentage of Table 3 for
     /// either architecture. Empty in checkpoints written before it existed.
     #[serde(default)]
-    prefix_decisions: Vec<Vec<(usize, usize)>>,
+    prefix_decisions: Decisions,
     fit_seconds: f64,
 }
 
@@ -337,8 +340,8 @@ pub fn aggregate(plan: &Plan, runs: &[PlannedRun], jobs: &[Job], keys: &JobKeys<
             }
             Protocol::CrossSubject => None,
         };
-        let evaluations = |of: fn(&JobResult) -> &Vec<Vec<(usize, usize)>>, percents: &[u32]| -> Vec<Evaluation> {
-            let pooled: Vec<Vec<(usize, usize)>> = match chosen {
+        let evaluations = |of: fn(&JobResult) -> &Decisions, percents: &[u32]| -> Vec<Evaluation> {
+            let pooled: Decisions = match chosen {
                 Some(best) => of(parts[best]).clone(),
                 None => (0..of(parts[0]).len()).map(|k| parts.iter().flat_map(|p| of(p)[k].iter().copied()).collect()).collect(),
             };

@@ -140,7 +140,7 @@ pub fn markdown(report: &Report) -> String {
                 paper.map_or("-".into(), |p| format!("{:.2}", p.2)),
             );
         }
-        if report.runs.iter().any(|r| r.protocol == protocol && r.architecture == "asom") {
+        if report.runs.iter().any(|r| r.protocol == protocol && (r.architecture == "asom" || !r.prefix_only.is_empty())) {
             let _ = writeln!(
                 out,
                 "\n## Table 3, {name}\n\nA-SOM test accuracy in % with the last p % of each test sequence internally simulated; each dataset's second row is the paper's. \

@@ -71,6 +71,9 @@ pub struct SimulationQuality {
     pub error_by_step_hold_last: Vec<f64>,
 }
 
+/// A run of postures (frames or native weights), borrowed.
+type Postures<'a> = Vec<&'a [f32]>;
+
 /// Steps ahead `error_by_step_*` reports.
 pub const STEPS_AHEAD: usize = 30;
 
@@ -83,7 +86,7 @@ impl SimulationQuality {
         let cut: Vec<&Continuation> = test.iter().filter(|c| !c.simulated_winners.is_empty()).collect();
         let (mut simulated, mut hold, mut nearest) = (0.0, 0.0, 0.0);
         let mut by_step = vec![(0.0, 0.0, 0usize); STEPS_AHEAD];
-        let training_prefixes: Vec<(Vec<&[f32]>, Vec<&[f32]>)> =
+        let training_prefixes: Vec<(Postures, Postures)> =
             training.iter().filter(|c| c.observed < c.frames.len()).map(|c| (c.observed_frames(), c.following_frames())).collect();
         for c in &cut {
             let following = c.following_frames();

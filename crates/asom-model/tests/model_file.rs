@@ -134,10 +134,11 @@ fn a_valid_checksum_over_inconsistent_content_is_still_refused() {
         }
     }
     // A weight set to NaN decodes but fails validation. The payload ends with the output
-    // layer's weights, the empty list of simulated readouts (one byte) and the mean training
-    // length (four bytes): the 9th weight from the end of the output layer.
+    // layer's weights, the empty lists of simulated and prefix readouts (one byte each), the
+    // mean training length and the training motion median (four bytes each): the 9th weight
+    // from the end of the output layer.
     let mut corrupt = bytes.to_vec();
-    let weights_end = corrupt.len() - 5;
+    let weights_end = corrupt.len() - 10;
     corrupt[weights_end - 36..weights_end - 32].copy_from_slice(&f32::NAN.to_le_bytes());
     let result = Pipeline::from_bytes(&with_checksum(corrupt));
     assert!(result.is_err(), "a NaN weight was accepted");
