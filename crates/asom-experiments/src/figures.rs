@@ -1,9 +1,11 @@
 //! The figures `asom reproduce` draws: the paper's Fig. 2 (simulated against original A-SOM
-//! activation patterns), Fig. 3 (prediction error against the simulated share), confusion
+//! activation patterns) and its companion (the imagined postures' error against steps
+//! ahead), Fig. 3 (prediction error against the simulated share), confusion
 //! matrices, and the trained A-SOM's U-matrix.
 
 use std::path::{Path, PathBuf};
 
+use asom_model::simulation_quality::SimulationQuality;
 use asom_model::{Dataset, Pipeline};
 use plotters::style::RGBColor;
 
@@ -65,6 +67,37 @@ pub fn prediction_error(protocol_name: &str, runs: &[&Run], out: &Path) -> Resul
         false,
     )?;
     Ok(Some(path))
+}
+
+/// Fig. 2's companion (issue 18): how far the imagined postures (the simulated winners'
+/// native weights) are from the frames that really followed, against steps ahead, beside
+/// holding the last observed frame, with 30 and 50 % of each test sequence simulated.
+fn simulation_error(model: &Pipeline, test: &Dataset, out: &Path) -> Result<PathBuf> {
+    let asom = model.asom().expect("map figures are drawn for A-SOM models");
+    let names: Vec<(String, String)> = [30u32, 50].iter().map(|p| (format!("imagined, {p} % simulated"), format!("holding the last frame, {p} % cut"))).collect();
+    let mut series = Vec::new();
+    for (i, p) in [30u32, 50].into_iter().enumerate() {
+        let fraction = p as f32 / 100.0;
+        let continuations = crate::parallel::map(&test.sequences, |s| model.continuation(s, fraction))
+            .into_iter()
+            .collect::<std::result::Result<Vec<_>, _>>()
+            .map_err(ExperimentError::model(format!("simulating the test sequences of {}", test.name)))?;
+        let q = SimulationQuality::measure(&continuations, &[], asom.native_weights(), asom.native_dim(), fraction);
+        let steps = |errors: &[f64]| errors.iter().enumerate().map(|(k, &e)| ((k + 1) as f64, e)).collect();
+        let colour = PALETTE[i];
+        series.push(Series { name: &names[i].0, points: steps(&q.error_by_step_simulated), colour });
+        series.push(Series { name: &names[i].1, points: steps(&q.error_by_step_hold_last), colour: light(colour) });
+    }
+    let path = out.join(format!("fig2-simulation-error-{}.png", test.name));
+    plot::lines(
+        &path,
+        &format!("{}: imagined postures against the frames that followed", test.name),
+        "steps ahead of the last observed frame",
+        "posture error (preprocessed frame units)",
+        &series,
+        false,
+    )?;
+    Ok(path)
 }
 
 /// A confusion matrix pooled over seeds, whole sequences observed: rows are the true action,
@@ -159,6 +192,7 @@ pub fn map_figures(model: &Pipeline, test: &Dataset, out: &Path) -> Result<Vec<P
         )?;
         written.push(path);
     }
+    written.push(simulation_error(model, test, out)?);
     let u = asom_model::map::u_matrix(grid, asom.native_weights(), asom.native_dim());
     let values: Vec<Vec<f64>> = u.chunks(grid.cols).map(|row| row.iter().map(|&v| v as f64).collect()).collect();
     let path = out.join(format!("asom-umatrix-{}.png", test.name));
