@@ -173,7 +173,13 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
         anyhow::ensure!(percent <= 100, "--simulated {percent}: a percentage is at most 100");
         let fraction = percent as f32 / 100.0;
         let decisions = asom_experiments::parallel::decide(&pipeline, &test.sequences, fraction)?;
-        let prefix_decisions = asom_experiments::parallel::decide_prefix_only(&pipeline, &test.sequences, fraction)?;
+        // With nothing cut off the prefix twin reads the whole sequence with the paper's
+        // readout: the decisions just made.
+        let prefix_decisions = if percent == 0 {
+            decisions.clone()
+        } else {
+            asom_experiments::parallel::decide_prefix_only(&pipeline, &test.sequences, fraction)?
+        };
         let prefix_only = Evaluation::from_decisions(pipeline.class_names(), &prefix_decisions, fraction);
         let simulation = simulation_quality(&pipeline, &training.sequences, &test.sequences, fraction)?;
         results.push(EvalEntry {

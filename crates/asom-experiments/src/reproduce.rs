@@ -315,9 +315,11 @@ fn fit_and_score(job: &Job, run: &PlannedRun, data: &Dataset) -> Result<JobResul
         .map(|&p| model.decide(&test.sequences, p as f32 / 100.0))
         .collect::<Result<Vec<_>, _>>()
         .map_err(ExperimentError::model(scoring()))?;
+    // With nothing cut off the prefix twin reads the whole sequence with the paper's readout:
+    // the 0 % decisions above.
     let prefix_decisions = SIMULATED_PERCENT
         .iter()
-        .map(|&p| model.decide_prefix_only(&test.sequences, p as f32 / 100.0))
+        .map(|&p| if p == 0 { Ok(decisions[0].clone()) } else { model.decide_prefix_only(&test.sequences, p as f32 / 100.0) })
         .collect::<Result<Vec<_>, _>>()
         .map_err(ExperimentError::model(scoring()))?;
     Ok(JobResult { validation_accuracy, decisions, prefix_decisions, fit_seconds })

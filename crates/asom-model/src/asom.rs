@@ -322,8 +322,7 @@ impl Asom {
                 self.external_activity(state);
                 let pointed = argmax(&state.external);
                 let posture = &self.native_weights[pointed * self.native_dim..(pointed + 1) * self.native_dim];
-                squared_distances(&self.native_weights, posture, &mut state.distances);
-                contrast_activity(&state.distances, self.sigma, self.s_exp, &mut state.native);
+                self.native_activity(posture, state);
                 Self::combine(state);
                 self.finish_step(state)
             }
@@ -344,11 +343,15 @@ impl Asom {
         self.grid.neighbourhood(winner, rho, &mut state.row_factor, &mut state.col_factor);
         pull_towards(&mut self.native_weights, native_input, alpha, &state.row_factor, &state.col_factor);
         let moved = state.previous_winner.replace(winner) != Some(winner);
-        if self.recurrence == Recurrence::OnChange && !moved {
-            state.feedback.set_from(&state.total, self.feedback_threshold, self.feedback_max_entries);
-            return winner;
+        if moved || self.recurrence == Recurrence::EveryFrame {
+            self.learn_external(state, beta);
         }
-        // Eq. 8: w^e_q += beta x^e_q (y^n - y^e) for every active input q.
+        state.feedback.set_from(&state.total, self.feedback_threshold, self.feedback_max_entries);
+        winner
+    }
+
+    /// Eq. 8: w^e_q += beta x^e_q (y^n - y^e) for every active input q.
+    fn learn_external(&mut self, state: &mut AsomState, beta: f32) {
         let n = self.grid.neurons();
         for ((d, &yn), &ye) in state.delta.iter_mut().zip(&state.native).zip(&state.external) {
             *d = yn - ye;
@@ -370,8 +373,6 @@ impl Asom {
                 }
             }
         }
-        state.feedback.set_from(&state.total, self.feedback_threshold, self.feedback_max_entries);
-        winner
     }
 
     /// Called after each training sequence: recompute derived norms so rounding cannot drift.

@@ -662,21 +662,16 @@ impl Pipeline {
         if let (Side::Mirrored, Some(mirror)) = (self.side_for(&frames[..observed]), &self.reading_mirror) {
             frames = frames.iter().map(|f| mirror.apply(f)).collect();
         }
+        // The reader's steps (observe, then imagine from a copy of the state), keeping the
+        // state after the observed part for both continuations.
         let mut state = asom.start();
-        let mut real_winners: Vec<usize> = frames.iter().map(|f| asom.observe(&mut state, f)).collect();
-        let simulated_winners = self.read_observed_side(&frames[..observed]).simulate(simulated).expect("at least one frame observed").trajectory.winners;
-        let simulated_winners = simulated_winners[observed..].to_vec();
-        real_winners.drain(..observed);
-        Ok(Continuation { label: sequence.label, frames, observed, simulated_winners, real_winners })
-    }
-
-    /// A reader of frames already turned to the side they are read on.
-    fn read_observed_side(&self, frames: &[Vec<f32>]) -> SequenceReader<'_> {
-        let mut reader = SequenceReader::new(self, Side::Captured);
-        for frame in frames {
-            reader.push_encoded(frame);
+        for frame in &frames[..observed] {
+            asom.observe(&mut state, frame);
         }
-        reader
+        let mut imagined = state.clone();
+        let simulated_winners = (0..simulated).map(|_| asom.imagine(&mut imagined)).collect();
+        let real_winners = frames[observed..].iter().map(|frame| asom.observe(&mut state, frame)).collect();
+        Ok(Continuation { label: sequence.label, frames, observed, simulated_winners, real_winners })
     }
 
     /// Scores the pipeline on labelled sequences with `fraction` of each internally simulated.
