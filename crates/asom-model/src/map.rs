@@ -2,6 +2,7 @@
 //! winner of eq. 6 and the Gaussian neighbourhood of eq. 7.
 
 use serde::{Deserialize, Serialize};
+use wide::f32x8;
 
 /// An I x J grid of neurons, numbered row-major.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -78,11 +79,52 @@ pub fn argmin(values: &[f32]) -> usize {
 }
 
 /// Squared Euclidean distance of `x` to every row of a row-major weight matrix (eq. 2).
+///
+/// Four rows at a time: one row's eight-lane sum is a chain of dependent adds, so a single
+/// row waits on the adder's latency; four independent chains keep it busy. Each row is still
+/// summed in [`squared_distance`]'s order, so the values are the same bits.
 pub fn squared_distances(weights: &[f32], x: &[f32], out: &mut [f32]) {
     let dim = x.len();
-    for (z, w) in out.iter_mut().zip(weights.chunks_exact(dim)) {
+    let mut quads = weights.chunks_exact(4 * dim);
+    let mut outs = out.chunks_exact_mut(4);
+    for (w, z) in (&mut quads).zip(&mut outs) {
+        z.copy_from_slice(&squared_distances_of_four(w, x));
+    }
+    for (z, w) in outs.into_remainder().iter_mut().zip(quads.remainder().chunks_exact(dim)) {
         *z = squared_distance(w, x);
     }
+}
+
+/// Eight consecutive values from `chunk * 8` on.
+#[inline(always)]
+fn lanes(values: &[f32], chunk: usize) -> f32x8 {
+    let eight: [f32; 8] = values[chunk * 8..chunk * 8 + 8].try_into().expect("eight values");
+    f32x8::from(eight)
+}
+
+/// The sum of a row's eight lanes, in lane order, plus its tail: [`squared_distance`]'s last line.
+#[inline(always)]
+fn finish(acc: f32x8, row: &[f32], x: &[f32], whole: usize) -> f32 {
+    let tail: f32 = row[whole..].iter().zip(&x[whole..]).map(|(a, b)| (a - b) * (a - b)).sum();
+    acc.to_array().iter().sum::<f32>() + tail
+}
+
+/// [`squared_distance`] of `x` to each of the four rows in `rows`, side by side.
+fn squared_distances_of_four(rows: &[f32], x: &[f32]) -> [f32; 4] {
+    let dim = x.len();
+    let (chunks, whole) = (dim / 8, dim - dim % 8);
+    let (r0, rest) = rows.split_at(dim);
+    let (r1, rest) = rest.split_at(dim);
+    let (r2, r3) = rest.split_at(dim);
+    let mut acc = [f32x8::ZERO; 4];
+    for c in 0..chunks {
+        let xc = lanes(x, c);
+        let d = [lanes(r0, c) - xc, lanes(r1, c) - xc, lanes(r2, c) - xc, lanes(r3, c) - xc];
+        for (a, d) in acc.iter_mut().zip(d) {
+            *a += d * d;
+        }
+    }
+    [finish(acc[0], r0, x, whole), finish(acc[1], r1, x, whole), finish(acc[2], r2, x, whole), finish(acc[3], r3, x, whole)]
 }
 
 /// Mean distance of each input to its nearest row of a row-major weight matrix.
@@ -131,15 +173,42 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
 /// Eq. 7 for a whole weight matrix: `w += alpha G (x - w)`, skipping neurons whose update
 /// would be below f32 resolution anyway.
 pub fn pull_towards(weights: &mut [f32], x: &[f32], alpha: f32, row_factor: &[f32], col_factor: &[f32]) {
+    pull_towards_each(weights, x, alpha, row_factor, col_factor, |_, _| {});
+}
+
+/// [`pull_towards`], calling `moved(neuron, its new weights)` for every neuron it moves (the
+/// others keep their weights bit for bit). A grid row is skipped whole when even its largest
+/// factor leaves every rate below the cut: late in training, with a radius near 1, eq. 7
+/// touches a few dozen neurons, not the map.
+pub fn pull_towards_each(
+    weights: &mut [f32],
+    x: &[f32],
+    alpha: f32,
+    row_factor: &[f32],
+    col_factor: &[f32],
+    mut moved: impl FnMut(usize, &[f32]),
+) {
+    const CUT: f32 = 1e-12;
     let dim = x.len();
     let cols = col_factor.len();
-    for (n, w) in weights.chunks_exact_mut(dim).enumerate() {
-        let rate = alpha * row_factor[n / cols] * col_factor[n % cols];
-        if rate < 1e-12 {
+    let col_max = col_factor.iter().copied().fold(0.0f32, f32::max);
+    for (r, &rf) in row_factor.iter().enumerate() {
+        let row_rate = alpha * rf;
+        // Rounding is monotone, so no rate of this row reaches row_rate * col_max.
+        if row_rate * col_max < CUT {
             continue;
         }
-        for (wi, &xi) in w.iter_mut().zip(x) {
-            *wi += rate * (xi - *wi);
+        for (c, &cf) in col_factor.iter().enumerate() {
+            let rate = row_rate * cf;
+            if rate < CUT {
+                continue;
+            }
+            let n = r * cols + c;
+            let w = &mut weights[n * dim..(n + 1) * dim];
+            for (wi, &xi) in w.iter_mut().zip(x) {
+                *wi += rate * (xi - *wi);
+            }
+            moved(n, w);
         }
     }
 }
@@ -231,6 +300,57 @@ mod tests {
         let b: Vec<f32> = (0..19).map(|i| (i as f32).sin()).collect();
         let naive: f32 = a.iter().zip(&b).map(|(x, y)| (x - y) * (x - y)).sum();
         assert!((squared_distance(&a, &b) - naive).abs() < 1e-3);
+    }
+
+    fn random(n: usize, rng: &mut crate::rng::Rng) -> Vec<f32> {
+        (0..n).map(|_| rng.next_f32() * 4.0 - 2.0).collect()
+    }
+
+    #[test]
+    fn squared_distances_are_the_bits_of_squared_distance_row_by_row() {
+        let mut rng = crate::rng::Rng::new(7);
+        for dim in [1, 3, 7, 8, 9, 12, 16, 23, 60, 278] {
+            for neurons in [1, 3, 4, 5, 9, 30] {
+                let (w, x) = (random(neurons * dim, &mut rng), random(dim, &mut rng));
+                let mut out = vec![0.0; neurons];
+                squared_distances(&w, &x, &mut out);
+                for (n, z) in out.iter().enumerate() {
+                    assert_eq!(z.to_bits(), squared_distance(&w[n * dim..(n + 1) * dim], &x).to_bits(), "dim {dim}, neuron {n}");
+                }
+            }
+        }
+    }
+
+    /// Eq. 7 as it was written before rows were skipped: every neuron's rate, then the cut.
+    fn pull_towards_every_neuron(weights: &mut [f32], x: &[f32], alpha: f32, row_factor: &[f32], col_factor: &[f32]) {
+        let cols = col_factor.len();
+        for (n, w) in weights.chunks_exact_mut(x.len()).enumerate() {
+            let rate = alpha * row_factor[n / cols] * col_factor[n % cols];
+            if rate < 1e-12 {
+                continue;
+            }
+            for (wi, &xi) in w.iter_mut().zip(x) {
+                *wi += rate * (xi - *wi);
+            }
+        }
+    }
+
+    #[test]
+    fn skipping_rows_moves_the_same_neurons_by_the_same_bits() {
+        let mut rng = crate::rng::Rng::new(3);
+        let grid = Grid::new(35, 35);
+        let (mut r, mut c) = (Vec::new(), Vec::new());
+        for (winner, rho, alpha) in [(0, 35.0, 0.1), (612, 1.0, 0.01), (1224, 2.5, 0.05), (17, 0.3, 1e-6)] {
+            grid.neighbourhood(winner, rho, &mut r, &mut c);
+            let (start, x) = (random(grid.neurons() * 5, &mut rng), random(5, &mut rng));
+            let (mut skipped, mut every) = (start.clone(), start.clone());
+            let mut moved = Vec::new();
+            pull_towards_each(&mut skipped, &x, alpha, &r, &c, |n, _| moved.push(n));
+            pull_towards_every_neuron(&mut every, &x, alpha, &r, &c);
+            assert_eq!(skipped.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), every.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+            let changed: Vec<usize> = (0..grid.neurons()).filter(|&n| start[n * 5..(n + 1) * 5] != every[n * 5..(n + 1) * 5]).collect();
+            assert!(changed.iter().all(|n| moved.contains(n)), "every neuron that changed was reported (rho {rho})");
+        }
     }
 
     #[test]

@@ -18,7 +18,37 @@ pub struct OutputLayer {
 }
 
 fn normalise(v: &mut [f32]) {
-    let norm = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+    let squared_norm = v.iter().map(|x| x * x).sum::<f32>();
+    divide_by_norm(v, squared_norm);
+}
+
+/// [`normalise`] on every row of a row-major matrix. Each row's norm is the same in-order sum
+/// as `normalise` takes, but the rows' sums advance side by side: one row's sum is a chain
+/// of dependent adds, several rows' chains keep the adder busy.
+fn normalise_rows(weights: &mut [f32], dim: usize) {
+    let mut quads = weights.chunks_exact_mut(4 * dim);
+    for quad in &mut quads {
+        let (r0, rest) = quad.split_at_mut(dim);
+        let (r1, rest) = rest.split_at_mut(dim);
+        let (r2, r3) = rest.split_at_mut(dim);
+        let mut sums = [0.0f32; 4];
+        for (((a, b), c), d) in r0.iter().zip(r1.iter()).zip(r2.iter()).zip(r3.iter()) {
+            sums[0] += a * a;
+            sums[1] += b * b;
+            sums[2] += c * c;
+            sums[3] += d * d;
+        }
+        for (row, sum) in [r0, r1, r2, r3].into_iter().zip(sums) {
+            divide_by_norm(row, sum);
+        }
+    }
+    for row in quads.into_remainder().chunks_exact_mut(dim) {
+        normalise(row);
+    }
+}
+
+fn divide_by_norm(v: &mut [f32], squared_norm: f32) {
+    let norm = squared_norm.sqrt();
     if norm > 0.0 {
         for x in v.iter_mut() {
             *x /= norm;
@@ -77,14 +107,29 @@ impl OutputLayer {
             for (wi, &xi) in w.iter_mut().zip(x) {
                 *wi += rate * xi;
             }
-            normalise(w);
         }
+        normalise_rows(&mut self.weights, self.dim);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rows_normalised_side_by_side_are_the_bits_of_one_at_a_time() {
+        let mut rng = Rng::new(5);
+        for (rows, dim) in [(1, 7), (4, 1225), (7, 33), (10, 1225)] {
+            let start: Vec<f32> = (0..rows * dim).map(|_| rng.next_f32() - 0.3).collect();
+            let mut together = start.clone();
+            normalise_rows(&mut together, dim);
+            let mut alone = start;
+            for row in alone.chunks_exact_mut(dim) {
+                normalise(row);
+            }
+            assert!(together.iter().zip(&alone).all(|(a, b)| a.to_bits() == b.to_bits()), "{rows} x {dim}");
+        }
+    }
 
     #[test]
     fn activity_is_the_cosine_eq_9() {

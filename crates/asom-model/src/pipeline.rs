@@ -269,8 +269,7 @@ impl PipelineConfig {
         for epoch in 0..s.epochs {
             rng.shuffle(&mut order);
             for &i in &order {
-                som.train_step(&vectors[i], rates.alpha.value(), rates.rho.value(), &mut scratch);
-                som.activity(&vectors[i], &mut scratch, &mut activity);
+                som.train_step_with_activity(&vectors[i], rates.alpha.value(), rates.rho.value(), &mut scratch, &mut activity);
                 unit_length(&mut activity);
                 output.train_step(&activity, labels[i], self.output.gamma);
                 rates.tick(DecayEvery::Step);

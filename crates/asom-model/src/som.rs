@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::SomDistance;
-use crate::map::{argmin, contrast_activity, pull_towards, squared_distances, Grid};
+use crate::map::{argmin, contrast_activity, pull_towards, pull_towards_each, squared_distance, squared_distances, Grid};
 use crate::rng::Rng;
 
 /// A SOM's weights and the settings its activity depends on.
@@ -91,6 +91,23 @@ impl Som {
         winner
     }
 
+    /// One step of eq. 7, then eq. 3's activity of the updated map in `out`; returns the
+    /// winner. The same as [`Som::train_step`] followed by [`Som::activity`], with one pass
+    /// over the weights instead of two: a neuron eq. 7 leaves alone keeps its distance, and
+    /// a moved one is measured again while its weights are in cache.
+    pub fn train_step_with_activity(&mut self, x: &[f32], alpha: f32, rho: f32, scratch: &mut SomScratch, out: &mut [f32]) -> usize {
+        self.net_input(x, &mut scratch.net_input);
+        let winner = argmin(&scratch.net_input);
+        let (net_input, euclidean) = (&mut scratch.net_input, self.distance == SomDistance::Euclidean);
+        self.grid.neighbourhood(winner, rho, &mut scratch.row_factor, &mut scratch.col_factor);
+        pull_towards_each(&mut self.weights, x, alpha, &scratch.row_factor, &scratch.col_factor, |n, w| {
+            let z = squared_distance(w, x);
+            net_input[n] = if euclidean { z.sqrt() } else { z };
+        });
+        contrast_activity(net_input, self.sigma, self.s_exp, out);
+        winner
+    }
+
     /// Mean distance of each input to its nearest weight vector.
     pub fn quantization_error(&self, inputs: &[Vec<f32>]) -> f32 {
         crate::map::quantization_error(&self.weights, inputs)
@@ -108,6 +125,27 @@ mod tests {
         let mut s = SomScratch::default();
         assert_eq!(som.winner(&[4.0, 4.0], &mut s), 1);
         assert_eq!(som.winner(&[9.0, 1.0], &mut s), 2);
+    }
+
+    #[test]
+    fn one_pass_step_is_the_bits_of_a_step_then_an_activity() {
+        for distance in [SomDistance::Euclidean, SomDistance::SquaredEuclidean] {
+            let mut rng = Rng::new(11);
+            let mut one_pass = Som::new(Grid::new(9, 7), 13, 50.0, 10.0, distance, &mut rng);
+            let mut two_pass = one_pass.clone();
+            let (mut s1, mut s2) = (SomScratch::default(), SomScratch::default());
+            let (mut a1, mut a2) = (vec![0.0; 63], vec![0.0; 63]);
+            for step in 0..200 {
+                let x: Vec<f32> = (0..13).map(|_| rng.next_f32() * 3.0).collect();
+                let (alpha, rho) = (0.1 * 0.99f32.powi(step), (9.0 * 0.97f32.powi(step)).max(1.0));
+                let w1 = one_pass.train_step_with_activity(&x, alpha, rho, &mut s1, &mut a1);
+                let w2 = two_pass.train_step(&x, alpha, rho, &mut s2);
+                two_pass.activity(&x, &mut s2, &mut a2);
+                assert_eq!(w1, w2);
+                assert!(a1.iter().zip(&a2).all(|(a, b)| a.to_bits() == b.to_bits()), "{distance:?} step {step}");
+            }
+            assert_eq!(one_pass, two_pass);
+        }
     }
 
     #[test]

@@ -1,0 +1,46 @@
+//! Training is deterministic to the bit, and speed work must keep it so (issue 21): these
+//! models, trained on synthetic actions, hash to the values the code gave before any of the
+//! training loops were made faster. A change that alters a model on purpose updates them and
+//! says why in its commit. The hashes hold on this project's machines (x86-64 with AVX2 and
+//! glibc's `expf`); another libm may round an exponential differently and fail them all.
+
+use asom_model::config::{Architecture, Attention, Embedding, ExternalActivity};
+use asom_model::PipelineConfig;
+use asom_synth::{dataset, SynthConfig};
+
+mod common;
+use common::small_config;
+
+/// The configs fingerprinted: both architectures, both external activities, both
+/// embeddings, every kind of readout, Table 1's four attention joints and all joints.
+fn configs() -> Vec<(&'static str, PipelineConfig)> {
+    let mut asom = small_config();
+    asom.asom.rows = 12;
+    asom.asom.cols = 12;
+    asom.som.simulated_readouts = vec![0.3];
+    asom.som.prefix_readouts = vec![0.2];
+    asom.som.simulated_training = vec![0.5];
+    let mut som = small_config();
+    som.architecture = Architecture::Som;
+    som.som.rows = 9;
+    som.som.cols = 7;
+    let mut euclidean = small_config();
+    euclidean.asom.external = ExternalActivity::Euclidean;
+    let mut posture = small_config();
+    posture.preprocess.attention = Attention::All;
+    posture.ordered.embedding = Embedding::Posture;
+    posture.ordered.k_max = Some(6);
+    posture.som.sigma = 1e6;
+    vec![("asom", asom), ("som", som), ("euclidean", euclidean), ("posture", posture)]
+}
+
+#[test]
+fn trained_models_are_the_bits_they_always_were() {
+    let data = dataset(&SynthConfig { subjects: 3, repetitions: 1, ..Default::default() });
+    let expected: [(&str, u32); 4] = [("asom", 2546453446), ("som", 2956871312), ("euclidean", 4096492284), ("posture", 2627526336)];
+    let got: Vec<(&str, u32)> = configs()
+        .into_iter()
+        .map(|(name, config)| (name, crc32fast::hash(&config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes"))))
+        .collect();
+    assert_eq!(got, expected, "a model's bytes changed");
+}
