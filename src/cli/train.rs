@@ -90,7 +90,9 @@ pub struct InfoArgs {
 pub fn fit_with_progress(config: &PipelineConfig, data: &Dataset, seed: u64, label: &str, bars: &MultiProgress) -> Result<Pipeline> {
     let started = Instant::now();
     let mut bars = TrainingBars::new(label, bars);
-    let pipeline = config.fit(data, seed, &mut |p| bars.update(p)).with_context(|| format!("training {label}"))?;
+    // Phase II's readouts train side by side on every core (the same model on any number).
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let pipeline = config.fit_on_threads(data, seed, threads, &mut |p| bars.update(p)).with_context(|| format!("training {label}"))?;
     drop(bars);
     info!(
         model = label,

@@ -3,7 +3,7 @@
 
 use std::hint::black_box;
 
-use asom_model::map::squared_distances;
+use asom_model::map::{by_dimension, squared_distances, squared_distances_by_dim};
 use asom_model::rng::Rng;
 use criterion::{criterion_group, criterion_main, Criterion};
 
@@ -13,13 +13,20 @@ fn random(n: usize, rng: &mut Rng) -> Vec<f32> {
 
 fn benches(c: &mut Criterion) {
     let mut rng = Rng::new(1);
-    for (neurons, dim) in [(900usize, 12usize), (1225, 278), (400, 278), (900, 60)] {
+    for (neurons, dim) in [(900usize, 12usize), (900, 24), (900, 36), (900, 60)] {
         let w = random(neurons * dim, &mut rng);
         let x = random(dim, &mut rng);
         let mut out = vec![0.0; neurons];
         c.bench_function(&format!("kernel/squared_distances_{neurons}x{dim}"), |b| {
             b.iter(|| {
                 squared_distances(black_box(&w), black_box(&x), &mut out);
+                black_box(out[0])
+            })
+        });
+        let by_dim = by_dimension(&w, dim);
+        c.bench_function(&format!("kernel/squared_distances_by_dim_{neurons}x{dim}"), |b| {
+            b.iter(|| {
+                squared_distances_by_dim(black_box(&by_dim), black_box(&x), &mut out);
                 black_box(out[0])
             })
         });

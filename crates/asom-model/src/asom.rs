@@ -12,7 +12,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::{AsomConfig, ExternalActivity, Recurrence, SimulationMode, TrainingWinner};
-use crate::map::{argmax, contrast_activity, pull_towards, squared_distances, Grid};
+use crate::map::{argmax, contrast_activity, pull_towards_each, ByDimension, Grid};
 use crate::rng::Rng;
 
 /// The sparse total activity of the previous step: the external input x^e(t).
@@ -135,6 +135,9 @@ pub struct Asom {
     /// so not stored in files.
     #[serde(skip)]
     external_sq_norms: Vec<f32>,
+    /// The native weights dimension-major, for short native inputs; derived.
+    #[serde(skip)]
+    native_by_dim: ByDimension,
 }
 
 /// The winners of a run through the map, and optionally its total activity at every step.
@@ -168,6 +171,7 @@ impl Asom {
             native_weights,
             external_weights,
             external_sq_norms: Vec::new(),
+            native_by_dim: ByDimension::default(),
         };
         asom.refresh_derived();
         asom
@@ -205,6 +209,11 @@ impl Asom {
     }
 
     fn refresh_derived(&mut self) {
+        self.native_by_dim = ByDimension::of(&self.native_weights, self.native_dim);
+        self.refresh_external_norms();
+    }
+
+    fn refresh_external_norms(&mut self) {
         if self.external != ExternalActivity::Euclidean {
             self.external_sq_norms.clear();
             return;
@@ -238,7 +247,7 @@ impl Asom {
 
     /// Eqs. 2-3: the native activity y^n for a native input.
     fn native_activity(&self, native_input: &[f32], state: &mut AsomState) {
-        squared_distances(&self.native_weights, native_input, &mut state.distances);
+        self.native_by_dim.squared_distances(&self.native_weights, native_input, &mut state.distances);
         contrast_activity(&state.distances, self.sigma, self.s_exp, &mut state.native);
     }
 
@@ -341,7 +350,8 @@ impl Asom {
         };
         // Eq. 7.
         self.grid.neighbourhood(winner, rho, &mut state.row_factor, &mut state.col_factor);
-        pull_towards(&mut self.native_weights, native_input, alpha, &state.row_factor, &state.col_factor);
+        let by_dim = &mut self.native_by_dim;
+        pull_towards_each(&mut self.native_weights, native_input, alpha, &state.row_factor, &state.col_factor, |n, w| by_dim.moved(n, w));
         let moved = state.previous_winner.replace(winner) != Some(winner);
         if moved || self.recurrence == Recurrence::EveryFrame {
             self.learn_external(state, beta);
@@ -378,7 +388,7 @@ impl Asom {
     /// Called after each training sequence: recompute derived norms so rounding cannot drift.
     pub(crate) fn end_of_sequence(&mut self) {
         if self.external == ExternalActivity::Euclidean {
-            self.refresh_derived();
+            self.refresh_external_norms();
         }
     }
 

@@ -7,6 +7,9 @@
 //! A-SOM simulated, `som.simulated_training`). The fitted [`Pipeline`] recognises sequences and
 //! predicts the intended action from a prefix with the rest internally simulated.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{mpsc, Mutex};
+
 use serde::{Deserialize, Serialize};
 
 use crate::asom::{Asom, Trajectory};
@@ -111,6 +114,36 @@ pub struct Readout {
     output: OutputLayer,
 }
 
+/// What one SOM layer + output layer pair of phase II is trained on.
+enum ReadoutJob<'a> {
+    /// The paper's: the observed trajectories (and any `simulated_training` ones).
+    Paper { vectors: &'a [Vec<f32>], labels: &'a [usize] },
+    /// `som.simulated_readouts`: the training sequences with `share` of their end simulated.
+    Simulated { share: f32, asom: &'a Asom, encoded: &'a [Vec<Vec<f32>>] },
+    /// `som.prefix_readouts`: the training trajectories with `share` of their end cut off.
+    Prefix { share: f32, trajectories: &'a [Vec<usize>] },
+}
+
+impl ReadoutJob<'_> {
+    fn share(&self) -> f32 {
+        match *self {
+            ReadoutJob::Paper { .. } => 0.0,
+            ReadoutJob::Simulated { share, .. } | ReadoutJob::Prefix { share, .. } => share,
+        }
+    }
+}
+
+/// What every readout job shares.
+#[derive(Clone, Copy)]
+struct ReadoutInputs<'a> {
+    first_layer: &'a FirstLayer,
+    observed_labels: &'a [usize],
+    classes: usize,
+    som_input: usize,
+    k_max: usize,
+    seed: u64,
+}
+
 struct Rates {
     alpha: Decaying,
     rho: Decaying,
@@ -134,6 +167,13 @@ impl PipelineConfig {
     /// Fits every layer on a labelled dataset. Deterministic: the same config, data and seed
     /// give the same model, bit for bit.
     pub fn fit(&self, data: &Dataset, seed: u64, progress: &mut dyn FnMut(Progress)) -> Result<Pipeline> {
+        self.fit_on_threads(data, seed, 1, progress)
+    }
+
+    /// [`PipelineConfig::fit`] with phase II's readouts (the paper's, the simulated and the
+    /// prefix ones) trained side by side on up to `threads` threads: the same model, bit for
+    /// bit, on any number of threads.
+    pub fn fit_on_threads(&self, data: &Dataset, seed: u64, threads: usize, progress: &mut dyn FnMut(Progress)) -> Result<Pipeline> {
         self.validate()?;
         check_training_data(data)?;
         let sequences: Vec<&Sequence> = data.sequences.iter().map(|s| &s.sequence).collect();
@@ -174,29 +214,18 @@ impl PipelineConfig {
         // Phase II: the paper's readout, then one per `simulated_readouts` share, then one per
         // `prefix_readouts` share.
         let som_input = ordered_dim(self.ordered.embedding, &first_layer, k_max);
-        let classes = data.class_names.len();
-        let simulated_count = if matches!(first_layer, FirstLayer::Asom(_)) { self.som.simulated_readouts.len() } else { 0 };
-        let readouts = 1 + simulated_count + self.som.prefix_readouts.len();
-        let mut report = |epoch: usize, readout: usize| {
-            let epochs = self.som.epochs * readouts;
-            progress(Progress { phase: Phase::SomAndOutput, epoch: readout * self.som.epochs + epoch, epochs });
-        };
-        let (som, output) = self.fit_readout(&vectors, &labels, classes, som_input, seed, &mut |e| report(e, 0));
-        let mut simulated_readouts = Vec::new();
+        let mut jobs = vec![ReadoutJob::Paper { vectors: &vectors, labels: &labels }];
         if let FirstLayer::Asom(asom) = &first_layer {
-            for (r, &share) in self.som.simulated_readouts.iter().enumerate() {
-                let share_vectors = self.simulated_vectors(asom, &first_layer, &encoded, share, k_max);
-                let (som, output) = self.fit_readout(&share_vectors, &observed_labels, classes, som_input, seed, &mut |e| report(e, r + 1));
-                simulated_readouts.push(Readout { share, som, output });
-            }
+            jobs.extend(self.som.simulated_readouts.iter().map(|&share| ReadoutJob::Simulated { share, asom, encoded: &encoded }));
         }
-        let mut prefix_readouts = Vec::new();
-        for (r, &share) in self.som.prefix_readouts.iter().enumerate() {
-            let prefix_vectors = self.prefix_vectors(&first_layer, &trajectories, share, k_max);
-            let (som, output) =
-                self.fit_readout(&prefix_vectors, &observed_labels, classes, som_input, seed, &mut |e| report(e, 1 + simulated_count + r));
-            prefix_readouts.push(Readout { share, som, output });
-        }
+        jobs.extend(self.som.prefix_readouts.iter().map(|&share| ReadoutJob::Prefix { share, trajectories: &trajectories }));
+        let inputs = ReadoutInputs { first_layer: &first_layer, observed_labels: &observed_labels, classes: data.class_names.len(), som_input, k_max, seed };
+        let mut fitted = self.fit_readouts(&jobs, &inputs, threads, progress).into_iter();
+        let (som, output) = fitted.next().expect("the paper's readout is the first job");
+        let mut readouts = jobs[1..].iter().zip(fitted).map(|(job, (som, output))| Readout { share: job.share(), som, output });
+        let simulated_count = jobs.iter().filter(|j| matches!(j, ReadoutJob::Simulated { .. })).count();
+        let simulated_readouts: Vec<Readout> = readouts.by_ref().take(simulated_count).collect();
+        let prefix_readouts: Vec<Readout> = readouts.collect();
 
         let mean_training_frames = encoded.iter().map(|e| e.len()).sum::<usize>() as f32 / encoded.len() as f32;
         let motion_median = crate::segment::median_energy(&sequences, self.segment.energy_frames, preprocessor.layout());
@@ -215,6 +244,57 @@ impl PipelineConfig {
             prefix_readouts,
             mean_training_frames,
         })
+    }
+
+    /// Fits every readout job, each from the same seeded weights and order, on up to
+    /// `threads` threads (the jobs share nothing, so the models are the same bits on any
+    /// number); results in job order. `progress` hears of every finished epoch, on this thread.
+    fn fit_readouts(&self, jobs: &[ReadoutJob], inputs: &ReadoutInputs, threads: usize, progress: &mut dyn FnMut(Progress)) -> Vec<(Som, OutputLayer)> {
+        let epochs = self.som.epochs * jobs.len();
+        let mut done = 0;
+        let mut tick = move |progress: &mut dyn FnMut(Progress)| {
+            done += 1;
+            progress(Progress { phase: Phase::SomAndOutput, epoch: done, epochs });
+        };
+        if threads <= 1 || jobs.len() == 1 {
+            return jobs.iter().map(|job| self.fit_readout_job(job, inputs, &mut |_| tick(progress))).collect();
+        }
+        let next = AtomicUsize::new(0);
+        let fitted: Vec<Mutex<Option<(Som, OutputLayer)>>> = jobs.iter().map(|_| Mutex::new(None)).collect();
+        let (epoch_done, epochs_done) = mpsc::channel::<()>();
+        std::thread::scope(|scope| {
+            for _ in 0..threads.min(jobs.len()) {
+                let (next, fitted, epoch_done) = (&next, &fitted, epoch_done.clone());
+                scope.spawn(move || loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(job) = jobs.get(i) else { break };
+                    // The receiver lives until every worker is done, so a send cannot fail.
+                    let readout = self.fit_readout_job(job, inputs, &mut |_| epoch_done.send(()).unwrap_or(()));
+                    *fitted[i].lock().expect("a worker panicked") = Some(readout);
+                });
+            }
+            drop(epoch_done);
+            for () in epochs_done {
+                tick(progress);
+            }
+        });
+        fitted.into_iter().map(|slot| slot.into_inner().expect("a worker panicked").expect("every job ran")).collect()
+    }
+
+    /// One readout job: its ordered vectors, then layers 4 and 5 on them.
+    fn fit_readout_job(&self, job: &ReadoutJob, inputs: &ReadoutInputs, progress: &mut dyn FnMut(usize)) -> (Som, OutputLayer) {
+        let ReadoutInputs { first_layer, observed_labels, classes, som_input, k_max, seed } = *inputs;
+        match *job {
+            ReadoutJob::Paper { vectors, labels } => self.fit_readout(vectors, labels, classes, som_input, seed, progress),
+            ReadoutJob::Simulated { share, asom, encoded } => {
+                let vectors = self.simulated_vectors(asom, first_layer, encoded, share, k_max);
+                self.fit_readout(&vectors, observed_labels, classes, som_input, seed, progress)
+            }
+            ReadoutJob::Prefix { share, trajectories } => {
+                let vectors = self.prefix_vectors(first_layer, trajectories, share, k_max);
+                self.fit_readout(&vectors, observed_labels, classes, som_input, seed, progress)
+            }
+        }
     }
 
     /// The ordered vector of every training sequence's observed prefix with `share` of its
@@ -717,7 +797,7 @@ impl Pipeline {
                 }
             }
             FirstLayer::Som(s) => {
-                s.check("first-layer SOM")?;
+                s.check_and_refresh("first-layer SOM")?;
                 if s.dim() != dim || s.grid() != first_grid {
                     return Err("first-layer SOM size does not match the preprocessing or the config".into());
                 }
@@ -739,11 +819,12 @@ impl Pipeline {
         if prefix_shares != self.config.som.prefix_readouts {
             return Err(format!("prefix readouts for shares {prefix_shares:?}, the config asks for {:?}", self.config.som.prefix_readouts));
         }
-        let readouts = std::iter::once((0.0, &self.som, &self.output))
-            .chain(self.simulated_readouts.iter().chain(&self.prefix_readouts).map(|r| (r.share, &r.som, &r.output)));
+        let first_readout = self.som.grid();
+        let readouts = std::iter::once((0.0, &mut self.som, &self.output))
+            .chain(self.simulated_readouts.iter_mut().chain(&mut self.prefix_readouts).map(|r| (r.share, &mut r.som, &r.output)));
         for (share, som, output) in readouts {
-            som.check(&format!("SOM layer (share {share})"))?;
-            if som.dim() != expected_input || som.grid() != self.som.grid() {
+            som.check_and_refresh(&format!("SOM layer (share {share})"))?;
+            if som.dim() != expected_input || som.grid() != first_readout {
                 return Err(format!("SOM layer (share {share}) is not the size of the first one"));
             }
             output.check()?;

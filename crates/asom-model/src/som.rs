@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::SomDistance;
-use crate::map::{argmin, contrast_activity, pull_towards, pull_towards_each, squared_distance, squared_distances, Grid};
+use crate::map::{argmin, contrast_activity, pull_towards_each, squared_distance, ByDimension, Grid};
 use crate::rng::Rng;
 
 /// A SOM's weights and the settings its activity depends on.
@@ -17,6 +17,8 @@ pub struct Som {
     distance: SomDistance,
     /// Neuron-major: `weights[n * dim + d]`.
     weights: Vec<f32>,
+    #[serde(skip)]
+    by_dim: ByDimension,
 }
 
 /// Reusable buffers for a SOM's steps.
@@ -30,8 +32,9 @@ pub struct SomScratch {
 impl Som {
     /// A map with weights drawn uniformly from [0, 1).
     pub fn new(grid: Grid, dim: usize, sigma: f32, s_exp: f32, distance: SomDistance, rng: &mut Rng) -> Self {
-        let weights = (0..grid.neurons() * dim).map(|_| rng.next_f32()).collect();
-        Som { grid, dim, sigma, s_exp, distance, weights }
+        let weights: Vec<f32> = (0..grid.neurons() * dim).map(|_| rng.next_f32()).collect();
+        let by_dim = ByDimension::of(&weights, dim);
+        Som { grid, dim, sigma, s_exp, distance, weights, by_dim }
     }
 
     pub fn grid(&self) -> Grid {
@@ -46,7 +49,8 @@ impl Som {
         &self.weights
     }
 
-    pub(crate) fn check(&self, what: &str) -> Result<(), String> {
+    /// Checks that a decoded map's weights fit its sizes, then rebuilds derived data.
+    pub(crate) fn check_and_refresh(&mut self, what: &str) -> Result<(), String> {
         if self.grid.neurons() == 0 || self.dim == 0 {
             return Err(format!("{what}: empty grid or zero input dimension"));
         }
@@ -56,6 +60,7 @@ impl Som {
         if self.weights.iter().any(|w| !w.is_finite()) {
             return Err(format!("{what}: weights contain NaN or infinity"));
         }
+        self.by_dim = ByDimension::of(&self.weights, self.dim);
         Ok(())
     }
 
@@ -63,7 +68,7 @@ impl Som {
     /// square as in eq. 2.
     fn net_input(&self, x: &[f32], out: &mut Vec<f32>) {
         out.resize(self.grid.neurons(), 0.0);
-        squared_distances(&self.weights, x, out);
+        self.by_dim.squared_distances(&self.weights, x, out);
         if self.distance == SomDistance::Euclidean {
             for z in out.iter_mut() {
                 *z = z.sqrt();
@@ -87,7 +92,8 @@ impl Som {
     pub fn train_step(&mut self, x: &[f32], alpha: f32, rho: f32, scratch: &mut SomScratch) -> usize {
         let winner = self.winner(x, scratch);
         self.grid.neighbourhood(winner, rho, &mut scratch.row_factor, &mut scratch.col_factor);
-        pull_towards(&mut self.weights, x, alpha, &scratch.row_factor, &scratch.col_factor);
+        let by_dim = &mut self.by_dim;
+        pull_towards_each(&mut self.weights, x, alpha, &scratch.row_factor, &scratch.col_factor, |n, w| by_dim.moved(n, w));
         winner
     }
 
@@ -100,7 +106,9 @@ impl Som {
         let winner = argmin(&scratch.net_input);
         let (net_input, euclidean) = (&mut scratch.net_input, self.distance == SomDistance::Euclidean);
         self.grid.neighbourhood(winner, rho, &mut scratch.row_factor, &mut scratch.col_factor);
+        let by_dim = &mut self.by_dim;
         pull_towards_each(&mut self.weights, x, alpha, &scratch.row_factor, &scratch.col_factor, |n, w| {
+            by_dim.moved(n, w);
             let z = squared_distance(w, x);
             net_input[n] = if euclidean { z.sqrt() } else { z };
         });
@@ -122,6 +130,7 @@ mod tests {
     fn winner_is_the_nearest_weight_vector() {
         let mut som = Som::new(Grid::new(1, 3), 2, 10.0, 1.0, SomDistance::Euclidean, &mut Rng::new(0));
         som.weights = vec![0.0, 0.0, 5.0, 5.0, 10.0, 0.0];
+        som.by_dim = ByDimension::of(&som.weights, 2);
         let mut s = SomScratch::default();
         assert_eq!(som.winner(&[4.0, 4.0], &mut s), 1);
         assert_eq!(som.winner(&[9.0, 1.0], &mut s), 2);
@@ -152,6 +161,7 @@ mod tests {
     fn activity_uses_the_unsquared_distance_by_default() {
         let mut som = Som::new(Grid::new(1, 2), 1, 2.0, 1.0, SomDistance::Euclidean, &mut Rng::new(0));
         som.weights = vec![0.0, 3.0];
+        som.by_dim = ByDimension::of(&som.weights, 1);
         let mut out = [0.0; 2];
         som.activity(&[1.0], &mut SomScratch::default(), &mut out);
         // z = [1, 2]: y = exp(-(z - 1) / 2).

@@ -44,3 +44,15 @@ fn trained_models_are_the_bits_they_always_were() {
         .collect();
     assert_eq!(got, expected, "a model's bytes changed");
 }
+
+#[test]
+fn readouts_trained_side_by_side_are_the_same_model() {
+    let data = dataset(&SynthConfig { subjects: 3, repetitions: 1, ..Default::default() });
+    let (_, config) = configs().into_iter().next().expect("the A-SOM config, with three readouts");
+    let alone = config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes");
+    let mut epochs_heard = Vec::new();
+    let together = config.fit_on_threads(&data, 3, 3, &mut |p| epochs_heard.push((p.epoch, p.epochs))).expect("fits");
+    assert_eq!(together.to_bytes().expect("encodes"), alone);
+    let phase_two: Vec<(usize, usize)> = epochs_heard.into_iter().filter(|&(_, total)| total == 3 * config.som.epochs).collect();
+    assert_eq!(phase_two, (1..=3 * config.som.epochs).map(|e| (e, 3 * config.som.epochs)).collect::<Vec<_>>(), "every epoch of every readout, counted once, in order");
+}
