@@ -1,41 +1,165 @@
-//! Speed of training, step by step, against the arithmetic it needs (issue 21).
-//! Rerun with `cargo bench -p asom-experiments --bench training`.
+//! The cost of one training step of each layer against the arithmetic it needs (issue 21).
+//!
+//! For every layer the table gives the multiply-adds a step needs (a distance term
+//! `(w - x)^2` added to a sum, or an update `w += r (x - w)`, counts as one), the time a step
+//! takes, and the time those multiply-adds take at this machine's own rate, measured first on
+//! the same distance kernel over weights that stay in the L1 cache. Sizes are the issue's
+//! benchmark: a 30 x 30 first-layer map on 12-value postures (Table 1's four joints), the
+//! paper's A-SOM at the same size, a 35 x 35 phase II map on 278-value ordered vectors
+//! (K_max 139 on MSR(1)), an output layer of 8 classes; radius at its floor of 1 and
+//! alpha at 0.01, where training spends nearly all its steps. Figures go to
+//! docs/performance.md; rerun with `cargo bench -p asom-experiments --bench training`.
 
 use std::hint::black_box;
+use std::time::Instant;
 
-use asom_model::map::{by_dimension, squared_distances, squared_distances_by_dim};
+use asom_model::config::{PipelineConfig, SomDistance};
+use asom_model::map::{pull_towards_each, squared_distances, Grid};
+use asom_model::output::OutputLayer;
 use asom_model::rng::Rng;
-use criterion::{criterion_group, criterion_main, Criterion};
+use asom_model::som::{Som, SomScratch};
+use asom_synth::{dataset, SynthConfig};
+
+/// Mean seconds per call of `step`, the best of five runs of about 0.3 s each.
+fn seconds_per_step(mut step: impl FnMut(usize)) -> f64 {
+    let mut calls = 1usize;
+    loop {
+        let start = Instant::now();
+        for i in 0..calls {
+            step(i);
+        }
+        if start.elapsed().as_secs_f64() > 0.05 {
+            break;
+        }
+        calls *= 2;
+    }
+    let calls = calls * 6;
+    (0..5)
+        .map(|_| {
+            let start = Instant::now();
+            for i in 0..calls {
+                step(i);
+            }
+            start.elapsed().as_secs_f64() / calls as f64
+        })
+        .fold(f64::INFINITY, f64::min)
+}
 
 fn random(n: usize, rng: &mut Rng) -> Vec<f32> {
     (0..n).map(|_| rng.next_f32()).collect()
 }
 
-fn benches(c: &mut Criterion) {
-    let mut rng = Rng::new(1);
-    for (neurons, dim) in [(900usize, 12usize), (900, 24), (900, 36), (900, 60)] {
-        let w = random(neurons * dim, &mut rng);
-        let x = random(dim, &mut rng);
-        let mut out = vec![0.0; neurons];
-        c.bench_function(&format!("kernel/squared_distances_{neurons}x{dim}"), |b| {
-            b.iter(|| {
-                squared_distances(black_box(&w), black_box(&x), &mut out);
-                black_box(out[0])
-            })
-        });
-        let by_dim = by_dimension(&w, dim);
-        c.bench_function(&format!("kernel/squared_distances_by_dim_{neurons}x{dim}"), |b| {
-            b.iter(|| {
-                squared_distances_by_dim(black_box(&by_dim), black_box(&x), &mut out);
-                black_box(out[0])
-            })
-        });
-    }
+/// The neurons eq. 7 moves around a central winner at radius `rho` and rate `alpha`.
+fn moved_neurons(grid: Grid, dim: usize, alpha: f32, rho: f32) -> usize {
+    let (mut rows, mut cols) = (Vec::new(), Vec::new());
+    grid.neighbourhood(grid.neurons() / 2 + grid.cols / 2, rho, &mut rows, &mut cols);
+    let mut weights = vec![0.0; grid.neurons() * dim];
+    let mut moved = 0;
+    pull_towards_each(&mut weights, &vec![1.0; dim], alpha, &rows, &cols, |_, _| moved += 1);
+    moved
 }
 
-criterion_group! {
-    name = training;
-    config = Criterion::default().sample_size(20).measurement_time(std::time::Duration::from_secs(2));
-    targets = benches
+struct Row {
+    layer: &'static str,
+    multiply_adds: f64,
+    seconds: f64,
 }
-criterion_main!(training);
+
+fn main() {
+    // Criterion's harness flags (`--bench`) are accepted and ignored.
+    let mut rng = Rng::new(1);
+    let (alpha, rho) = (0.01f32, 1.0f32);
+
+    // The machine's rate: the distance kernel on weights that stay in L1.
+    let (l1_neurons, l1_dim) = (64, 48);
+    let (w, x) = (random(l1_neurons * l1_dim, &mut rng), random(l1_dim, &mut rng));
+    let mut out = vec![0.0; l1_neurons];
+    let kernel = seconds_per_step(|_| {
+        squared_distances(black_box(&w), black_box(&x), &mut out);
+        black_box(out[0]);
+    });
+    let rate = (l1_neurons * l1_dim) as f64 / kernel;
+    println!("machine rate: {:.2} multiply-adds per ns (distance kernel, {l1_neurons} x {l1_dim} weights in L1)", rate / 1e9);
+
+    let mut rows = Vec::new();
+
+    // Phase I of the SOM architecture: the first-layer SOM.
+    let grid = Grid::new(30, 30);
+    let mut first = Som::new(grid, 12, 1e6, 10.0, SomDistance::SquaredEuclidean, &mut rng).training();
+    let inputs: Vec<Vec<f32>> = (0..512).map(|_| random(12, &mut rng)).collect();
+    let seconds = seconds_per_step(|i| {
+        black_box(first.train_step(&inputs[i % inputs.len()], alpha, rho));
+    });
+    let moved = moved_neurons(grid, 12, alpha, rho);
+    rows.push(Row { layer: "first-layer SOM 30 x 30, 12 values (SOM architecture, phase I)", multiply_adds: (900 * 12 + moved * 12) as f64, seconds });
+
+    // Phase I of the A-SOM architecture: Table 1's A-SOM, trained briefly on synthetic actions
+    // so that its fed-back activity is as sparse as a trained map's.
+    let data = dataset(&SynthConfig { subjects: 2, repetitions: 1, ..Default::default() });
+    let mut config = PipelineConfig::default();
+    config.asom.epochs = 4;
+    config.som.epochs = 2;
+    let pipeline = config.fit(&data, 1, &mut |_| {}).expect("synthetic actions fit");
+    let mut asom = pipeline.asom().expect("A-SOM architecture").clone();
+    let frames: Vec<Vec<f32>> = data.sequences.iter().flat_map(|s| pipeline.preprocessor().encode(&s.sequence).expect("encodes")).collect();
+    let mut state = asom.start();
+    let seconds = seconds_per_step(|i| {
+        if i % 40 == 0 {
+            state.reset();
+        }
+        black_box(asom.train_step(&mut state, &frames[i % frames.len()], alpha, rho, 0.35));
+    });
+    // How many entries a step feeds back, over one pass of the frames.
+    let mut state = asom.start();
+    let mut entries = 0usize;
+    for (i, f) in frames.iter().enumerate() {
+        if i % 40 == 0 {
+            state.reset();
+        }
+        entries += state.feedback.len();
+        asom.train_step(&mut state, f, alpha, rho, 0.35);
+    }
+    let k = entries as f64 / frames.len() as f64;
+    println!("A-SOM: {k:.1} fed-back entries per training step");
+    rows.push(Row {
+        layer: "A-SOM 30 x 30, 12 native values + feedback (eqs. 2-8)",
+        multiply_adds: (900 * 12 + moved * 12) as f64 + 2.0 * k * 900.0,
+        seconds,
+    });
+
+    // Phase II: the SOM layer, one pass over its weights per step.
+    let grid = Grid::new(35, 35);
+    let mut layer = Som::new(grid, 278, 1e3, 10.0, SomDistance::SquaredEuclidean, &mut rng);
+    let vectors: Vec<Vec<f32>> = (0..213).map(|_| random(278, &mut rng)).collect();
+    let mut activity = vec![0.0; grid.neurons()];
+    let mut scratch = SomScratch::default();
+    let seconds = seconds_per_step(|i| {
+        black_box(layer.train_step_with_activity(&vectors[i % vectors.len()], alpha, rho, &mut scratch, &mut activity));
+    });
+    let moved = moved_neurons(grid, 278, alpha, rho);
+    rows.push(Row {
+        layer: "SOM layer 35 x 35, 278 values, with its activity (phase II)",
+        multiply_adds: (1225 * 278 + 2 * moved * 278) as f64,
+        seconds,
+    });
+
+    // Phase II: the output layer (eqs. 9-10 and the renormalisation).
+    let mut output = OutputLayer::new(8, 1225, &mut rng);
+    let activities: Vec<Vec<f32>> = (0..64).map(|_| random(1225, &mut rng)).collect();
+    let seconds = seconds_per_step(|i| output.train_step(&activities[i % activities.len()], i % 8, 0.35));
+    rows.push(Row { layer: "output layer, 8 classes x 1,225 inputs (phase II)", multiply_adds: (5 * 8 * 1225 + 1225) as f64, seconds });
+
+    println!("| layer, one training step | multiply-adds | us per step | us at the machine rate | ratio |");
+    println!("|---|---|---|---|---|");
+    for row in &rows {
+        let bound = row.multiply_adds / rate;
+        println!(
+            "| {} | {:.0} | {:.2} | {:.2} | {:.1} |",
+            row.layer,
+            row.multiply_adds,
+            row.seconds * 1e6,
+            bound * 1e6,
+            row.seconds / bound
+        );
+    }
+}

@@ -153,6 +153,29 @@ impl ByDimension {
         }
     }
 
+    /// Whether this map keeps a copy (its rows are short).
+    pub fn is_kept(&self) -> bool {
+        !self.by_dim.is_empty()
+    }
+
+    /// Eq. 7 on the copy alone ([`pull_towards_by_dim`]), for a training loop that writes the
+    /// rows back once at its end ([`ByDimension::rows`]).
+    pub fn pull_towards(&mut self, x: &[f32], alpha: f32, row_factor: &[f32], col_factor: &[f32], rates: &mut Vec<f32>) {
+        pull_towards_by_dim(&mut self.by_dim, x, alpha, row_factor, col_factor, rates);
+    }
+
+    /// The weights row-major again, `dim` values per neuron.
+    pub fn rows(&self, dim: usize) -> Vec<f32> {
+        let neurons = self.by_dim.len() / dim;
+        let mut rows = vec![0.0; self.by_dim.len()];
+        for (n, row) in rows.chunks_exact_mut(dim).enumerate() {
+            for (d, w) in row.iter_mut().enumerate() {
+                *w = self.by_dim[d * neurons + n];
+            }
+        }
+        rows
+    }
+
     /// Follows eq. 7's move of one neuron.
     pub fn moved(&mut self, neuron: usize, row: &[f32]) {
         if !self.by_dim.is_empty() {
@@ -191,9 +214,10 @@ pub fn squared_distances_by_dim(by_dim: &[f32], x: &[f32], out: &mut [f32]) {
     let (dim, neurons) = (x.len(), out.len());
     debug_assert_eq!(by_dim.len(), dim * neurons);
     let (chunks, whole) = (dim / 8, dim - dim % 8);
+    let xs: Vec<f32x8> = x.iter().map(|&v| f32x8::splat(v)).collect();
     let mut groups = out.chunks_exact_mut(8);
     for (g, z) in (&mut groups).enumerate() {
-        let at = |d: usize| lanes_from(by_dim, d * neurons + g * 8) - f32x8::splat(x[d]);
+        let at = |d: usize| lanes_from(by_dim, d * neurons + g * 8) - xs[d];
         let mut acc = [f32x8::ZERO; 8];
         for c in 0..chunks {
             for (k, a) in acc.iter_mut().enumerate() {
@@ -212,10 +236,19 @@ pub fn squared_distances_by_dim(by_dim: &[f32], x: &[f32], out: &mut [f32]) {
         }
         z.copy_from_slice(&(sum + tail).to_array());
     }
+    // The last few neurons one by one, in the same order.
     let first = neurons - groups.into_remainder().len();
-    for n in first..neurons {
-        let row: Vec<f32> = (0..dim).map(|d| by_dim[d * neurons + n]).collect();
-        out[n] = squared_distance(&row, x);
+    for (n, z) in out.iter_mut().enumerate().skip(first) {
+        let diff = |d: usize| by_dim[d * neurons + n] - x[d];
+        let mut acc = [0.0f32; 8];
+        for c in 0..chunks {
+            for (k, a) in acc.iter_mut().enumerate() {
+                let v = diff(c * 8 + k);
+                *a += v * v;
+            }
+        }
+        let tail: f32 = (whole..dim).map(|d| diff(d) * diff(d)).sum();
+        *z = acc.iter().sum::<f32>() + tail;
     }
 }
 
@@ -308,6 +341,51 @@ pub fn pull_towards_each(
                 *wi += rate * (xi - *wi);
             }
             moved(n, w);
+        }
+    }
+}
+
+/// [`pull_towards_each`] on dimension-major weights ([`by_dimension`]): the same rates, the same
+/// cut and the same formula for every neuron, so the same bits, but a grid row's neurons are
+/// neighbours in memory for each dimension, so a row's update runs eight neurons per vector.
+/// `rates` is scratch space.
+pub fn pull_towards_by_dim(by_dim: &mut [f32], x: &[f32], alpha: f32, row_factor: &[f32], col_factor: &[f32], rates: &mut Vec<f32>) {
+    const CUT: f32 = 1e-12;
+    let cols = col_factor.len();
+    let neurons = row_factor.len() * cols;
+    let col_max = col_factor.iter().copied().fold(0.0f32, f32::max);
+    for (r, &rf) in row_factor.iter().enumerate() {
+        let row_rate = alpha * rf;
+        if row_rate * col_max < CUT {
+            continue;
+        }
+        rates.clear();
+        rates.extend(col_factor.iter().map(|&cf| row_rate * cf));
+        // The span of columns that reach the cut; inside it a column below the cut keeps its
+        // weights (the select below), as `pull_towards_each` skips it.
+        let (Some(first), Some(last)) = (rates.iter().position(|&v| v >= CUT), rates.iter().rposition(|&v| v >= CUT)) else {
+            continue;
+        };
+        // Widened to whole vectors where the grid row allows: the columns it adds are below
+        // the cut, so the select keeps them.
+        let len = (last + 1 - first).next_multiple_of(8).min(cols);
+        let first = first.min(cols - len);
+        let span = &rates[first..first + len];
+        let whole = len - len % 8;
+        for (d, &xd) in x.iter().enumerate() {
+            let start = d * neurons + r * cols + first;
+            let weights = &mut by_dim[start..start + span.len()];
+            // Blended in registers and stored whole: a masked store is slow on some cores.
+            for (w, rate) in weights[..whole].chunks_exact_mut(8).zip(span.chunks_exact(8)) {
+                let (old, rate) = (lanes_from(w, 0), lanes_from(rate, 0));
+                let moved = old + rate * (f32x8::splat(xd) - old);
+                w.copy_from_slice(&rate.simd_lt(f32x8::splat(CUT)).select(old, moved).to_array());
+            }
+            for (w, &rate) in weights[whole..].iter_mut().zip(&span[whole..]) {
+                if rate >= CUT {
+                    *w += rate * (xd - *w);
+                }
+            }
         }
     }
 }
@@ -469,6 +547,23 @@ mod tests {
             assert_eq!(skipped.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), every.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
             let changed: Vec<usize> = (0..grid.neurons()).filter(|&n| start[n * 5..(n + 1) * 5] != every[n * 5..(n + 1) * 5]).collect();
             assert!(changed.iter().all(|n| moved.contains(n)), "every neuron that changed was reported (rho {rho})");
+        }
+    }
+
+    #[test]
+    fn eq_7_on_the_dimension_major_copy_is_the_same_bits() {
+        let mut rng = crate::rng::Rng::new(4);
+        let (mut r, mut c, mut rates) = (Vec::new(), Vec::new(), Vec::new());
+        let cases = [(30, 0, 30.0, 0.1), (30, 465, 1.0, 0.01), (30, 899, 3.0, 0.05), (30, 31, 0.4, 1e-5), (5, 12, 1.0, 0.01), (11, 120, 1.0, 0.01)];
+        for (side, winner, rho, alpha) in cases {
+            let grid = Grid::new(side, side);
+            grid.neighbourhood(winner, rho, &mut r, &mut c);
+            let (mut rows, x) = (random(grid.neurons() * 12, &mut rng), random(12, &mut rng));
+            let mut copy = ByDimension::of(&rows, 12);
+            pull_towards(&mut rows, &x, alpha, &r, &c);
+            copy.pull_towards(&x, alpha, &r, &c, &mut rates);
+            let bits = |v: &[f32]| v.iter().map(|w| w.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&copy.rows(12)), bits(&rows), "winner {winner}, rho {rho}");
         }
     }
 

@@ -395,20 +395,19 @@ impl PipelineConfig {
             Architecture::Som => {
                 // The baseline's first layer: eq. 2's squared distance on frames, Table 1's A-SOM column.
                 let grid = Grid::new(a.rows, a.cols);
-                let mut som = Som::new(grid, dim, a.sigma, a.s_exp, SomDistance::SquaredEuclidean, &mut init);
-                let mut scratch = SomScratch::default();
+                let mut som = Som::new(grid, dim, a.sigma, a.s_exp, SomDistance::SquaredEuclidean, &mut init).training();
                 for epoch in 0..a.epochs {
                     order_rng.shuffle(&mut order);
                     for &i in &order {
                         for x in &encoded[i] {
-                            som.train_step(x, rates.alpha.value(), rates.rho.value(), &mut scratch);
+                            som.train_step(x, rates.alpha.value(), rates.rho.value());
                             rates.tick(DecayEvery::Step);
                         }
                     }
                     rates.tick(DecayEvery::Epoch);
                     report(epoch);
                 }
-                FirstLayer::Som(som)
+                FirstLayer::Som(som.finish())
             }
         }
     }

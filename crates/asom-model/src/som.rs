@@ -116,9 +116,47 @@ impl Som {
         winner
     }
 
+    /// This map, ready for a loop of training steps ([`SomTraining`]).
+    pub fn training(self) -> SomTraining {
+        SomTraining { som: self, scratch: SomScratch::default(), rates: Vec::new() }
+    }
+
     /// Mean distance of each input to its nearest weight vector.
     pub fn quantization_error(&self, inputs: &[Vec<f32>]) -> f32 {
         crate::map::quantization_error(&self.weights, inputs)
+    }
+}
+
+/// A SOM in a loop of training steps. Rows short enough for [`ByDimension`] train on the
+/// dimension-major copy alone (eq. 2 and eq. 7 eight neurons per vector, the row-major
+/// weights written back once by [`SomTraining::finish`]); longer rows train as
+/// [`Som::train_step`] does. Either way the same bits as that many `train_step` calls.
+pub struct SomTraining {
+    som: Som,
+    scratch: SomScratch,
+    rates: Vec<f32>,
+}
+
+impl SomTraining {
+    /// One step of eq. 7; returns the winner.
+    pub fn train_step(&mut self, x: &[f32], alpha: f32, rho: f32) -> usize {
+        let som = &mut self.som;
+        if !som.by_dim.is_kept() {
+            return som.train_step(x, alpha, rho, &mut self.scratch);
+        }
+        let winner = som.winner(x, &mut self.scratch);
+        let s = &mut self.scratch;
+        som.grid.neighbourhood(winner, rho, &mut s.row_factor, &mut s.col_factor);
+        som.by_dim.pull_towards(x, alpha, &s.row_factor, &s.col_factor, &mut self.rates);
+        winner
+    }
+
+    /// The trained map.
+    pub fn finish(mut self) -> Som {
+        if self.som.by_dim.is_kept() {
+            self.som.weights = self.som.by_dim.rows(self.som.dim);
+        }
+        self.som
     }
 }
 
@@ -154,6 +192,22 @@ mod tests {
                 assert!(a1.iter().zip(&a2).all(|(a, b)| a.to_bits() == b.to_bits()), "{distance:?} step {step}");
             }
             assert_eq!(one_pass, two_pass);
+        }
+    }
+
+    #[test]
+    fn a_training_loop_is_the_bits_of_its_steps() {
+        for dim in [12, 20] {
+            let mut rng = Rng::new(2);
+            let mut stepped = Som::new(Grid::new(10, 12), dim, 1e6, 10.0, SomDistance::SquaredEuclidean, &mut rng);
+            let mut looped = stepped.clone().training();
+            let mut scratch = SomScratch::default();
+            for step in 0..300 {
+                let x: Vec<f32> = (0..dim).map(|_| rng.next_f32()).collect();
+                let (alpha, rho) = (0.1 * 0.99f32.powi(step), (10.0 * 0.98f32.powi(step)).max(1.0));
+                assert_eq!(looped.train_step(&x, alpha, rho), stepped.train_step(&x, alpha, rho, &mut scratch), "dim {dim} step {step}");
+            }
+            assert_eq!(looped.finish(), stepped, "dim {dim}");
         }
     }
 
