@@ -1,5 +1,11 @@
 //! What the A-SOM and the SOM layer share: the neuron grid, the contrast activity of eq. 3, the
 //! winner of eq. 6 and the Gaussian neighbourhood of eq. 7.
+//!
+//! The distance (eq. 2) and update (eq. 7) kernels are written for speed (eight-lane vectors,
+//! several rows or neurons side by side, a dimension-major copy for short rows), and every
+//! fast form computes each value with the same operations in the same order as the plain
+//! [`squared_distance`] and [`pull_towards`], so a model is the same bits whichever runs
+//! (tested here, and on whole models by `tests/fingerprint.rs`).
 
 use serde::{Deserialize, Serialize};
 use wide::f32x8;

@@ -56,3 +56,21 @@ fn readouts_trained_side_by_side_are_the_same_model() {
     let phase_two: Vec<(usize, usize)> = epochs_heard.into_iter().filter(|&(_, total)| total == 3 * config.som.epochs).collect();
     assert_eq!(phase_two, (1..=3 * config.som.epochs).map(|e| (e, 3 * config.som.epochs)).collect::<Vec<_>>(), "every epoch of every readout, counted once, in order");
 }
+
+#[test]
+fn every_shipped_pipeline_config_parses_and_validates() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    let mut checked = 0;
+    for entry in std::fs::read_dir(&dir).expect("configs/ exists") {
+        let path = entry.expect("a directory entry").path();
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_owned();
+        // segment-*.toml hold `[segment]` overrides for a trained model, not whole configs.
+        if !name.ends_with(".toml") || name.starts_with("segment-") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).expect("readable");
+        PipelineConfig::from_toml(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
+        checked += 1;
+    }
+    assert!(checked >= 6, "found only {checked} pipeline configs in {}", dir.display());
+}
