@@ -126,7 +126,8 @@ fn a_corrupt_model_file_is_refused_with_its_name() {
 #[test]
 fn reproduce_writes_results_for_every_run() {
     let dir = tempfile::tempdir().unwrap();
-    let config = write(dir.path(), "small.toml", SMALL);
+    // With readouts beyond the paper's, which the validation folds are fitted without.
+    let config = write(dir.path(), "small.toml", &format!("{SMALL}simulated_readouts = [0.3]\nprefix_readouts = [0.2]\n"));
     let out = dir.path().join("rep");
     let o = asom(&[
         "reproduce", "--datasets", "synthetic", "--seeds", "1,2", "--folds", "2", "--protocols", "paper,cross-subject",
@@ -147,7 +148,20 @@ fn reproduce_writes_results_for_every_run() {
     }
     // Every fitted model is checkpointed; --resume fits nothing again and reports the same runs.
     let checkpoints = std::fs::read_to_string(out.join("progress.jsonl")).unwrap();
-    assert_eq!(checkpoints.lines().count(), 2 * 2 * 2 + 2 * 2 * 3, "2 folds or 3 subjects per run");
+    // Paper runs: 2 validation folds (the paper's readout alone) and the chosen one fitted
+    // again whole for the test; cross-subject runs: 3 subjects.
+    assert_eq!(checkpoints.lines().count(), 2 * 2 * 2 + 2 * 2 + 2 * 2 * 3, "2 folds + the chosen one, or 3 subjects per run");
+    let lines: Vec<serde_json::Value> = checkpoints.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let refits: Vec<&serde_json::Value> = lines.iter().filter(|c| c["key"].as_str().unwrap().ends_with("/test")).collect();
+    assert_eq!(refits.len(), 2 * 2, "one refit per paper run");
+    for refit in refits {
+        // The whole model reads its validation fold as the fold's model with the paper's readout
+        // alone did: the readouts it adds change nothing else.
+        let fold_key = refit["key"].as_str().unwrap().trim_end_matches("/test");
+        let fold = lines.iter().find(|c| c["key"] == fold_key).expect("the chosen fold's checkpoint");
+        assert_eq!(refit["result"]["validation_accuracy"], fold["result"]["validation_accuracy"], "{fold_key}");
+        assert!(fold["result"]["decisions"].as_array().unwrap().is_empty() && !refit["result"]["decisions"].as_array().unwrap().is_empty());
+    }
     let again = asom(&[
         "reproduce", "--datasets", "synthetic", "--seeds", "1,2", "--folds", "2", "--protocols", "paper,cross-subject",
         "--subjects", "3", "--repetitions", "2", "--config", &config, "--out-dir", out.to_str().unwrap(), "--resume", "-v",

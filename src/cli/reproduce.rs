@@ -19,7 +19,9 @@ pub const REPRODUCE_FLORENCE_CONFIG: &str = include_str!("../../configs/reproduc
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum ProtocolArg {
-    /// 25 % stratified test set, 10 folds of the rest, the best model on validation tested once.
+    /// 25 % stratified test set, 10 folds of the rest, the best model on validation tested once
+    /// (the folds are fitted with the paper's readout alone, which is what chooses; the chosen
+    /// one is fitted again whole, the same model, for the test).
     Paper,
     /// MSR: odd subjects train, even test. Florence: leave one actor out.
     CrossSubject,

@@ -3,8 +3,10 @@
 //!
 //! [`run`] goes in named phases: [`plan_jobs`] (every model to fit), [`Checkpoints`] (each
 //! fitted model's decisions as one JSON line, so an interrupted reproduction resumes),
-//! [`fit_jobs`], [`aggregate`] (the chosen fold, or the pooled held-out subjects, per run),
-//! the figures, and the report (`results.json`, `results.md`).
+//! [`fit_jobs`] (the paper protocol's validation folds with the paper's readout alone, since
+//! that alone chooses the fold, and every cross-subject model whole), the chosen folds fitted
+//! again whole for the test, [`aggregate`] (the chosen fold, or the pooled held-out subjects,
+//! per run), the figures, and the report (`results.json`, `results.md`).
 
 use std::collections::HashMap;
 use std::io::Write as _;
@@ -14,7 +16,7 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 use asom_data::protocol::{self, Split};
-use asom_model::config::Architecture;
+use asom_model::config::{Architecture, SomConfig};
 use asom_model::metrics::Evaluation;
 use asom_model::{Dataset, PipelineConfig};
 use serde::{Deserialize, Serialize};
@@ -80,6 +82,7 @@ pub struct PlannedRun {
 
 /// A model to fit: `split.train` trains it; under the paper protocol `split.test` is its
 /// validation fold, otherwise its test set; `test` is what it is scored on.
+#[derive(Clone)]
 pub struct Job {
     pub run: usize,
     pub fold: usize,
@@ -87,6 +90,20 @@ pub struct Job {
     pub seed: u64,
     pub split: Split,
     pub test: Vec<usize>,
+    pub role: Role,
+}
+
+/// What a model is fitted for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    /// A paper-protocol validation fold: only its validation accuracy is needed (to choose
+    /// the fold), and that reads the paper's readout alone, so it is fitted without the
+    /// simulated and prefix readouts. Every readout draws its own seeded weights, so the
+    /// paper's readout, and the accuracy, are what the whole model would give.
+    Validation,
+    /// Scored on the test sequences at every share: every cross-subject model, and the
+    /// paper protocol's chosen fold, fitted again whole.
+    Scored,
 }
 
 /// (true, predicted) labels of the test sequences, one list per percentage.
@@ -131,11 +148,18 @@ pub fn run(plan: &Plan, progress: &(dyn Fn(Event) + Sync)) -> Result<Outcome> {
     let mut checkpoints = Checkpoints::open(&plan.out_dir.join("progress.jsonl"), plan.resume)?;
     let mut done = std::mem::take(&mut checkpoints.done);
     let todo: Vec<&Job> = jobs.iter().filter(|j| !done.contains_key(&keys.of(j))).collect();
-    info!(runs = runs.len(), models = jobs.len(), resumed = jobs.len() - todo.len(), "reproduction planned");
-    progress(Event::Planned { runs: runs.len(), models: todo.len(), resumed: jobs.len() - todo.len() });
+    let paper_runs = runs.iter().filter(|r| r.protocol == Protocol::Paper).count();
+    info!(runs = runs.len(), models = jobs.len() + paper_runs, resumed = jobs.len() - todo.len(), "reproduction planned");
+    progress(Event::Planned { runs: runs.len(), models: todo.len() + paper_runs, resumed: jobs.len() - todo.len() });
+    let validation_models = todo.len();
+    done.extend(fit_jobs(plan, &runs, &todo, &keys, &checkpoints, progress)?);
+    // The paper protocol's chosen folds, fitted again whole for the test.
+    let tests = chosen_fold_jobs(&runs, &jobs, &keys, &done);
+    let todo: Vec<&Job> = tests.iter().filter(|j| !done.contains_key(&keys.of(j))).collect();
+    progress(Event::Planned { runs: runs.len(), models: validation_models + todo.len(), resumed: jobs.len() - validation_models });
     done.extend(fit_jobs(plan, &runs, &todo, &keys, &checkpoints, progress)?);
 
-    let results = aggregate(plan, &runs, &jobs, &keys, &done);
+    let results = aggregate(plan, &runs, &jobs, &tests, &keys, &done);
     let figures = if plan.figures { figures(plan, &jobs, &runs, &results, progress) } else { Vec::new() };
     let report = Report {
         command: plan.command.clone(),
@@ -165,11 +189,11 @@ pub fn plan_jobs(plan: &Plan) -> (Vec<PlannedRun>, Vec<Job>) {
                     let (test_split, fits) = splits(data, protocol, plan.folds, seed);
                     let run = runs.len();
                     for (fold, split) in fits.iter().enumerate() {
-                        let test = match protocol {
-                            Protocol::Paper => test_split.test.clone(),
-                            Protocol::CrossSubject => split.test.clone(),
+                        let (test, role) = match protocol {
+                            Protocol::Paper => (test_split.test.clone(), Role::Validation),
+                            Protocol::CrossSubject => (split.test.clone(), Role::Scored),
                         };
-                        jobs.push(Job { run, fold, config: config.clone(), seed, split: split.clone(), test });
+                        jobs.push(Job { run, fold, config: config.clone(), seed, split: split.clone(), test, role });
                     }
                     runs.push(PlannedRun { dataset: d, protocol, architecture, seed, fits });
                 }
@@ -222,7 +246,11 @@ impl<'a> JobKeys<'a> {
     fn of(&self, job: &Job) -> String {
         let run = &self.runs[job.run];
         let arch = architecture_name(run.architecture);
-        format!("{}/{}/{:?}/{arch}/{}/{}", self.config_ids[run.dataset], self.names[run.dataset], run.protocol, run.seed, job.fold)
+        let key = format!("{}/{}/{:?}/{arch}/{}/{}", self.config_ids[run.dataset], self.names[run.dataset], run.protocol, run.seed, job.fold);
+        match (run.protocol, job.role) {
+            (Protocol::Paper, Role::Scored) => format!("{key}/test"),
+            _ => key,
+        }
     }
 }
 
@@ -302,13 +330,20 @@ pub fn fit_jobs(
 /// the model chosen on validation is reported.
 fn fit_and_score(job: &Job, run: &PlannedRun, data: &Dataset) -> Result<JobResult> {
     let fit_started = Instant::now();
-    let model = job.config.fit(&data.subset(&job.split.train), job.seed, &mut |_| {}).map_err(ExperimentError::model(format!("fitting on {}", data.name)))?;
+    let config = match job.role {
+        Role::Validation => PipelineConfig { som: SomConfig { simulated_readouts: Vec::new(), prefix_readouts: Vec::new(), ..job.config.som.clone() }, ..job.config.clone() },
+        Role::Scored => job.config.clone(),
+    };
+    let model = config.fit(&data.subset(&job.split.train), job.seed, &mut |_| {}).map_err(ExperimentError::model(format!("fitting on {}", data.name)))?;
     let fit_seconds = fit_started.elapsed().as_secs_f64();
     let scoring = || format!("scoring a model of {}", data.name);
     let validation_accuracy = match run.protocol {
         Protocol::Paper => Some(model.evaluate(&data.subset(&job.split.test).sequences, 0.0).map_err(ExperimentError::model(scoring()))?.accuracy),
         Protocol::CrossSubject => None,
     };
+    if job.role == Role::Validation {
+        return Ok(JobResult { validation_accuracy, decisions: Vec::new(), prefix_decisions: Vec::new(), fit_seconds });
+    }
     let test = data.subset(&job.test);
     let decisions = percents(run.architecture)
         .iter()
@@ -325,26 +360,45 @@ fn fit_and_score(job: &Job, run: &PlannedRun, data: &Dataset) -> Result<JobResul
     Ok(JobResult { validation_accuracy, decisions, prefix_decisions, fit_seconds })
 }
 
+/// The fold of a paper-protocol run with the best validation accuracy (the first of equals).
+fn best_fold(parts: &[&JobResult]) -> usize {
+    let accuracy = |i: usize| parts[i].validation_accuracy.unwrap_or(0.0);
+    (0..parts.len()).fold(0, |b, i| if accuracy(i) > accuracy(b) { i } else { b })
+}
+
+/// For every paper-protocol run, its chosen fold to fit again whole and score on the test
+/// set; none where the fold's own checkpoint already holds test decisions (one written when
+/// every fold was fitted whole).
+fn chosen_fold_jobs(runs: &[PlannedRun], jobs: &[Job], keys: &JobKeys<'_>, done: &HashMap<String, JobResult>) -> Vec<Job> {
+    (0..runs.len())
+        .filter(|&r| runs[r].protocol == Protocol::Paper)
+        .filter_map(|r| {
+            let folds: Vec<&Job> = jobs.iter().filter(|j| j.run == r).collect();
+            let parts: Vec<&JobResult> = folds.iter().map(|j| &done[&keys.of(j)]).collect();
+            let best = best_fold(&parts);
+            parts[best].decisions.is_empty().then(|| Job { role: Role::Scored, ..folds[best].clone() })
+        })
+        .collect()
+}
+
 /// Each run's test evaluations: under the paper protocol the best model on validation (the
 /// first of equals) is tested once; cross-subject, each split's model scores its own held-out
 /// subjects and the decisions are pooled.
-pub fn aggregate(plan: &Plan, runs: &[PlannedRun], jobs: &[Job], keys: &JobKeys<'_>, done: &HashMap<String, JobResult>) -> Vec<Run> {
+pub fn aggregate(plan: &Plan, runs: &[PlannedRun], jobs: &[Job], tests: &[Job], keys: &JobKeys<'_>, done: &HashMap<String, JobResult>) -> Vec<Run> {
     let mut results = Vec::new();
     for (run_index, run) in runs.iter().enumerate() {
         let data = &plan.datasets[run.dataset].0;
         let parts: Vec<&JobResult> = jobs.iter().filter(|j| j.run == run_index).map(|j| &done[&keys.of(j)]).collect();
-        let fit_seconds = parts.iter().map(|p| p.fit_seconds).sum();
+        let refit = tests.iter().find(|j| j.run == run_index).map(|j| &done[&keys.of(j)]);
+        let fit_seconds = parts.iter().chain(refit.iter()).map(|p| p.fit_seconds).sum();
         let percents = percents(run.architecture);
         let chosen = match run.protocol {
-            Protocol::Paper => {
-                let accuracy = |i: usize| parts[i].validation_accuracy.unwrap_or(0.0);
-                Some((0..parts.len()).fold(0, |b, i| if accuracy(i) > accuracy(b) { i } else { b }))
-            }
+            Protocol::Paper => Some(best_fold(&parts)),
             Protocol::CrossSubject => None,
         };
         let evaluations = |of: fn(&JobResult) -> &Decisions, percents: &[u32]| -> Vec<Evaluation> {
             let pooled: Decisions = match chosen {
-                Some(best) => of(parts[best]).clone(),
+                Some(best) => of(refit.unwrap_or(parts[best])).clone(),
                 None => (0..of(parts[0]).len()).map(|k| parts.iter().flat_map(|p| of(p)[k].iter().copied()).collect()).collect(),
             };
             pooled.iter().zip(percents).map(|(decisions, &p)| Evaluation::from_decisions(&data.class_names, decisions, p as f32 / 100.0)).collect()
