@@ -12,7 +12,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::{AsomConfig, ExternalActivity, Recurrence, SimulationMode, TrainingWinner};
-use crate::map::{argmax, contrast_activity, pull_towards_each, ByDimension, Grid};
+use crate::map::{argmax, contrast_activity, pull_towards_each, ByDimension, Grid, Neighbourhood};
 use crate::rng::Rng;
 
 /// The sparse total activity of the previous step: the external input x^e(t).
@@ -96,8 +96,7 @@ pub struct AsomState {
     /// Y of the last step (eq. 5).
     pub total: Vec<f32>,
     distances: Vec<f32>,
-    row_factor: Vec<f32>,
-    col_factor: Vec<f32>,
+    neighbourhood: Neighbourhood,
     delta: Vec<f32>,
     /// The native input of the zero-padding simulation.
     zero_input: Vec<f32>,
@@ -237,8 +236,7 @@ impl Asom {
             external: vec![0.0; n],
             total: vec![0.0; n],
             distances: vec![0.0; n],
-            row_factor: Vec::with_capacity(self.grid.rows),
-            col_factor: Vec::with_capacity(self.grid.cols),
+            neighbourhood: Neighbourhood::default(),
             delta: vec![0.0; n],
             zero_input: vec![0.0; self.native_dim],
             previous_winner: None,
@@ -349,9 +347,9 @@ impl Asom {
             TrainingWinner::Total => argmax(&state.total),
         };
         // Eq. 7.
-        self.grid.neighbourhood(winner, rho, &mut state.row_factor, &mut state.col_factor);
-        let by_dim = &mut self.native_by_dim;
-        pull_towards_each(&mut self.native_weights, native_input, alpha, &state.row_factor, &state.col_factor, |n, w| by_dim.moved(n, w));
+        self.grid.neighbourhood_into(winner, rho, &mut state.neighbourhood);
+        let (by_dim, g) = (&mut self.native_by_dim, &state.neighbourhood);
+        pull_towards_each(&mut self.native_weights, native_input, alpha, &g.rows, &g.cols, |n, w| by_dim.moved(n, w));
         let moved = state.previous_winner.replace(winner) != Some(winner);
         if moved || self.recurrence == Recurrence::EveryFrame {
             self.learn_external(state, beta);

@@ -44,6 +44,35 @@ impl Grid {
     }
 }
 
+/// Eq. 7's Gaussian around a winner as a row and a column factor ([`Grid::neighbourhood`]),
+/// remembering the factor of each grid offset for the last radius: training keeps rho at
+/// its floor for most of its steps, and then a step needs no exponential at all.
+#[derive(Clone, Debug, Default)]
+pub struct Neighbourhood {
+    pub rows: Vec<f32>,
+    pub cols: Vec<f32>,
+    rho_bits: Option<u32>,
+    by_offset: Vec<f32>,
+}
+
+impl Grid {
+    /// [`Grid::neighbourhood`] into `n`, the same bits: a factor is `exp(k^2 inv)` for the
+    /// integer offset k, whichever row or column it is computed for.
+    pub fn neighbourhood_into(&self, winner: usize, rho: f32, n: &mut Neighbourhood) {
+        if n.rho_bits != Some(rho.to_bits()) {
+            let inv = -1.0 / (2.0 * rho * rho);
+            n.by_offset.clear();
+            n.by_offset.extend((0..self.rows.max(self.cols)).map(|k| ((k as f32).powi(2) * inv).exp()));
+            n.rho_bits = Some(rho.to_bits());
+        }
+        let (wr, wc) = (winner / self.cols, winner % self.cols);
+        n.rows.clear();
+        n.rows.extend((0..self.rows).map(|r| n.by_offset[r.abs_diff(wr)]));
+        n.cols.clear();
+        n.cols.extend((0..self.cols).map(|c| n.by_offset[c.abs_diff(wc)]));
+    }
+}
+
 /// Eq. 3: `y = z_e^s / max_k z_e^s` with `z_e = exp(-z / sigma)`.
 ///
 /// Computed as `exp(-s (z - z_min) / sigma)`, which is the same value without the underflow of
@@ -474,6 +503,18 @@ mod tests {
             let d2 = (x - 1.0).powi(2) + (y - 1.0).powi(2);
             let expected = (-d2 / (2.0 * 1.5 * 1.5)).exp();
             assert!((r[n / 4] * c[n % 4] - expected).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn the_remembered_neighbourhood_is_the_bits_of_the_computed_one() {
+        let mut remembered = Neighbourhood::default();
+        for (grid, winner, rho) in [(Grid::new(30, 30), 465, 30.0), (Grid::new(30, 30), 0, 1.0), (Grid::new(30, 30), 899, 1.0), (Grid::new(7, 35), 100, 2.5)] {
+            let (mut r, mut c) = (Vec::new(), Vec::new());
+            grid.neighbourhood(winner, rho, &mut r, &mut c);
+            grid.neighbourhood_into(winner, rho, &mut remembered);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!((bits(&remembered.rows), bits(&remembered.cols)), (bits(&r), bits(&c)), "winner {winner}, rho {rho}");
         }
     }
 

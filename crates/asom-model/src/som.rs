@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::SomDistance;
-use crate::map::{argmin, contrast_activity, pull_towards_each, squared_distance, ByDimension, Grid};
+use crate::map::{argmin, contrast_activity, pull_towards_each, squared_distance, ByDimension, Grid, Neighbourhood};
 use crate::rng::Rng;
 
 /// A SOM's weights and the settings its activity depends on.
@@ -25,8 +25,7 @@ pub struct Som {
 #[derive(Clone, Debug, Default)]
 pub struct SomScratch {
     net_input: Vec<f32>,
-    row_factor: Vec<f32>,
-    col_factor: Vec<f32>,
+    neighbourhood: Neighbourhood,
 }
 
 impl Som {
@@ -91,9 +90,9 @@ impl Som {
     /// One step of eq. 7; returns the winner.
     pub fn train_step(&mut self, x: &[f32], alpha: f32, rho: f32, scratch: &mut SomScratch) -> usize {
         let winner = self.winner(x, scratch);
-        self.grid.neighbourhood(winner, rho, &mut scratch.row_factor, &mut scratch.col_factor);
-        let by_dim = &mut self.by_dim;
-        pull_towards_each(&mut self.weights, x, alpha, &scratch.row_factor, &scratch.col_factor, |n, w| by_dim.moved(n, w));
+        self.grid.neighbourhood_into(winner, rho, &mut scratch.neighbourhood);
+        let (by_dim, g) = (&mut self.by_dim, &scratch.neighbourhood);
+        pull_towards_each(&mut self.weights, x, alpha, &g.rows, &g.cols, |n, w| by_dim.moved(n, w));
         winner
     }
 
@@ -105,9 +104,9 @@ impl Som {
         self.net_input(x, &mut scratch.net_input);
         let winner = argmin(&scratch.net_input);
         let (net_input, euclidean) = (&mut scratch.net_input, self.distance == SomDistance::Euclidean);
-        self.grid.neighbourhood(winner, rho, &mut scratch.row_factor, &mut scratch.col_factor);
-        let by_dim = &mut self.by_dim;
-        pull_towards_each(&mut self.weights, x, alpha, &scratch.row_factor, &scratch.col_factor, |n, w| {
+        self.grid.neighbourhood_into(winner, rho, &mut scratch.neighbourhood);
+        let (by_dim, g) = (&mut self.by_dim, &scratch.neighbourhood);
+        pull_towards_each(&mut self.weights, x, alpha, &g.rows, &g.cols, |n, w| {
             by_dim.moved(n, w);
             let z = squared_distance(w, x);
             net_input[n] = if euclidean { z.sqrt() } else { z };
@@ -146,8 +145,8 @@ impl SomTraining {
         }
         let winner = som.winner(x, &mut self.scratch);
         let s = &mut self.scratch;
-        som.grid.neighbourhood(winner, rho, &mut s.row_factor, &mut s.col_factor);
-        som.by_dim.pull_towards(x, alpha, &s.row_factor, &s.col_factor, &mut self.rates);
+        som.grid.neighbourhood_into(winner, rho, &mut s.neighbourhood);
+        som.by_dim.pull_towards(x, alpha, &s.neighbourhood.rows, &s.neighbourhood.cols, &mut self.rates);
         winner
     }
 
