@@ -4,8 +4,9 @@
 //! The distance (eq. 2) and update (eq. 7) kernels are written for speed (eight-lane vectors,
 //! several rows or neurons side by side, a dimension-major copy for short rows), and every
 //! fast form computes each value with the same operations in the same order as the plain
-//! [`squared_distance`] and [`pull_towards`], so a model is the same bits whichever runs
-//! (tested here, and on whole models by `tests/fingerprint.rs`).
+//! [`squared_distance`], [`Grid::neighbourhood`] and eq. 7 applied neuron by neuron, so a model
+//! is the same bits whichever runs (tested here, and on whole models by
+//! `tests/fingerprint.rs`).
 
 use serde::{Deserialize, Serialize};
 use wide::f32x8;
@@ -33,7 +34,8 @@ impl Grid {
 
     /// Fills `factors` with the neighbourhood `G_ijw = exp(-||d_w - d_ij||^2 / (2 rho^2))` of
     /// eq. 7. The Gaussian of a squared grid distance separates into a row and a column factor,
-    /// so 30 + 30 exponentials replace 900.
+    /// so 30 + 30 exponentials replace 900. The plain formula; training steps use
+    /// [`Grid::neighbourhood_into`], which gives the same bits without recomputing them.
     pub fn neighbourhood(&self, winner: usize, rho: f32, row_factor: &mut Vec<f32>, col_factor: &mut Vec<f32>) {
         let (wr, wc) = ((winner / self.cols) as f32, (winner % self.cols) as f32);
         let inv = -1.0 / (2.0 * rho * rho);
@@ -168,6 +170,8 @@ fn squared_distances_of_four(rows: &[f32], x: &[f32]) -> [f32; 4] {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ByDimension {
     by_dim: Vec<f32>,
+    /// Neurons per dimension (0 without a copy).
+    neurons: usize,
 }
 
 impl ByDimension {
@@ -175,8 +179,10 @@ impl ByDimension {
 
     /// The copy for `weights` (row-major, `dim` values per neuron), or none for long rows.
     pub fn of(weights: &[f32], dim: usize) -> Self {
-        let by_dim = if dim > 0 && dim < Self::SHORTER_THAN { by_dimension(weights, dim) } else { Vec::new() };
-        ByDimension { by_dim }
+        if dim == 0 || dim >= Self::SHORTER_THAN {
+            return ByDimension::default();
+        }
+        ByDimension { by_dim: by_dimension(weights, dim), neurons: weights.len() / dim }
     }
 
     /// Eq. 2 for every neuron, from whichever layout is faster; the same bits either way.
@@ -199,23 +205,16 @@ impl ByDimension {
         pull_towards_by_dim(&mut self.by_dim, x, alpha, row_factor, col_factor, rates);
     }
 
-    /// The weights row-major again, `dim` values per neuron.
-    pub fn rows(&self, dim: usize) -> Vec<f32> {
-        let neurons = self.by_dim.len() / dim;
-        let mut rows = vec![0.0; self.by_dim.len()];
-        for (n, row) in rows.chunks_exact_mut(dim).enumerate() {
-            for (d, w) in row.iter_mut().enumerate() {
-                *w = self.by_dim[d * neurons + n];
-            }
-        }
-        rows
+    /// The weights row-major again: the copy is a `dim` x `neurons` matrix, so turning it
+    /// dimension-major once more gives the rows back.
+    pub fn rows(&self) -> Vec<f32> {
+        by_dimension(&self.by_dim, self.neurons)
     }
 
     /// Follows eq. 7's move of one neuron.
     pub fn moved(&mut self, neuron: usize, row: &[f32]) {
         if !self.by_dim.is_empty() {
-            let neurons = self.by_dim.len() / row.len();
-            set_by_dimension(&mut self.by_dim, neurons, neuron, row);
+            set_by_dimension(&mut self.by_dim, self.neurons, neuron, row);
         }
     }
 }
@@ -337,8 +336,12 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
     acc.iter().sum::<f32>() + tail
 }
 
-/// Eq. 7 for a whole weight matrix: `w += alpha G (x - w)`, skipping neurons whose update
-/// would be below f32 resolution anyway.
+/// Eq. 7 leaves a neuron alone when its rate `alpha G` is below this: its update would be
+/// below f32 resolution anyway.
+const RATE_CUT: f32 = 1e-12;
+
+/// Eq. 7 for a whole weight matrix: `w += alpha G (x - w)`, skipping neurons whose rate is
+/// below [`RATE_CUT`].
 pub fn pull_towards(weights: &mut [f32], x: &[f32], alpha: f32, row_factor: &[f32], col_factor: &[f32]) {
     pull_towards_each(weights, x, alpha, row_factor, col_factor, |_, _| {});
 }
@@ -355,19 +358,18 @@ pub fn pull_towards_each(
     col_factor: &[f32],
     mut moved: impl FnMut(usize, &[f32]),
 ) {
-    const CUT: f32 = 1e-12;
     let dim = x.len();
     let cols = col_factor.len();
     let col_max = col_factor.iter().copied().fold(0.0f32, f32::max);
     for (r, &rf) in row_factor.iter().enumerate() {
         let row_rate = alpha * rf;
         // Rounding is monotone, so no rate of this row reaches row_rate * col_max.
-        if row_rate * col_max < CUT {
+        if row_rate * col_max < RATE_CUT {
             continue;
         }
         for (c, &cf) in col_factor.iter().enumerate() {
             let rate = row_rate * cf;
-            if rate < CUT {
+            if rate < RATE_CUT {
                 continue;
             }
             let n = r * cols + c;
@@ -385,20 +387,19 @@ pub fn pull_towards_each(
 /// neighbours in memory for each dimension, so a row's update runs eight neurons per vector.
 /// `rates` is scratch space.
 pub fn pull_towards_by_dim(by_dim: &mut [f32], x: &[f32], alpha: f32, row_factor: &[f32], col_factor: &[f32], rates: &mut Vec<f32>) {
-    const CUT: f32 = 1e-12;
     let cols = col_factor.len();
     let neurons = row_factor.len() * cols;
     let col_max = col_factor.iter().copied().fold(0.0f32, f32::max);
     for (r, &rf) in row_factor.iter().enumerate() {
         let row_rate = alpha * rf;
-        if row_rate * col_max < CUT {
+        if row_rate * col_max < RATE_CUT {
             continue;
         }
         rates.clear();
         rates.extend(col_factor.iter().map(|&cf| row_rate * cf));
         // The span of columns that reach the cut; inside it a column below the cut keeps its
         // weights (the select below), as `pull_towards_each` skips it.
-        let (Some(first), Some(last)) = (rates.iter().position(|&v| v >= CUT), rates.iter().rposition(|&v| v >= CUT)) else {
+        let (Some(first), Some(last)) = (rates.iter().position(|&v| v >= RATE_CUT), rates.iter().rposition(|&v| v >= RATE_CUT)) else {
             continue;
         };
         // Widened to whole vectors where the grid row allows: the columns it adds are below
@@ -414,10 +415,10 @@ pub fn pull_towards_by_dim(by_dim: &mut [f32], x: &[f32], alpha: f32, row_factor
             for (w, rate) in weights[..whole].chunks_exact_mut(8).zip(span.chunks_exact(8)) {
                 let (old, rate) = (lanes_from(w, 0), lanes_from(rate, 0));
                 let moved = old + rate * (f32x8::splat(xd) - old);
-                w.copy_from_slice(&rate.simd_lt(f32x8::splat(CUT)).select(old, moved).to_array());
+                w.copy_from_slice(&rate.simd_lt(f32x8::splat(RATE_CUT)).select(old, moved).to_array());
             }
             for (w, &rate) in weights[whole..].iter_mut().zip(&span[whole..]) {
-                if rate >= CUT {
+                if rate >= RATE_CUT {
                     *w += rate * (xd - *w);
                 }
             }
@@ -610,7 +611,7 @@ mod tests {
             pull_towards(&mut rows, &x, alpha, &r, &c);
             copy.pull_towards(&x, alpha, &r, &c, &mut rates);
             let bits = |v: &[f32]| v.iter().map(|w| w.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&copy.rows(12)), bits(&rows), "winner {winner}, rho {rho}");
+            assert_eq!(bits(&copy.rows()), bits(&rows), "winner {winner}, rho {rho}");
         }
     }
 

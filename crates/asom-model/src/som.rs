@@ -153,7 +153,7 @@ impl SomTraining {
     /// The trained map.
     pub fn finish(mut self) -> Som {
         if self.som.by_dim.is_kept() {
-            self.som.weights = self.som.by_dim.rows(self.som.dim);
+            self.som.weights = self.som.by_dim.rows();
         }
         self.som
     }
