@@ -41,6 +41,8 @@ enum Command {
     Info(cli::train::InfoArgs),
     /// Print the default pipeline config (the paper's Table 1) as TOML.
     Config,
+    /// List the joint layouts (sensors) and show a layout's joint order.
+    Layouts(cli::layouts::LayoutsArgs),
     /// Run the recognizer daemon (frames in over iceoryx2 / Zenoh, predictions out over Zenoh).
     Recognizer(asom_recognizer::RecognizerArgs),
     /// Run the capture-ingest process (replay, synthetic streams or JSON Lines on stdin).
@@ -68,6 +70,15 @@ fn main() -> ExitCode {
         }
     };
     let cli = Cli::parse_from(args);
+    // The commands that only print (into `| head`, say) end quietly when the reader goes,
+    // as other Unix tools do; the rest keep Rust's default (EPIPE is an error to report),
+    // since a signal would also kill them for a closed network socket.
+    if matches!(cli.command, Command::Info(_) | Command::Config | Command::Layouts(_) | Command::Eval(_) | Command::Streams(_)) {
+        // SAFETY: resetting a signal's disposition to the default before any thread starts.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        }
+    }
     // The daemons say what they are doing at info; the offline commands only warn.
     let daemon = matches!(cli.command, Command::Recognizer(_) | Command::Ingest(_) | Command::Router(_) | Command::Dashboard(_));
     let level = match cli.verbose {
@@ -93,6 +104,7 @@ fn main() -> ExitCode {
         Command::Loadtest(args) => cli::loadtest::run(args),
         Command::Router(args) => cli::router::run(args),
         Command::Dashboard(args) => asom_dashboard::run(args.clone()),
+        Command::Layouts(args) => cli::layouts::run(args),
         Command::Config => {
             print!("{}", asom_model::PipelineConfig::default().to_toml());
             Ok(())

@@ -240,3 +240,95 @@ fn a_settings_file_sets_flags_and_later_flags_override_it() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("bad.toml"), "{}", stderr(&o));
 }
+
+/// Recordings of `subjects` synthetic performers (Kinect v1), as the generic JSON Lines format.
+fn synthetic_recordings(subjects: u32) -> String {
+    let data = asom_data::synth::dataset(&asom_data::synth::SynthConfig { subjects, repetitions: 1, ..Default::default() });
+    let mut lines = String::new();
+    for s in &data.sequences {
+        for frame in &s.sequence.frames {
+            let joints: Vec<[f32; 3]> = frame.iter().map(|p| p.to_array()).collect();
+            let line = serde_json::json!({"sequence": s.sequence.id, "label": data.class_names[s.label], "subject": s.subject, "layout": "kinect-v1", "joints": joints});
+            lines.push_str(&format!("{line}\n"));
+        }
+    }
+    lines
+}
+
+#[test]
+fn the_wire_format_page_holds_every_builtin_layouts_joint_order() {
+    let o = asom(&["layouts", "--markdown"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let page = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/wire-format.md")).unwrap();
+    assert!(page.contains(&stdout(&o)), "docs/wire-format.md lacks the output of `asom layouts --markdown`: paste it in");
+    let list = stdout(&asom(&["layouts"]));
+    for name in ["kinect-v1 ", "kinect-v1-sdk", "kinect-v2", "azure-kinect", "mediapipe-pose", "florence"] {
+        assert!(list.contains(name), "{list}");
+    }
+}
+
+#[test]
+fn python_derives_a_layout_files_id_as_asom_does() {
+    if Command::new("python3").arg("--version").output().is_err() {
+        assert!(std::env::var_os("ASOM_REQUIRE_PYTHON").is_none(), "ASOM_REQUIRE_PYTHON is set but there is no python3");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let text = asom_model::layout::builtin_files().find(|(f, _)| *f == "florence.toml").unwrap().1;
+    let file = write(dir.path(), "mine.toml", &text.replace("id = 5\n", "").replace("name = \"florence\"", "name = \"mine\"").replace("\"head\"", "\"skull\""));
+    let shown = stdout(&asom(&["layouts", &file]));
+    let layout = asom_data::layouts::resolve(&file, None).unwrap();
+    assert!(shown.starts_with(&format!("mine (id {},", layout.id)), "{shown}");
+    let names = serde_json::to_string(&layout.joints).unwrap();
+    let script = format!("import sys; sys.path.insert(0, 'examples/python'); import asom_wire; print(asom_wire.user_layout_id('person', {names}))");
+    let o = Command::new("python3").args(["-c", &script]).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
+    assert_eq!(String::from_utf8_lossy(&o.stdout).trim(), layout.id.to_string(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn recordings_of_ones_own_say_what_to_do_when_a_split_or_a_class_does_not_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write(dir.path(), "small.toml", SMALL);
+    let one = write(dir.path(), "one.jsonl", &synthetic_recordings(1));
+    // One subject: a cross-subject split has nothing to train on, and says how to go on.
+    let model = dir.path().join("m.asom");
+    let o = asom(&["train", "--config", &config, "--dataset", &one, "--out", model.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--split all") && stderr(&o).contains("subject 1"), "{}", stderr(&o));
+    let o = asom(&["train", "--config", &config, "--dataset", &one, "--split", "all", "--out", model.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // A test file with only some of the model's classes is scored in the model's classes.
+    let some: String = synthetic_recordings(1).lines().filter(|l| l.contains("\"label\":\"clap\"") || l.contains("\"label\":\"high wave\"")).map(|l| format!("{l}\n")).collect();
+    let some = write(dir.path(), "some.jsonl", &some);
+    let o = asom(&["eval", "--model", model.to_str().unwrap(), "--dataset", &some, "--split", "all", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let other: String = synthetic_recordings(1).lines().map(|l| l.replace("\"label\":\"clap\"", "\"label\":\"jump\"")).map(|l| format!("{l}\n")).collect();
+    let other = write(dir.path(), "other.jsonl", &other);
+    let o = asom(&["eval", "--model", model.to_str().unwrap(), "--dataset", &other, "--split", "all"]);
+    assert!(!o.status.success() && stderr(&o).contains("classes the model does not know: [\"jump\"]"), "{}", stderr(&o));
+    // A broken line is named once, not once per error layer.
+    let broken = write(dir.path(), "broken.jsonl", &synthetic_recordings(1).replacen("\"subject\":1", "\"subject\":\"one\"", 1));
+    let o = asom(&["train", "--config", &config, "--dataset", &broken, "--split", "all", "--out", model.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert_eq!(stderr(&o).matches("broken.jsonl:1").count(), 1, "{}", stderr(&o));
+}
+
+#[test]
+fn printing_into_a_closed_pipe_ends_quietly() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write(dir.path(), "small.toml", SMALL);
+    let data = write(dir.path(), "d.jsonl", &synthetic_recordings(1));
+    let model = dir.path().join("m.asom");
+    assert!(asom(&["train", "--config", &config, "--dataset", &data, "--split", "all", "--out", model.to_str().unwrap()]).status.success());
+    for args in [vec!["info", model.to_str().unwrap()], vec!["layouts", "azure-kinect"]] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_asom"))
+            .args(&args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take()); // the reader (`head`) is gone before anything is written
+        let o = child.wait_with_output().unwrap();
+        assert!(!stderr(&o).contains("panicked"), "{args:?}: {}", stderr(&o));
+    }
+}

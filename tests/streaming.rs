@@ -265,6 +265,15 @@ fn bad_frames_and_payloads_are_counted_while_other_streams_carry_on() {
             unknown.stream_id = 903;
             unknown.layout_id = 77;
             session.put(keys.frames(903), unknown.to_bytes().to_vec()).wait().unwrap();
+            // A layout file's id the recognizer was not given, and a lost body.
+            let mut user = good;
+            user.stream_id = 905;
+            user.layout_id = 0x8000_0077;
+            session.put(keys.frames(905), user.to_bytes().to_vec()).wait().unwrap();
+            let mut lost = good;
+            lost.stream_id = 906;
+            lost.positions = [[0.0; 3]; asom_proto::MAX_JOINTS];
+            session.put(keys.frames(906), lost.to_bytes().to_vec()).wait().unwrap();
             sent.push(i);
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -285,8 +294,9 @@ fn bad_frames_and_payloads_are_counted_while_other_streams_carry_on() {
     let c = &status["counters"];
     assert_eq!(c["payloads_rejected"], 20, "{c}");
     assert_eq!(c["frames_rejected"]["non_finite"], 20, "{c}");
-    assert_eq!(c["frames_rejected"]["layout_mismatch"], 20, "{c}");
+    assert_eq!(c["frames_rejected"]["layout_mismatch"], 40, "{c}");
     assert_eq!(c["frames_rejected"]["unknown_layout"], 20, "{c}");
+    assert_eq!(c["frames_rejected"]["not_tracked"], 20, "{c}");
     assert_eq!(c["frames_rejected"]["duplicate"], 1, "{c}");
     assert_eq!(c["frames_rejected"]["out_of_order"], 1, "{c}");
     assert_eq!(c["frames_accepted"].as_u64().unwrap(), total_frames() + 2, "{c}");

@@ -3,10 +3,27 @@ decoders for the bincode-encoded Prediction and SimulatedTrace (docs/wire-format
 
 import ctypes
 import struct
+import zlib
 
 MAX_JOINTS = 33
 START, END = 1, 2
-LAYOUTS = {"kinect-v1": (1, 20), "kinect-v2": (2, 25), "azure-kinect": (3, 32), "mediapipe-pose": (4, 33), "florence": (5, 15)}
+# Built-in layouts: name -> (layout_id, joint_count). Joint orders: docs/wire-format.md.
+LAYOUTS = {
+    "kinect-v1": (1, 20),  # MSR Action3D's file order, mirrored sides
+    "kinect-v2": (2, 25),
+    "azure-kinect": (3, 32),
+    "mediapipe-pose": (4, 33),
+    "florence": (5, 15),
+    "kinect-v1-sdk": (6, 20),  # the Kinect SDK 1.x order
+}
+USER_ID_BIT = 0x80000000
+
+
+def user_layout_id(sides: str, joint_names: list) -> int:
+    """The wire id of a layout file's frames (docs/wire-format.md, "Your own layout"); a file
+    whose joints and sides are exactly a built-in layout's has the built-in's id instead."""
+    text = "asom-layout\nsides " + sides + "\n" + "".join(name + "\n" for name in joint_names)
+    return zlib.crc32(text.encode("utf-8")) | USER_ID_BIT
 KINDS = ["partial", "final_end", "final_expired", "final_source_stopped", "final_length_cap", "final_segment"]
 # Prediction v2: what the stream is doing.
 STATES = ["action", "unknown", "no_action"]

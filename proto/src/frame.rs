@@ -9,6 +9,9 @@ use crate::layout::LayoutId;
 /// and Kinect v1 (20). Slots past `joint_count` are ignored.
 pub const MAX_JOINTS: usize = 33;
 
+/// The bit a layout file's derived layout id has set (built-in ids are small numbers).
+pub const USER_LAYOUT_BIT: u32 = 0x8000_0000;
+
 /// Size of a [`SkeletonFrame`] in bytes, in memory and on the wire.
 pub const FRAME_BYTES: usize = 584;
 
@@ -33,7 +36,7 @@ pub struct SkeletonFrame {
     pub source_id: u64,
     /// The tracker's body id.
     pub body_id: u32,
-    /// A [`LayoutId`].
+    /// A built-in [`LayoutId`], or a user layout file's derived id (top bit set).
     pub layout_id: u32,
     /// How many leading entries of `positions` and `confidence` are in use.
     pub joint_count: u32,
@@ -55,10 +58,14 @@ pub struct SkeletonFrame {
 pub enum FrameError {
     #[error("frame is {got} bytes, expected {expected}")]
     Length { expected: usize, got: usize },
-    #[error("unknown layout id {0}")]
+    #[error("layout id {0} is neither a built-in layout's nor a layout file's (top bit set)")]
     UnknownLayout(u32),
     #[error("layout {layout} has {expected} joints but the frame says {got}")]
     JointCount { layout: &'static str, expected: usize, got: u32 },
+    #[error("joint_count {0} is outside 1..={MAX_JOINTS}")]
+    JointCapacity(u32),
+    #[error("every joint is at (0, 0, 0): the tracker lost the body")]
+    NotTracked,
     #[error("joint {joint} coordinate {axis} is not finite")]
     NonFinite { joint: usize, axis: usize },
     #[error("joint {joint} confidence {value} is outside [0, 1]")]
@@ -76,6 +83,8 @@ impl FrameError {
             FrameError::Length { .. } => "bad_length",
             FrameError::UnknownLayout(_) => "unknown_layout",
             FrameError::JointCount { .. } => "wrong_joint_count",
+            FrameError::JointCapacity(_) => "wrong_joint_count",
+            FrameError::NotTracked => "not_tracked",
             FrameError::NonFinite { .. } => "non_finite",
             FrameError::Confidence { .. } => "bad_confidence",
             FrameError::UnknownFlags(_) => "unknown_flags",
@@ -91,16 +100,21 @@ impl SkeletonFrame {
     pub const END: u32 = 2;
     const KNOWN_FLAGS: u32 = Self::START | Self::END;
 
-    /// An empty frame of a layout (all joints at the origin, confidence 1).
+    /// An empty frame of a built-in layout (all joints at the origin, confidence 1).
     pub fn new(stream_id: u64, sequence: u64, layout: LayoutId) -> Self {
+        Self::of_layout(stream_id, sequence, layout as u32, layout.joint_count() as u32)
+    }
+
+    /// An empty frame of any layout, built-in or a user file's, by its id and joint count.
+    pub fn of_layout(stream_id: u64, sequence: u64, layout_id: u32, joint_count: u32) -> Self {
         SkeletonFrame {
             stream_id,
             sequence,
             capture_time_ns: 0,
             source_id: 0,
             body_id: 0,
-            layout_id: layout as u32,
-            joint_count: layout.joint_count() as u32,
+            layout_id,
+            joint_count,
             flags: 0,
             true_label: -1,
             reserved: 0,
@@ -122,12 +136,19 @@ impl SkeletonFrame {
         &self.positions[..(self.joint_count as usize).min(MAX_JOINTS)]
     }
 
-    /// Checks everything that can be checked without a model: a known layout with its joint
-    /// count, finite coordinates, confidences in [0, 1], known flags.
-    pub fn validate(&self) -> Result<LayoutId, FrameError> {
-        let layout = LayoutId::from_u32(self.layout_id).ok_or(FrameError::UnknownLayout(self.layout_id))?;
-        if self.joint_count as usize != layout.joint_count() {
-            return Err(FrameError::JointCount { layout: layout.name(), expected: layout.joint_count(), got: self.joint_count });
+    /// Checks everything that can be checked without a model: a layout id, a joint count that
+    /// fits (a built-in layout's exactly), finite coordinates, not every joint at the origin
+    /// (trackers send that for a lost body), confidences in [0, 1], known flags. Returns the
+    /// layout id; whether a model reads that layout is the recognizer's to check.
+    pub fn validate(&self) -> Result<u32, FrameError> {
+        if let Some(layout) = LayoutId::from_u32(self.layout_id) {
+            if self.joint_count as usize != layout.joint_count() {
+                return Err(FrameError::JointCount { layout: layout.name(), expected: layout.joint_count(), got: self.joint_count });
+            }
+        } else if self.layout_id & USER_LAYOUT_BIT == 0 {
+            return Err(FrameError::UnknownLayout(self.layout_id));
+        } else if self.joint_count == 0 || self.joint_count as usize > MAX_JOINTS {
+            return Err(FrameError::JointCapacity(self.joint_count));
         }
         if self.flags & !Self::KNOWN_FLAGS != 0 {
             return Err(FrameError::UnknownFlags(self.flags & !Self::KNOWN_FLAGS));
@@ -140,12 +161,15 @@ impl SkeletonFrame {
                 return Err(FrameError::NonFinite { joint, axis });
             }
         }
-        for (joint, &value) in self.confidence[..layout.joint_count()].iter().enumerate() {
+        if self.joints().iter().all(|p| *p == [0.0; 3]) {
+            return Err(FrameError::NotTracked);
+        }
+        for (joint, &value) in self.confidence[..self.joint_count as usize].iter().enumerate() {
             if !(0.0..=1.0).contains(&value) {
                 return Err(FrameError::Confidence { joint, value });
             }
         }
-        Ok(layout)
+        Ok(self.layout_id)
     }
 
     /// The wire bytes: the struct's memory image on a little-endian machine.
@@ -362,10 +386,23 @@ mod tests {
 
     #[test]
     fn validation_names_what_is_wrong() {
-        assert_eq!(sample().validate(), Ok(LayoutId::KinectV1));
+        assert_eq!(sample().validate(), Ok(LayoutId::KinectV1 as u32));
         let mut f = sample();
+        f.layout_id = 0;
+        assert_eq!(f.validate().unwrap_err().code(), "unknown_layout");
         f.layout_id = 99;
         assert_eq!(f.validate().unwrap_err().code(), "unknown_layout");
+        // A user layout's id: any joint count that fits.
+        let mut f = sample();
+        f.layout_id = 0x8000_1234;
+        f.joint_count = 17;
+        assert_eq!(f.validate(), Ok(0x8000_1234));
+        f.joint_count = 34;
+        assert_eq!(f.validate(), Err(FrameError::JointCapacity(34)));
+        // A lost body: every joint at the origin.
+        let mut f = sample();
+        f.positions = [[0.0; 3]; MAX_JOINTS];
+        assert_eq!(f.validate().unwrap_err().code(), "not_tracked");
         let mut f = sample();
         f.joint_count = 25;
         assert_eq!(f.validate(), Err(FrameError::JointCount { layout: "kinect-v1", expected: 20, got: 25 }));

@@ -1,5 +1,8 @@
 //! Joint layout identifiers: which tracker a frame comes from, and so how many joints it has
 //! and in which order. The numbers are part of the wire format and never change meaning.
+//! These are the built-in layouts (their joint orders are the files in
+//! `crates/asom-model/layouts/`, tabled in docs/wire-format.md); a user's layout file has an
+//! id with the top bit set, derived from its joints, which this crate does not know.
 
 use serde::{Deserialize, Serialize};
 
@@ -7,7 +10,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[repr(u32)]
 pub enum LayoutId {
-    /// Microsoft Kinect v1, 20 joints in MSR Action3D's order.
+    /// Microsoft Kinect v1, 20 joints in MSR Action3D's order (not the SDK's; see 6).
     KinectV1 = 1,
     /// Microsoft Kinect v2, 25 joints.
     KinectV2 = 2,
@@ -17,11 +20,19 @@ pub enum LayoutId {
     MediaPipePose = 4,
     /// Florence 3D Actions' 15 joints.
     Florence = 5,
+    /// Microsoft Kinect v1, 20 joints in the Kinect SDK 1.x's order.
+    KinectV1Sdk = 6,
 }
 
 impl LayoutId {
-    pub const ALL: [LayoutId; 5] =
-        [LayoutId::KinectV1, LayoutId::KinectV2, LayoutId::AzureKinect, LayoutId::MediaPipePose, LayoutId::Florence];
+    pub const ALL: [LayoutId; 6] = [
+        LayoutId::KinectV1,
+        LayoutId::KinectV2,
+        LayoutId::AzureKinect,
+        LayoutId::MediaPipePose,
+        LayoutId::Florence,
+        LayoutId::KinectV1Sdk,
+    ];
 
     pub fn from_u32(value: u32) -> Option<Self> {
         Self::ALL.into_iter().find(|l| *l as u32 == value)
@@ -35,6 +46,7 @@ impl LayoutId {
             LayoutId::AzureKinect => "azure-kinect",
             LayoutId::MediaPipePose => "mediapipe-pose",
             LayoutId::Florence => "florence",
+            LayoutId::KinectV1Sdk => "kinect-v1-sdk",
         }
     }
 
@@ -49,6 +61,7 @@ impl LayoutId {
             LayoutId::AzureKinect => 32,
             LayoutId::MediaPipePose => 33,
             LayoutId::Florence => 15,
+            LayoutId::KinectV1Sdk => 20,
         }
     }
 }
@@ -65,6 +78,6 @@ mod tests {
             assert!(l.joint_count() <= crate::MAX_JOINTS);
         }
         assert_eq!(LayoutId::from_u32(0), None);
-        assert_eq!(LayoutId::from_u32(6), None);
+        assert_eq!(LayoutId::from_u32(7), None);
     }
 }

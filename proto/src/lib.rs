@@ -18,6 +18,7 @@ pub mod frame;
 pub mod keys;
 pub mod layout;
 pub mod message;
+pub mod wide_id;
 
 pub use codec::{decode, encode, DecodeError, WireFormat};
 pub use frame::{FrameError, IngestEvent, IngestEventKind, SkeletonFrame, MAX_JOINTS};

@@ -67,7 +67,9 @@ pub struct Prediction {
     pub scores: Vec<f32>,
     /// The frame's ground truth when the source knew it, else -1.
     pub true_label: i32,
-    /// Identifies the model file (its CRC-32 and size, see `asom info`).
+    /// Identifies the model file (its CRC-32 and size, see `asom info`). In JSON a decimal
+    /// string: the value passes 2^53, where JavaScript's numbers round.
+    #[serde(with = "crate::wide_id")]
     pub model_id: u64,
     /// Timestamps (ns since the Unix epoch): the frame's capture, its arrival at the
     /// recognizer, and this message's publication.
@@ -92,6 +94,7 @@ pub struct Prediction {
 pub struct SimulatedTrace {
     pub stream_id: u64,
     pub frame_sequence: u64,
+    #[serde(with = "crate::wide_id")]
     pub model_id: u64,
     pub map_rows: u32,
     pub map_cols: u32,
@@ -107,6 +110,7 @@ pub struct SimulatedTrace {
 /// The model a recognizer holds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ModelInfo {
+    #[serde(with = "crate::wide_id")]
     pub model_id: u64,
     pub architecture: String,
     pub layout: String,
@@ -157,6 +161,8 @@ impl Counters {
 pub struct StreamStatus {
     pub stream_id: u64,
     pub body_id: u32,
+    /// Random per capture run: a decimal string in JSON, as `model_id`.
+    #[serde(with = "crate::wide_id")]
     pub source_id: u64,
     pub frames_observed: u32,
     pub last_sequence: u64,

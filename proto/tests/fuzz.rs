@@ -52,7 +52,10 @@ proptest! {
         let frame = SkeletonFrame::from_bytes(&bytes).unwrap();
         if let Ok(layout) = frame.validate() {
             prop_assert!(frame.joints().iter().flatten().all(|v| v.is_finite()));
-            prop_assert_eq!(frame.joint_count as usize, layout.joint_count());
+            prop_assert!((1..=asom_proto::MAX_JOINTS).contains(&(frame.joint_count as usize)));
+            if let Some(builtin) = asom_proto::LayoutId::from_u32(layout) {
+                prop_assert_eq!(frame.joint_count as usize, builtin.joint_count());
+            }
         }
     }
 

@@ -73,8 +73,10 @@ pub fn eval(args: &EvalArgs, model: &Pipeline) -> Result<()> {
     let model = tuned.as_ref().unwrap_or(model);
     anyhow::ensure!(args.simulated == [0], "--simulated does not apply to --continuous: predictions simulate up to --horizon");
     anyhow::ensure!(args.horizon != Some(0), "--horizon must be at least 1");
-    let data = in_model_classes(args.data.continuous_test()?, model);
-    anyhow::ensure!(data.layout.name == model.preprocessor().layout().name, "the streams use layout {}, the model {}", data.layout.name, model.preprocessor().layout().name);
+    let (data, mapping) = in_model_classes(args.data.continuous_test()?, model).in_layout(model.preprocessor().layout())?;
+    if let Some(mapping) = &mapping {
+        super::say_mapping(mapping, model.preprocessor().layout());
+    }
     let horizon = args.horizon.map_or_else(|| model.mean_training_frames().round().max(1.0) as usize, |h| h as usize);
     let decisions: Vec<StreamDecisions> = asom_experiments::parallel::map(&data.streams, |s| asom_model::segment::read_stream(model, s, horizon));
     if let Some(path) = &args.decisions {

@@ -3,6 +3,7 @@
 pub mod consumers;
 pub mod continuous;
 pub mod demo;
+pub mod layouts;
 pub mod live;
 pub mod loadtest;
 pub mod router;
@@ -24,6 +25,14 @@ pub fn read_config(path: Option<&Path>, builtin: &str) -> Result<PipelineConfig>
         }
         None => PipelineConfig::from_toml(builtin).context("in the built-in config"),
     }
+}
+
+/// Says once, on stderr, that frames of another layout are read through a joint mapping.
+pub fn say_mapping(mapping: &asom_model::layout::JointMapping, model_layout: &asom_model::JointLayout) {
+    let stand_ins: Vec<&str> = mapping.stand_ins(model_layout).collect();
+    let mirrored = if mapping.mirror { ", mirrored (the layouts' sides differ)" } else { "" };
+    let stood = if stand_ins.is_empty() { String::new() } else { format!("; stood in for: {}", stand_ins.join(", ")) };
+    eprintln!("reading {} frames as {} by joint name{mirrored}{stood}", mapping.from, mapping.to);
 }
 
 /// Prints a value as pretty JSON on stdout.

@@ -162,13 +162,10 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     }
     let (training, test) = args.data.train_test()?;
     anyhow::ensure!(!test.sequences.is_empty(), "the split leaves no test sequence");
-    anyhow::ensure!(
-        test.class_names == pipeline.class_names(),
-        "the model knows classes {:?}, dataset {} has {:?}",
-        pipeline.class_names(),
-        test.name,
-        test.class_names
-    );
+    let (test, mapping) = test.in_model_terms(pipeline.class_names(), pipeline.preprocessor().layout())?;
+    if let Some(mapping) = &mapping {
+        super::say_mapping(mapping, pipeline.preprocessor().layout());
+    }
     let mut results = Vec::new();
     let mut per_sequence = Vec::new();
     for &percent in &args.simulated {

@@ -6,7 +6,9 @@
 //!
 //! JSON Lines: `{"sequence": "rec-01", "label": "wave", "subject": 3, "layout": "kinect-v1",
 //! "joints": [[x, y, z], ...]}`. CSV: a header `sequence,label,subject,layout,x0,y0,z0,...`
-//! with three columns per joint; lines starting with `#` are comments.
+//! with three columns per joint (read with the `csv` crate: quoted cells, a byte-order mark);
+//! lines starting with `#` are comments. `layout` is a built-in layout's name or the path of a
+//! layout file (relative to the recording file).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -54,10 +56,8 @@ fn jsonl_rows(text: &str, source: &str) -> Result<Vec<(usize, Row)>, LoadError> 
         if line.trim().is_empty() {
             continue;
         }
-        let f: JsonFrame = serde_json::from_str(line).map_err(|e| LoadError::Malformed {
-            location: format!("{source}:{}", i + 1),
-            reason: e.to_string(),
-        })?;
+        let location = || format!("{source}:{}", i + 1);
+        let f: JsonFrame = serde_json::from_str(line).map_err(|e| LoadError::Malformed { location: location(), reason: json_reason(line, &e) })?;
         rows.push((i + 1, Row {
             sequence: f.sequence,
             label: f.label,
@@ -69,57 +69,77 @@ fn jsonl_rows(text: &str, source: &str) -> Result<Vec<(usize, Row)>, LoadError> 
     Ok(rows)
 }
 
+/// What is wrong with a JSON line, in the reader's terms: JSON has no NaN or infinity, which
+/// serde_json reports only as "expected value" at a column.
+fn json_reason(line: &str, e: &serde_json::Error) -> String {
+    let column = e.column().saturating_sub(1);
+    let at = line.get(column..).unwrap_or("");
+    for token in ["NaN", "nan", "Infinity", "-Infinity", "inf", "-inf"] {
+        if at.starts_with(token) {
+            return format!("{token} at column {} is not a JSON number: every coordinate must be a finite number (drop the frame, or write the untracked joint as 0)", e.column());
+        }
+    }
+    e.to_string()
+}
+
 fn csv_rows(text: &str, source: &str) -> Result<Vec<(usize, Row)>, LoadError> {
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let malformed = |line: usize, reason: String| LoadError::Malformed { location: format!("{source}:{line}"), reason };
-    let Some((header_index, header)) = lines.next() else {
-        return Err(malformed(1, "empty file: expected a header row".into()));
+    let malformed = |line: u64, reason: String| LoadError::Malformed { location: format!("{source}:{line}"), reason };
+    let mut reader = csv::ReaderBuilder::new().comment(Some(b'#')).trim(csv::Trim::All).flexible(true).from_reader(text.as_bytes());
+    let columns: Vec<String> = match reader.headers() {
+        Ok(h) => h.iter().map(str::to_string).collect(),
+        Err(e) => return Err(malformed(e.position().map_or(1, |p| p.line()), e.to_string())),
     };
-    let columns: Vec<&str> = header.split(',').map(str::trim).collect();
+    if columns.is_empty() || columns.iter().all(String::is_empty) {
+        return Err(malformed(1, "empty file: expected a header row".into()));
+    }
     if columns.len() < 7 || columns[..4] != ["sequence", "label", "subject", "layout"] || (columns.len() - 4) % 3 != 0 {
-        return Err(malformed(
-            header_index + 1,
-            "header must be sequence,label,subject,layout then x,y,z columns per joint".into(),
-        ));
+        return Err(malformed(1, "header must be sequence,label,subject,layout then x,y,z columns per joint".into()));
     }
     let joints = (columns.len() - 4) / 3;
     let mut rows = Vec::new();
-    for (i, line) in lines {
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        if cells.len() != columns.len() {
-            return Err(malformed(i + 1, format!("{} cells, the header has {}", cells.len(), columns.len())));
+    for record in reader.records() {
+        let record = record.map_err(|e| malformed(e.position().map_or(0, |p| p.line()), e.to_string()))?;
+        let line = record.position().map_or(0, |p| p.line());
+        if record.len() == 1 && record[0].is_empty() {
+            continue;
         }
-        let subject = cells[2].parse::<u32>().map_err(|_| malformed(i + 1, format!("subject {:?} is not a whole number", cells[2])))?;
+        if record.len() != columns.len() {
+            return Err(malformed(line, format!("{} cells, the header has {}", record.len(), columns.len())));
+        }
+        let subject = record[2].parse::<u32>().map_err(|_| malformed(line, format!("subject {:?} is not a whole number", &record[2])))?;
         let mut positions = Vec::with_capacity(joints);
         for j in 0..joints {
             let value = |k: usize| -> Result<f32, LoadError> {
-                let cell = cells[4 + 3 * j + k];
-                cell.parse::<f32>().map_err(|_| malformed(i + 1, format!("column {} ({:?}) is not a number", columns[4 + 3 * j + k], cell)))
+                let cell = &record[4 + 3 * j + k];
+                cell.parse::<f32>().map_err(|_| malformed(line, format!("column {} ({:?}) is not a number", columns[4 + 3 * j + k], cell)))
             };
             positions.push(Vec3::new(value(0)?, value(1)?, value(2)?));
         }
-        rows.push((i + 1, Row {
-            sequence: cells[0].to_string(),
-            label: cells[1].to_string(),
+        rows.push((line as usize, Row {
+            sequence: record[0].to_string(),
+            label: record[1].to_string(),
             subject,
-            layout: cells[3].to_string(),
+            layout: record[3].to_string(),
             joints: positions,
         }));
     }
     Ok(rows)
 }
 
-/// The layout every row names, checked on each row with its joints.
+/// The layout every row names (a built-in name or a layout file, relative to the recording),
+/// checked on each row with its joints.
 fn common_layout(rows: &[(usize, Row)], source: &str) -> Result<JointLayout, LoadError> {
     let malformed = |line: usize, reason: String| LoadError::Malformed { location: format!("{source}:{line}"), reason };
     let Some((_, first)) = rows.first() else {
         return Err(LoadError::Malformed { location: source.to_string(), reason: "no frames".into() });
     };
-    let layout = JointLayout::builtin(&first.layout)
-        .ok_or_else(|| malformed(rows[0].0, format!("unknown layout {:?} (known: kinect-v1, florence)", first.layout)))?;
+    let layout = crate::layouts::resolve(&first.layout, Path::new(source).parent()).map_err(|e| match e {
+        LoadError::Missing(reason) => malformed(rows[0].0, reason),
+        other => other,
+    })?;
     for (line, row) in rows {
-        if row.layout != layout.name {
-            return Err(malformed(*line, format!("layout {:?}, earlier rows use {:?}", row.layout, layout.name)));
+        if row.layout != first.layout {
+            return Err(malformed(*line, format!("layout {:?}, earlier rows use {:?}", row.layout, first.layout)));
         }
         if row.joints.len() != layout.joint_count() {
             return Err(malformed(*line, format!("{} joints, layout {} has {}", row.joints.len(), layout.name, layout.joint_count())));
@@ -290,6 +310,9 @@ mod tests {
         assert!(e.contains("15 joints") && e.contains("20"), "{e}");
         let unknown = "{\"sequence\": \"a\", \"label\": \"x\", \"layout\": \"mocap-9\", \"joints\": [[0, 0, 0]]}";
         assert!(parse_jsonl(unknown, "r.jsonl").unwrap_err().to_string().contains("mocap-9"));
+        let nan = format!("{{\"sequence\": \"a\", \"label\": \"x\", \"layout\": \"florence\", \"joints\": [{}]}}", florence_joints(0.0).replacen("2.5", "NaN", 1));
+        let e = parse_jsonl(&nan, "r.jsonl").unwrap_err().to_string();
+        assert!(e.contains("r.jsonl:1") && e.contains("NaN at column") && e.contains("finite number"), "{e}");
     }
 
     #[test]
@@ -306,5 +329,9 @@ mod tests {
         let short = format!("{header}\ns1,clap,4,florence,1,2\n");
         assert!(parse_csv(&short, "r.csv").unwrap_err().to_string().contains("cells"));
         assert!(parse_csv("a,b\n", "r.csv").unwrap_err().to_string().contains("header"));
+        // A byte-order mark (spreadsheet exports) and quoted cells.
+        let quoted = format!("\u{feff}{header}\n\"s 1, left\",\"clap\",4,florence,{}\n", (0..45).map(|k| k.to_string()).collect::<Vec<_>>().join(","));
+        let (data, _) = parse_csv(&quoted, "r.csv").unwrap();
+        assert_eq!(data.sequences[0].sequence.id, "s 1, left");
     }
 }

@@ -8,6 +8,7 @@
 pub mod continuous;
 pub mod florence;
 pub mod generic;
+pub mod layouts;
 pub mod msr;
 pub mod protocol;
 pub mod report;

@@ -19,17 +19,29 @@ pub enum SelectError {
     NoDataDir { dataset: String },
     #[error("unknown dataset {0:?}: use synthetic, msr1, msr2, msr-cvpr12, florence, or a .csv / .jsonl file")]
     UnknownDataset(String),
-    #[error("loading {dataset}: {source}")]
-    Load { dataset: String, source: LoadError },
+    /// Not `source`: thiserror would make the load error the cause too, and a context chain
+    /// would print it twice.
+    #[error("{}", load_message(dataset, problem))]
+    Load { dataset: String, problem: LoadError },
     #[error("dataset {0} has no usable sequence")]
     Empty(String),
-    #[error("the split leaves no training sequence")]
-    NoTraining,
+    #[error("the split leaves no training sequence ({0}): train on every sequence with --split all, or test on other subjects with --test-subjects")]
+    NoTraining(String),
     #[error("continuous streams: {0}")]
     Continuous(String),
 }
 
 type Result<T> = std::result::Result<T, SelectError>;
+
+/// "loading D: why", without naming a file twice (a file's errors begin with its path).
+fn load_message(dataset: &str, problem: &LoadError) -> String {
+    let why = problem.to_string();
+    if why.starts_with(dataset) {
+        why
+    } else {
+        format!("loading {dataset}: {why}")
+    }
+}
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum CoordinatesArg {
@@ -122,7 +134,7 @@ impl DataArgs {
     /// Loads the dataset, logging what the loader dropped or repaired. The kept and excluded
     /// counts, beside the paper's, go to stderr: users compare them with the paper's table.
     pub fn load(&self) -> Result<Dataset> {
-        let failed = |source| SelectError::Load { dataset: self.dataset.clone(), source };
+        let failed = |problem| SelectError::Load { dataset: self.dataset.clone(), problem };
         let (data, report, published) = match self.dataset.as_str() {
             "synthetic" => (synth::dataset(&self.synthetic.config()), None, None),
             name if subset_of(name).is_some() => {
@@ -185,7 +197,15 @@ impl DataArgs {
         let data = self.load()?;
         let split = self.split_of(&data);
         if split.train.is_empty() {
-            return Err(SelectError::NoTraining);
+            let mut subjects: Vec<u32> = data.sequences.iter().map(|s| s.subject).collect();
+            subjects.sort_unstable();
+            subjects.dedup();
+            let why = match (self.split, subjects.len()) {
+                (SplitArg::CrossSubject, 1) => format!("every sequence is of subject {}, the test subject", subjects[0]),
+                (SplitArg::CrossSubject, _) => format!("every one of the subjects {subjects:?} is a test subject"),
+                _ => format!("{} sequences, all drawn for the test", data.sequences.len()),
+            };
+            return Err(SelectError::NoTraining(why));
         }
         Ok((data.subset(&split.train), data.subset(&split.test)))
     }
@@ -199,7 +219,7 @@ impl DataArgs {
     pub fn continuous_test(&self) -> Result<ContinuousDataset> {
         let data = if generic::is_recordings_file(&self.dataset) {
             let (mut data, report) = generic::load_continuous(Path::new(&self.dataset))
-                .map_err(|source| SelectError::Load { dataset: self.dataset.clone(), source })?;
+                .map_err(|problem| SelectError::Load { dataset: self.dataset.clone(), problem })?;
             eprintln!("{}: {} streams; {}", data.name, data.streams.len(), report.summary_lines().join("; "));
             match self.split {
                 SplitArg::All => {}

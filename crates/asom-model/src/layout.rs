@@ -1,71 +1,250 @@
-//! Joint layouts: which joints a tracker reports, in which order, and which of them anchor the
-//! body frame. A layout is data, so a new tracker needs a new layout value, not new code.
+//! Joint layouts: which joints a tracker reports, in which order, how they connect, which side
+//! of the body "left" names, and which of them anchor the body frame. A layout is data: a
+//! TOML file (the built-in ones are in `crates/asom-model/layouts/`), so a new tracker needs a
+//! new file, not new code. [`JointMapping`] reads frames of one layout as another's by joint
+//! name, so one model serves several sensors.
+//!
+//! A layout file:
+//! ```toml
+//! name = "my-tracker"
+//! description = "what it is"          # optional
+//! sides = "person"                    # "person": "left" is the person's left; "mirrored": the
+//!                                     # skeleton is the person's mirror image (MSR Action3D)
+//! right_hip = "right hip"             # p1 of the ego-centred frame
+//! left_hip = "left hip"               # p2
+//! centre = "hip center"               # p3, the origin: a joint, or a list of joints averaged
+//! neck = "shoulder center"            # centre-to-neck is the body length (a joint or a list)
+//! joints = [                          # in the order the tracker sends them
+//!     { name = "hip center" },
+//!     { name = "spine", parent = "hip center", sdk = "SpineMid" },
+//!     ...
+//! ]
+//! ```
+//! The wire id of a user file is derived from its joints and sides ([`canonical_id`]), so two
+//! processes that read the same file agree on it without a registry.
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
 
+/// The built-in layout files, compiled in.
+const BUILTIN_FILES: [(&str, &str); 6] = [
+    ("kinect-v1.toml", include_str!("../layouts/kinect-v1.toml")),
+    ("kinect-v2.toml", include_str!("../layouts/kinect-v2.toml")),
+    ("azure-kinect.toml", include_str!("../layouts/azure-kinect.toml")),
+    ("mediapipe-pose.toml", include_str!("../layouts/mediapipe-pose.toml")),
+    ("florence.toml", include_str!("../layouts/florence.toml")),
+    ("kinect-v1-sdk.toml", include_str!("../layouts/kinect-v1-sdk.toml")),
+];
+
+/// User layouts' wire ids have this bit set; built-in ids are small numbers below it.
+pub const USER_ID_BIT: u32 = 0x8000_0000;
+
+/// Which side of the person a joint named "left" is on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Sides {
+    /// "left" is the person's own left (the Kinect SDKs, MediaPipe, Florence).
+    Person,
+    /// The skeleton is the person's mirror image: "left" joints are the person's right, and
+    /// the positions are reflected accordingly (MSR Action3D's files).
+    Mirrored,
+}
+
+impl Sides {
+    pub fn name(self) -> &'static str {
+        match self {
+            Sides::Person => "person",
+            Sides::Mirrored => "mirrored",
+        }
+    }
+}
+
+/// A point of the body the preprocessing needs: one joint, or the mean of several (for
+/// trackers without the joint, e.g. MediaPipe's body centre).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Anchor {
+    joints: Vec<usize>,
+}
+
+impl Anchor {
+    pub fn joint(index: usize) -> Self {
+        Anchor { joints: vec![index] }
+    }
+
+    pub fn mean_of(joints: Vec<usize>) -> Self {
+        Anchor { joints }
+    }
+
+    /// The joints averaged (one for a plain joint).
+    pub fn joints(&self) -> &[usize] {
+        &self.joints
+    }
+
+    /// The joint, when the anchor is one.
+    pub fn single(&self) -> Option<usize> {
+        match self.joints.as_slice() {
+            [j] => Some(*j),
+            _ => None,
+        }
+    }
+
+    /// Where the anchor is in `frame` (a joint the frame lacks counts as the origin; frames
+    /// are checked against the layout before this).
+    pub fn at(&self, frame: &[Vec3]) -> Vec3 {
+        let joint = |j: usize| frame.get(j).copied().unwrap_or_default();
+        match self.joints.as_slice() {
+            [j] => joint(*j),
+            many => many.iter().map(|&j| joint(j)).sum::<Vec3>() / many.len() as f32,
+        }
+    }
+}
+
 /// A tracker's skeleton: joint names in wire order and the joints the preprocessing needs.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct JointLayout {
     /// Short identifier, e.g. `kinect-v1`.
     pub name: String,
+    /// The wire id frames of this layout carry (`SkeletonFrame::layout_id`).
+    pub id: u32,
+    /// One line for listings.
+    pub description: String,
+    /// What "left" names.
+    pub sides: Sides,
     /// Joint names in the order the tracker reports them.
     pub joints: Vec<String>,
+    /// Each joint's parent (towards the body centre); `None` for a root.
+    pub parents: Vec<Option<usize>>,
+    /// The tracker's own name of each joint (its SDK enum), where the file gives one.
+    pub sdk_names: Vec<Option<String>>,
     /// Index of the right hip (p1 of the ego-centred transform).
     pub right_hip: usize,
     /// Index of the left hip (p2).
     pub left_hip: usize,
-    /// Index of the body centre, the origin of the ego-centred frame (p3: hip centre or spine).
-    pub centre: usize,
-    /// Index of the neck / shoulder centre: centre-to-neck is the body length used for scaling.
-    pub neck: usize,
+    /// The body centre, the origin of the ego-centred frame (p3: hip centre or spine).
+    pub centre: Anchor,
+    /// The neck / shoulder centre: centre-to-neck is the body length used for scaling.
+    pub neck: Anchor,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LayoutFile {
+    name: String,
+    id: Option<u32>,
+    #[serde(default)]
+    description: String,
+    sides: Sides,
+    right_hip: String,
+    left_hip: String,
+    centre: OneOrMany,
+    neck: OneOrMany,
+    joints: Vec<JointEntry>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JointEntry {
+    name: String,
+    parent: Option<String>,
+    sdk: Option<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum OneOrMany {
+    One(String),
+    Many(Vec<String>),
 }
 
 impl JointLayout {
+    /// Reads a user's layout file; `source` names it in errors. Its id is derived
+    /// ([`canonical_id`]); a file may not claim a built-in's name for other joints.
+    pub fn from_toml(text: &str, source: &str) -> Result<Self> {
+        let layout = Self::parse(text, source, false)?;
+        if let Some(builtin) = builtin_layouts().into_iter().find(|b| b.name == layout.name) {
+            if builtin.joints != layout.joints || builtin.sides != layout.sides {
+                return Err(ModelError::InvalidLayout {
+                    layout: source.to_string(),
+                    reason: format!("the name {:?} is a built-in layout's, with other joints or sides; choose another name", layout.name),
+                });
+            }
+        }
+        Ok(layout)
+    }
+
+    fn parse(text: &str, source: &str, builtin: bool) -> Result<Self> {
+        let fail = |reason: String| ModelError::InvalidLayout { layout: source.to_string(), reason };
+        let file: LayoutFile = toml::from_str(text).map_err(|e| fail(e.message().to_string()))?;
+        let joints: Vec<String> = file.joints.iter().map(|j| j.name.trim().to_string()).collect();
+        if let Some(j) = joints.iter().position(|n| n.is_empty()) {
+            return Err(fail(format!("joint {j} has an empty name")));
+        }
+        let mut sorted: Vec<&String> = joints.iter().collect();
+        sorted.sort();
+        if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+            return Err(fail(format!("joint {:?} appears twice", w[0])));
+        }
+        let index = |role: &str, name: &str| {
+            joints.iter().position(|j| j == name).ok_or_else(|| fail(format!("{role} names {name:?}, which is not one of the joints")))
+        };
+        let anchor = |role: &str, names: &OneOrMany| -> Result<Anchor> {
+            match names {
+                OneOrMany::One(n) => Ok(Anchor::joint(index(role, n)?)),
+                OneOrMany::Many(ns) if ns.is_empty() => Err(fail(format!("{role} lists no joint"))),
+                OneOrMany::Many(ns) => Ok(Anchor::mean_of(ns.iter().map(|n| index(role, n)).collect::<Result<_>>()?)),
+            }
+        };
+        let parents = file
+            .joints
+            .iter()
+            .map(|j| j.parent.as_deref().map(|p| index(&format!("joint {:?}'s parent", j.name), p)).transpose())
+            .collect::<Result<Vec<_>>>()?;
+        let id = match (builtin, file.id) {
+            (true, Some(id)) => id,
+            (true, None) => return Err(fail("a built-in layout needs its id".into())),
+            (false, Some(_)) => return Err(fail("`id` is reserved for the built-in layouts; a user layout's id is derived from its joints".into())),
+            (false, None) => canonical_id(file.sides, &joints),
+        };
+        let layout = JointLayout {
+            name: file.name.trim().to_string(),
+            id,
+            description: file.description,
+            sides: file.sides,
+            sdk_names: file.joints.iter().map(|j| j.sdk.clone()).collect(),
+            right_hip: index("right_hip", &file.right_hip)?,
+            left_hip: index("left_hip", &file.left_hip)?,
+            centre: anchor("centre", &file.centre)?,
+            neck: anchor("neck", &file.neck)?,
+            joints,
+            parents,
+        };
+        layout.validate().map_err(|e| match e {
+            ModelError::InvalidLayout { reason, .. } => fail(reason),
+            other => other,
+        })?;
+        Ok(layout)
+    }
+
     /// Kinect v1 (20 joints) in the order of MSR Action3D's files.
     pub fn kinect_v1() -> Self {
-        let joints = [
-            "right shoulder", "left shoulder", "shoulder center", "spine", "right hip", "left hip",
-            "hip center", "right elbow", "left elbow", "right wrist", "left wrist", "right hand",
-            "left hand", "right knee", "left knee", "right ankle", "left ankle", "right foot",
-            "left foot", "head",
-        ];
-        JointLayout {
-            name: "kinect-v1".into(),
-            joints: joints.iter().map(|s| s.to_string()).collect(),
-            right_hip: 4,
-            left_hip: 5,
-            centre: 6,
-            neck: 2,
-        }
+        Self::builtin("kinect-v1").expect("kinect-v1 is built in")
     }
 
     /// Florence 3D Actions (15 joints); the spine is the centre, as in the author's code.
     pub fn florence() -> Self {
-        let joints = [
-            "head", "neck", "spine", "left shoulder", "left elbow", "left wrist", "right shoulder",
-            "right elbow", "right wrist", "left hip", "left knee", "left ankle", "right hip",
-            "right knee", "right ankle",
-        ];
-        JointLayout {
-            name: "florence".into(),
-            joints: joints.iter().map(|s| s.to_string()).collect(),
-            right_hip: 12,
-            left_hip: 9,
-            centre: 2,
-            neck: 1,
-        }
+        Self::builtin("florence").expect("florence is built in")
     }
 
-    /// The built-in layouts, by name.
+    /// A built-in layout by name.
     pub fn builtin(name: &str) -> Option<Self> {
-        match name {
-            "kinect-v1" => Some(Self::kinect_v1()),
-            "florence" => Some(Self::florence()),
-            _ => None,
-        }
+        builtin_layouts().into_iter().find(|l| l.name == name)
+    }
+
+    /// A built-in layout by wire id.
+    pub fn builtin_by_id(id: u32) -> Option<Self> {
+        builtin_layouts().into_iter().find(|l| l.id == id)
     }
 
     pub fn joint_count(&self) -> usize {
@@ -81,20 +260,17 @@ impl JointLayout {
     /// sided joint has no partner of the other side.
     pub fn mirror_partner(&self, joint: usize) -> Option<usize> {
         let name = &self.joints[joint];
-        let partner = if let Some(rest) = name.strip_prefix("left ") {
-            format!("right {rest}")
-        } else if let Some(rest) = name.strip_prefix("right ") {
-            format!("left {rest}")
-        } else {
-            return Some(joint);
-        };
-        self.index_of(&partner)
+        match mirrored_name(name) {
+            Some(partner) => self.index_of(&partner),
+            None => Some(joint),
+        }
     }
 
     /// Where the pelvis of `frame` is: the mean of the hips and the body centre (a joint the
     /// frame lacks counts as the origin; frames are checked against the layout before this).
     pub fn pelvis(&self, frame: &[Vec3]) -> Vec3 {
-        [self.right_hip, self.left_hip, self.centre].iter().map(|&j| frame.get(j).copied().unwrap_or_default()).sum::<Vec3>() / 3.0
+        let joint = |j: usize| frame.get(j).copied().unwrap_or_default();
+        [joint(self.right_hip), joint(self.left_hip), self.centre.at(frame)].into_iter().sum::<Vec3>() / 3.0
     }
 
     /// The mirror image of a captured skeleton: reflected through the tracker's x = 0 plane,
@@ -105,7 +281,6 @@ impl JointLayout {
         if frame.len() != self.joints.len() || self.check_mirror().is_err() {
             return None;
         }
-        let reflect = |p: Vec3| Vec3::new(-p.x, p.y, p.z);
         (0..frame.len()).map(|j| self.mirror_partner(j).map(|partner| reflect(frame[partner]))).collect()
     }
 
@@ -121,8 +296,9 @@ impl JointLayout {
         }
     }
 
-    /// Checks that the layout can be mirrored: every sided joint has its partner and the two
-    /// hips are each other's (so the body frame of a mirrored posture is the original's).
+    /// Checks that the layout can be mirrored: every sided joint has its partner, the two
+    /// hips are each other's and the centre is its own mirror image (so the body frame of a
+    /// mirrored posture is the original's).
     pub fn check_mirror(&self) -> Result<()> {
         let fail = |reason: String| ModelError::InvalidLayout { layout: self.name.clone(), reason };
         for joint in 0..self.joints.len() {
@@ -136,40 +312,118 @@ impl JointLayout {
                 self.joints[self.right_hip], self.joints[self.left_hip]
             )));
         }
+        let mut centre: Vec<usize> = self.centre.joints().to_vec();
+        let mut image: Vec<usize> = centre.iter().filter_map(|&j| self.mirror_partner(j)).collect();
+        centre.sort_unstable();
+        image.sort_unstable();
+        if centre != image {
+            return Err(fail("cannot mirror: the centre is not its own mirror image".into()));
+        }
         Ok(())
     }
 
-    /// Checks that the anchor joints exist and are distinct.
+    /// Checks the joints, the anchors and the parent tree.
     pub fn validate(&self) -> Result<()> {
         let fail = |reason: String| ModelError::InvalidLayout { layout: self.name.clone(), reason };
-        if self.joints.len() < 4 {
-            return Err(fail(format!("{} joints; at least 4 are needed", self.joints.len())));
+        let n = self.joints.len();
+        if self.name.is_empty() {
+            return Err(fail("the layout has no name".into()));
         }
-        let anchors = [
-            ("right_hip", self.right_hip),
-            ("left_hip", self.left_hip),
-            ("centre", self.centre),
-            ("neck", self.neck),
-        ];
-        for (what, index) in anchors {
-            if index >= self.joints.len() {
-                return Err(fail(format!("{what} = {index} but there are {} joints", self.joints.len())));
-            }
+        if n < 4 {
+            return Err(fail(format!("{n} joints; at least 4 are needed")));
         }
-        for (i, (a, ia)) in anchors.iter().enumerate() {
-            for (b, ib) in &anchors[i + 1..] {
-                if ia == ib {
-                    return Err(fail(format!("{a} and {b} are the same joint ({ia})")));
-                }
-            }
+        if self.parents.len() != n || self.sdk_names.len() != n {
+            return Err(fail(format!("{n} joints but {} parents and {} SDK names", self.parents.len(), self.sdk_names.len())));
         }
         let mut names: Vec<&String> = self.joints.iter().collect();
         names.sort();
         if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-            return Err(fail(format!("joint name {:?} appears twice", w[0])));
+            return Err(fail(format!("joint {:?} appears twice", w[0])));
+        }
+        let anchors = [("right_hip", vec![self.right_hip]), ("left_hip", vec![self.left_hip]), ("centre", self.centre.joints().to_vec()), ("neck", self.neck.joints().to_vec())];
+        for (what, joints) in &anchors {
+            if let Some(&index) = joints.iter().find(|&&j| j >= n) {
+                return Err(fail(format!("{what} = {index} but there are {n} joints")));
+            }
+        }
+        for (i, (a, ja)) in anchors.iter().enumerate() {
+            for (b, jb) in &anchors[i + 1..] {
+                if ja == jb {
+                    return Err(fail(format!("{a} and {b} are the same point ({})", self.joints[ja[0]])));
+                }
+            }
+        }
+        if let Some(&p) = self.parents.iter().flatten().find(|&&p| p >= n) {
+            return Err(fail(format!("a parent index {p} but there are {n} joints")));
+        }
+        for start in 0..n {
+            let mut at = start;
+            for _ in 0..=n {
+                match self.parents[at] {
+                    Some(p) if p == start => {
+                        return Err(fail(format!("the parents of {:?} lead back to it (a cycle)", self.joints[start])));
+                    }
+                    Some(p) => at = p,
+                    None => break,
+                }
+            }
         }
         Ok(())
     }
+
+    /// The canonical text the wire id of a user layout is computed from (see
+    /// docs/wire-format.md): the sides, then every joint name, each on its own line.
+    pub fn canonical_text(&self) -> String {
+        canonical_text(self.sides, &self.joints)
+    }
+}
+
+/// Reflection through the x = 0 plane.
+fn reflect(p: Vec3) -> Vec3 {
+    Vec3::new(-p.x, p.y, p.z)
+}
+
+/// `left X` <-> `right X`; `None` for a joint named neither way.
+fn mirrored_name(name: &str) -> Option<String> {
+    if let Some(rest) = name.strip_prefix("left ") {
+        Some(format!("right {rest}"))
+    } else {
+        name.strip_prefix("right ").map(|rest| format!("left {rest}"))
+    }
+}
+
+fn canonical_text(sides: Sides, joints: &[String]) -> String {
+    let mut text = format!("asom-layout\nsides {}\n", sides.name());
+    for joint in joints {
+        text.push_str(joint);
+        text.push('\n');
+    }
+    text
+}
+
+/// The wire id of a layout with these joints and sides: a built-in's id when they are a
+/// built-in's, otherwise the CRC-32 (IEEE, zlib's) of [`JointLayout::canonical_text`] with
+/// [`USER_ID_BIT`] set. The id names what the slots of a frame mean, so roles, parents and
+/// the file's name do not enter it.
+pub fn canonical_id(sides: Sides, joints: &[String]) -> u32 {
+    builtin_layouts()
+        .into_iter()
+        .find(|b| b.sides == sides && b.joints == joints)
+        .map(|b| b.id)
+        .unwrap_or_else(|| crc32fast::hash(canonical_text(sides, joints).as_bytes()) | USER_ID_BIT)
+}
+
+/// Every built-in layout, in id order.
+pub fn builtin_layouts() -> Vec<JointLayout> {
+    let mut layouts: Vec<JointLayout> =
+        BUILTIN_FILES.iter().map(|(file, text)| JointLayout::parse(text, file, true).expect("the built-in layout files are valid")).collect();
+    layouts.sort_by_key(|l| l.id);
+    layouts
+}
+
+/// The built-in layout files' names and texts, for `asom layouts --file`.
+pub fn builtin_files() -> impl Iterator<Item = (&'static str, &'static str)> {
+    BUILTIN_FILES.iter().copied()
 }
 
 /// A joint's side, for mirroring.
@@ -180,35 +434,168 @@ pub enum Side {
     Midline,
 }
 
+/// Where a joint of the target layout comes from in a frame of the source layout.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum JointSource {
+    /// The source's joint of the same name.
+    Joint(usize),
+    /// The target joint is not in the source: the mean of these source joints stands in for
+    /// it (see [`JointMapping::between`] for the rule).
+    StandIn(Vec<usize>),
+}
+
+/// Reads frames of one layout as frames of another, by joint name.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JointMapping {
+    pub from: String,
+    pub to: String,
+    /// Per target joint, where it comes from.
+    pub sources: Vec<JointSource>,
+    /// The two layouts' sides differ: the frame is mirrored (each sided joint read from its
+    /// partner's name, positions reflected through x = 0), so the body stays the same body.
+    pub mirror: bool,
+}
+
+impl JointMapping {
+    /// The mapping from `from`'s frames to `to`'s. Each joint of `to` is read from the joint of
+    /// `from` with its name (its partner's name when the sides differ). A joint `from` lacks
+    /// stands in as the mean of its nearest descendants in `to`'s tree that `from` has (the
+    /// first generation with any), else its nearest ancestor that `from` has, else the
+    /// midpoint of the hips. The hips must be in both.
+    pub fn between(from: &JointLayout, to: &JointLayout) -> Result<Self> {
+        let fail = |reason: String| ModelError::InvalidLayout { layout: format!("{} -> {}", from.name, to.name), reason };
+        let mirror = from.sides != to.sides;
+        let direct = |target: usize| -> Option<usize> {
+            let name = &to.joints[target];
+            let wanted = if mirror { mirrored_name(name).unwrap_or_else(|| name.clone()) } else { name.clone() };
+            from.index_of(&wanted)
+        };
+        let children = |j: usize| (0..to.joint_count()).filter(move |&c| to.parents[c] == Some(j));
+        let mut sources = Vec::with_capacity(to.joint_count());
+        for target in 0..to.joint_count() {
+            if let Some(s) = direct(target) {
+                sources.push(JointSource::Joint(s));
+                continue;
+            }
+            let mut generation: Vec<usize> = children(target).collect();
+            let mut stand_in = Vec::new();
+            while !generation.is_empty() && stand_in.is_empty() {
+                stand_in = generation.iter().filter_map(|&c| direct(c)).collect();
+                generation = generation.iter().flat_map(|&c| children(c)).collect();
+            }
+            let mut ancestor = to.parents[target];
+            while stand_in.is_empty() {
+                let Some(a) = ancestor else { break };
+                if let Some(s) = direct(a) {
+                    stand_in.push(s);
+                }
+                ancestor = to.parents[a];
+            }
+            if stand_in.is_empty() {
+                // Nothing related is there (a face landmark for a sensor without a face): the
+                // midpoint of the hips, which both layouts have (checked below).
+                stand_in = [to.right_hip, to.left_hip].iter().filter_map(|&h| direct(h)).collect();
+            }
+            sources.push(JointSource::StandIn(stand_in));
+        }
+        for hip in [to.right_hip, to.left_hip] {
+            if direct(hip).is_none() {
+                return Err(fail(format!("the hip {:?} is not in {}: the body frame needs both hips", to.joints[hip], from.name)));
+            }
+        }
+        Ok(JointMapping { from: from.name.clone(), to: to.name.clone(), sources, mirror })
+    }
+
+    /// The target joints that are stood in for, by name, for logs.
+    pub fn stand_ins<'a>(&'a self, to: &'a JointLayout) -> impl Iterator<Item = &'a str> + 'a {
+        self.sources.iter().zip(&to.joints).filter(|(s, _)| matches!(s, JointSource::StandIn(_))).map(|(_, n)| n.as_str())
+    }
+
+    /// A frame of the source layout as a frame of the target (`out` is overwritten).
+    pub fn apply_into(&self, frame: &[Vec3], out: &mut Vec<Vec3>) {
+        let at = |j: usize| {
+            let p = frame.get(j).copied().unwrap_or_default();
+            if self.mirror { reflect(p) } else { p }
+        };
+        out.clear();
+        out.extend(self.sources.iter().map(|s| match s {
+            JointSource::Joint(j) => at(*j),
+            JointSource::StandIn(js) => js.iter().map(|&j| at(j)).sum::<Vec3>() / js.len() as f32,
+        }));
+    }
+
+    pub fn apply(&self, frame: &[Vec3]) -> Vec<Vec3> {
+        let mut out = Vec::new();
+        self.apply_into(frame, &mut out);
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn builtin_layouts_are_valid() {
-        for layout in [JointLayout::kinect_v1(), JointLayout::florence()] {
+    fn builtin_layouts_are_valid_with_their_ids() {
+        let layouts = builtin_layouts();
+        let ids: Vec<(u32, &str, usize)> = layouts.iter().map(|l| (l.id, l.name.as_str(), l.joint_count())).collect();
+        assert_eq!(ids, [(1, "kinect-v1", 20), (2, "kinect-v2", 25), (3, "azure-kinect", 32), (4, "mediapipe-pose", 33), (5, "florence", 15), (6, "kinect-v1-sdk", 20)]);
+        for layout in &layouts {
             layout.validate().unwrap();
-            assert!(layout.joints[layout.right_hip].contains("right hip"));
-            assert!(layout.joints[layout.left_hip].contains("left hip"));
+            assert_eq!(layout.joints[layout.right_hip], "right hip");
+            assert_eq!(layout.joints[layout.left_hip], "left hip");
+            assert_eq!(canonical_id(layout.sides, &layout.joints), layout.id, "{}", layout.name);
+            layout.check_mirror().unwrap();
         }
-        assert_eq!(JointLayout::kinect_v1().joint_count(), 20);
-        assert_eq!(JointLayout::florence().joint_count(), 15);
+        assert_eq!(JointLayout::kinect_v1().sides, Sides::Mirrored);
+        assert_eq!(JointLayout::builtin_by_id(5), Some(JointLayout::florence()));
     }
 
     #[test]
     fn builtin_layouts_mirror_left_onto_right() {
-        for layout in [JointLayout::kinect_v1(), JointLayout::florence()] {
-            layout.check_mirror().unwrap();
+        for layout in builtin_layouts() {
             for j in 0..layout.joint_count() {
                 let partner = layout.mirror_partner(j).unwrap();
                 assert_eq!(layout.mirror_partner(partner), Some(j), "{}", layout.joints[j]);
                 let (a, b) = (layout.side(j), layout.side(partner));
                 assert!(matches!((a, b), (Side::Left, Side::Right) | (Side::Right, Side::Left) | (Side::Midline, Side::Midline)));
             }
-            assert_eq!(layout.mirror_partner(layout.centre), Some(layout.centre));
         }
         let k = JointLayout::kinect_v1();
         assert_eq!(k.mirror_partner(k.index_of("right hand").unwrap()), k.index_of("left hand"));
+    }
+
+    #[test]
+    fn a_user_file_gets_a_derived_id_and_a_copy_of_a_builtin_gets_the_builtins() {
+        let builtin = include_str!("../layouts/kinect-v1-sdk.toml");
+        let copy = builtin.replace("id = 6\n", "").replace("name = \"kinect-v1-sdk\"", "name = \"my-kinect\"");
+        assert_eq!(JointLayout::from_toml(&copy, "my.toml").unwrap().id, 6);
+        let renamed = copy.replace("\"head\"", "\"skull\"");
+        let user = JointLayout::from_toml(&renamed, "my.toml").unwrap();
+        assert!(user.id & USER_ID_BIT != 0);
+        assert_eq!(user.id, crc32fast::hash(user.canonical_text().as_bytes()) | USER_ID_BIT);
+        assert!(user.canonical_text().starts_with("asom-layout\nsides person\nhip center\nspine\n"));
+    }
+
+    #[test]
+    fn bad_layout_files_are_refused_with_the_file_and_the_reason() {
+        let good = include_str!("../layouts/florence.toml").replace("id = 5\n", "").replace("name = \"florence\"", "name = \"mine\"");
+        JointLayout::from_toml(&good, "mine.toml").unwrap();
+        let cases = [
+            (good.replace("{ name = \"left knee\"", "{ name = \"left hip\""), "\"left hip\" appears twice"),
+            (good.replace("neck = \"shoulder center\"\n", ""), "missing field `neck`"),
+            (good.replace("centre = \"spine\"", "centre = \"pelvis\""), "centre names \"pelvis\""),
+            (good.replace("{ name = \"spine\", sdk", "{ name = \"spine\", parent = \"left hip\", sdk"), "a cycle"),
+            (good.replace("neck = \"shoulder center\"", "neck = \"spine\""), "centre and neck are the same point"),
+            (good.replace("sides = \"person\"", "sides = \"camera\""), "unknown variant"),
+            (good.replace("name = \"mine\"", "name = \"mine\"\nid = 7"), "`id` is reserved"),
+            (good.replace("name = \"mine\"", "name = \"kinect-v1\""), "a built-in layout's"),
+            (good.replace("parent = \"left knee\"", "parent = \"left kneee\""), "parent names \"left kneee\""),
+        ];
+        for (text, expected) in cases {
+            let err = JointLayout::from_toml(&text, "mine.toml").unwrap_err().to_string();
+            assert!(err.contains("mine.toml") && err.contains(expected), "{expected}: {err}");
+        }
     }
 
     #[test]
@@ -226,10 +613,62 @@ mod tests {
     #[test]
     fn bad_anchors_are_rejected() {
         let mut l = JointLayout::kinect_v1();
-        l.neck = 40;
+        l.neck = Anchor::joint(40);
         assert!(l.validate().unwrap_err().to_string().contains("neck = 40"));
         let mut l = JointLayout::kinect_v1();
         l.left_hip = l.right_hip;
         assert!(l.validate().is_err());
+    }
+
+    fn numbered_frame(layout: &JointLayout) -> Vec<Vec3> {
+        (0..layout.joint_count()).map(|j| Vec3::new(j as f32 + 1.0, 2.0 * j as f32, 3.0)).collect()
+    }
+
+    #[test]
+    fn a_mapping_between_orders_of_the_same_sensor_moves_every_joint_by_name() {
+        let (msr, sdk) = (JointLayout::kinect_v1(), JointLayout::builtin("kinect-v1-sdk").unwrap());
+        let mut same_sides = sdk.clone();
+        same_sides.sides = Sides::Mirrored;
+        let m = JointMapping::between(&same_sides, &msr).unwrap();
+        assert!(!m.mirror && m.stand_ins(&msr).next().is_none());
+        let frame = numbered_frame(&same_sides);
+        let mapped = m.apply(&frame);
+        for (j, name) in msr.joints.iter().enumerate() {
+            assert_eq!(mapped[j], frame[same_sides.index_of(name).unwrap()], "{name}");
+        }
+    }
+
+    #[test]
+    fn a_mapping_across_sides_is_the_mirror_image_not_a_relabelling() {
+        let (msr, sdk) = (JointLayout::kinect_v1(), JointLayout::builtin("kinect-v1-sdk").unwrap());
+        let m = JointMapping::between(&sdk, &msr).unwrap();
+        assert!(m.mirror);
+        let frame = numbered_frame(&sdk);
+        let mapped = m.apply(&frame);
+        // The person's right hand (SDK "right hand") is MSR's "left hand", reflected.
+        let right_hand = frame[sdk.index_of("right hand").unwrap()];
+        assert_eq!(mapped[msr.index_of("left hand").unwrap()], Vec3::new(-right_hand.x, right_hand.y, right_hand.z));
+        // Mapping there and back is the identity.
+        let back = JointMapping::between(&msr, &sdk).unwrap().apply(&mapped);
+        assert_eq!(back, frame);
+    }
+
+    #[test]
+    fn missing_joints_stand_in_by_the_stated_rule() {
+        let (msr, florence) = (JointLayout::kinect_v1(), JointLayout::florence());
+        let m = JointMapping::between(&florence, &msr).unwrap();
+        let stood: Vec<&str> = m.stand_ins(&msr).collect();
+        assert_eq!(stood, ["hip center", "right hand", "left hand", "right foot", "left foot"]);
+        let frame = numbered_frame(&florence);
+        let mapped = m.apply(&frame);
+        let at = |name: &str| florence.index_of(name).map(|j| { let p = frame[j]; Vec3::new(-p.x, p.y, p.z) }).unwrap();
+        // No descendant: the nearest ancestor (the wrist for the hand; sides differ, so the
+        // person's right wrist stands in for MSR's "left hand").
+        assert_eq!(mapped[msr.index_of("left hand").unwrap()], at("right wrist"));
+        // Descendants: the hip centre is the mean of the spine and the two hips.
+        assert_eq!(mapped[msr.index_of("hip center").unwrap()], (at("spine") + at("left hip") + at("right hip")) / 3.0);
+        let mut headless = florence.clone();
+        headless.joints[florence.right_hip] = "right haunch".into();
+        assert!(JointMapping::between(&headless, &msr).unwrap_err().to_string().contains("\"left hip\" is not in florence: the body frame needs both hips"));
     }
 }

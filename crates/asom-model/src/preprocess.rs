@@ -51,7 +51,7 @@ impl BodyFrame {
     /// The frame of NOTES.md: p1 = right hip, p2 = left hip, p3 = centre, p4 = the projection
     /// of p3 on the line p1-p2; y = unit(p2 - p4), z = unit(p3 - p4), x = y cross z.
     pub fn of(frame: &[Vec3], layout: &JointLayout, config: &PreprocessConfig) -> Option<BodyFrame> {
-        let (p1, p2, p3) = (frame[layout.right_hip], frame[layout.left_hip], frame[layout.centre]);
+        let (p1, p2, p3) = (frame[layout.right_hip], frame[layout.left_hip], layout.centre.at(frame));
         let hip_line = p2 - p1;
         if hip_line.length() < DEGENERATE_LENGTH {
             return None;
@@ -67,7 +67,7 @@ impl BodyFrame {
         let x = y.cross(z);
         let scale = match config.scaling {
             Scaling::BodyLength => {
-                let body_length = (frame[layout.neck] - p3).length();
+                let body_length = (layout.neck.at(frame) - p3).length();
                 if body_length < DEGENERATE_LENGTH {
                     return None;
                 }
@@ -107,7 +107,7 @@ impl Preprocessor {
     /// Chooses the attention joints from the training sequences (never from their labels).
     pub fn fit(config: &PreprocessConfig, layout: &JointLayout, training: &[&Sequence]) -> Result<Self> {
         layout.validate()?;
-        let candidates: Vec<usize> = (0..layout.joint_count()).filter(|&j| j != layout.centre).collect();
+        let candidates: Vec<usize> = (0..layout.joint_count()).filter(|&j| layout.centre.single() != Some(j)).collect();
         let selected_joints = match config.attention {
             Attention::All => candidates,
             Attention::TopK => {
@@ -398,10 +398,10 @@ mod tests {
         // A Kinect v1 body standing upright, facing -z, in metres.
         let l = JointLayout::kinect_v1();
         let mut f = vec![Vec3::ZERO; l.joint_count()];
-        f[l.centre] = Vec3::new(0.0, 1.0, 2.5);
+        f[l.centre.single().unwrap()] = Vec3::new(0.0, 1.0, 2.5);
         f[l.right_hip] = Vec3::new(-0.1, 0.95, 2.5);
         f[l.left_hip] = Vec3::new(0.1, 0.95, 2.5);
-        f[l.neck] = Vec3::new(0.0, 1.5, 2.5);
+        f[l.neck.single().unwrap()] = Vec3::new(0.0, 1.5, 2.5);
         for (j, p) in f.iter_mut().enumerate() {
             if *p == Vec3::ZERO {
                 *p = Vec3::new(0.05 * j as f32 - 0.5, 0.6 + 0.05 * j as f32, 2.4 + 0.01 * j as f32);
@@ -418,9 +418,9 @@ mod tests {
         let body = BodyFrame::of(&f, &l, &config).unwrap();
         let m = body.axes;
         assert!((m.transpose() * m - Mat3::IDENTITY).abs_diff_eq(Mat3::ZERO, 1e-5));
-        assert!(body.apply(f[l.centre]).length() < 1e-4);
+        assert!(body.apply(f[l.centre.single().unwrap()]).length() < 1e-4);
         // The neck is straight up: (0, 0, body length) = (0, 0, scale_units).
-        let neck = body.apply(f[l.neck]);
+        let neck = body.apply(f[l.neck.single().unwrap()]);
         assert!((neck - Vec3::new(0.0, 0.0, 1000.0)).length() < 1e-2, "{neck}");
         // The left hip lies on +y.
         let left = body.apply(f[l.left_hip]);

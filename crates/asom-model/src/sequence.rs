@@ -3,7 +3,8 @@
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use crate::layout::JointLayout;
+use crate::error::{ModelError, Result};
+use crate::layout::{JointLayout, JointMapping};
 
 /// One frame: a position per joint of the layout, in the tracker's order.
 pub type Frame = Vec<Vec3>;
@@ -48,6 +49,44 @@ impl Dataset {
     pub fn frame_count(&self) -> usize {
         self.sequences.iter().map(|s| s.sequence.frames.len()).sum()
     }
+
+    /// The dataset in a model's terms: labels as indices into the model's `classes` (a test
+    /// set may hold fewer classes than the model knows, in any order; a class the model does
+    /// not know is refused by name), frames in the model's `layout` ([`JointMapping`] by joint
+    /// name, when the dataset's layout is another). Returns the mapping used, if any.
+    pub fn in_model_terms(mut self, classes: &[String], layout: &JointLayout) -> Result<(Dataset, Option<JointMapping>)> {
+        let unknown: Vec<&String> = self.class_names.iter().filter(|c| !classes.contains(c)).collect();
+        if !unknown.is_empty() {
+            return Err(ModelError::InvalidTrainingData(format!(
+                "{} holds classes the model does not know: {unknown:?} (the model knows {classes:?})",
+                self.name
+            )));
+        }
+        let index: Vec<usize> = self.class_names.iter().map(|c| classes.iter().position(|k| k == c).expect("checked above")).collect();
+        for s in &mut self.sequences {
+            s.label = index[s.label];
+        }
+        self.class_names = classes.to_vec();
+        let mapping = map_to_layout(&mut self.layout, self.sequences.iter_mut().map(|s| &mut s.sequence.frames), layout)?;
+        Ok((self, mapping))
+    }
+}
+
+/// Re-expresses frames of `from` in `to`'s layout (no-op when they are the same layout).
+fn map_to_layout<'a>(from: &mut JointLayout, frames: impl Iterator<Item = &'a mut Vec<Frame>>, to: &JointLayout) -> Result<Option<JointMapping>> {
+    if from.id == to.id && from.joints == to.joints {
+        return Ok(None);
+    }
+    let mapping = JointMapping::between(from, to)?;
+    let mut scratch = Vec::new();
+    for list in frames {
+        for frame in list.iter_mut() {
+            mapping.apply_into(frame, &mut scratch);
+            std::mem::swap(frame, &mut scratch);
+        }
+    }
+    *from = to.clone();
+    Ok(Some(mapping))
 }
 
 /// A stream nobody cut into sequences: frames in capture order, each with the action it
@@ -61,6 +100,15 @@ pub struct ContinuousStream {
     pub frames: Vec<Frame>,
     /// One per frame: an index into the dataset's class names, or `None`.
     pub labels: Vec<Option<usize>>,
+}
+
+impl ContinuousDataset {
+    /// The streams' frames in `layout` ([`JointMapping`] by joint name, when theirs is
+    /// another). Returns the mapping used, if any.
+    pub fn in_layout(mut self, layout: &JointLayout) -> Result<(ContinuousDataset, Option<JointMapping>)> {
+        let mapping = map_to_layout(&mut self.layout, self.streams.iter_mut().map(|s| &mut s.frames), layout)?;
+        Ok((self, mapping))
+    }
 }
 
 impl ContinuousStream {

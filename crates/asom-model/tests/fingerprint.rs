@@ -37,7 +37,9 @@ fn configs() -> Vec<(&'static str, PipelineConfig)> {
 #[test]
 fn trained_models_are_the_bits_they_always_were() {
     let data = dataset(&SynthConfig { subjects: 3, repetitions: 1, ..Default::default() });
-    let expected: [(&str, u32); 4] = [("asom", 2546453446), ("som", 2956871312), ("euclidean", 4096492284), ("posture", 2627526336)];
+    // Model format 8 (layouts as files) stores more of the joint layout; the weights are the
+    // same (decisions of five reference models byte-identical to format 7's, issue 16).
+    let expected: [(&str, u32); 4] = [("asom", 4213332626), ("som", 3747943206), ("euclidean", 3499178304), ("posture", 313166887)];
     let got: Vec<(&str, u32)> = configs()
         .into_iter()
         .map(|(name, config)| (name, crc32fast::hash(&config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes"))))

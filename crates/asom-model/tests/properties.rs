@@ -67,10 +67,10 @@ fn random_body(rng: &mut Rng) -> Vec<Vec3> {
     let mut body: Vec<Vec3> = (0..20)
         .map(|_| Vec3::new(rng.uniform(-0.8, 0.8) as f32, rng.uniform(-0.9, 0.7) as f32, rng.uniform(-0.4, 0.4) as f32))
         .collect();
-    body[layout.centre] = Vec3::ZERO;
+    body[layout.centre.single().unwrap()] = Vec3::ZERO;
     body[layout.right_hip] = Vec3::new(-0.1, -0.05, 0.0);
     body[layout.left_hip] = Vec3::new(0.1, -0.05, 0.0);
-    body[layout.neck] = Vec3::new(0.0, 0.48, 0.02);
+    body[layout.neck.single().unwrap()] = Vec3::new(0.0, 0.48, 0.02);
     body
 }
 

@@ -366,8 +366,8 @@ mod tests {
                 assert_eq!(f.len(), 20);
                 assert!(f.iter().all(|p| p.is_finite()));
                 // Head above the hip centre, feet below it, subject in front of the sensor.
-                assert!(f[19].y > f[layout.centre].y && f[17].y < f[layout.centre].y);
-                assert!(f[layout.centre].z > 1.5);
+                assert!(f[19].y > f[layout.centre.single().unwrap()].y && f[17].y < f[layout.centre.single().unwrap()].y);
+                assert!(f[layout.centre.single().unwrap()].z > 1.5);
             }
         }
     }

@@ -5,14 +5,17 @@
 //! {"stream": 1, "layout": "kinect-v1", "joints": [[0.1, 0.2, 2.5], ...], "start": true}
 //! ```
 //!
-//! `stream`, `layout` (a name or a layout id) and `joints` (metres, the layout's order) are
-//! required; `start`, `end` (booleans), `sequence` (else counted per stream), `body`,
-//! `label` (ground truth, for scoring only), `confidence` (one per joint) and `time_ns`
-//! (capture time, else the time the line was read) are optional.
+//! `stream`, `layout` (a built-in name, a name registered with `--layout FILE`, or a layout id)
+//! and `joints` (metres, the layout's order) are required; `start`, `end` (booleans),
+//! `sequence` (else counted per stream), `body`, `label` (ground truth, for scoring only: the
+//! class index in the model's list, or its name when the ingest was given the model's classes),
+//! `confidence` (one per joint) and `time_ns` (capture time, else the time the line was read;
+//! with `--paced` the ingest sends each line at its `time_ns`) are optional.
 
 use std::collections::HashMap;
 
-use asom_proto::{LayoutId, SkeletonFrame, MAX_JOINTS};
+use asom_model::JointLayout;
+use asom_proto::{SkeletonFrame, MAX_JOINTS};
 use serde::Deserialize;
 
 #[derive(Deserialize)]
@@ -28,7 +31,7 @@ struct Line {
     sequence: Option<u64>,
     #[serde(default)]
     body: u32,
-    label: Option<i32>,
+    label: Option<LabelField>,
     confidence: Option<Vec<f32>>,
     time_ns: Option<u64>,
 }
@@ -40,30 +43,81 @@ enum LayoutField {
     Id(u32),
 }
 
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum LabelField {
+    Index(i32),
+    Name(String),
+}
+
 /// Turns lines into frames, numbering frames of streams that do not number their own.
-#[derive(Default)]
 pub struct LineParser {
+    layouts: Vec<JointLayout>,
+    /// The model's class names, when known: `label` may then name the class.
+    classes: Option<Vec<String>>,
     next_sequence: HashMap<u64, u64>,
 }
 
+impl Default for LineParser {
+    fn default() -> Self {
+        Self::new(Vec::new(), None)
+    }
+}
+
 impl LineParser {
+    /// A parser that knows the built-in layouts and `extra` ones, and the model's `classes`.
+    pub fn new(extra: Vec<JointLayout>, classes: Option<Vec<String>>) -> Self {
+        let mut layouts = asom_model::layout::builtin_layouts();
+        layouts.extend(extra);
+        LineParser { layouts, classes, next_sequence: HashMap::new() }
+    }
+
+    fn layout(&self, field: &LayoutField) -> Result<&JointLayout, String> {
+        let known = || self.layouts.iter().map(|l| l.name.as_str()).collect::<Vec<_>>().join(", ");
+        match field {
+            LayoutField::Name(n) => self.layouts.iter().find(|l| l.name == *n).ok_or_else(|| {
+                format!("unknown layout {n:?} (known: {}; a layout file is registered with --layout FILE)", known())
+            }),
+            LayoutField::Id(i) => self.layouts.iter().find(|l| l.id == *i).ok_or_else(|| {
+                format!("unknown layout id {i} (known: {}; a layout file is registered with --layout FILE)", known())
+            }),
+        }
+    }
+
+    fn label(&self, field: Option<&LabelField>) -> Result<i32, String> {
+        match (field, &self.classes) {
+            (None, _) => Ok(-1),
+            (Some(LabelField::Index(i)), _) => Ok(*i),
+            (Some(LabelField::Name(name)), Some(classes)) => classes
+                .iter()
+                .position(|c| c == name)
+                .map(|i| i as i32)
+                .ok_or_else(|| format!("label {name:?} is not one of the model's classes ({})", classes.join(", "))),
+            (Some(LabelField::Name(name)), None) => Err(format!(
+                "label {name:?} is a name: give the ingest the model (--classes-from MODEL) to turn names into class indices, or send the index"
+            )),
+        }
+    }
+
     /// Parses one line (`line_number` from 1, for the error message). The frame is validated:
-    /// what the recognizer would reject is refused here, with the line named.
-    pub fn parse(&mut self, line: &str, line_number: usize, source_id: u64, now_ns: u64) -> Result<SkeletonFrame, String> {
+    /// what the recognizer would reject is refused here, with the line named. Also returns the
+    /// line's `time_ns`, if it had one.
+    pub fn parse(&mut self, line: &str, line_number: usize, source_id: u64, now_ns: u64) -> Result<(SkeletonFrame, Option<u64>), String> {
         let at = |what: String| format!("stdin line {line_number}: {what}");
         let parsed: Line = serde_json::from_str(line).map_err(|e| at(e.to_string()))?;
-        let layout = match &parsed.layout {
-            LayoutField::Name(n) => LayoutId::from_name(n).ok_or_else(|| at(format!("unknown layout {n:?}")))?,
-            LayoutField::Id(i) => LayoutId::from_u32(*i).ok_or_else(|| at(format!("unknown layout id {i}")))?,
-        };
+        let layout = self.layout(&parsed.layout).map_err(at)?;
         if parsed.joints.len() > MAX_JOINTS {
             return Err(at(format!("{} joints, a frame holds at most {MAX_JOINTS}", parsed.joints.len())));
         }
+        if parsed.joints.len() != layout.joint_count() {
+            return Err(at(format!("{} joints, layout {} has {}", parsed.joints.len(), layout.name, layout.joint_count())));
+        }
+        let layout_id = layout.id;
+        let true_label = self.label(parsed.label.as_ref()).map_err(at)?;
         let counter = self.next_sequence.entry(parsed.stream).or_insert(0);
         let sequence = parsed.sequence.unwrap_or(*counter);
         *counter = sequence + 1;
-        let mut frame = SkeletonFrame::new(parsed.stream, sequence, layout);
-        frame.joint_count = parsed.joints.len() as u32;
+        let mut frame = SkeletonFrame::of_layout(parsed.stream, sequence, layout_id, parsed.joints.len() as u32);
         frame.positions[..parsed.joints.len()].copy_from_slice(&parsed.joints);
         if let Some(c) = &parsed.confidence {
             if c.len() != parsed.joints.len() {
@@ -73,11 +127,11 @@ impl LineParser {
         }
         frame.flags = if parsed.start { SkeletonFrame::START } else { 0 } | if parsed.end { SkeletonFrame::END } else { 0 };
         frame.body_id = parsed.body;
-        frame.true_label = parsed.label.unwrap_or(-1);
+        frame.true_label = true_label;
         frame.capture_time_ns = parsed.time_ns.unwrap_or(now_ns);
         frame.source_id = source_id;
         frame.validate().map_err(|e| at(e.to_string()))?;
-        Ok(frame)
+        Ok((frame, parsed.time_ns))
     }
 }
 
@@ -93,8 +147,8 @@ mod tests {
     #[test]
     fn lines_become_numbered_frames() {
         let mut p = LineParser::default();
-        let a = p.parse(&format!(r#"{{"stream": 4, "layout": "kinect-v1", "joints": {}, "start": true, "label": 2}}"#, joints(20)), 1, 9, 100).unwrap();
-        let b = p.parse(&format!(r#"{{"stream": 4, "layout": 1, "joints": {}, "end": true, "time_ns": 5}}"#, joints(20)), 2, 9, 200).unwrap();
+        let (a, _) = p.parse(&format!(r#"{{"stream": 4, "layout": "kinect-v1", "joints": {}, "start": true, "label": 2}}"#, joints(20)), 1, 9, 100).unwrap();
+        let (b, _) = p.parse(&format!(r#"{{"stream": 4, "layout": 1, "joints": {}, "end": true, "time_ns": 5}}"#, joints(20)), 2, 9, 200).unwrap();
         assert_eq!((a.sequence, b.sequence), (0, 1));
         assert!(a.is_start() && !a.is_end() && b.is_end());
         assert_eq!((a.true_label, b.true_label), (2, -1));
@@ -109,7 +163,9 @@ mod tests {
         let cases = [
             ("not json".to_string(), "line 7"),
             (format!(r#"{{"stream": 1, "layout": "kinect-v9", "joints": {}}}"#, joints(20)), "unknown layout"),
-            (format!(r#"{{"stream": 1, "layout": "kinect-v1", "joints": {}}}"#, joints(19)), "joints"),
+            (format!(r#"{{"stream": 1, "layout": "kinect-v1", "joints": {}}}"#, joints(19)), "19 joints, layout kinect-v1 has 20"),
+            (format!(r#"{{"stream": 1, "layout": "kinect-v1", "joints": {}, "label": "wave"}}"#, joints(20)), "--classes-from"),
+            (r#"{"stream": 1, "layout": "kinect-v1", "joints": [[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0]]}"#.to_string(), "lost the body"),
             (format!(r#"{{"stream": 1, "layout": "kinect-v1", "joints": {}}}"#, joints(40)), "at most 33"),
             (format!(r#"{{"stream": 1, "layout": "kinect-v1", "joints": {}, "colour": 1}}"#, joints(20)), "unknown field"),
             (format!(r#"{{"stream": 1, "layout": "kinect-v1", "joints": {}, "confidence": [1.0]}}"#, joints(20)), "confidences"),
@@ -119,5 +175,19 @@ mod tests {
             let err = p.parse(&line, 7, 1, 0).unwrap_err();
             assert!(err.contains("stdin line 7") && err.contains(expected), "{line} -> {err}");
         }
+    }
+
+    #[test]
+    fn user_layouts_and_label_names_are_read_when_the_ingest_knows_them() {
+        let text = asom_model::layout::builtin_files().find(|(f, _)| *f == "florence.toml").unwrap().1;
+        let mine = JointLayout::from_toml(&text.replace("id = 5\n", "").replace("name = \"florence\"", "name = \"mine\"").replace("\"head\"", "\"skull\""), "mine.toml").unwrap();
+        let mut p = LineParser::new(vec![mine.clone()], Some(vec!["bow".into(), "wave".into()]));
+        let line = format!(r#"{{"stream": 2, "layout": "mine", "joints": {}, "label": "wave", "time_ns": 77}}"#, joints(15));
+        let (frame, time) = p.parse(&line, 1, 9, 100).unwrap();
+        assert_eq!((frame.layout_id, frame.joint_count, frame.true_label, time), (mine.id, 15, 1, Some(77)));
+        let by_id = format!(r#"{{"stream": 2, "layout": {}, "joints": {}}}"#, mine.id, joints(15));
+        assert_eq!(p.parse(&by_id, 2, 9, 100).unwrap().0.layout_id, mine.id);
+        let err = p.parse(&line.replace("wave", "jump"), 3, 9, 100).unwrap_err();
+        assert!(err.contains("\"jump\" is not one of the model's classes (bow, wave)"), "{err}");
     }
 }

@@ -9,8 +9,8 @@ use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 use std::time::Duration;
 
-use asom_model::Frame;
-use asom_proto::{LayoutId, SkeletonFrame, MAX_JOINTS};
+use asom_model::{Frame, JointLayout};
+use asom_proto::{SkeletonFrame, MAX_JOINTS};
 
 /// One sequence to send on a stream, or a stretch of a continuous stream.
 #[derive(Clone, Debug)]
@@ -63,7 +63,8 @@ pub struct Schedule {
     period: Duration,
     /// (due in nanoseconds from the start, slot) of each slot's next frame.
     queue: BinaryHeap<Reverse<(u64, usize)>>,
-    layout: LayoutId,
+    /// The frames' layout id and joint count.
+    layout: (u32, u32),
     source_id: u64,
     body_id: u32,
 }
@@ -93,7 +94,7 @@ impl std::fmt::Display for ScheduleError {
 impl std::error::Error for ScheduleError {}
 
 impl Schedule {
-    pub fn new(feeds: Vec<Box<dyn Feed + Send>>, fps: f64, layout: LayoutId, source_id: u64) -> Result<Self, ScheduleError> {
+    pub fn new(feeds: Vec<Box<dyn Feed + Send>>, fps: f64, layout: &JointLayout, source_id: u64) -> Result<Self, ScheduleError> {
         if !(fps.is_finite() && fps > 0.0 && fps <= 1000.0) {
             return Err(ScheduleError::Fps(fps.to_string()));
         }
@@ -108,7 +109,7 @@ impl Schedule {
             let offset = period.as_nanos() as u64 * i as u64 / count;
             queue.push(Reverse((offset, i)));
         }
-        Ok(Schedule { slots, period, queue, layout, source_id, body_id: 0 })
+        Ok(Schedule { slots, period, queue, layout: (layout.id, layout.joint_count() as u32), source_id, body_id: 0 })
     }
 
     /// Frames per second over all slots while every slot is busy.
@@ -135,7 +136,7 @@ impl Schedule {
             let take = slot.current.as_ref().expect("checked above");
             let joints = &take.frames[slot.position];
             let sequence = slot.next_sequence.entry(take.stream_id).or_insert(0);
-            let mut frame = SkeletonFrame::new(take.stream_id, *sequence, self.layout);
+            let mut frame = SkeletonFrame::of_layout(take.stream_id, *sequence, self.layout.0, self.layout.1);
             *sequence += 1;
             frame.source_id = self.source_id;
             frame.body_id = self.body_id;
@@ -163,6 +164,7 @@ impl Schedule {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use asom_proto::LayoutId;
     use asom_model::Vec3;
 
     fn take(stream: u64, frames: usize) -> Take {
@@ -175,7 +177,7 @@ mod tests {
             Box::new(ListFeed(vec![take(10, 3), take(11, 1)].into())),
             Box::new(ListFeed(vec![take(20, 2)].into())),
         ];
-        let mut s = Schedule::new(feeds, 10.0, LayoutId::KinectV1, 99).unwrap();
+        let mut s = Schedule::new(feeds, 10.0, &JointLayout::kinect_v1(), 99).unwrap();
         let mut got = Vec::new();
         while let Some(d) = s.next_due() {
             got.push((d.at.as_millis() as u64, d.frame.stream_id, d.frame.sequence, d.frame.flags, d.frame.true_label));
@@ -197,14 +199,14 @@ mod tests {
     #[test]
     fn frames_are_valid_and_rates_are_checked() {
         let feeds: Vec<Box<dyn Feed + Send>> = vec![Box::new(ListFeed(vec![take(1, 2), take(2, 0)].into()))];
-        let mut s = Schedule::new(feeds, 30.0, LayoutId::KinectV1, 1).unwrap();
+        let mut s = Schedule::new(feeds, 30.0, &JointLayout::kinect_v1(), 1).unwrap();
         let first = s.next_due().unwrap();
-        assert_eq!(first.frame.validate(), Ok(LayoutId::KinectV1));
+        assert_eq!(first.frame.validate(), Ok(LayoutId::KinectV1 as u32));
         assert_eq!(first.frame.source_id, 1);
         assert!(s.next_due().is_some());
         assert!(s.next_due().is_none(), "an empty take sends nothing");
         for bad in [0.0, -1.0, f64::NAN, 1e6] {
-            assert!(Schedule::new(Vec::new(), bad, LayoutId::KinectV1, 1).is_err());
+            assert!(Schedule::new(Vec::new(), bad, &JointLayout::kinect_v1(), 1).is_err());
         }
     }
 }

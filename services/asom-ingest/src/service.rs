@@ -3,6 +3,7 @@
 //! recognizer closes this source's streams at once.
 
 use std::io::BufRead;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -11,7 +12,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use asom_data::select::DataArgs;
 use asom_data::synth::{self, Action, Subject};
 use asom_link::{iceoryx, IceoryxArgs, KeyArgs, Role, ZenohArgs};
-use asom_proto::{now_ns, IngestEvent, IngestEventKind, Keys, LayoutId, SkeletonFrame};
+use asom_proto::{now_ns, IngestEvent, IngestEventKind, Keys, SkeletonFrame, MAX_JOINTS};
 use clap::{Args, ValueEnum};
 use iceoryx2::prelude::PortFactory as _;
 use tracing::{info, warn};
@@ -74,6 +75,18 @@ pub struct IngestArgs {
     /// history: frames sent before it subscribes would be lost).
     #[arg(long, default_value_t = 30.0)]
     pub wait_for_recognizer: f64,
+    /// Stdin: a layout file whose name (or id) lines may give as their `layout` (repeatable;
+    /// the built-in layouts are always known).
+    #[arg(long = "layout", value_name = "FILE")]
+    pub layouts: Vec<PathBuf>,
+    /// Stdin: the model whose class names lines may give as their `label` (else a label is
+    /// the class index).
+    #[arg(long, value_name = "MODEL")]
+    pub classes_from: Option<PathBuf>,
+    /// Stdin: send each line at its `time_ns` (the recorded pace, the first line at once)
+    /// instead of as soon as it is read; frames are stamped with the time they are sent.
+    #[arg(long)]
+    pub paced: bool,
     #[arg(long, value_enum, default_value = "iceoryx2")]
     pub transport: Transport,
     #[command(flatten)]
@@ -224,7 +237,7 @@ pub fn run(args: IngestArgs) -> Result<()> {
     info!(source = format!("{source_id:#x}"), "ingest started");
     let sent = match schedule {
         Some(s) => send_schedule(&sink, s, &args, &stop),
-        None => send_stdin(&sink, source_id, &stop),
+        None => send_stdin(&sink, stdin_parser(&args)?, args.paced, source_id, &stop),
     };
     sink.announce(IngestEvent::new(source_id, IngestEventKind::Stopped));
     let sent = sent?;
@@ -268,15 +281,14 @@ fn synthetic_schedule(args: &IngestArgs, source_id: u64) -> Result<Schedule> {
             }) as Box<dyn Feed + Send>
         })
         .collect();
-    Schedule::new(feeds, args.fps, LayoutId::KinectV1, source_id).map_err(Into::into)
+    Schedule::new(feeds, args.fps, &asom_model::JointLayout::kinect_v1(), source_id).map_err(Into::into)
 }
 
 fn replay_schedule(args: &IngestArgs, source_id: u64) -> Result<Schedule> {
     anyhow::ensure!(args.concurrency >= 1, "--concurrency must be at least 1");
     let (_, test) = args.data.train_test()?;
     anyhow::ensure!(!test.sequences.is_empty(), "the split leaves no test sequence to replay");
-    let layout = LayoutId::from_name(&test.layout.name)
-        .with_context(|| format!("dataset layout {} has no wire layout id", test.layout.name))?;
+    anyhow::ensure!(test.layout.joint_count() <= MAX_JOINTS, "layout {} has {} joints; a frame carries at most {MAX_JOINTS}", test.layout.name, test.layout.joint_count());
     let mut feeds: Vec<std::collections::VecDeque<Take>> = vec![Default::default(); args.concurrency.min(test.sequences.len())];
     let slots = feeds.len();
     for (index, s) in test.sequences.into_iter().enumerate() {
@@ -284,7 +296,7 @@ fn replay_schedule(args: &IngestArgs, source_id: u64) -> Result<Schedule> {
     }
     info!(sequences = feeds.iter().map(|f| f.len()).sum::<usize>(), streams = slots, "replaying the test split");
     let feeds = feeds.into_iter().map(|f| Box::new(ListFeed(f)) as Box<dyn Feed + Send>).collect();
-    Schedule::new(feeds, args.fps, layout, source_id).map_err(Into::into)
+    Schedule::new(feeds, args.fps, &test.layout, source_id).map_err(Into::into)
 }
 
 fn send_schedule(sink: &Sink, mut schedule: Schedule, args: &IngestArgs, stop: &AtomicBool) -> Result<u64> {
@@ -314,8 +326,23 @@ fn send_schedule(sink: &Sink, mut schedule: Schedule, args: &IngestArgs, stop: &
     Ok(sent)
 }
 
-fn send_stdin(sink: &Sink, source_id: u64, stop: &AtomicBool) -> Result<u64> {
-    let mut parser = LineParser::default();
+/// The stdin line parser, knowing the `--layout` files and the `--classes-from` model's classes.
+fn stdin_parser(args: &IngestArgs) -> Result<LineParser> {
+    let layouts = args
+        .layouts
+        .iter()
+        .map(|path| asom_data::layouts::resolve(&path.to_string_lossy(), None).with_context(|| format!("--layout {}", path.display())))
+        .collect::<Result<Vec<_>>>()?;
+    let classes = match &args.classes_from {
+        Some(path) => Some(asom_model::Pipeline::load(path).with_context(|| format!("--classes-from {}", path.display()))?.class_names().to_vec()),
+        None => None,
+    };
+    Ok(LineParser::new(layouts, classes))
+}
+
+fn send_stdin(sink: &Sink, mut parser: LineParser, paced: bool, source_id: u64, stop: &AtomicBool) -> Result<u64> {
+    // --paced: (the first line's time_ns, when it was sent).
+    let mut pace: Option<(u64, Instant)> = None;
     let mut sent = 0u64;
     let mut rejected = 0u64;
     for (index, line) in std::io::stdin().lock().lines().enumerate() {
@@ -327,7 +354,15 @@ fn send_stdin(sink: &Sink, source_id: u64, stop: &AtomicBool) -> Result<u64> {
             continue;
         }
         match parser.parse(&line, index + 1, source_id, now_ns()) {
-            Ok(frame) => {
+            Ok((mut frame, time_ns)) => {
+                if let (true, Some(t)) = (paced, time_ns) {
+                    let (first, start) = *pace.get_or_insert((t, Instant::now()));
+                    let due = Duration::from_nanos(t.saturating_sub(first));
+                    if let Some(wait) = due.checked_sub(start.elapsed()) {
+                        std::thread::sleep(wait);
+                    }
+                    frame.capture_time_ns = now_ns();
+                }
                 sink.send(&frame)?;
                 sent += 1;
             }

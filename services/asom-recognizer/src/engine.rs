@@ -21,9 +21,10 @@ use std::time::{Duration, Instant};
 use asom_model::config::Architecture;
 use asom_model::preprocess::FrameRejection;
 use asom_model::segment::{margin, EndedSegment};
-use asom_model::{Activity, ContinuousReader, Pipeline, SequenceReader, Vec3};
+use asom_model::layout::{builtin_layouts, JointMapping};
+use asom_model::{Activity, ContinuousReader, JointLayout, Pipeline, SequenceReader, Vec3};
 use asom_proto::{
-    ActivityState, Counters, FrameError, LayoutId, ModelInfo, Prediction, PredictionKind, SimulatedTrace, SkeletonFrame, StreamStatus,
+    ActivityState, Counters, FrameError, ModelInfo, Prediction, PredictionKind, SimulatedTrace, SkeletonFrame, StreamStatus, MAX_JOINTS,
 };
 
 /// How the engine predicts and when it forgets streams.
@@ -46,6 +47,11 @@ pub struct EngineConfig {
     /// Streams without START / END marks are continuous: actions are found in them (false:
     /// such a stream is one growing sequence, cut by `max_sequence_frames`).
     pub segment_unmarked: bool,
+    /// Layouts besides the model's whose frames are read through a [`JointMapping`], with
+    /// joints the frame's layout lacks stood in for. Without them, the model reads its own
+    /// layout and every built-in layout that has all of its joints by name (the other order
+    /// of the same sensor, a larger sensor's skeleton).
+    pub accept_layouts: Vec<JointLayout>,
 }
 
 impl Default for EngineConfig {
@@ -58,6 +64,7 @@ impl Default for EngineConfig {
             max_streams: 4096,
             max_sequence_frames: 3000,
             segment_unmarked: true,
+            accept_layouts: Vec::new(),
         }
     }
 }
@@ -70,8 +77,10 @@ pub enum EngineError {
     Horizon,
     #[error("max_streams and max_sequence_frames must be at least 1")]
     Limits,
-    #[error("the model's joint layout {0:?} has no wire layout id (known: kinect-v1, kinect-v2, azure-kinect, mediapipe-pose, florence)")]
-    UnknownLayout(String),
+    #[error("the model's joint layout {layout:?} has {joints} joints; a frame carries at most {MAX_JOINTS}")]
+    LayoutTooLarge { layout: String, joints: usize },
+    #[error("frames of layout {layout:?} cannot be read by this model: {reason}")]
+    CannotMap { layout: String, reason: String },
 }
 
 /// Why a frame was not used. [`Rejection::code`] names its counter.
@@ -79,8 +88,10 @@ pub enum EngineError {
 pub enum Rejection {
     #[error(transparent)]
     Invalid(#[from] FrameError),
-    #[error("layout {got} but the model was trained on {expected}")]
-    LayoutMismatch { expected: &'static str, got: &'static str },
+    #[error("layout id {got} is not one this model reads (it reads {expected})")]
+    LayoutMismatch { expected: String, got: u32 },
+    #[error("layout {layout} has {expected} joints but the frame says {got}")]
+    JointCount { layout: String, expected: usize, got: u32 },
     #[error("sequence number {got} after {last}: out of order")]
     OutOfOrder { last: u64, got: u64 },
     #[error("sequence number {0} repeated")]
@@ -100,6 +111,7 @@ impl Rejection {
         match self {
             Rejection::Invalid(e) => e.code(),
             Rejection::LayoutMismatch { .. } => "layout_mismatch",
+            Rejection::JointCount { .. } => "wrong_joint_count",
             Rejection::OutOfOrder { .. } => "out_of_order",
             Rejection::Duplicate(_) => "duplicate",
             Rejection::OtherSource { .. } => "stream_owned_by_other_source",
@@ -157,15 +169,47 @@ struct Stream<'m> {
     frames_missing: u64,
 }
 
+/// A layout the engine reads: its joint count, and how its frames become the model's.
+struct LayoutReading {
+    name: String,
+    joints: usize,
+    /// `None`: the model's own layout.
+    mapping: Option<JointMapping>,
+}
+
 pub struct Engine<'m> {
     model: &'m Pipeline,
     config: EngineConfig,
-    layout: LayoutId,
+    /// By wire id.
+    layouts: HashMap<u32, LayoutReading>,
     horizon: u32,
     info: ModelInfo,
     streams: HashMap<u64, Stream<'m>>,
     counters: Counters,
     frame_buffer: Vec<Vec3>,
+    raw_buffer: Vec<Vec3>,
+}
+
+/// The layouts a model reads: its own, every built-in one that maps onto it without a stand-in,
+/// and the accepted ones (which may stand joints in).
+fn readable_layouts(model: &JointLayout, accept: &[JointLayout]) -> Result<HashMap<u32, LayoutReading>, EngineError> {
+    if model.joint_count() > MAX_JOINTS {
+        return Err(EngineError::LayoutTooLarge { layout: model.name.clone(), joints: model.joint_count() });
+    }
+    let mut layouts = HashMap::from([(model.id, LayoutReading { name: model.name.clone(), joints: model.joint_count(), mapping: None })]);
+    let fits = |l: &JointLayout| l.id != model.id && l.joint_count() <= MAX_JOINTS;
+    for other in builtin_layouts().into_iter().filter(fits) {
+        if let Ok(mapping) = JointMapping::between(&other, model) {
+            if mapping.stand_ins(model).next().is_none() {
+                layouts.insert(other.id, LayoutReading { name: other.name.clone(), joints: other.joint_count(), mapping: Some(mapping) });
+            }
+        }
+    }
+    for other in accept.iter().filter(|l| fits(l)) {
+        let mapping = JointMapping::between(other, model).map_err(|e| EngineError::CannotMap { layout: other.name.clone(), reason: e.to_string() })?;
+        layouts.insert(other.id, LayoutReading { name: other.name.clone(), joints: other.joint_count(), mapping: Some(mapping) });
+    }
+    Ok(layouts)
 }
 
 impl<'m> Engine<'m> {
@@ -180,10 +224,7 @@ impl<'m> Engine<'m> {
         if config.max_streams == 0 || config.max_sequence_frames == 0 {
             return Err(EngineError::Limits);
         }
-        let layout_name = &model.preprocessor().layout().name;
-        let layout = LayoutId::from_name(layout_name)
-            .filter(|l| l.joint_count() == model.preprocessor().layout().joint_count())
-            .ok_or_else(|| EngineError::UnknownLayout(layout_name.clone()))?;
+        let layouts = readable_layouts(model.preprocessor().layout(), &config.accept_layouts)?;
         let horizon = config.horizon_frames.unwrap_or_else(|| model.mean_training_frames().round().max(1.0) as u32);
         let grid = model.first_layer_grid();
         let info = ModelInfo {
@@ -192,7 +233,7 @@ impl<'m> Engine<'m> {
                 Architecture::Asom => "asom".into(),
                 Architecture::Som => "som".into(),
             },
-            layout: layout.name().into(),
+            layout: model.preprocessor().layout().name.clone(),
             classes: model.class_names().to_vec(),
             map_rows: grid.rows as u32,
             map_cols: grid.cols as u32,
@@ -201,12 +242,13 @@ impl<'m> Engine<'m> {
         Ok(Engine {
             model,
             config,
-            layout,
+            layouts,
             horizon,
             info,
             streams: HashMap::new(),
             counters: Counters::default(),
             frame_buffer: Vec::new(),
+            raw_buffer: Vec::new(),
         })
     }
 
@@ -216,6 +258,13 @@ impl<'m> Engine<'m> {
 
     pub fn counters(&self) -> &Counters {
         &self.counters
+    }
+
+    /// The layouts whose frames this engine reads, by name, the model's first.
+    pub fn readable_layouts(&self) -> Vec<&str> {
+        let mut names: Vec<(bool, &str)> = self.layouts.values().map(|l| (l.mapping.is_some(), l.name.as_str())).collect();
+        names.sort_unstable();
+        names.into_iter().map(|(_, name)| name).collect()
     }
 
     pub fn live_streams(&self) -> usize {
@@ -239,8 +288,7 @@ impl<'m> Engine<'m> {
         self.counters.frames_received += 1;
         self.admit(frame)?;
         self.open_stream(frame, received_ns, now, out);
-        self.frame_buffer.clear();
-        self.frame_buffer.extend(frame.joints().iter().map(|p| Vec3::from_array(*p)));
+        self.frame_in_model_layout(frame);
         let stream = self.streams.get_mut(&frame.stream_id).expect("opened above");
         if matches!(stream.reading, Reading::Marked { .. }) {
             self.read_marked(frame, out)
@@ -249,12 +297,36 @@ impl<'m> Engine<'m> {
         }
     }
 
-    /// The checks a frame passes before it touches a stream: valid, the model's layout, in
-    /// order, from the stream's source, and room for a new stream.
+    /// The frame's joints in the model's layout, in `frame_buffer` (admitted frames only).
+    fn frame_in_model_layout(&mut self, frame: &SkeletonFrame) {
+        let joints = frame.joints().iter().map(|p| Vec3::from_array(*p));
+        match self.layouts.get(&frame.layout_id).and_then(|l| l.mapping.as_ref()) {
+            None => {
+                self.frame_buffer.clear();
+                self.frame_buffer.extend(joints);
+            }
+            Some(mapping) => {
+                self.raw_buffer.clear();
+                self.raw_buffer.extend(joints);
+                mapping.apply_into(&self.raw_buffer, &mut self.frame_buffer);
+            }
+        }
+    }
+
+    /// The checks a frame passes before it touches a stream: valid, a layout the model reads,
+    /// in order, from the stream's source, and room for a new stream.
     fn admit(&mut self, frame: &SkeletonFrame) -> Result<(), Rejection> {
         let layout = frame.validate().map_err(|e| self.reject(e.into()))?;
-        if layout != self.layout {
-            return Err(self.reject(Rejection::LayoutMismatch { expected: self.layout.name(), got: layout.name() }));
+        match self.layouts.get(&layout) {
+            None => {
+                let expected = self.readable_layouts().join(", ");
+                return Err(self.reject(Rejection::LayoutMismatch { expected, got: layout }));
+            }
+            Some(l) if l.joints != frame.joint_count as usize => {
+                let why = Rejection::JointCount { layout: l.name.clone(), expected: l.joints, got: frame.joint_count };
+                return Err(self.reject(why));
+            }
+            Some(_) => {}
         }
         if let Some(stream) = self.streams.get(&frame.stream_id) {
             if stream.source_id != frame.source_id {
@@ -593,6 +665,7 @@ mod tests {
     use super::*;
     use asom_data::synth::{self, SynthConfig};
     use asom_model::PipelineConfig;
+    use asom_proto::LayoutId;
 
     fn model() -> (Pipeline, asom_model::Dataset) {
         small_model("", "")
@@ -650,6 +723,79 @@ mod tests {
             assert_eq!(last.prediction.scores, offline.scores);
             assert_eq!(engine.live_streams(), 0, "END closes the stream");
         }
+    }
+
+    /// Which way round the body is: the sign of (right hip - left hip) x (neck - centre) along
+    /// the camera's z. A relabelling without the reflection, or a reflection without the
+    /// relabelling, flips it; the true mirror image keeps it.
+    fn chirality(layout: &JointLayout, frame: &[Vec3]) -> f32 {
+        let across = frame[layout.right_hip] - frame[layout.left_hip];
+        let up = layout.neck.at(frame) - layout.centre.at(frame);
+        across.cross(up).z.signum()
+    }
+
+    #[test]
+    fn frames_in_another_order_and_convention_of_the_same_sensor_decide_as_the_models_own() {
+        let (model, data) = model();
+        let msr = model.preprocessor().layout().clone();
+        let sdk = JointLayout::builtin("kinect-v1-sdk").unwrap();
+        let to_sdk = JointMapping::between(&msr, &sdk).unwrap();
+        assert!(to_sdk.mirror, "MSR's files are mirrored, the SDK's sides are the person's");
+        let mut native = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(20), ..Default::default() }).unwrap();
+        let mut mapped = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(20), ..Default::default() }).unwrap();
+        assert_eq!(mapped.readable_layouts(), ["kinect-v1", "kinect-v1-sdk", "kinect-v2"], "the built-ins with every joint by name");
+        let now = Instant::now();
+        for s in &data.sequences[..3] {
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            for f in frames_of(&s.sequence, 1, 7) {
+                native.on_frame(&f, 0, now, &mut a).unwrap();
+                let joints: Vec<Vec3> = f.joints().iter().map(|p| Vec3::from_array(*p)).collect();
+                let sdk_joints = to_sdk.apply(&joints);
+                assert_eq!(chirality(&sdk, &sdk_joints), chirality(&msr, &joints), "the mapping mirrored the body");
+                let mut g = f;
+                g.layout_id = LayoutId::KinectV1Sdk as u32;
+                for (slot, p) in g.positions.iter_mut().zip(&sdk_joints) {
+                    *slot = p.to_array();
+                }
+                mapped.on_frame(&g, 0, now, &mut b).unwrap();
+            }
+            let scores = |o: &[Output]| o.iter().map(|o| o.prediction.scores.clone()).collect::<Vec<_>>();
+            assert_eq!(scores(&b), scores(&a), "{}", s.sequence.id);
+        }
+        // A wrong joint count for a known layout is refused by name.
+        let mut short = frames_of(&data.sequences[0].sequence, 2, 7)[0];
+        short.layout_id = 0x8000_0001;
+        short.joint_count = 20;
+        assert_eq!(mapped.on_frame(&short, 0, now, &mut Vec::new()).unwrap_err().code(), "layout_mismatch");
+    }
+
+    #[test]
+    fn a_layout_that_lacks_joints_is_read_only_when_accepted_with_its_stand_ins() {
+        let (model, data) = model();
+        let florence = JointLayout::florence();
+        let default = Engine::new(&model, 42, EngineConfig::default()).unwrap();
+        assert!(!default.readable_layouts().contains(&"florence"));
+        let config = EngineConfig { accept_layouts: vec![florence.clone()], horizon_frames: Some(20), ..Default::default() };
+        let mut engine = Engine::new(&model, 42, config).unwrap();
+        assert!(engine.readable_layouts().contains(&"florence"));
+        let back = JointMapping::between(model.preprocessor().layout(), &florence).unwrap();
+        let mut out = Vec::new();
+        for f in frames_of(&data.sequences[0].sequence, 1, 7) {
+            let joints: Vec<Vec3> = f.joints().iter().map(|p| Vec3::from_array(*p)).collect();
+            let mut g = f;
+            g.layout_id = LayoutId::Florence as u32;
+            g.joint_count = 15;
+            g.positions = [[0.0; 3]; asom_proto::MAX_JOINTS];
+            for (slot, p) in g.positions.iter_mut().zip(back.apply(&joints)) {
+                *slot = p.to_array();
+            }
+            engine.on_frame(&g, 0, Instant::now(), &mut out).unwrap();
+        }
+        assert_eq!(out.last().unwrap().prediction.kind, PredictionKind::FinalEnd);
+        let mut wrong = florence.clone();
+        wrong.joints[wrong.left_hip] = "left haunch".into();
+        let config = EngineConfig { accept_layouts: vec![wrong], ..Default::default() };
+        assert!(matches!(Engine::new(&model, 42, config), Err(EngineError::CannotMap { .. })));
     }
 
     #[test]

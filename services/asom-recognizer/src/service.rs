@@ -59,6 +59,12 @@ pub struct RecognizerArgs {
     /// (e.g. `onset = 0.7`, chosen with `asom eval --continuous --segment-config`).
     #[arg(long, value_name = "FILE")]
     pub segment_config: Option<PathBuf>,
+    /// Also read frames of this layout (a built-in name or a layout file), mapping its joints
+    /// onto the model's by name; joints it lacks are stood in for (docs/wire-format.md).
+    /// Repeatable. Without it: the model's layout, and the built-in layouts that have all of
+    /// its joints (e.g. kinect-v1-sdk for a model of MSR Action3D's kinect-v1).
+    #[arg(long = "accept-layout", value_name = "NAME|FILE")]
+    pub accept_layouts: Vec<String>,
     /// Read a stream without START / END marks as one growing sequence (cut by
     /// --max-sequence-frames) instead of finding the actions in it (continuous streams:
     /// segments, "no action" between them, "unknown" for an action the model cannot tell).
@@ -107,6 +113,11 @@ impl RecognizerArgs {
             max_streams: self.max_streams,
             max_sequence_frames: self.max_sequence_frames,
             segment_unmarked: !self.no_segmentation,
+            accept_layouts: self
+                .accept_layouts
+                .iter()
+                .map(|spec| asom_data::layouts::resolve(spec, None).with_context(|| format!("--accept-layout {spec}")))
+                .collect::<Result<_>>()?,
         })
     }
 }
