@@ -35,6 +35,9 @@ enum Command {
     /// Write continuous test streams (no START / END; every frame labelled with its action or
     /// none) as JSON Lines: synthetic performers, or a dataset's test subjects back to back.
     Streams(cli::continuous::StreamsArgs),
+    /// Write a dataset's sequences as recordings (JSON Lines), in any joint layout, with a
+    /// chosen set of classes under chosen names.
+    Convert(cli::convert::ConvertArgs),
     /// Run the paper's experiments (Tables 2 and 3) on the real datasets.
     Reproduce(cli::reproduce::ReproduceArgs),
     /// Describe a model file.
@@ -73,7 +76,7 @@ fn main() -> ExitCode {
     // The commands that only print (into `| head`, say) end quietly when the reader goes,
     // as other Unix tools do; the rest keep Rust's default (EPIPE is an error to report),
     // since a signal would also kill them for a closed network socket.
-    if matches!(cli.command, Command::Info(_) | Command::Config | Command::Layouts(_) | Command::Eval(_) | Command::Streams(_)) {
+    if matches!(cli.command, Command::Info(_) | Command::Config | Command::Layouts(_) | Command::Eval(_) | Command::Streams(_) | Command::Convert(_)) {
         // SAFETY: resetting a signal's disposition to the default before any thread starts.
         unsafe {
             libc::signal(libc::SIGPIPE, libc::SIG_DFL);
@@ -96,6 +99,7 @@ fn main() -> ExitCode {
         Command::Info(args) => cli::train::info(args),
         Command::Reproduce(args) => cli::reproduce::run(args),
         Command::Streams(args) => cli::continuous::streams(args),
+        Command::Convert(args) => cli::convert::run(args),
         Command::Recognizer(args) => asom_recognizer::run(args.clone()),
         Command::Ingest(args) => asom_ingest::run(args.clone()),
         Command::Watch(args) => cli::consumers::watch(args),

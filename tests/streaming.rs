@@ -197,7 +197,11 @@ fn assert_matches_offline(finals: &[serde_json::Value], base: u64) {
 }
 
 fn total_frames() -> u64 {
-    // The same split, loaded the way the ingest loads it.
+    test_split().frame_count() as u64
+}
+
+/// The test split, loaded the way the ingest loads it.
+fn test_split() -> asom_model::Dataset {
     let args = asom_data::select::DataArgs {
         dataset: "synthetic".into(),
         data_dir: None,
@@ -207,7 +211,7 @@ fn total_frames() -> u64 {
         test_subjects: vec![4],
         synthetic: asom_data::select::SyntheticArgs { data_seed: 7, subjects: 4, repetitions: 3, continuous_streams: 2, synthetic_actions: 8 },
     };
-    args.train_test().unwrap().1.frame_count() as u64
+    args.train_test().unwrap().1
 }
 
 #[test]
@@ -507,6 +511,67 @@ fn python_examples_publish_frames_and_decode_predictions() {
     assert!(predictions.iter().any(|p| p["kind"] == "partial" && p["frames_simulated"].as_u64().unwrap() > 0));
     recognizer.signal(libc::SIGTERM);
     assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
+}
+
+/// MediaPipe Pose landmarks (written here: the test split re-expressed in MediaPipe's 33
+/// landmarks with its y-down axes) through `examples/python/mediapipe_bridge.py` into `asom
+/// ingest`'s stdin and a recognizer of a Kinect v1 model that accepts `mediapipe-pose`: every
+/// final is what `asom eval` decides on the same frames written as recordings of that layout.
+#[test]
+fn mediapipe_landmarks_through_the_bridge_are_recognised_as_asom_eval_recognises_them() {
+    let bridge = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/python/mediapipe_bridge.py");
+    if Command::new("python3").arg("--version").output().is_err() {
+        assert!(std::env::var_os("ASOM_REQUIRE_PYTHON").is_none(), "ASOM_REQUIRE_PYTHON is set but there is no python3");
+        return;
+    }
+    let net = net("mediapipe");
+    let test = test_split();
+    let mediapipe = asom_model::JointLayout::builtin("mediapipe-pose").unwrap();
+    let mapping = asom_model::layout::JointMapping::between(&test.layout, &mediapipe).unwrap();
+    let (mut landmarks, mut recordings) = (String::new(), String::new());
+    for (i, s) in test.sequences.iter().enumerate() {
+        for frame in &s.sequence.frames {
+            let joints = mapping.apply(frame);
+            let y_down: Vec<[f32; 4]> = joints.iter().map(|p| [p.x, -p.y, -p.z, 0.9]).collect();
+            landmarks.push_str(&format!("{}\n", serde_json::json!({"stream": 500 + i, "landmarks": y_down})));
+            let y_up: Vec<[f32; 3]> = joints.iter().map(|p| p.to_array()).collect();
+            let row = serde_json::json!({"sequence": format!("s{i:02}"), "label": test.class_names[s.label], "subject": 4, "layout": "mediapipe-pose", "joints": y_up});
+            recordings.push_str(&format!("{row}\n"));
+        }
+    }
+    let landmarks_file = net.dir.join("landmarks.jsonl");
+    std::fs::write(&landmarks_file, landmarks).unwrap();
+    let recordings_file = net.dir.join("mediapipe.jsonl");
+    std::fs::write(&recordings_file, recordings).unwrap();
+    let decisions = net.dir.join("decisions.jsonl");
+    run(asom().args(["eval", "--model", &trained().model, "--dataset", recordings_file.to_str().unwrap(), "--split", "all"]).args(["--decisions", decisions.to_str().unwrap()]));
+    let offline: Vec<u64> = std::fs::read_to_string(&decisions)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["predicted"]["0"].as_u64().unwrap())
+        .collect();
+    assert_eq!(offline.len(), TEST_SEQUENCES);
+
+    let mut recognizer = net.recognizer(&["--accept-layout", "mediapipe-pose"]);
+    let (mut record, out) = net.record("finals.jsonl");
+    let converted = Command::new("python3").arg(&bridge).args(["--landmarks", landmarks_file.to_str().unwrap(), "--marked"]).output().unwrap();
+    assert!(converted.status.success(), "mediapipe_bridge.py: {}", String::from_utf8_lossy(&converted.stderr));
+    let mut ingest = net.ingest(&["--source", "stdin"]).stdin(Stdio::piped()).spawn().unwrap();
+    std::io::Write::write_all(ingest.stdin.as_mut().unwrap(), &converted.stdout).unwrap();
+    drop(ingest.stdin.take());
+    assert!(ingest.wait().unwrap().success());
+    let status = net.wait_accepted(total_frames());
+    assert_eq!(status["counters"]["frames_rejected"], serde_json::json!({}), "{}", status["counters"]);
+    recognizer.signal(libc::SIGTERM);
+    assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
+    assert!(record.wait_exit(Duration::from_secs(10)).success());
+    let all = finals(&out);
+    assert_eq!(all.len(), TEST_SEQUENCES);
+    for p in all {
+        let index = (p["stream_id"].as_u64().unwrap() - 500) as usize;
+        assert_eq!(p["kind"], "final_end", "{p}");
+        assert_eq!(p["action"].as_u64().unwrap(), offline[index], "sequence {index}: live and offline differ");
+    }
 }
 
 #[test]

@@ -68,7 +68,8 @@ pub fn markdown() -> String {
         out.push_str("| slot | joint | parent | sensor's name |\n|---:|---|---|---|\n");
         for j in 0..l.joint_count() {
             let parent = l.parents[j].map_or("–", |p| l.joints[p].as_str());
-            out.push_str(&format!("| {j} | {} | {parent} | {} |\n", l.joints[j], l.sdk_names[j].as_deref().unwrap_or("–")));
+            let also = l.stands_for[j].as_ref().map_or(String::new(), |o| format!(" (stands for {o})"));
+            out.push_str(&format!("| {j} | {}{also} | {parent} | {} |\n", l.joints[j], l.sdk_names[j].as_deref().unwrap_or("–")));
         }
         out.push('\n');
     }

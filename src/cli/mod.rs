@@ -2,6 +2,7 @@
 
 pub mod consumers;
 pub mod continuous;
+pub mod convert;
 pub mod demo;
 pub mod layouts;
 pub mod live;

@@ -260,6 +260,24 @@ fn assemble_continuous(rows: Vec<(usize, Row)>, source: &str) -> Result<(Continu
     Ok((ContinuousDataset { name, layout, class_names, streams }, report))
 }
 
+/// Writes labelled sequences as JSON Lines in this format; `layout` is what every row names
+/// (the layout's name for a built-in one, a layout file's path for a user's).
+pub fn write_jsonl(data: &Dataset, layout: &str, out: &mut dyn std::io::Write) -> std::io::Result<()> {
+    for s in &data.sequences {
+        for frame in &s.sequence.frames {
+            let line = serde_json::json!({
+                "sequence": s.sequence.id,
+                "label": data.class_names[s.label],
+                "subject": s.subject,
+                "layout": layout,
+                "joints": frame.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
+            });
+            writeln!(out, "{line}")?;
+        }
+    }
+    Ok(())
+}
+
 /// Writes continuous streams as JSON Lines in this format (`label` empty for no action).
 pub fn write_continuous_jsonl(data: &ContinuousDataset, out: &mut dyn std::io::Write) -> std::io::Result<()> {
     for stream in &data.streams {
@@ -299,6 +317,19 @@ mod tests {
         assert_eq!((data.sequences[0].sequence.id.as_str(), data.sequences[0].sequence.frames.len()), ("a", 2));
         assert_eq!(data.sequences[0].label, 1);
         assert_eq!(report.frames_kept, 3);
+    }
+
+    #[test]
+    fn written_sequences_read_back_the_same() {
+        let data = crate::synth::dataset(&crate::synth::SynthConfig { subjects: 1, repetitions: 1, ..Default::default() });
+        let mut text = Vec::new();
+        write_jsonl(&data, "kinect-v1", &mut text).unwrap();
+        let (back, _) = parse_jsonl(std::str::from_utf8(&text).unwrap(), "w.jsonl").unwrap();
+        assert_eq!(back.layout, data.layout);
+        assert_eq!(back.sequences.len(), data.sequences.len());
+        for (a, b) in back.sequences.iter().zip(&data.sequences) {
+            assert_eq!((&a.sequence, back.class_names[a.label].as_str(), a.subject), (&b.sequence, data.class_names[b.label].as_str(), b.subject));
+        }
     }
 
     #[test]

@@ -17,6 +17,7 @@
 //! joints = [                          # in the order the tracker sends them
 //!     { name = "hip center" },
 //!     { name = "spine", parent = "hip center", sdk = "SpineMid" },
+//!     { name = "nose", parent = "neck", stands_for = "head" },  # read as another layout's "head"
 //!     ...
 //! ]
 //! ```
@@ -118,6 +119,9 @@ pub struct JointLayout {
     pub parents: Vec<Option<usize>>,
     /// The tracker's own name of each joint (its SDK enum), where the file gives one.
     pub sdk_names: Vec<Option<String>>,
+    /// Per joint, the name of another layout's joint it may stand for when that layout lacks
+    /// one of its own name (MediaPipe's nose for a Kinect's head), for [`JointMapping`].
+    pub stands_for: Vec<Option<String>>,
     /// Index of the right hip (p1 of the ego-centred transform).
     pub right_hip: usize,
     /// Index of the left hip (p2).
@@ -149,6 +153,7 @@ struct JointEntry {
     name: String,
     parent: Option<String>,
     sdk: Option<String>,
+    stands_for: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -213,6 +218,7 @@ impl JointLayout {
             description: file.description,
             sides: file.sides,
             sdk_names: file.joints.iter().map(|j| j.sdk.clone()).collect(),
+            stands_for: file.joints.iter().map(|j| j.stands_for.clone()).collect(),
             right_hip: index("right_hip", &file.right_hip)?,
             left_hip: index("left_hip", &file.left_hip)?,
             centre: anchor("centre", &file.centre)?,
@@ -332,8 +338,11 @@ impl JointLayout {
         if n < 4 {
             return Err(fail(format!("{n} joints; at least 4 are needed")));
         }
-        if self.parents.len() != n || self.sdk_names.len() != n {
-            return Err(fail(format!("{n} joints but {} parents and {} SDK names", self.parents.len(), self.sdk_names.len())));
+        if self.parents.len() != n || self.sdk_names.len() != n || self.stands_for.len() != n {
+            return Err(fail(format!("{n} joints but {} parents, {} SDK names and {} stands_for", self.parents.len(), self.sdk_names.len(), self.stands_for.len())));
+        }
+        if let Some(j) = (0..n).find(|&j| self.stands_for[j].as_ref().is_some_and(|other| self.joints.contains(other))) {
+            return Err(fail(format!("joint {:?} stands for {:?}, which is a joint of this layout", self.joints[j], self.stands_for[j].as_deref().unwrap_or(""))));
         }
         let mut names: Vec<&String> = self.joints.iter().collect();
         names.sort();
@@ -439,9 +448,9 @@ pub enum Side {
 pub enum JointSource {
     /// The source's joint of the same name.
     Joint(usize),
-    /// The target joint is not in the source: the mean of these source joints stands in for
-    /// it (see [`JointMapping::between`] for the rule).
-    StandIn(Vec<usize>),
+    /// The target joint is not in the source: this weighted mean of source joints (weights
+    /// sum to 1) stands in for it (see [`JointMapping::between`] for the rule).
+    StandIn(Vec<(usize, f32)>),
 }
 
 /// Reads frames of one layout as frames of another, by joint name.
@@ -456,54 +465,85 @@ pub struct JointMapping {
     pub mirror: bool,
 }
 
+/// Resolves target joints to source joints for [`JointMapping::between`].
+struct StandInRule<'a> {
+    from: &'a JointLayout,
+    to: &'a JointLayout,
+    mirror: bool,
+}
+
+impl StandInRule<'_> {
+    /// The source joint with the target joint's name (its partner's when the sides differ),
+    /// else one that stands for it (`stands_for` in either layout's file).
+    fn direct(&self, target: usize) -> Option<usize> {
+        let seen = |name: &str| if self.mirror { mirrored_name(name).unwrap_or_else(|| name.to_string()) } else { name.to_string() };
+        let wanted = seen(&self.to.joints[target]);
+        self.from.index_of(&wanted)
+            .or_else(|| self.from.stands_for.iter().position(|s| s.as_deref() == Some(wanted.as_str())))
+            .or_else(|| self.to.stands_for[target].as_deref().and_then(|other| self.from.index_of(&seen(other))))
+    }
+
+    /// The joint from below: itself if the source has it, else the mean of what its children
+    /// give this way (children that give nothing left out).
+    fn from_below(&self, target: usize) -> Option<Vec<(usize, f32)>> {
+        if let Some(s) = self.direct(target) {
+            return Some(vec![(s, 1.0)]);
+        }
+        let parts: Vec<Vec<(usize, f32)>> =
+            (0..self.to.joint_count()).filter(|&c| self.to.parents[c] == Some(target)).filter_map(|c| self.from_below(c)).collect();
+        if parts.is_empty() {
+            return None;
+        }
+        let share = 1.0 / parts.len() as f32;
+        let mut mean: Vec<(usize, f32)> = Vec::new();
+        for (joint, weight) in parts.into_iter().flatten() {
+            match mean.iter_mut().find(|(j, _)| *j == joint) {
+                Some((_, w)) => *w += weight * share,
+                None => mean.push((joint, weight * share)),
+            }
+        }
+        Some(mean)
+    }
+
+    /// From below, else the nearest ancestor from below, else the midpoint of the hips.
+    fn stand_in(&self, target: usize) -> Vec<(usize, f32)> {
+        if let Some(below) = self.from_below(target) {
+            return below;
+        }
+        let mut ancestor = self.to.parents[target];
+        while let Some(a) = ancestor {
+            if let Some(found) = self.from_below(a) {
+                return found;
+            }
+            ancestor = self.to.parents[a];
+        }
+        [self.to.right_hip, self.to.left_hip].iter().filter_map(|&h| self.direct(h)).map(|s| (s, 0.5)).collect()
+    }
+}
+
 impl JointMapping {
     /// The mapping from `from`'s frames to `to`'s. Each joint of `to` is read from the joint of
-    /// `from` with its name (its partner's name when the sides differ). A joint `from` lacks
-    /// stands in as the mean of its nearest descendants in `to`'s tree that `from` has (the
-    /// first generation with any), else its nearest ancestor that `from` has, else the
-    /// midpoint of the hips. The hips must be in both.
+    /// `from` with its name (its partner's name when the sides differ). A joint `from` lacks is
+    /// stood in for from below: the mean of its children in `to`'s tree, each child itself if
+    /// `from` has it or else stood in for from below in turn (a missing hip centre is the mean
+    /// of the hips and the spine); with nothing below, its nearest ancestor stood in for that
+    /// way (a missing hand is the wrist); with nothing there either, the midpoint of the hips.
+    /// Both hips must be in `from`.
     pub fn between(from: &JointLayout, to: &JointLayout) -> Result<Self> {
         let fail = |reason: String| ModelError::InvalidLayout { layout: format!("{} -> {}", from.name, to.name), reason };
-        let mirror = from.sides != to.sides;
-        let direct = |target: usize| -> Option<usize> {
-            let name = &to.joints[target];
-            let wanted = if mirror { mirrored_name(name).unwrap_or_else(|| name.clone()) } else { name.clone() };
-            from.index_of(&wanted)
-        };
-        let children = |j: usize| (0..to.joint_count()).filter(move |&c| to.parents[c] == Some(j));
-        let mut sources = Vec::with_capacity(to.joint_count());
-        for target in 0..to.joint_count() {
-            if let Some(s) = direct(target) {
-                sources.push(JointSource::Joint(s));
-                continue;
-            }
-            let mut generation: Vec<usize> = children(target).collect();
-            let mut stand_in = Vec::new();
-            while !generation.is_empty() && stand_in.is_empty() {
-                stand_in = generation.iter().filter_map(|&c| direct(c)).collect();
-                generation = generation.iter().flat_map(|&c| children(c)).collect();
-            }
-            let mut ancestor = to.parents[target];
-            while stand_in.is_empty() {
-                let Some(a) = ancestor else { break };
-                if let Some(s) = direct(a) {
-                    stand_in.push(s);
-                }
-                ancestor = to.parents[a];
-            }
-            if stand_in.is_empty() {
-                // Nothing related is there (a face landmark for a sensor without a face): the
-                // midpoint of the hips, which both layouts have (checked below).
-                stand_in = [to.right_hip, to.left_hip].iter().filter_map(|&h| direct(h)).collect();
-            }
-            sources.push(JointSource::StandIn(stand_in));
-        }
+        let rule = StandInRule { from, to, mirror: from.sides != to.sides };
         for hip in [to.right_hip, to.left_hip] {
-            if direct(hip).is_none() {
+            if rule.direct(hip).is_none() {
                 return Err(fail(format!("the hip {:?} is not in {}: the body frame needs both hips", to.joints[hip], from.name)));
             }
         }
-        Ok(JointMapping { from: from.name.clone(), to: to.name.clone(), sources, mirror })
+        let sources = (0..to.joint_count())
+            .map(|target| match rule.direct(target) {
+                Some(s) => JointSource::Joint(s),
+                None => JointSource::StandIn(rule.stand_in(target)),
+            })
+            .collect();
+        Ok(JointMapping { from: from.name.clone(), to: to.name.clone(), sources, mirror: rule.mirror })
     }
 
     /// The target joints that are stood in for, by name, for logs.
@@ -520,7 +560,7 @@ impl JointMapping {
         out.clear();
         out.extend(self.sources.iter().map(|s| match s {
             JointSource::Joint(j) => at(*j),
-            JointSource::StandIn(js) => js.iter().map(|&j| at(j)).sum::<Vec3>() / js.len() as f32,
+            JointSource::StandIn(js) => js.iter().map(|&(j, w)| at(j) * w).sum::<Vec3>(),
         }));
     }
 
@@ -591,6 +631,7 @@ mod tests {
             (good.replace("name = \"mine\"", "name = \"mine\"\nid = 7"), "`id` is reserved"),
             (good.replace("name = \"mine\"", "name = \"kinect-v1\""), "a built-in layout's"),
             (good.replace("parent = \"left knee\"", "parent = \"left kneee\""), "parent names \"left kneee\""),
+            (good.replace("{ name = \"head\", parent", "{ name = \"head\", stands_for = \"spine\", parent"), "stands for \"spine\", which is a joint of this layout"),
         ];
         for (text, expected) in cases {
             let err = JointLayout::from_toml(&text, "mine.toml").unwrap_err().to_string();
@@ -666,7 +707,22 @@ mod tests {
         // person's right wrist stands in for MSR's "left hand").
         assert_eq!(mapped[msr.index_of("left hand").unwrap()], at("right wrist"));
         // Descendants: the hip centre is the mean of the spine and the two hips.
-        assert_eq!(mapped[msr.index_of("hip center").unwrap()], (at("spine") + at("left hip") + at("right hip")) / 3.0);
+        let hip_center = mapped[msr.index_of("hip center").unwrap()];
+        assert!((hip_center - (at("spine") + at("left hip") + at("right hip")) / 3.0).length() < 1e-4, "{hip_center}");
+        // Several generations: MediaPipe has neither spine nor shoulder centre, so Kinect v1's
+        // hip centre is the mean of the hips and of the shoulder centre's stand-in (the mean
+        // of the shoulders and the nose, which stands for the head): off the hip line.
+        let mediapipe = JointLayout::builtin("mediapipe-pose").unwrap();
+        let from_mp = JointMapping::between(&mediapipe, &msr).unwrap();
+        let JointSource::StandIn(weights) = &from_mp.sources[msr.index_of("hip center").unwrap()] else { panic!("stood in") };
+        let mut named: Vec<(&str, f32)> = weights.iter().map(|&(j, w)| (mediapipe.joints[j].as_str(), w)).collect();
+        named.sort_by(|a, b| a.0.cmp(b.0));
+        let ninth = 1.0 / 3.0 * (1.0 / 3.0);
+        assert_eq!(named, [("left hip", 1.0 / 3.0), ("left shoulder", ninth), ("nose", ninth), ("right hip", 1.0 / 3.0), ("right shoulder", ninth)]);
+        // A joint that stands for another's: MediaPipe's nose is Kinect v1's head, both ways.
+        assert_eq!(from_mp.sources[msr.index_of("head").unwrap()], JointSource::Joint(mediapipe.index_of("nose").unwrap()));
+        let to_mp = JointMapping::between(&msr, &mediapipe).unwrap();
+        assert_eq!(to_mp.sources[mediapipe.index_of("nose").unwrap()], JointSource::Joint(msr.index_of("head").unwrap()));
         let mut headless = florence.clone();
         headless.joints[florence.right_hip] = "right haunch".into();
         assert!(JointMapping::between(&headless, &msr).unwrap_err().to_string().contains("\"left hip\" is not in florence: the body frame needs both hips"));
