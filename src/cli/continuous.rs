@@ -73,7 +73,7 @@ pub fn eval(args: &EvalArgs, model: &Pipeline) -> Result<()> {
     let model = tuned.as_ref().unwrap_or(model);
     anyhow::ensure!(args.simulated == [0], "--simulated does not apply to --continuous: predictions simulate up to --horizon");
     anyhow::ensure!(args.horizon != Some(0), "--horizon must be at least 1");
-    let (data, mapping) = in_model_classes(args.data.continuous_test()?, model).in_layout(model.preprocessor().layout())?;
+    let (data, mapping) = in_model_classes(args.data.continuous_test()?, model).in_layout_of(model)?;
     if let Some(mapping) = &mapping {
         super::say_mapping(mapping, model.preprocessor().layout());
     }

@@ -162,10 +162,12 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     }
     let (training, test) = args.data.train_test()?;
     anyhow::ensure!(!test.sequences.is_empty(), "the split leaves no test sequence");
-    let (test, mapping) = test.in_model_terms(pipeline.class_names(), pipeline.preprocessor().layout())?;
+    let (test, mapping) = test.in_model_terms(&pipeline)?;
     if let Some(mapping) = &mapping {
         super::say_mapping(mapping, pipeline.preprocessor().layout());
     }
+    // The training part is only the simulation-quality baseline's (its nearest prefixes).
+    let (training, _) = training.in_layout_of(&pipeline)?;
     let mut results = Vec::new();
     let mut per_sequence = Vec::new();
     for &percent in &args.simulated {

@@ -450,7 +450,15 @@ pub enum JointSource {
     Joint(usize),
     /// The target joint is not in the source: this weighted mean of source joints (weights
     /// sum to 1) stands in for it (see [`JointMapping::between`] for the rule).
-    StandIn(Vec<(usize, f32)>),
+    StandIn(Vec<StandInPart>),
+}
+
+/// One source joint of a stand-in: read as the target joint `as_joint`, with this weight.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StandInPart {
+    pub source: usize,
+    pub as_joint: usize,
+    pub weight: f32,
 }
 
 /// Reads frames of one layout as frames of another, by joint name.
@@ -463,6 +471,56 @@ pub struct JointMapping {
     /// The two layouts' sides differ: the frame is mirrored (each sided joint read from its
     /// partner's name, positions reflected through x = 0), so the body stays the same body.
     pub mirror: bool,
+    /// Per stood-in joint, the mean offset (in the [`HipFrame`]) of the joint from its
+    /// stand-in in a model's training frames, added to the stand-in ([`JointMapping::placed_as`]).
+    pub corrections: Vec<Option<Vec3>>,
+    /// The target layout's hips and neck, which span the hip frame.
+    hip_frame: HipFrameJoints,
+}
+
+/// The joints of a layout that span its [`HipFrame`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct HipFrameJoints {
+    right_hip: usize,
+    left_hip: usize,
+    neck: Anchor,
+}
+
+/// A body frame that needs only the hips and the neck, so it exists for any layout a mapping
+/// reads: origin the hips' midpoint, y along the hips to the left, z the way up to the neck
+/// (square to y), unit length the hips-to-neck distance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HipFrame {
+    origin: Vec3,
+    axes: glam::Mat3,
+    scale: f32,
+}
+
+impl HipFrame {
+    /// The frame of a posture of `layout` (`None` for a degenerate one).
+    pub fn of(frame: &[Vec3], layout: &JointLayout) -> Option<HipFrame> {
+        Self::spanned_by(frame, layout.right_hip, layout.left_hip, &layout.neck)
+    }
+
+    fn spanned_by(frame: &[Vec3], right_hip: usize, left_hip: usize, neck: &Anchor) -> Option<HipFrame> {
+        let (right, left) = (*frame.get(right_hip)?, *frame.get(left_hip)?);
+        let origin = (right + left) / 2.0;
+        let y = (left - right).try_normalize()?;
+        let up = neck.at(frame) - origin;
+        let z = (up - y * up.dot(y)).try_normalize()?;
+        let scale = up.length();
+        (scale > 1e-6).then(|| HipFrame { origin, axes: glam::Mat3::from_cols(y.cross(z), y, z), scale })
+    }
+
+    /// A camera-space point in this frame.
+    pub fn to_frame(&self, p: Vec3) -> Vec3 {
+        self.axes.transpose() * (p - self.origin) / self.scale
+    }
+
+    /// A point of this frame in camera space.
+    pub fn to_camera(&self, q: Vec3) -> Vec3 {
+        self.origin + self.axes * (q * self.scale)
+    }
 }
 
 /// Resolves target joints to source joints for [`JointMapping::between`].
@@ -483,11 +541,12 @@ impl StandInRule<'_> {
             .or_else(|| self.to.stands_for[target].as_deref().and_then(|other| self.from.index_of(&seen(other))))
     }
 
-    /// The joint from below: itself if the source has it, else the mean of what its children
-    /// give this way (children that give nothing left out).
+    /// The joint from below, as weights of target joints the source has: itself if the source
+    /// has it, else the mean of what its children give this way (children that give nothing
+    /// left out).
     fn from_below(&self, target: usize) -> Option<Vec<(usize, f32)>> {
-        if let Some(s) = self.direct(target) {
-            return Some(vec![(s, 1.0)]);
+        if self.direct(target).is_some() {
+            return Some(vec![(target, 1.0)]);
         }
         let parts: Vec<Vec<(usize, f32)>> =
             (0..self.to.joint_count()).filter(|&c| self.to.parents[c] == Some(target)).filter_map(|c| self.from_below(c)).collect();
@@ -506,18 +565,22 @@ impl StandInRule<'_> {
     }
 
     /// From below, else the nearest ancestor from below, else the midpoint of the hips.
-    fn stand_in(&self, target: usize) -> Vec<(usize, f32)> {
-        if let Some(below) = self.from_below(target) {
-            return below;
-        }
-        let mut ancestor = self.to.parents[target];
-        while let Some(a) = ancestor {
-            if let Some(found) = self.from_below(a) {
-                return found;
+    fn stand_in(&self, target: usize) -> Vec<StandInPart> {
+        let weights = self.from_below(target).or_else(|| {
+            let mut ancestor = self.to.parents[target];
+            while let Some(a) = ancestor {
+                if let Some(found) = self.from_below(a) {
+                    return Some(found);
+                }
+                ancestor = self.to.parents[a];
             }
-            ancestor = self.to.parents[a];
-        }
-        [self.to.right_hip, self.to.left_hip].iter().filter_map(|&h| self.direct(h)).map(|s| (s, 0.5)).collect()
+            None
+        });
+        let weights = weights.unwrap_or_else(|| vec![(self.to.right_hip, 0.5), (self.to.left_hip, 0.5)]);
+        weights
+            .into_iter()
+            .filter_map(|(as_joint, weight)| self.direct(as_joint).map(|source| StandInPart { source, as_joint, weight }))
+            .collect()
     }
 }
 
@@ -543,10 +606,32 @@ impl JointMapping {
                 None => JointSource::StandIn(rule.stand_in(target)),
             })
             .collect();
-        Ok(JointMapping { from: from.name.clone(), to: to.name.clone(), sources, mirror: rule.mirror })
+        let hip_frame = HipFrameJoints { right_hip: to.right_hip, left_hip: to.left_hip, neck: to.neck.clone() };
+        Ok(JointMapping { from: from.name.clone(), to: to.name.clone(), sources, mirror: rule.mirror, corrections: vec![None; to.joint_count()], hip_frame })
     }
 
-    /// The target joints that are stood in for, by name, for logs.
+    /// The mapping with each stood-in joint corrected by how far, on average, the joint lay
+    /// from its stand-in in the training frames `canonical` summarises (each target joint's
+    /// mean position in the [`HipFrame`], a fitted model's): a stood-in hand still moves with
+    /// the wrist it is read from, but sits where the model's people held their hands beyond
+    /// it, and a stood-in hip centre lies where theirs was, below or above the hip line, so
+    /// the ego-centred frame keeps its orientation. The joints that span the hip frame keep
+    /// the tree rule alone.
+    pub fn placed_as(mut self, canonical: &[Vec3]) -> Self {
+        if canonical.len() != self.sources.len() {
+            return self;
+        }
+        for (j, source) in self.sources.iter().enumerate() {
+            let spans = j == self.hip_frame.right_hip || j == self.hip_frame.left_hip || self.hip_frame.neck.joints().contains(&j);
+            if let (JointSource::StandIn(parts), false) = (source, spans) {
+                let stand_in: Vec3 = parts.iter().map(|p| canonical[p.as_joint] * p.weight).sum();
+                self.corrections[j] = Some(canonical[j] - stand_in);
+            }
+        }
+        self
+    }
+
+    /// The target joints that are stood in for, by name, for logs (placed ones included).
     pub fn stand_ins<'a>(&'a self, to: &'a JointLayout) -> impl Iterator<Item = &'a str> + 'a {
         self.sources.iter().zip(&to.joints).filter(|(s, _)| matches!(s, JointSource::StandIn(_))).map(|(_, n)| n.as_str())
     }
@@ -560,8 +645,18 @@ impl JointMapping {
         out.clear();
         out.extend(self.sources.iter().map(|s| match s {
             JointSource::Joint(j) => at(*j),
-            JointSource::StandIn(js) => js.iter().map(|&(j, w)| at(j) * w).sum::<Vec3>(),
+            JointSource::StandIn(parts) => parts.iter().map(|p| at(p.source) * p.weight).sum::<Vec3>(),
         }));
+        if self.corrections.iter().any(Option::is_some) {
+            let h = &self.hip_frame;
+            if let Some(frame) = HipFrame::spanned_by(out, h.right_hip, h.left_hip, &h.neck) {
+                for (slot, correction) in out.iter_mut().zip(&self.corrections) {
+                    if let Some(q) = correction {
+                        *slot += frame.to_camera(*q) - frame.origin;
+                    }
+                }
+            }
+        }
     }
 
     pub fn apply(&self, frame: &[Vec3]) -> Vec<Vec3> {
@@ -714,8 +809,8 @@ mod tests {
         // of the shoulders and the nose, which stands for the head): off the hip line.
         let mediapipe = JointLayout::builtin("mediapipe-pose").unwrap();
         let from_mp = JointMapping::between(&mediapipe, &msr).unwrap();
-        let JointSource::StandIn(weights) = &from_mp.sources[msr.index_of("hip center").unwrap()] else { panic!("stood in") };
-        let mut named: Vec<(&str, f32)> = weights.iter().map(|&(j, w)| (mediapipe.joints[j].as_str(), w)).collect();
+        let JointSource::StandIn(parts) = &from_mp.sources[msr.index_of("hip center").unwrap()] else { panic!("stood in") };
+        let mut named: Vec<(&str, f32)> = parts.iter().map(|p| (mediapipe.joints[p.source].as_str(), p.weight)).collect();
         named.sort_by(|a, b| a.0.cmp(b.0));
         let ninth = 1.0 / 3.0 * (1.0 / 3.0);
         assert_eq!(named, [("left hip", 1.0 / 3.0), ("left shoulder", ninth), ("nose", ninth), ("right hip", 1.0 / 3.0), ("right shoulder", ninth)]);

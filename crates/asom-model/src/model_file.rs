@@ -24,8 +24,9 @@ pub const MAGIC: &[u8; 8] = b"ASOMMODL";
 /// 5: the config gained `segment` and the pipeline the training motion scale; 6: `segment` is
 /// stored as TOML text (settings added to it later need no new version) and gained the
 /// posture detector (older files: retrain); 7: the config gained `som.prefix_readouts` and
-/// the pipeline their layers; 8: the joint layout gained its wire id, sides, parents, SDK names
-/// and averaged anchors (layouts became files).
+/// the pipeline their layers; 8: the joint layout gained its wire id, sides, parents, SDK names,
+/// `stands_for` and averaged anchors (layouts became files), the preprocessor the training
+/// people's mean skeleton (for reading other layouts).
 pub const FORMAT_VERSION: u32 = 8;
 pub const HEADER_LEN: usize = 24;
 /// The largest payload the loader accepts (and the decoder's allocation bound).

@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::asom::{Asom, Trajectory};
 use crate::config::{Architecture, Embedding, Mirror, PipelineConfig, SomDistance};
 use crate::error::{ModelError, Result};
+use crate::layout::{JointLayout, JointMapping};
 use crate::map::Grid;
 use crate::metrics::Evaluation;
 use crate::ordered;
@@ -512,6 +513,12 @@ impl Pipeline {
         &self.preprocessor
     }
 
+    /// How this model reads frames of another layout: by joint name, its joints the other
+    /// layout lacks placed where its training people had them (docs/wire-format.md).
+    pub fn mapping_from(&self, from: &JointLayout) -> Result<JointMapping> {
+        Ok(JointMapping::between(from, self.preprocessor.layout())?.placed_as(self.preprocessor.canonical_skeleton()))
+    }
+
     pub(crate) fn first_layer(&self) -> &FirstLayer {
         &self.first_layer
     }
@@ -782,6 +789,9 @@ impl Pipeline {
     pub(crate) fn check_and_refresh(&mut self) -> std::result::Result<(), String> {
         self.config.validate().map_err(|e| e.to_string())?;
         self.preprocessor.layout().validate().map_err(|e| e.to_string())?;
+        if self.preprocessor.canonical_skeleton().len() != self.preprocessor.layout().joint_count() {
+            return Err("the canonical skeleton does not match the layout's joints".into());
+        }
         let dim = self.preprocessor.dim();
         if dim == 0 || self.preprocessor.selected_joints().iter().any(|&j| j >= self.preprocessor.layout().joint_count()) {
             return Err("preprocessor selects joints outside its layout".into());

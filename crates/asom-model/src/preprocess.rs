@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{Attention, DegenerateFrame, Dynamics, Mirror, PreprocessConfig, Scaling};
 use crate::error::{ModelError, Result};
-use crate::layout::{JointLayout, Side};
+use crate::layout::{HipFrame, JointLayout, Side};
 use crate::sequence::Sequence;
 
 /// Below this length (in input units) an axis or the body length counts as undefined.
@@ -101,6 +101,9 @@ pub struct Preprocessor {
     layout: JointLayout,
     /// Joint indices fed to the map, in layout order.
     selected_joints: Vec<usize>,
+    /// Each joint's mean position in the training frames' [`HipFrame`]: where a joint that
+    /// another sensor lacks is placed when the model reads that sensor's frames.
+    canonical: Vec<Vec3>,
 }
 
 impl Preprocessor {
@@ -127,7 +130,8 @@ impl Preprocessor {
                 ranked
             }
         };
-        let pre = Preprocessor { config: config.clone(), layout: layout.clone(), selected_joints };
+        let canonical = canonical_skeleton(layout, training);
+        let pre = Preprocessor { config: config.clone(), layout: layout.clone(), selected_joints, canonical };
         pre.frame_mirror()?;
         Ok(pre)
     }
@@ -182,6 +186,11 @@ impl Preprocessor {
 
     pub fn selected_joints(&self) -> &[usize] {
         &self.selected_joints
+    }
+
+    /// Each joint's mean position in the training frames' hip frame.
+    pub fn canonical_skeleton(&self) -> &[Vec3] {
+        &self.canonical
     }
 
     /// Length of the vector one frame becomes (the A-SOM's native input dimension).
@@ -358,6 +367,25 @@ impl FrameEncoder<'_> {
 }
 
 /// Mean speed of every joint in the ego-centred, scaled frame, pooled over all training frames.
+/// Each joint's mean position in the [`HipFrame`] over the training frames (the origin for a
+/// layout whose frames are all degenerate). Summed in frame order: deterministic.
+fn canonical_skeleton(layout: &JointLayout, training: &[&Sequence]) -> Vec<Vec3> {
+    let mut sums = vec![glam::DVec3::ZERO; layout.joint_count()];
+    let mut frames = 0u64;
+    for frame in training.iter().flat_map(|s| &s.frames) {
+        if frame.len() != layout.joint_count() {
+            continue;
+        }
+        if let Some(hips) = HipFrame::of(frame, layout) {
+            for (sum, &p) in sums.iter_mut().zip(frame) {
+                *sum += hips.to_frame(p).as_dvec3();
+            }
+            frames += 1;
+        }
+    }
+    sums.into_iter().map(|s| if frames == 0 { Vec3::ZERO } else { (s / frames as f64).as_vec3() }).collect()
+}
+
 fn mean_joint_speeds(config: &PreprocessConfig, layout: &JointLayout, training: &[&Sequence]) -> Result<Vec<f32>> {
     let joints = layout.joint_count();
     let mut total = vec![0.0f64; joints];

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
 use crate::layout::{JointLayout, JointMapping};
+use crate::pipeline::Pipeline;
 
 /// One frame: a position per joint of the layout, in the tracker's order.
 pub type Frame = Vec<Vec3>;
@@ -50,11 +51,12 @@ impl Dataset {
         self.sequences.iter().map(|s| s.sequence.frames.len()).sum()
     }
 
-    /// The dataset in a model's terms: labels as indices into the model's `classes` (a test
-    /// set may hold fewer classes than the model knows, in any order; a class the model does
-    /// not know is refused by name), frames in the model's `layout` ([`JointMapping`] by joint
-    /// name, when the dataset's layout is another). Returns the mapping used, if any.
-    pub fn in_model_terms(mut self, classes: &[String], layout: &JointLayout) -> Result<(Dataset, Option<JointMapping>)> {
+    /// The dataset in a model's terms: labels as indices into the model's classes (a test set
+    /// may hold fewer classes than the model knows, in any order; a class the model does not
+    /// know is refused by name), frames in the model's layout ([`Pipeline::mapping_from`], when
+    /// the dataset's layout is another). Returns the mapping used, if any.
+    pub fn in_model_terms(mut self, model: &Pipeline) -> Result<(Dataset, Option<JointMapping>)> {
+        let classes = model.class_names();
         let unknown: Vec<&String> = self.class_names.iter().filter(|c| !classes.contains(c)).collect();
         if !unknown.is_empty() {
             return Err(ModelError::InvalidTrainingData(format!(
@@ -67,17 +69,24 @@ impl Dataset {
             s.label = index[s.label];
         }
         self.class_names = classes.to_vec();
-        let mapping = map_to_layout(&mut self.layout, self.sequences.iter_mut().map(|s| &mut s.sequence.frames), layout)?;
+        self.in_layout_of(model)
+    }
+
+    /// The sequences' frames in the model's layout ([`Pipeline::mapping_from`], when theirs is
+    /// another). Returns the mapping used, if any.
+    pub fn in_layout_of(mut self, model: &Pipeline) -> Result<(Dataset, Option<JointMapping>)> {
+        let mapping = map_to_layout(&mut self.layout, self.sequences.iter_mut().map(|s| &mut s.sequence.frames), model)?;
         Ok((self, mapping))
     }
 }
 
-/// Re-expresses frames of `from` in `to`'s layout (no-op when they are the same layout).
-fn map_to_layout<'a>(from: &mut JointLayout, frames: impl Iterator<Item = &'a mut Vec<Frame>>, to: &JointLayout) -> Result<Option<JointMapping>> {
+/// Re-expresses frames of `from` in the model's layout (no-op when they are the same layout).
+fn map_to_layout<'a>(from: &mut JointLayout, frames: impl Iterator<Item = &'a mut Vec<Frame>>, model: &Pipeline) -> Result<Option<JointMapping>> {
+    let to = model.preprocessor().layout();
     if from.id == to.id && from.joints == to.joints {
         return Ok(None);
     }
-    let mapping = JointMapping::between(from, to)?;
+    let mapping = model.mapping_from(from)?;
     let mut scratch = Vec::new();
     for list in frames {
         for frame in list.iter_mut() {
@@ -103,10 +112,10 @@ pub struct ContinuousStream {
 }
 
 impl ContinuousDataset {
-    /// The streams' frames in `layout` ([`JointMapping`] by joint name, when theirs is
+    /// The streams' frames in the model's layout ([`Pipeline::mapping_from`], when theirs is
     /// another). Returns the mapping used, if any.
-    pub fn in_layout(mut self, layout: &JointLayout) -> Result<(ContinuousDataset, Option<JointMapping>)> {
-        let mapping = map_to_layout(&mut self.layout, self.streams.iter_mut().map(|s| &mut s.frames), layout)?;
+    pub fn in_layout_of(mut self, model: &Pipeline) -> Result<(ContinuousDataset, Option<JointMapping>)> {
+        let mapping = map_to_layout(&mut self.layout, self.streams.iter_mut().map(|s| &mut s.frames), model)?;
         Ok((self, mapping))
     }
 }

@@ -37,9 +37,10 @@ fn configs() -> Vec<(&'static str, PipelineConfig)> {
 #[test]
 fn trained_models_are_the_bits_they_always_were() {
     let data = dataset(&SynthConfig { subjects: 3, repetitions: 1, ..Default::default() });
-    // Model format 8 (layouts as files) stores more of the joint layout; the weights are the
-    // same (decisions of five reference models byte-identical to format 7's, issue 16).
-    let expected: [(&str, u32); 4] = [("asom", 4213332626), ("som", 3747943206), ("euclidean", 3499178304), ("posture", 313166887)];
+    // Model format 8 (layouts as files) stores more of the joint layout and the training
+    // people's mean skeleton; the weights are the same (decisions of five reference models
+    // byte-identical to format 7's, issue 16).
+    let expected: [(&str, u32); 4] = [("asom", 1771879947), ("som", 1686093825), ("euclidean", 780457063), ("posture", 3827615719)];
     let got: Vec<(&str, u32)> = configs()
         .into_iter()
         .map(|(name, config)| (name, crc32fast::hash(&config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes"))))

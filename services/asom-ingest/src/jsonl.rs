@@ -50,6 +50,21 @@ enum LabelField {
     Name(String),
 }
 
+/// `--paced`: when each line is due, from its `time_ns` relative to the first line's.
+#[derive(Default)]
+pub struct Pace {
+    first_ns: Option<u64>,
+}
+
+impl Pace {
+    /// How long to wait before sending a line stamped `time_ns`, `elapsed` after the first
+    /// line went out (`None`: it is due; a stamp earlier than the first line's is due at once).
+    pub fn wait(&mut self, time_ns: u64, elapsed: std::time::Duration) -> Option<std::time::Duration> {
+        let first = *self.first_ns.get_or_insert(time_ns);
+        std::time::Duration::from_nanos(time_ns.saturating_sub(first)).checked_sub(elapsed).filter(|w| !w.is_zero())
+    }
+}
+
 /// Turns lines into frames, numbering frames of streams that do not number their own.
 pub struct LineParser {
     layouts: Vec<JointLayout>,
@@ -175,6 +190,17 @@ mod tests {
             let err = p.parse(&line, 7, 1, 0).unwrap_err();
             assert!(err.contains("stdin line 7") && err.contains(expected), "{line} -> {err}");
         }
+    }
+
+    #[test]
+    fn paced_lines_are_due_at_their_recorded_offsets() {
+        use std::time::Duration;
+        let mut pace = Pace::default();
+        let ms = Duration::from_millis;
+        assert_eq!(pace.wait(5_000_000_000, ms(0)), None, "the first line goes at once");
+        assert_eq!(pace.wait(5_033_000_000, ms(10)), Some(ms(23)));
+        assert_eq!(pace.wait(5_066_000_000, ms(70)), None, "late: at once, no catching up by skipping");
+        assert_eq!(pace.wait(4_000_000_000, ms(80)), None, "a stamp before the first: at once");
     }
 
     #[test]

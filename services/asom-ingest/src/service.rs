@@ -341,8 +341,8 @@ fn stdin_parser(args: &IngestArgs) -> Result<LineParser> {
 }
 
 fn send_stdin(sink: &Sink, mut parser: LineParser, paced: bool, source_id: u64, stop: &AtomicBool) -> Result<u64> {
-    // --paced: (the first line's time_ns, when it was sent).
-    let mut pace: Option<(u64, Instant)> = None;
+    let mut pace = crate::jsonl::Pace::default();
+    let mut started: Option<Instant> = None;
     let mut sent = 0u64;
     let mut rejected = 0u64;
     for (index, line) in std::io::stdin().lock().lines().enumerate() {
@@ -356,9 +356,8 @@ fn send_stdin(sink: &Sink, mut parser: LineParser, paced: bool, source_id: u64, 
         match parser.parse(&line, index + 1, source_id, now_ns()) {
             Ok((mut frame, time_ns)) => {
                 if let (true, Some(t)) = (paced, time_ns) {
-                    let (first, start) = *pace.get_or_insert((t, Instant::now()));
-                    let due = Duration::from_nanos(t.saturating_sub(first));
-                    if let Some(wait) = due.checked_sub(start.elapsed()) {
+                    let start = *started.get_or_insert_with(Instant::now);
+                    if let Some(wait) = pace.wait(t, start.elapsed()) {
                         std::thread::sleep(wait);
                     }
                     frame.capture_time_ns = now_ns();

@@ -192,21 +192,22 @@ pub struct Engine<'m> {
 
 /// The layouts a model reads: its own, every built-in one that maps onto it without a stand-in,
 /// and the accepted ones (which may stand joints in).
-fn readable_layouts(model: &JointLayout, accept: &[JointLayout]) -> Result<HashMap<u32, LayoutReading>, EngineError> {
+fn readable_layouts(pipeline: &Pipeline, accept: &[JointLayout]) -> Result<HashMap<u32, LayoutReading>, EngineError> {
+    let model = pipeline.preprocessor().layout();
     if model.joint_count() > MAX_JOINTS {
         return Err(EngineError::LayoutTooLarge { layout: model.name.clone(), joints: model.joint_count() });
     }
     let mut layouts = HashMap::from([(model.id, LayoutReading { name: model.name.clone(), joints: model.joint_count(), mapping: None })]);
     let fits = |l: &JointLayout| l.id != model.id && l.joint_count() <= MAX_JOINTS;
     for other in builtin_layouts().into_iter().filter(fits) {
-        if let Ok(mapping) = JointMapping::between(&other, model) {
+        if let Ok(mapping) = pipeline.mapping_from(&other) {
             if mapping.stand_ins(model).next().is_none() {
                 layouts.insert(other.id, LayoutReading { name: other.name.clone(), joints: other.joint_count(), mapping: Some(mapping) });
             }
         }
     }
     for other in accept.iter().filter(|l| fits(l)) {
-        let mapping = JointMapping::between(other, model).map_err(|e| EngineError::CannotMap { layout: other.name.clone(), reason: e.to_string() })?;
+        let mapping = pipeline.mapping_from(other).map_err(|e| EngineError::CannotMap { layout: other.name.clone(), reason: e.to_string() })?;
         layouts.insert(other.id, LayoutReading { name: other.name.clone(), joints: other.joint_count(), mapping: Some(mapping) });
     }
     Ok(layouts)
@@ -224,7 +225,7 @@ impl<'m> Engine<'m> {
         if config.max_streams == 0 || config.max_sequence_frames == 0 {
             return Err(EngineError::Limits);
         }
-        let layouts = readable_layouts(model.preprocessor().layout(), &config.accept_layouts)?;
+        let layouts = readable_layouts(model, &config.accept_layouts)?;
         let horizon = config.horizon_frames.unwrap_or_else(|| model.mean_training_frames().round().max(1.0) as u32);
         let grid = model.first_layer_grid();
         let info = ModelInfo {
