@@ -544,12 +544,12 @@ impl StandInRule<'_> {
     /// The joint from below, as weights of target joints the source has: itself if the source
     /// has it, else the mean of what its children give this way (children that give nothing
     /// left out).
-    fn from_below(&self, target: usize) -> Option<Vec<(usize, f32)>> {
+    fn below(&self, target: usize) -> Option<Vec<(usize, f32)>> {
         if self.direct(target).is_some() {
             return Some(vec![(target, 1.0)]);
         }
         let parts: Vec<Vec<(usize, f32)>> =
-            (0..self.to.joint_count()).filter(|&c| self.to.parents[c] == Some(target)).filter_map(|c| self.from_below(c)).collect();
+            (0..self.to.joint_count()).filter(|&c| self.to.parents[c] == Some(target)).filter_map(|c| self.below(c)).collect();
         if parts.is_empty() {
             return None;
         }
@@ -566,10 +566,10 @@ impl StandInRule<'_> {
 
     /// From below, else the nearest ancestor from below, else the midpoint of the hips.
     fn stand_in(&self, target: usize) -> Vec<StandInPart> {
-        let weights = self.from_below(target).or_else(|| {
+        let weights = self.below(target).or_else(|| {
             let mut ancestor = self.to.parents[target];
             while let Some(a) = ancestor {
-                if let Some(found) = self.from_below(a) {
+                if let Some(found) = self.below(a) {
                     return Some(found);
                 }
                 ancestor = self.to.parents[a];
