@@ -98,6 +98,23 @@ pub struct PreprocessConfig {
     /// damps tracker jitter that would make the winner jump across the map.
     pub smoothing_frames: usize,
     pub mirror: Mirror,
+    /// Where the body frame's z axis points (issue 16): the paper's `centre` (from the hip line
+    /// to the body centre) or `neck` (from the hip line up to the neck, square to it).
+    pub up: BodyUp,
+}
+
+/// The body frame's up direction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum BodyUp {
+    /// NOTES.md's frame: z = unit(p3 - p4), the centre's offset from the hip line. The hip
+    /// centre lies a few centimetres from that line, so a centre another sensor lacks (and
+    /// that is stood in for) can turn the frame round.
+    #[default]
+    Centre,
+    /// z along the neck's offset from the hip line, square to it: a direction half a metre
+    /// long, which a stood-in centre does not move.
+    Neck,
 }
 
 impl Default for PreprocessConfig {
@@ -112,6 +129,7 @@ impl Default for PreprocessConfig {
             degenerate: DegenerateFrame::KeepLast,
             smoothing_frames: 1,
             mirror: Mirror::Off,
+            up: BodyUp::Centre,
         }
     }
 }

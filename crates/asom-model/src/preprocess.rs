@@ -7,7 +7,7 @@
 use glam::{Mat3, Vec3};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Attention, DegenerateFrame, Dynamics, Mirror, PreprocessConfig, Scaling};
+use crate::config::{Attention, BodyUp, DegenerateFrame, Dynamics, Mirror, PreprocessConfig, Scaling};
 use crate::error::{ModelError, Result};
 use crate::layout::{HipFrame, JointLayout, Side};
 use crate::sequence::Sequence;
@@ -58,7 +58,14 @@ impl BodyFrame {
         }
         let along = hip_line / hip_line.length();
         let p4 = p1 + along * (p3 - p1).dot(along);
-        let (to_left, up) = (p2 - p4, p3 - p4);
+        let to_left = p2 - p4;
+        let up = match config.up {
+            BodyUp::Centre => p3 - p4,
+            BodyUp::Neck => {
+                let neck = layout.neck.at(frame) - p4;
+                neck - along * neck.dot(along)
+            }
+        };
         if to_left.length() < DEGENERATE_LENGTH || up.length() < DEGENERATE_LENGTH {
             return None;
         }
@@ -453,6 +460,19 @@ mod tests {
         // The left hip lies on +y.
         let left = body.apply(f[l.left_hip]);
         assert!(left.y > 0.0 && left.x.abs() < 1e-3);
+    }
+
+    #[test]
+    fn the_neck_up_frame_does_not_turn_when_the_centre_crosses_the_hip_line() {
+        let l = JointLayout::kinect_v1();
+        let neck_up = PreprocessConfig { up: BodyUp::Neck, ..Default::default() };
+        let f = posture();
+        let mut low = f.clone();
+        low[l.centre.single().unwrap()] = Vec3::new(0.0, 0.92, 2.5); // below the hips
+        let (paper, paper_low) = (BodyFrame::of(&f, &l, &PreprocessConfig::default()).unwrap(), BodyFrame::of(&low, &l, &PreprocessConfig::default()).unwrap());
+        assert!(paper.axes.z_axis.dot(paper_low.axes.z_axis) < 0.0, "the paper's frame turns round");
+        let (neck, neck_low) = (BodyFrame::of(&f, &l, &neck_up).unwrap(), BodyFrame::of(&low, &l, &neck_up).unwrap());
+        assert!((neck.axes.z_axis - neck_low.axes.z_axis).length() < 1e-6 && neck.axes.z_axis.y > 0.99);
     }
 
     #[test]

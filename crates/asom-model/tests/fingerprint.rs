@@ -37,10 +37,10 @@ fn configs() -> Vec<(&'static str, PipelineConfig)> {
 #[test]
 fn trained_models_are_the_bits_they_always_were() {
     let data = dataset(&SynthConfig { subjects: 3, repetitions: 1, ..Default::default() });
-    // Model format 8 (layouts as files) stores more of the joint layout and the training
-    // people's mean skeleton; the weights are the same (decisions of five reference models
+    // Model format 8 (layouts as files) stores more of the joint layout, the training
+    // people's mean skeleton and `preprocess.up`; the weights are the same (decisions of five reference models
     // byte-identical to format 7's, issue 16).
-    let expected: [(&str, u32); 4] = [("asom", 1771879947), ("som", 1686093825), ("euclidean", 780457063), ("posture", 3827615719)];
+    let expected: [(&str, u32); 4] = [("asom", 1320577244), ("som", 123618456), ("euclidean", 4252334363), ("posture", 1900217540)];
     let got: Vec<(&str, u32)> = configs()
         .into_iter()
         .map(|(name, config)| (name, crc32fast::hash(&config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes"))))
