@@ -332,3 +332,17 @@ fn printing_into_a_closed_pipe_ends_quietly() {
         assert!(!stderr(&o).contains("panicked"), "{args:?}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn convert_writes_a_dataset_in_another_layout_with_chosen_classes_and_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("flo.jsonl");
+    let o = asom(&["convert", "--subjects", "3", "--part", "test", "--layout", "florence", "--classes", "clap,high wave", "--rename", "high wave=wave", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("reading kinect-v1 frames as florence by joint name, mirrored"), "{}", stderr(&o));
+    let (data, _) = asom_data::generic::load(&out).unwrap();
+    assert_eq!((data.layout.name.as_str(), data.class_names.clone()), ("florence", vec!["clap".to_string(), "wave".to_string()]));
+    assert!(!data.sequences.is_empty() && data.sequences.iter().all(|s| s.subject == 3));
+    let o = asom(&["convert", "--subjects", "3", "--rename", "high wave", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("write OLD=NEW"), "{}", stderr(&o));
+}

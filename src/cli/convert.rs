@@ -49,7 +49,7 @@ pub fn run(args: &ConvertArgs) -> Result<()> {
     };
     let data = rename(keep(data, &args.classes)?, &args.rename)?;
     let (data, field) = match &args.layout {
-        Some(spec) => {
+        Some(spec) if asom_data::layouts::resolve(spec, None)?.id != data.layout.id => {
             let layout = asom_data::layouts::resolve(spec, None)?;
             let mapping = JointMapping::between(&data.layout, &layout)?;
             super::say_mapping(&mapping, &layout);
@@ -63,7 +63,7 @@ pub fn run(args: &ConvertArgs) -> Result<()> {
             data.layout = layout;
             (data, field)
         }
-        None => {
+        _ => {
             let field = data.layout.name.clone();
             (data, field)
         }

@@ -202,10 +202,14 @@ fn engines<'m>(args: &RecognizerArgs, model: &'m Pipeline, model_id: u64) -> Res
     .clamp(1, 64);
     let mut config = args.engine_config()?;
     config.max_streams = config.max_streams.div_ceil(workers);
-    (0..workers)
+    let engines = (0..workers)
         .map(|_| Engine::new(model, model_id, config.clone()))
         .collect::<Result<Vec<_>, _>>()
-        .context("the model cannot be served")
+        .context("the model cannot be served")?;
+    if let Some(engine) = engines.first() {
+        info!(layouts = engine.readable_layouts().join(", "), "frames of these layouts are read");
+    }
+    Ok(engines)
 }
 
 /// The status queryable, answered from the board on the runtime.
