@@ -72,9 +72,39 @@ pub struct EvalArgs {
     /// without refitting; the recognizer takes the same file.
     #[arg(long, value_name = "FILE")]
     pub segment_config: Option<PathBuf>,
+    /// Lose joints of the test sequences on purpose, `random:SHARE` (each joint of each frame)
+    /// or `burst:SHARE` (half-second runs), as a tracker does: sent at the origin with
+    /// confidence 0 (docs/results.md run 14).
+    #[arg(long)]
+    pub dropout: Option<asom_data::dropout::Dropout>,
+    /// Seed of the joints --dropout loses.
+    #[arg(long, default_value_t = 1)]
+    pub dropout_seed: u64,
+    /// Joints with a confidence below this are filled as the recognizer's --min-confidence
+    /// fills them (0: read as sent).
+    #[arg(long, default_value_t = 0.0)]
+    pub min_confidence: f32,
     /// Print the evaluations as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `--dropout` and `--min-confidence`: the test sequences with joints lost, then filled.
+fn lose_and_fill(args: &EvalArgs, pipeline: &Pipeline, test: &mut asom_model::Dataset) -> Result<()> {
+    anyhow::ensure!((0.0..=1.0).contains(&args.min_confidence), "--min-confidence {}: give a confidence in [0, 1]", args.min_confidence);
+    let Some(dropout) = args.dropout else { return Ok(()) };
+    let confidence = asom_data::dropout::lose_joints(&mut test.sequences, dropout, args.dropout_seed);
+    let layout = pipeline.preprocessor().layout();
+    let mut filled = 0;
+    for (s, conf) in test.sequences.iter_mut().zip(&confidence) {
+        let mut fill = asom_model::tracking::JointFill::new(layout, args.min_confidence);
+        for (frame, c) in s.sequence.frames.iter_mut().zip(conf) {
+            filled += fill.apply(layout, frame, c);
+        }
+    }
+    let lost = confidence.iter().flatten().flatten().filter(|&&c| c == 0.0).count();
+    eprintln!("{dropout:?}: {lost} joint positions lost, {filled} filled (--min-confidence {})", args.min_confidence);
+    Ok(())
 }
 
 #[derive(Args, Debug)]
@@ -162,10 +192,11 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     }
     let (training, test) = args.data.train_test()?;
     anyhow::ensure!(!test.sequences.is_empty(), "the split leaves no test sequence");
-    let (test, mapping) = test.in_model_terms(&pipeline)?;
+    let (mut test, mapping) = test.in_model_terms(&pipeline)?;
     if let Some(mapping) = &mapping {
         super::say_mapping(mapping, pipeline.preprocessor().layout());
     }
+    lose_and_fill(args, &pipeline, &mut test)?;
     // The training part is only the simulation-quality baseline's (its nearest prefixes).
     let (training, _) = training.in_layout_of(&pipeline)?;
     let mut results = Vec::new();

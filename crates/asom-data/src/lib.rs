@@ -6,6 +6,7 @@
 //! here: loaders produce `asom_model::Dataset`s.
 
 pub mod continuous;
+pub mod dropout;
 pub mod florence;
 pub mod generic;
 pub mod layouts;

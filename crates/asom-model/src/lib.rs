@@ -36,6 +36,7 @@ pub mod segment;
 pub mod sequence;
 pub mod simulation_quality;
 pub mod som;
+pub mod tracking;
 
 pub use config::PipelineConfig;
 pub use error::{ModelError, ModelFileError};

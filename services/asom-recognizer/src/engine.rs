@@ -22,6 +22,7 @@ use asom_model::config::Architecture;
 use asom_model::preprocess::FrameRejection;
 use asom_model::segment::{margin, EndedSegment};
 use asom_model::layout::{builtin_layouts, JointMapping};
+use asom_model::tracking::JointFill;
 use asom_model::{Activity, ContinuousReader, JointLayout, Pipeline, SequenceReader, Vec3};
 use asom_proto::{
     ActivityState, Counters, FrameError, ModelInfo, Prediction, PredictionKind, SimulatedTrace, SkeletonFrame, StreamStatus, MAX_JOINTS,
@@ -52,6 +53,9 @@ pub struct EngineConfig {
     /// layout and every built-in layout that has all of its joints by name (the other order
     /// of the same sensor, a larger sensor's skeleton).
     pub accept_layouts: Vec<JointLayout>,
+    /// Joints whose confidence is below this are filled by [`JointFill`]'s rule instead of
+    /// being read as measured (0: every joint is read as sent).
+    pub min_confidence: f32,
 }
 
 impl Default for EngineConfig {
@@ -65,6 +69,7 @@ impl Default for EngineConfig {
             max_sequence_frames: 3000,
             segment_unmarked: true,
             accept_layouts: Vec::new(),
+            min_confidence: 0.0,
         }
     }
 }
@@ -167,12 +172,15 @@ struct Stream<'m> {
     last_action: Option<usize>,
     /// Sequence-number gaps seen on this stream.
     frames_missing: u64,
+    /// The fill rule's state for joints sent with a low confidence, and the layout it is of.
+    fill: Option<(u32, JointFill)>,
 }
 
 /// A layout the engine reads: its joint count, and how its frames become the model's.
 struct LayoutReading {
     name: String,
     joints: usize,
+    layout: JointLayout,
     /// `None`: the model's own layout.
     mapping: Option<JointMapping>,
 }
@@ -197,18 +205,18 @@ fn readable_layouts(pipeline: &Pipeline, accept: &[JointLayout]) -> Result<HashM
     if model.joint_count() > MAX_JOINTS {
         return Err(EngineError::LayoutTooLarge { layout: model.name.clone(), joints: model.joint_count() });
     }
-    let mut layouts = HashMap::from([(model.id, LayoutReading { name: model.name.clone(), joints: model.joint_count(), mapping: None })]);
+    let mut layouts = HashMap::from([(model.id, LayoutReading { name: model.name.clone(), joints: model.joint_count(), layout: model.clone(), mapping: None })]);
     let fits = |l: &JointLayout| l.id != model.id && l.joint_count() <= MAX_JOINTS;
     for other in builtin_layouts().into_iter().filter(fits) {
         if let Ok(mapping) = pipeline.mapping_from(&other) {
             if mapping.stand_ins(model).next().is_none() {
-                layouts.insert(other.id, LayoutReading { name: other.name.clone(), joints: other.joint_count(), mapping: Some(mapping) });
+                layouts.insert(other.id, LayoutReading { name: other.name.clone(), joints: other.joint_count(), layout: other.clone(), mapping: Some(mapping) });
             }
         }
     }
     for other in accept.iter().filter(|l| fits(l)) {
         let mapping = pipeline.mapping_from(other).map_err(|e| EngineError::CannotMap { layout: other.name.clone(), reason: e.to_string() })?;
-        layouts.insert(other.id, LayoutReading { name: other.name.clone(), joints: other.joint_count(), mapping: Some(mapping) });
+        layouts.insert(other.id, LayoutReading { name: other.name.clone(), joints: other.joint_count(), layout: other.clone(), mapping: Some(mapping) });
     }
     Ok(layouts)
 }
@@ -298,19 +306,24 @@ impl<'m> Engine<'m> {
         }
     }
 
-    /// The frame's joints in the model's layout, in `frame_buffer` (admitted frames only).
+    /// The frame's joints in the model's layout, in `frame_buffer` (admitted frames of an open
+    /// stream only): low-confidence joints filled in the frame's own layout, then mapped.
     fn frame_in_model_layout(&mut self, frame: &SkeletonFrame) {
-        let joints = frame.joints().iter().map(|p| Vec3::from_array(*p));
-        match self.layouts.get(&frame.layout_id).and_then(|l| l.mapping.as_ref()) {
-            None => {
-                self.frame_buffer.clear();
-                self.frame_buffer.extend(joints);
+        let Some(reading) = self.layouts.get(&frame.layout_id) else { return };
+        self.raw_buffer.clear();
+        self.raw_buffer.extend(frame.joints().iter().map(|p| Vec3::from_array(*p)));
+        if self.config.min_confidence > 0.0 {
+            if let Some(stream) = self.streams.get_mut(&frame.stream_id) {
+                let fill = match &mut stream.fill {
+                    Some((id, fill)) if *id == frame.layout_id => fill,
+                    slot => &mut slot.insert((frame.layout_id, JointFill::new(&reading.layout, self.config.min_confidence))).1,
+                };
+                fill.apply(&reading.layout, &mut self.raw_buffer, &frame.confidence[..reading.joints]);
             }
-            Some(mapping) => {
-                self.raw_buffer.clear();
-                self.raw_buffer.extend(joints);
-                mapping.apply_into(&self.raw_buffer, &mut self.frame_buffer);
-            }
+        }
+        match &reading.mapping {
+            None => std::mem::swap(&mut self.frame_buffer, &mut self.raw_buffer),
+            Some(mapping) => mapping.apply_into(&self.raw_buffer, &mut self.frame_buffer),
         }
     }
 
@@ -390,6 +403,7 @@ impl<'m> Engine<'m> {
                     last_seen: now,
                     last_action: None,
                     frames_missing: 0,
+                    fill: None,
                 },
             );
         }
@@ -768,6 +782,35 @@ mod tests {
         short.layout_id = 0x8000_0001;
         short.joint_count = 20;
         assert_eq!(mapped.on_frame(&short, 0, now, &mut Vec::new()).unwrap_err().code(), "layout_mismatch");
+    }
+
+    #[test]
+    fn joints_sent_with_a_low_confidence_are_filled_as_asom_eval_fills_them() {
+        let (model, data) = model();
+        let layout = model.preprocessor().layout().clone();
+        let mut lossy = data.sequences[..3].to_vec();
+        let confidence = asom_data::dropout::lose_joints(&mut lossy, asom_data::dropout::Dropout::Burst(0.3), 5);
+        let config = EngineConfig { min_confidence: 0.5, horizon_frames: Some(20), ..Default::default() };
+        let mut engine = Engine::new(&model, 42, config).unwrap();
+        let mut unfilled = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(20), ..Default::default() }).unwrap();
+        for (n, (s, conf)) in lossy.iter().zip(&confidence).enumerate() {
+            let (mut out, mut raw) = (Vec::new(), Vec::new());
+            for (mut f, c) in frames_of(&s.sequence, n as u64, 7).into_iter().zip(conf) {
+                f.confidence[..c.len()].copy_from_slice(c);
+                engine.on_frame(&f, 0, Instant::now(), &mut out).unwrap();
+                unfilled.on_frame(&f, 0, Instant::now(), &mut raw).unwrap();
+            }
+            // Offline: the same rule over the same frames.
+            let mut fill = JointFill::new(&layout, 0.5);
+            let mut filled = s.sequence.clone();
+            for (frame, c) in filled.frames.iter_mut().zip(conf) {
+                fill.apply(&layout, frame, c);
+            }
+            assert_ne!(filled.frames, s.sequence.frames, "the rule filled something");
+            let final_scores = |o: &[Output]| o.last().unwrap().prediction.scores.clone();
+            assert_eq!(final_scores(&out), model.recognise(&filled).unwrap().scores, "{}", s.sequence.id);
+            assert_eq!(final_scores(&raw), model.recognise(&s.sequence).unwrap().scores, "without the rule: read as sent");
+        }
     }
 
     #[test]

@@ -65,6 +65,10 @@ pub struct RecognizerArgs {
     /// its joints (e.g. kinect-v1-sdk for a model of MSR Action3D's kinect-v1).
     #[arg(long = "accept-layout", value_name = "NAME|FILE")]
     pub accept_layouts: Vec<String>,
+    /// Joints sent with a confidence below this are not read as measured: each takes its last
+    /// confident position, moved with the body since (docs/wire-format.md). 0: all are read.
+    #[arg(long, default_value_t = 0.0)]
+    pub min_confidence: f32,
     /// Read a stream without START / END marks as one growing sequence (cut by
     /// --max-sequence-frames) instead of finding the actions in it (continuous streams:
     /// segments, "no action" between them, "unknown" for an action the model cannot tell).
@@ -105,7 +109,9 @@ impl RecognizerArgs {
             "--idle-timeout {}: give seconds in (0, 86400)",
             self.idle_timeout
         );
+        anyhow::ensure!((0.0..=1.0).contains(&self.min_confidence), "--min-confidence {}: give a confidence in [0, 1]", self.min_confidence);
         Ok(EngineConfig {
+            min_confidence: self.min_confidence,
             predict_every: self.predict_every,
             horizon_frames: self.horizon,
             idle_timeout: Duration::from_secs_f64(self.idle_timeout),
