@@ -46,12 +46,12 @@ impl JointFill {
             }
         }
         let pelvis = layout.pelvis(frame);
-        for j in 0..frame.len() {
+        for (j, (position, seen)) in frame.iter_mut().zip(self.last_seen.iter_mut()).enumerate() {
             if !missing(j) {
-                self.last_seen[j] = Some((frame[j], pelvis));
+                *seen = Some((*position, pelvis));
             } else if !self.pelvis_joints.contains(&j) {
-                if let Some((p, pelvis_then)) = self.last_seen[j] {
-                    frame[j] = p + (pelvis - pelvis_then);
+                if let Some((p, pelvis_then)) = *seen {
+                    *position = p + (pelvis - pelvis_then);
                     filled += 1;
                 }
             }
