@@ -178,8 +178,6 @@ struct Stream<'m> {
 
 /// A layout the engine reads: its joint count, and how its frames become the model's.
 struct LayoutReading {
-    name: String,
-    joints: usize,
     layout: JointLayout,
     /// `None`: the model's own layout.
     mapping: Option<JointMapping>,
@@ -205,18 +203,21 @@ fn readable_layouts(pipeline: &Pipeline, accept: &[JointLayout]) -> Result<HashM
     if model.joint_count() > MAX_JOINTS {
         return Err(EngineError::LayoutTooLarge { layout: model.name.clone(), joints: model.joint_count() });
     }
-    let mut layouts = HashMap::from([(model.id, LayoutReading { name: model.name.clone(), joints: model.joint_count(), layout: model.clone(), mapping: None })]);
-    let fits = |l: &JointLayout| l.id != model.id && l.joint_count() <= MAX_JOINTS;
-    for other in builtin_layouts().into_iter().filter(fits) {
+    let mut layouts = HashMap::from([(model.id, LayoutReading { layout: model.clone(), mapping: None })]);
+    for other in builtin_layouts().into_iter().filter(|l| l.id != model.id && l.joint_count() <= MAX_JOINTS) {
         if let Ok(mapping) = pipeline.mapping_from(&other) {
             if mapping.stand_ins(model).next().is_none() {
-                layouts.insert(other.id, LayoutReading { name: other.name.clone(), joints: other.joint_count(), layout: other.clone(), mapping: Some(mapping) });
+                layouts.insert(other.id, LayoutReading { layout: other, mapping: Some(mapping) });
             }
         }
     }
-    for other in accept.iter().filter(|l| fits(l)) {
-        let mapping = pipeline.mapping_from(other).map_err(|e| EngineError::CannotMap { layout: other.name.clone(), reason: e.to_string() })?;
-        layouts.insert(other.id, LayoutReading { name: other.name.clone(), joints: other.joint_count(), layout: other.clone(), mapping: Some(mapping) });
+    for other in accept.iter().filter(|l| l.id != model.id) {
+        let cannot = |reason: String| EngineError::CannotMap { layout: other.name.clone(), reason };
+        if other.joint_count() > MAX_JOINTS {
+            return Err(cannot(format!("{} joints; a frame carries at most {MAX_JOINTS}", other.joint_count())));
+        }
+        let mapping = pipeline.mapping_from(other).map_err(|e| cannot(e.to_string()))?;
+        layouts.insert(other.id, LayoutReading { layout: other.clone(), mapping: Some(mapping) });
     }
     Ok(layouts)
 }
@@ -271,7 +272,7 @@ impl<'m> Engine<'m> {
 
     /// The layouts whose frames this engine reads, by name, the model's first.
     pub fn readable_layouts(&self) -> Vec<&str> {
-        let mut names: Vec<(bool, &str)> = self.layouts.values().map(|l| (l.mapping.is_some(), l.name.as_str())).collect();
+        let mut names: Vec<(bool, &str)> = self.layouts.values().map(|l| (l.mapping.is_some(), l.layout.name.as_str())).collect();
         names.sort_unstable();
         names.into_iter().map(|(_, name)| name).collect()
     }
@@ -318,7 +319,7 @@ impl<'m> Engine<'m> {
                     Some((id, fill)) if *id == frame.layout_id => fill,
                     slot => &mut slot.insert((frame.layout_id, JointFill::new(&reading.layout, self.config.min_confidence))).1,
                 };
-                fill.apply(&reading.layout, &mut self.raw_buffer, &frame.confidence[..reading.joints]);
+                fill.apply(&reading.layout, &mut self.raw_buffer, &frame.confidence[..reading.layout.joint_count()]);
             }
         }
         match &reading.mapping {
@@ -336,8 +337,8 @@ impl<'m> Engine<'m> {
                 let expected = self.readable_layouts().join(", ");
                 return Err(self.reject(Rejection::LayoutMismatch { expected, got: layout }));
             }
-            Some(l) if l.joints != frame.joint_count as usize => {
-                let why = Rejection::JointCount { layout: l.name.clone(), expected: l.joints, got: frame.joint_count };
+            Some(l) if l.layout.joint_count() != frame.joint_count as usize => {
+                let why = Rejection::JointCount { layout: l.layout.name.clone(), expected: l.layout.joint_count(), got: frame.joint_count };
                 return Err(self.reject(why));
             }
             Some(_) => {}
