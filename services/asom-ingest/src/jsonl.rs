@@ -5,7 +5,8 @@
 //! {"stream": 1, "layout": "kinect-v1", "joints": [[0.1, 0.2, 2.5], ...], "start": true}
 //! ```
 //!
-//! `stream`, `layout` (a built-in name, a name registered with `--layout FILE`, or a layout id)
+//! `stream`, `layout` (a built-in name, a layout file's `.toml` path, a name registered with
+//! `--layout FILE`, or a layout id)
 //! and `joints` (metres, the layout's order) are required; `start`, `end` (booleans),
 //! `sequence` (else counted per stream), `body`, `label` (ground truth, for scoring only: the
 //! class index in the model's list, or its name when the ingest was given the model's classes),
@@ -87,16 +88,27 @@ impl LineParser {
         LineParser { layouts, classes, next_sequence: HashMap::new() }
     }
 
-    fn layout(&self, field: &LayoutField) -> Result<&JointLayout, String> {
-        let known = || self.layouts.iter().map(|l| l.name.as_str()).collect::<Vec<_>>().join(", ");
-        match field {
-            LayoutField::Name(n) => self.layouts.iter().find(|l| l.name == *n).ok_or_else(|| {
-                format!("unknown layout {n:?} (known: {}; a layout file is registered with --layout FILE)", known())
-            }),
-            LayoutField::Id(i) => self.layouts.iter().find(|l| l.id == *i).ok_or_else(|| {
-                format!("unknown layout id {i} (known: {}; a layout file is registered with --layout FILE)", known())
-            }),
-        }
+    /// The layout a line names: a known one by name or id, or a layout file's path (read once,
+    /// then known by its path and its name).
+    fn layout(&mut self, field: &LayoutField) -> Result<&JointLayout, String> {
+        let known = |layouts: &[JointLayout]| layouts.iter().map(|l| l.name.as_str()).collect::<Vec<_>>().join(", ");
+        let index = match field {
+            LayoutField::Name(n) => match self.layouts.iter().position(|l| l.name == *n) {
+                Some(i) => i,
+                None if n.ends_with(".toml") => {
+                    let layout = asom_data::layouts::resolve(n, None).map_err(|e| e.to_string())?;
+                    let mut by_path = layout.clone();
+                    by_path.name = n.clone();
+                    self.layouts.extend([by_path, layout]);
+                    self.layouts.len() - 2
+                }
+                None => return Err(format!("unknown layout {n:?} (known: {}; a layout file is named by its .toml path or registered with --layout FILE)", known(&self.layouts))),
+            },
+            LayoutField::Id(i) => self.layouts.iter().position(|l| l.id == *i).ok_or_else(|| {
+                format!("unknown layout id {i} (known: {}; a layout file is registered with --layout FILE)", known(&self.layouts))
+            })?,
+        };
+        Ok(&self.layouts[index])
     }
 
     fn label(&self, field: Option<&LabelField>) -> Result<i32, String> {
@@ -213,6 +225,15 @@ mod tests {
         assert_eq!((frame.layout_id, frame.joint_count, frame.true_label, time), (mine.id, 15, 1, Some(77)));
         let by_id = format!(r#"{{"stream": 2, "layout": {}, "joints": {}}}"#, mine.id, joints(15));
         assert_eq!(p.parse(&by_id, 2, 9, 100).unwrap().0.layout_id, mine.id);
+        let dir = std::env::temp_dir().join(format!("asom-jsonl-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("mine.toml");
+        std::fs::write(&file, text.replace("id = 5\n", "").replace("name = \"florence\"", "name = \"mine\"").replace("\"head\"", "\"skull\"")).unwrap();
+        let by_path = format!(r#"{{"stream": 3, "layout": {:?}, "joints": {}}}"#, file.display().to_string(), joints(15));
+        let mut fresh = LineParser::default();
+        assert_eq!(fresh.parse(&by_path, 1, 9, 100).unwrap().0.layout_id, mine.id);
+        assert_eq!(fresh.parse(&by_path, 2, 9, 100).unwrap().0.layout_id, mine.id, "read once, then known");
+        std::fs::remove_dir_all(&dir).ok();
         let err = p.parse(&line.replace("wave", "jump"), 3, 9, 100).unwrap_err();
         assert!(err.contains("\"jump\" is not one of the model's classes (bow, wave)"), "{err}");
     }
