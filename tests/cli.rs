@@ -244,15 +244,9 @@ fn a_settings_file_sets_flags_and_later_flags_override_it() {
 /// Recordings of `subjects` synthetic performers (Kinect v1), as the generic JSON Lines format.
 fn synthetic_recordings(subjects: u32) -> String {
     let data = asom_data::synth::dataset(&asom_data::synth::SynthConfig { subjects, repetitions: 1, ..Default::default() });
-    let mut lines = String::new();
-    for s in &data.sequences {
-        for frame in &s.sequence.frames {
-            let joints: Vec<[f32; 3]> = frame.iter().map(|p| p.to_array()).collect();
-            let line = serde_json::json!({"sequence": s.sequence.id, "label": data.class_names[s.label], "subject": s.subject, "layout": "kinect-v1", "joints": joints});
-            lines.push_str(&format!("{line}\n"));
-        }
-    }
-    lines
+    let mut lines = Vec::new();
+    asom_data::generic::write_jsonl(&data, "kinect-v1", &mut lines).unwrap();
+    String::from_utf8(lines).unwrap()
 }
 
 #[test]
@@ -289,7 +283,8 @@ fn python_derives_a_layout_files_id_as_asom_does() {
 fn recordings_of_ones_own_say_what_to_do_when_a_split_or_a_class_does_not_fit() {
     let dir = tempfile::tempdir().unwrap();
     let config = write(dir.path(), "small.toml", SMALL);
-    let one = write(dir.path(), "one.jsonl", &synthetic_recordings(1));
+    let recordings = synthetic_recordings(1);
+    let one = write(dir.path(), "one.jsonl", &recordings);
     // One subject: a cross-subject split has nothing to train on, and says how to go on.
     let model = dir.path().join("m.asom");
     let o = asom(&["train", "--config", &config, "--dataset", &one, "--out", model.to_str().unwrap()]);
@@ -298,16 +293,16 @@ fn recordings_of_ones_own_say_what_to_do_when_a_split_or_a_class_does_not_fit() 
     let o = asom(&["train", "--config", &config, "--dataset", &one, "--split", "all", "--out", model.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     // A test file with only some of the model's classes is scored in the model's classes.
-    let some: String = synthetic_recordings(1).lines().filter(|l| l.contains("\"label\":\"clap\"") || l.contains("\"label\":\"high wave\"")).map(|l| format!("{l}\n")).collect();
+    let some: String = recordings.lines().filter(|l| l.contains("\"label\":\"clap\"") || l.contains("\"label\":\"high wave\"")).map(|l| format!("{l}\n")).collect();
     let some = write(dir.path(), "some.jsonl", &some);
     let o = asom(&["eval", "--model", model.to_str().unwrap(), "--dataset", &some, "--split", "all", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let other: String = synthetic_recordings(1).lines().map(|l| l.replace("\"label\":\"clap\"", "\"label\":\"jump\"")).map(|l| format!("{l}\n")).collect();
+    let other: String = recordings.lines().map(|l| l.replace("\"label\":\"clap\"", "\"label\":\"jump\"")).map(|l| format!("{l}\n")).collect();
     let other = write(dir.path(), "other.jsonl", &other);
     let o = asom(&["eval", "--model", model.to_str().unwrap(), "--dataset", &other, "--split", "all"]);
     assert!(!o.status.success() && stderr(&o).contains("classes the model does not know: [\"jump\"]"), "{}", stderr(&o));
     // A broken line is named once, not once per error layer.
-    let broken = write(dir.path(), "broken.jsonl", &synthetic_recordings(1).replacen("\"subject\":1", "\"subject\":\"one\"", 1));
+    let broken = write(dir.path(), "broken.jsonl", &recordings.replacen("\"subject\":1", "\"subject\":\"one\"", 1));
     let o = asom(&["train", "--config", &config, "--dataset", &broken, "--split", "all", "--out", model.to_str().unwrap()]);
     assert!(!o.status.success());
     assert_eq!(stderr(&o).matches("broken.jsonl:1").count(), 1, "{}", stderr(&o));

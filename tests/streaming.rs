@@ -44,14 +44,20 @@ fn trained() -> &'static Trained {
         run(asom().args(["train", "--config", dir.join("small.toml").to_str().unwrap(), "--out", &model]).args(DATA));
         let decisions = dir.join("decisions.jsonl");
         run(asom().args(["eval", "--model", &model, "--decisions", decisions.to_str().unwrap()]).args(DATA));
-        let offline: Vec<u64> = std::fs::read_to_string(&decisions)
-            .unwrap()
-            .lines()
-            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["predicted"]["0"].as_u64().unwrap())
-            .collect();
-        assert_eq!(offline.len(), TEST_SEQUENCES);
+        let offline = offline_decisions(&decisions);
         Trained { dir, model, offline }
     })
+}
+
+/// The whole-sequence decision of every test sequence in an `asom eval --decisions` file.
+fn offline_decisions(path: &Path) -> Vec<u64> {
+    let offline: Vec<u64> = std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["predicted"]["0"].as_u64().unwrap())
+        .collect();
+    assert_eq!(offline.len(), TEST_SEQUENCES);
+    offline
 }
 
 /// A spawned process, killed when the test ends however it ends.
@@ -528,29 +534,23 @@ fn mediapipe_landmarks_through_the_bridge_are_recognised_as_asom_eval_recognises
     let test = test_split();
     let mediapipe = asom_model::JointLayout::builtin("mediapipe-pose").unwrap();
     let mapping = asom_model::layout::JointMapping::between(&test.layout, &mediapipe).unwrap();
-    let (mut landmarks, mut recordings) = (String::new(), String::new());
+    let test = test.remapped(&mapping, mediapipe);
+    let mut landmarks = String::new();
     for (i, s) in test.sequences.iter().enumerate() {
-        for frame in &s.sequence.frames {
-            let joints = mapping.apply(frame);
+        for joints in &s.sequence.frames {
             let y_down: Vec<[f32; 4]> = joints.iter().map(|p| [p.x, -p.y, -p.z, 0.9]).collect();
             landmarks.push_str(&format!("{}\n", serde_json::json!({"stream": 500 + i, "landmarks": y_down})));
-            let y_up: Vec<[f32; 3]> = joints.iter().map(|p| p.to_array()).collect();
-            let row = serde_json::json!({"sequence": format!("s{i:02}"), "label": test.class_names[s.label], "subject": 4, "layout": "mediapipe-pose", "joints": y_up});
-            recordings.push_str(&format!("{row}\n"));
         }
     }
     let landmarks_file = net.dir.join("landmarks.jsonl");
     std::fs::write(&landmarks_file, landmarks).unwrap();
     let recordings_file = net.dir.join("mediapipe.jsonl");
+    let mut recordings = Vec::new();
+    asom_data::generic::write_jsonl(&test, "mediapipe-pose", &mut recordings).unwrap();
     std::fs::write(&recordings_file, recordings).unwrap();
     let decisions = net.dir.join("decisions.jsonl");
     run(asom().args(["eval", "--model", &trained().model, "--dataset", recordings_file.to_str().unwrap(), "--split", "all"]).args(["--decisions", decisions.to_str().unwrap()]));
-    let offline: Vec<u64> = std::fs::read_to_string(&decisions)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["predicted"]["0"].as_u64().unwrap())
-        .collect();
-    assert_eq!(offline.len(), TEST_SEQUENCES);
+    let offline = offline_decisions(&decisions);
 
     let mut recognizer = net.recognizer(&["--accept-layout", "mediapipe-pose"]);
     let (mut record, out) = net.record("finals.jsonl");

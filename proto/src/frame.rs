@@ -61,7 +61,7 @@ pub enum FrameError {
     #[error("layout id {0} is neither a built-in layout's nor a layout file's (top bit set)")]
     UnknownLayout(u32),
     #[error("layout {layout} has {expected} joints but the frame says {got}")]
-    JointCount { layout: &'static str, expected: usize, got: u32 },
+    JointCount { layout: String, expected: usize, got: u32 },
     #[error("joint_count {0} is outside 1..={MAX_JOINTS}")]
     JointCapacity(u32),
     #[error("every joint is at (0, 0, 0): the tracker lost the body")]
@@ -143,7 +143,7 @@ impl SkeletonFrame {
     pub fn validate(&self) -> Result<u32, FrameError> {
         if let Some(layout) = LayoutId::from_u32(self.layout_id) {
             if self.joint_count as usize != layout.joint_count() {
-                return Err(FrameError::JointCount { layout: layout.name(), expected: layout.joint_count(), got: self.joint_count });
+                return Err(FrameError::JointCount { layout: layout.name().into(), expected: layout.joint_count(), got: self.joint_count });
             }
         } else if self.layout_id & USER_LAYOUT_BIT == 0 {
             return Err(FrameError::UnknownLayout(self.layout_id));
@@ -405,7 +405,7 @@ mod tests {
         assert_eq!(f.validate().unwrap_err().code(), "not_tracked");
         let mut f = sample();
         f.joint_count = 25;
-        assert_eq!(f.validate(), Err(FrameError::JointCount { layout: "kinect-v1", expected: 20, got: 25 }));
+        assert_eq!(f.validate(), Err(FrameError::JointCount { layout: "kinect-v1".into(), expected: 20, got: 25 }));
         let mut f = sample();
         f.positions[3][2] = f32::NAN;
         assert_eq!(f.validate(), Err(FrameError::NonFinite { joint: 3, axis: 2 }));

@@ -48,20 +48,13 @@ pub fn run(args: &ConvertArgs) -> Result<()> {
         Part::Train => train,
     };
     let data = rename(keep(data, &args.classes)?, &args.rename)?;
-    let (data, field) = match &args.layout {
-        Some(spec) if asom_data::layouts::resolve(spec, None)?.id != data.layout.id => {
-            let layout = asom_data::layouts::resolve(spec, None)?;
+    let target = args.layout.as_deref().map(|spec| asom_data::layouts::resolve(spec, None).map(|l| (spec, l))).transpose()?;
+    let (data, field) = match target {
+        Some((spec, layout)) if layout.id != data.layout.id => {
             let mapping = JointMapping::between(&data.layout, &layout)?;
             super::say_mapping(&mapping, &layout);
-            let field = if asom_model::JointLayout::builtin(&layout.name).is_some() { layout.name.clone() } else { spec.clone() };
-            let mut data = data;
-            for s in &mut data.sequences {
-                for frame in &mut s.sequence.frames {
-                    *frame = mapping.apply(frame);
-                }
-            }
-            data.layout = layout;
-            (data, field)
+            let field = if asom_model::JointLayout::builtin(&layout.name).is_some() { layout.name.clone() } else { spec.to_string() };
+            (data.remapped(&mapping, layout), field)
         }
         _ => {
             let field = data.layout.name.clone();
@@ -84,13 +77,12 @@ fn keep(data: Dataset, classes: &[String]) -> Result<Dataset> {
     if let Some(missing) = classes.iter().find(|c| !data.class_names.contains(c)) {
         anyhow::bail!("--classes: {missing:?} is not a class of {} ({:?})", data.name, data.class_names);
     }
-    let kept: Vec<String> = data.class_names.iter().filter(|c| classes.contains(c)).cloned().collect();
+    let Dataset { name, layout, class_names, sequences } = data;
+    let kept: Vec<String> = class_names.iter().filter(|c| classes.contains(c)).cloned().collect();
     let index: BTreeMap<usize, usize> =
-        data.class_names.iter().enumerate().filter_map(|(i, c)| kept.iter().position(|k| k == c).map(|k| (i, k))).collect();
-    let mut out = data.clone();
-    out.class_names = kept;
-    out.sequences = data.sequences.into_iter().filter_map(|mut s| index.get(&s.label).map(|&k| { s.label = k; s })).collect();
-    Ok(out)
+        class_names.iter().enumerate().filter_map(|(i, c)| kept.iter().position(|k| k == c).map(|k| (i, k))).collect();
+    let sequences = sequences.into_iter().filter_map(|mut s| index.get(&s.label).map(|&k| { s.label = k; s })).collect();
+    Ok(Dataset { name, layout, class_names: kept, sequences })
 }
 
 /// Classes renamed by `OLD=NEW` pairs.

@@ -265,14 +265,7 @@ fn assemble_continuous(rows: Vec<(usize, Row)>, source: &str) -> Result<(Continu
 pub fn write_jsonl(data: &Dataset, layout: &str, out: &mut dyn std::io::Write) -> std::io::Result<()> {
     for s in &data.sequences {
         for frame in &s.sequence.frames {
-            let line = serde_json::json!({
-                "sequence": s.sequence.id,
-                "label": data.class_names[s.label],
-                "subject": s.subject,
-                "layout": layout,
-                "joints": frame.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
-            });
-            writeln!(out, "{line}")?;
+            write_row(out, &s.sequence.id, &data.class_names[s.label], s.subject, layout, frame)?;
         }
     }
     Ok(())
@@ -282,17 +275,22 @@ pub fn write_jsonl(data: &Dataset, layout: &str, out: &mut dyn std::io::Write) -
 pub fn write_continuous_jsonl(data: &ContinuousDataset, out: &mut dyn std::io::Write) -> std::io::Result<()> {
     for stream in &data.streams {
         for (frame, label) in stream.frames.iter().zip(&stream.labels) {
-            let line = serde_json::json!({
-                "sequence": stream.id,
-                "label": label.map_or("", |l| data.class_names[l].as_str()),
-                "subject": stream.subject,
-                "layout": data.layout.name,
-                "joints": frame.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
-            });
-            writeln!(out, "{line}")?;
+            write_row(out, &stream.id, label.map_or("", |l| data.class_names[l].as_str()), stream.subject, &data.layout.name, frame)?;
         }
     }
     Ok(())
+}
+
+/// One JSON Lines row of this format.
+fn write_row(out: &mut dyn std::io::Write, sequence: &str, label: &str, subject: u32, layout: &str, frame: &[Vec3]) -> std::io::Result<()> {
+    let line = serde_json::json!({
+        "sequence": sequence,
+        "label": label,
+        "subject": subject,
+        "layout": layout,
+        "joints": frame.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
+    });
+    writeln!(out, "{line}")
 }
 
 #[cfg(test)]

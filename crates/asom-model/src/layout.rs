@@ -186,10 +186,10 @@ impl JointLayout {
         if let Some(j) = joints.iter().position(|n| n.is_empty()) {
             return Err(fail(format!("joint {j} has an empty name")));
         }
-        let mut sorted: Vec<&String> = joints.iter().collect();
-        sorted.sort();
-        if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
-            return Err(fail(format!("joint {:?} appears twice", w[0])));
+        // Before the names are looked up: a repeated name would otherwise surface as whatever
+        // lookup it breaks first.
+        if let Some(name) = first_repeated(&joints) {
+            return Err(fail(format!("joint {name:?} appears twice")));
         }
         let index = |role: &str, name: &str| {
             joints.iter().position(|j| j == name).ok_or_else(|| fail(format!("{role} names {name:?}, which is not one of the joints")))
@@ -344,10 +344,8 @@ impl JointLayout {
         if let Some(j) = (0..n).find(|&j| self.stands_for[j].as_ref().is_some_and(|other| self.joints.contains(other))) {
             return Err(fail(format!("joint {:?} stands for {:?}, which is a joint of this layout", self.joints[j], self.stands_for[j].as_deref().unwrap_or(""))));
         }
-        let mut names: Vec<&String> = self.joints.iter().collect();
-        names.sort();
-        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-            return Err(fail(format!("joint {:?} appears twice", w[0])));
+        if let Some(name) = first_repeated(&self.joints) {
+            return Err(fail(format!("joint {name:?} appears twice")));
         }
         let anchors = [("right_hip", vec![self.right_hip]), ("left_hip", vec![self.left_hip]), ("centre", self.centre.joints().to_vec()), ("neck", self.neck.joints().to_vec())];
         for (what, joints) in &anchors {
@@ -385,6 +383,13 @@ impl JointLayout {
     pub fn canonical_text(&self) -> String {
         canonical_text(self.sides, &self.joints)
     }
+}
+
+/// A name that occurs more than once (the first in sorted order), if any.
+fn first_repeated(names: &[String]) -> Option<&String> {
+    let mut sorted: Vec<&String> = names.iter().collect();
+    sorted.sort();
+    sorted.windows(2).find(|w| w[0] == w[1]).map(|w| w[0])
 }
 
 /// Reflection through the x = 0 plane.
@@ -631,7 +636,7 @@ impl JointMapping {
         self
     }
 
-    /// The target joints that are stood in for, by name, for logs (placed ones included).
+    /// The target joints that are stood in for, by name, for logs (corrected or not).
     pub fn stand_ins<'a>(&'a self, to: &'a JointLayout) -> impl Iterator<Item = &'a str> + 'a {
         self.sources.iter().zip(&to.joints).filter(|(s, _)| matches!(s, JointSource::StandIn(_))).map(|(_, n)| n.as_str())
     }

@@ -78,6 +78,14 @@ impl Dataset {
         let mapping = map_to_layout(&mut self.layout, self.sequences.iter_mut().map(|s| &mut s.sequence.frames), model)?;
         Ok((self, mapping))
     }
+
+    /// The sequences' frames through `mapping` (from this dataset's layout to `layout`), without
+    /// a model: the tree rule alone (`asom convert`).
+    pub fn remapped(mut self, mapping: &JointMapping, layout: JointLayout) -> Dataset {
+        map_frames(self.sequences.iter_mut().map(|s| &mut s.sequence.frames), mapping);
+        self.layout = layout;
+        self
+    }
 }
 
 /// Re-expresses frames of `from` in the model's layout (no-op when they are the same layout).
@@ -87,6 +95,13 @@ fn map_to_layout<'a>(from: &mut JointLayout, frames: impl Iterator<Item = &'a mu
         return Ok(None);
     }
     let mapping = model.mapping_from(from)?;
+    map_frames(frames, &mapping);
+    *from = to.clone();
+    Ok(Some(mapping))
+}
+
+/// Every frame through `mapping`, in place.
+fn map_frames<'a>(frames: impl Iterator<Item = &'a mut Vec<Frame>>, mapping: &JointMapping) {
     let mut scratch = Vec::new();
     for list in frames {
         for frame in list.iter_mut() {
@@ -94,8 +109,6 @@ fn map_to_layout<'a>(from: &mut JointLayout, frames: impl Iterator<Item = &'a mu
             std::mem::swap(frame, &mut scratch);
         }
     }
-    *from = to.clone();
-    Ok(Some(mapping))
 }
 
 /// A stream nobody cut into sequences: frames in capture order, each with the action it

@@ -95,8 +95,6 @@ pub enum Rejection {
     Invalid(#[from] FrameError),
     #[error("layout id {got} is not one this model reads (it reads {expected})")]
     LayoutMismatch { expected: String, got: u32 },
-    #[error("layout {layout} has {expected} joints but the frame says {got}")]
-    JointCount { layout: String, expected: usize, got: u32 },
     #[error("sequence number {got} after {last}: out of order")]
     OutOfOrder { last: u64, got: u64 },
     #[error("sequence number {0} repeated")]
@@ -116,7 +114,6 @@ impl Rejection {
         match self {
             Rejection::Invalid(e) => e.code(),
             Rejection::LayoutMismatch { .. } => "layout_mismatch",
-            Rejection::JointCount { .. } => "wrong_joint_count",
             Rejection::OutOfOrder { .. } => "out_of_order",
             Rejection::Duplicate(_) => "duplicate",
             Rejection::OtherSource { .. } => "stream_owned_by_other_source",
@@ -338,7 +335,7 @@ impl<'m> Engine<'m> {
                 return Err(self.reject(Rejection::LayoutMismatch { expected, got: layout }));
             }
             Some(l) if l.layout.joint_count() != frame.joint_count as usize => {
-                let why = Rejection::JointCount { layout: l.layout.name.clone(), expected: l.layout.joint_count(), got: frame.joint_count };
+                let why = Rejection::Invalid(FrameError::JointCount { layout: l.layout.name.clone(), expected: l.layout.joint_count(), got: frame.joint_count });
                 return Err(self.reject(why));
             }
             Some(_) => {}

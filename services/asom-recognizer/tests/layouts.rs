@@ -16,18 +16,9 @@ use asom_recognizer::engine::{Engine, EngineConfig};
 fn recordings_in(layout: &JointLayout, layout_field: &str) -> String {
     let data = synth::dataset(&SynthConfig { subjects: 2, repetitions: 1, ..Default::default() });
     let mapping = JointMapping::between(&data.layout, layout).expect("every built-in layout maps from Kinect v1");
-    let mut lines = String::new();
-    for s in &data.sequences {
-        for frame in &s.sequence.frames {
-            let joints: Vec<[f32; 3]> = mapping.apply(frame).iter().map(|p| p.to_array()).collect();
-            let line = serde_json::json!({
-                "sequence": s.sequence.id, "label": data.class_names[s.label], "subject": s.subject,
-                "layout": layout_field, "joints": joints,
-            });
-            lines.push_str(&format!("{line}\n"));
-        }
-    }
-    lines
+    let mut lines = Vec::new();
+    generic::write_jsonl(&data.remapped(&mapping, layout.clone()), layout_field, &mut lines).unwrap();
+    String::from_utf8(lines).unwrap()
 }
 
 const SMALL: &str = "[preprocess]\nattention = \"all\"\n[asom]\nrows = 8\ncols = 8\nepochs = 2\n[som]\nrows = 8\ncols = 8\nepochs = 10\n";
