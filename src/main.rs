@@ -32,6 +32,9 @@ enum Command {
     Train(cli::train::TrainArgs),
     /// Score a model file, optionally with part of each sequence internally simulated.
     Eval(cli::train::EvalArgs),
+    /// Make a model's confidences probabilities of being right, fitted on validation streams
+    /// of people it was not trained on (an "unknown" threshold with a meaning).
+    Calibrate(cli::calibrate::CalibrateArgs),
     /// Write continuous test streams (no START / END; every frame labelled with its action or
     /// none) as JSON Lines: synthetic performers, or a dataset's test subjects back to back.
     Streams(cli::continuous::StreamsArgs),
@@ -97,6 +100,7 @@ fn main() -> ExitCode {
         Command::Train(args) => cli::train::train(args),
         Command::Eval(args) => cli::train::eval(args),
         Command::Info(args) => cli::train::info(args),
+        Command::Calibrate(args) => cli::calibrate::calibrate(args),
         Command::Reproduce(args) => cli::reproduce::run(args),
         Command::Streams(args) => cli::continuous::streams(args),
         Command::Convert(args) => cli::convert::run(args),

@@ -341,3 +341,58 @@ fn convert_writes_a_dataset_in_another_layout_with_chosen_classes_and_names() {
     let o = asom(&["convert", "--subjects", "3", "--rename", "high wave", "--out", out.to_str().unwrap()]);
     assert!(!o.status.success() && stderr(&o).contains("write OLD=NEW"), "{}", stderr(&o));
 }
+
+/// `asom calibrate` writes a model whose confidences are probabilities; the threshold on them
+/// needs a calibrated model, and bad values are refused with the field's name.
+#[test]
+fn calibrate_makes_confidences_probabilities_and_refuses_what_needs_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write(dir.path(), "small.toml", SMALL);
+    let model = dir.path().join("m.asom").display().to_string();
+    let calibrated = dir.path().join("c.asom").display().to_string();
+    let o = asom(&["train", "--config", &config, "--out", &model, "--subjects", "3", "--test-subjects", "3", "--repetitions", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Validation performers: subjects 4 and 5, whom the model never saw.
+    let validation = ["--subjects", "5", "--test-subjects", "4,5", "--continuous-streams", "2"];
+    let mut calibrate = vec!["calibrate", "--model", &model, "--out", &calibrated, "--unknown-confidence", "0.5"];
+    calibrate.extend(validation);
+    let o = asom(&calibrate);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("calibrated probabilities") && stdout(&o).contains("isotonic steps"), "{}", stdout(&o));
+    let o = asom(&["info", &calibrated]);
+    assert!(stdout(&o).contains("confidence    probability of being right (calibrated on"), "{}", stdout(&o));
+    assert!(stdout(&o).contains("unknown_confidence = 0.5"), "{}", stdout(&o));
+    let o = asom(&["info", &model]);
+    assert!(stdout(&o).contains("confidence    margin"), "{}", stdout(&o));
+    let o = asom(&["eval", "--model", &calibrated, "--continuous", "--subjects", "3", "--test-subjects", "3", "--repetitions", "1"]);
+    assert!(o.status.success() && stdout(&o).contains("calibration error"), "{}{}", stdout(&o), stderr(&o));
+
+    // A probability threshold on a model whose confidence is a margin.
+    let threshold = write(dir.path(), "unknown.toml", "[segment]\nunknown_confidence = 0.5\n");
+    let o = asom(&["eval", "--model", &model, "--continuous", "--segment-config", &threshold]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("segment.unknown_confidence") && stderr(&o).contains("asom calibrate"), "{}", stderr(&o));
+    let with_threshold = write(dir.path(), "train.toml", &format!("{SMALL}[segment]\nunknown_confidence = 0.5\n"));
+    let o = asom(&["train", "--config", &with_threshold, "--out", &model, "--subjects", "3", "--repetitions", "1"]);
+    assert!(!o.status.success() && stderr(&o).contains("segment.unknown_confidence"), "{}", stderr(&o));
+    let mut calibrate = vec!["calibrate", "--model", &model, "--out", &calibrated, "--unknown-confidence", "1.5"];
+    calibrate.extend(validation);
+    let o = asom(&calibrate);
+    assert!(!o.status.success() && stderr(&o).contains("within [0, 1)"), "{}", stderr(&o));
+    // Nothing to fit on: a validation stream of a person who never moves gets no answer.
+    let streams = dir.path().join("streams.jsonl");
+    let o = asom(&["streams", "--out", streams.to_str().unwrap(), "--subjects", "4", "--test-subjects", "4", "--continuous-streams", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut rows: Vec<serde_json::Value> = std::fs::read_to_string(&streams).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let still = rows[0]["joints"].clone();
+    let text: String = rows
+        .iter_mut()
+        .map(|r| {
+            r["joints"] = still.clone();
+            format!("{r}\n")
+        })
+        .collect();
+    std::fs::write(&streams, text).unwrap();
+    let o = asom(&["calibrate", "--model", &model, "--out", &calibrated, "--dataset", streams.to_str().unwrap(), "--split", "all"]);
+    assert!(!o.status.success() && stderr(&o).contains("0 answers") && stderr(&o).contains("validation streams"), "{}", stderr(&o));
+}

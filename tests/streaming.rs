@@ -106,9 +106,13 @@ fn net(name: &str) -> Net {
 
 impl Net {
     fn recognizer(&self, extra: &[&str]) -> Proc {
+        self.recognizer_of(&trained().model, extra)
+    }
+
+    fn recognizer_of(&self, model: &str, extra: &[&str]) -> Proc {
         let log = std::fs::File::create(self.dir.join("recognizer.log")).unwrap();
         let child = asom()
-            .args(["recognizer", "--model", &trained().model, "--id", "t", "--listen", &self.endpoint, "--iceoryx-prefix", &self.prefix])
+            .args(["recognizer", "--model", model, "--id", "t", "--listen", &self.endpoint, "--iceoryx-prefix", &self.prefix])
             .args(extra)
             .stdout(Stdio::null())
             .stderr(log)
@@ -327,8 +331,30 @@ fn bad_frames_and_payloads_are_counted_while_other_streams_carry_on() {
 /// `asom eval --continuous` gives it offline.
 #[test]
 fn a_continuous_stream_through_the_ingest_gets_the_answers_asom_eval_gives_it() {
-    let net = net("continuous");
-    let model = &trained().model;
+    continuous_online_equals_offline("continuous", &trained().model);
+}
+
+/// The same with a calibrated model that answers "unknown" below a probability: the same
+/// states and, to the bit, the same confidences (probabilities) on every frame.
+#[test]
+fn a_calibrated_models_confidences_and_unknowns_through_the_ingest_are_asom_evals() {
+    let dir = tempfile::tempdir().unwrap();
+    let calibrated = dir.path().join("calibrated.asom");
+    // Validation performers of subjects 5 and 6, whom the model (subjects 1-3) never saw.
+    let o = run(asom().args(["calibrate", "--model", &trained().model, "--out", calibrated.to_str().unwrap(), "--unknown-confidence", "0.6"]).args([
+        "--subjects", "6", "--test-subjects", "5,6", "--continuous-streams", "2", "--json",
+    ]));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(summary["readings"].as_u64().unwrap() >= 50 && summary["auroc"].as_f64().unwrap() > 0.5, "{summary}");
+    let states = continuous_online_equals_offline("calibrated", calibrated.to_str().unwrap());
+    assert!(states.iter().any(|s| s == "unknown") && states.iter().any(|s| s == "action"), "{states:?}");
+}
+
+/// Streams one continuous test stream through ingest and recognizer and checks every frame's
+/// answer, state and confidence and every segment against `asom eval --continuous`; returns
+/// the states seen.
+fn continuous_online_equals_offline(name: &str, model: &str) -> Vec<String> {
+    let net = net(name);
     let streams = net.dir.join("streams.jsonl");
     run(asom().args(["streams", "--out", streams.to_str().unwrap(), "--continuous-streams", "1"]).args(DATA));
     let decisions = net.dir.join("continuous-decisions.jsonl");
@@ -336,7 +362,7 @@ fn a_continuous_stream_through_the_ingest_gets_the_answers_asom_eval_gives_it() 
     run(asom().args(eval).args(["--decisions", decisions.to_str().unwrap()]));
     let offline: Vec<serde_json::Value> =
         std::fs::read_to_string(&decisions).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
-    let answers: Vec<serde_json::Value> = offline.iter().filter(|d| d.get("frame").is_some()).map(|d| d["asserted"].clone()).collect();
+    let answers: Vec<&serde_json::Value> = offline.iter().filter(|d| d.get("frame").is_some()).collect();
     let segments: Vec<(u64, serde_json::Value)> =
         offline.iter().filter_map(|d| Some((d.get("segment")?[0].as_u64()?, d["final"].clone()))).collect();
     // The same frames as ingest lines: one stream, no marks.
@@ -350,7 +376,7 @@ fn a_continuous_stream_through_the_ingest_gets_the_answers_asom_eval_gives_it() 
         .collect();
     assert_eq!(lines.lines().count(), answers.len());
 
-    let mut recognizer = net.recognizer(&[]);
+    let mut recognizer = net.recognizer_of(model, &[]);
     // Every prediction, not only the finals.
     let (mut record, out) = net.record_with("all-predictions.jsonl", &[]);
     let mut ingest = net.ingest(&["--source", "stdin"]).stdin(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
@@ -369,7 +395,12 @@ fn a_continuous_stream_through_the_ingest_gets_the_answers_asom_eval_gives_it() 
     for (i, (p, offline)) in per_frame.iter().zip(&answers).enumerate() {
         assert_eq!(p["frame_sequence"].as_u64().unwrap(), i as u64);
         let asserted = if p["state"] == "action" { p["action"].clone() } else { serde_json::Value::Null };
-        assert_eq!(&asserted, offline, "frame {i}: {p}");
+        assert_eq!(asserted, offline["asserted"], "frame {i}: {p}");
+        if p["state"] == "no_action" {
+            assert!(offline["named"].is_null(), "frame {i}: {p}");
+        } else {
+            assert_eq!((&p["action"], p["confidence"].as_f64()), (&offline["named"], offline["confidence"].as_f64()), "frame {i}: {p}");
+        }
     }
     let live_segments: Vec<(u64, serde_json::Value)> = live
         .iter()
@@ -378,7 +409,9 @@ fn a_continuous_stream_through_the_ingest_gets_the_answers_asom_eval_gives_it() 
         .collect();
     assert_eq!(live_segments, segments, "the same segments with the same finals");
     assert!(segments.len() >= 3, "{segments:?}");
+    per_frame.iter().map(|p| p["state"].as_str().unwrap().to_string()).collect()
 }
+
 
 #[test]
 fn either_process_restarts_after_kill_9_without_clean_up() {

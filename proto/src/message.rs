@@ -119,6 +119,15 @@ pub struct ModelInfo {
     pub map_cols: u32,
     /// Frames the recognizer assumes an action lasts: predictions simulate up to this length.
     pub horizon_frames: u32,
+    /// What a prediction's `confidence` is: `"probability"` (the model is calibrated: the
+    /// probability that the named action is right) or `"margin"` (best minus second-best
+    /// score). Statuses from before it was added read as `"margin"`.
+    #[serde(default = "margin_confidence")]
+    pub confidence: String,
+}
+
+fn margin_confidence() -> String {
+    "margin".into()
 }
 
 /// What the recognizer has counted since it started.

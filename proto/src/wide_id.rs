@@ -48,6 +48,7 @@ mod tests {
             map_rows: 1,
             map_cols: 1,
             horizon_frames: 1,
+            confidence: "margin".into(),
         };
         let json = String::from_utf8(encode(&info, WireFormat::Json)).unwrap();
         assert!(json.contains("\"model_id\":\"18446744073709551614\""), "{json}");

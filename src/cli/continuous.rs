@@ -68,17 +68,25 @@ pub fn with_segment_config(model: &Pipeline, file: Option<&std::path::Path>) -> 
     Ok(Some(model.with_segment_overrides(&text).with_context(|| format!("in {}", path.display()))?))
 }
 
+/// The continuous streams the data flags select, in the model's classes and layout, each read
+/// frame by frame as the recognizer reads a stream without marks; and the horizon used.
+pub(super) fn read_streams(model: &Pipeline, data: &DataArgs, horizon: Option<u32>, cut_by_truth: bool) -> Result<(ContinuousDataset, Vec<StreamDecisions>, usize)> {
+    anyhow::ensure!(horizon != Some(0), "--horizon must be at least 1");
+    let (data, mapping) = in_model_classes(data.continuous_test()?, model).in_layout_of(model)?;
+    if let Some(mapping) = &mapping {
+        super::say_mapping(mapping, model.preprocessor().layout());
+    }
+    let horizon = horizon.map_or_else(|| model.mean_training_frames().round().max(1.0) as usize, |h| h as usize);
+    let read = if cut_by_truth { asom_model::segment::read_stream_cut_by_truth } else { asom_model::segment::read_stream };
+    let decisions = asom_experiments::parallel::map(&data.streams, |s| read(model, s, horizon));
+    Ok((data, decisions, horizon))
+}
+
 pub fn eval(args: &EvalArgs, model: &Pipeline) -> Result<()> {
     let tuned = with_segment_config(model, args.segment_config.as_deref())?;
     let model = tuned.as_ref().unwrap_or(model);
     anyhow::ensure!(args.simulated == [0], "--simulated does not apply to --continuous: predictions simulate up to --horizon");
-    anyhow::ensure!(args.horizon != Some(0), "--horizon must be at least 1");
-    let (data, mapping) = in_model_classes(args.data.continuous_test()?, model).in_layout_of(model)?;
-    if let Some(mapping) = &mapping {
-        super::say_mapping(mapping, model.preprocessor().layout());
-    }
-    let horizon = args.horizon.map_or_else(|| model.mean_training_frames().round().max(1.0) as usize, |h| h as usize);
-    let decisions: Vec<StreamDecisions> = asom_experiments::parallel::map(&data.streams, |s| asom_model::segment::read_stream(model, s, horizon));
+    let (data, decisions, horizon) = read_streams(model, &args.data, args.horizon, args.cut_by_truth)?;
     if let Some(path) = &args.decisions {
         write_decisions(path, &data, &decisions)?;
     }
@@ -99,7 +107,17 @@ pub fn eval(args: &EvalArgs, model: &Pipeline) -> Result<()> {
     if let Some(line) = open_set_line(&decisions, model.class_names().len()) {
         println!("{line}");
     }
+    println!("{}", confidence_line(model, &asom_model::calibration::reliability(&asom_model::calibration::scored(&decisions))));
     Ok(())
+}
+
+/// How the answers' confidences went with their rightness (not among the five scores).
+pub(super) fn confidence_line(model: &Pipeline, r: &asom_model::calibration::Reliability) -> String {
+    let head = format!("confidence of {} answers ({:.1} % right): AUROC {:.3}", r.answers, 100.0 * r.accuracy, r.auroc);
+    match model.calibration() {
+        Some(_) => format!("{head}, calibration error {:.3}, Brier {:.3} (calibrated probabilities)", r.ece, r.brier),
+        None => format!("{head} (margins: calibrate the model for probabilities, asom calibrate)"),
+    }
 }
 
 /// For streams holding actions the model was not trained on (labels from `known` on): how
@@ -118,13 +136,17 @@ fn open_set_line(decisions: &[StreamDecisions], known: usize) -> Option<String> 
     (frames > 0).then(|| format!("actions it does not know: {frames} frames, one of its own asserted on {:.1} %", 100.0 * asserted as f64 / frames as f64))
 }
 
-/// Every frame's answer (`asserted`: class index or null) and every segment found, as JSON
-/// Lines: what the recognizer must decide on the same frames.
+/// Every frame's answer (`asserted`: class index or null; `named`: the class even when it
+/// was unknown; its `confidence`) and every segment found, as JSON Lines: what the
+/// recognizer must decide on the same frames.
 fn write_decisions(path: &std::path::Path, data: &ContinuousDataset, decisions: &[StreamDecisions]) -> Result<()> {
     let mut text = String::new();
     for (stream, d) in data.streams.iter().zip(decisions) {
-        for (frame, (truth, asserted)) in d.truth.iter().zip(&d.asserted).enumerate() {
-            text.push_str(&serde_json::json!({ "stream": stream.id, "frame": frame, "truth": truth, "asserted": asserted }).to_string());
+        for (frame, ((truth, asserted), answer)) in d.truth.iter().zip(&d.asserted).zip(&d.answers).enumerate() {
+            // `named`: the class answered, asserted or unknown; `confidence` the model's.
+            let (named, confidence) = answer.map_or((None, None), |a| (Some(a.class), Some(a.confidence)));
+            let line = serde_json::json!({ "stream": stream.id, "frame": frame, "truth": truth, "asserted": asserted, "named": named, "confidence": confidence });
+            text.push_str(&line.to_string());
             text.push('\n');
         }
         for &(first, end, asserted) in &d.segments {

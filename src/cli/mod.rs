@@ -1,5 +1,6 @@
 //! The `asom` command line: one module per subcommand.
 
+pub mod calibrate;
 pub mod consumers;
 pub mod continuous;
 pub mod convert;

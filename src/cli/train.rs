@@ -63,6 +63,10 @@ pub struct EvalArgs {
     /// are found online, each predicted from its own onset, "no action" between them.
     #[arg(long)]
     pub continuous: bool,
+    /// With --continuous: cut the streams where their labels say instead of finding the
+    /// actions (not causal): the ceiling the segmenter is measured against.
+    #[arg(long, requires = "continuous")]
+    pub cut_by_truth: bool,
     /// With --continuous: frames an action is assumed to last, as the recognizer's --horizon
     /// (default: the model's mean training length).
     #[arg(long)]
@@ -316,6 +320,10 @@ struct ModelInfo {
     readout_shares: Vec<f32>,
     /// The share each prefix readout was trained with cut off (`som.prefix_readouts`).
     prefix_readout_shares: Vec<f32>,
+    /// What a prediction's confidence is: "probability" (calibrated) or "margin".
+    confidence: String,
+    /// Validation answers the calibration was fitted on, and how many were right.
+    calibrated_on: Option<(u32, u32)>,
     config_toml: String,
 }
 
@@ -338,6 +346,8 @@ pub fn info(args: &InfoArgs) -> Result<()> {
         embedding: format!("{:?}", p.config().ordered.embedding).to_lowercase(),
         readout_shares: p.readout_shares(),
         prefix_readout_shares: p.prefix_readout_shares(),
+        confidence: if p.calibration().is_some() { "probability" } else { "margin" }.into(),
+        calibrated_on: p.calibration().map(|c| c.fitted_on()),
         config_toml: p.config().to_toml(),
     };
     if args.json {
@@ -354,6 +364,13 @@ pub fn info(args: &InfoArgs) -> Result<()> {
     if !info.prefix_readout_shares.is_empty() {
         let shares: Vec<String> = info.prefix_readout_shares.iter().map(|s| format!("{:.0} %", s * 100.0)).collect();
         println!("prefix        {} (trained on prefixes with this share cut off)", shares.join(", "));
+    }
+    match info.calibrated_on {
+        Some((answers, right)) => println!(
+            "confidence    probability of being right (calibrated on {answers} answers of validation streams, {:.1} % of them right)",
+            100.0 * right as f64 / answers.max(1) as f64
+        ),
+        None => println!("confidence    margin of the two best outputs (not calibrated: asom calibrate)"),
     }
     println!("\n{}", info.config_toml);
     Ok(())

@@ -386,6 +386,10 @@ pub struct SegmentConfig {
     /// Below this confidence (the margin between the two best output activities, eq. 9) the
     /// action of a segment is "unknown": chosen on validation subjects.
     pub unknown_below: f32,
+    /// Below this confidence, for a calibrated model the probability that the named action is
+    /// right (`asom calibrate`), the action of a segment is "unknown" too. 0: off; a model
+    /// that is not calibrated refuses any other value.
+    pub unknown_confidence: f32,
     /// `posture` detector: an action begins when the posture stays further than `rest_onset`
     /// from the person's rest posture (mean joint distance after turning it to the same
     /// heading, in units of the rest posture's mean joint distance from its centroid) for
@@ -473,6 +477,9 @@ impl SegmentConfig {
         if !(g.unknown_below.is_finite() && (0.0..=2.0).contains(&g.unknown_below)) {
             return Err(invalid_config("segment.unknown_below", format!("{} must be within [0, 2] (a margin of cosine activities)", g.unknown_below)));
         }
+        if !(g.unknown_confidence.is_finite() && (0.0..1.0).contains(&g.unknown_confidence)) {
+            return Err(invalid_config("segment.unknown_confidence", format!("{} must be within [0, 1) (a probability)", g.unknown_confidence)));
+        }
         Ok(())
     }
 }
@@ -493,6 +500,7 @@ impl Default for SegmentConfig {
             walking_frames: 30,
             walking_distance: 0.3,
             unknown_below: 0.0,
+            unknown_confidence: 0.0,
             rest_onset: 0.1,
             rest_offset: 0.06,
             rest_rate: 0.1,

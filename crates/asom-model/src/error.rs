@@ -20,6 +20,9 @@ pub enum ModelError {
     #[error("training data: {0}")]
     InvalidTrainingData(String),
 
+    #[error("calibration: {0}")]
+    Calibration(String),
+
     #[error("{0} is not supported by this architecture")]
     Unsupported(String),
 

@@ -66,6 +66,18 @@ pub struct StreamDecisions {
     pub asserted: Vec<Option<usize>>,
     /// The segments found: (first frame, end frame exclusive, final action asserted).
     pub segments: Vec<(usize, usize, Option<usize>)>,
+    /// The class each frame's answer names, asserted or unknown, with its confidence (`None`:
+    /// no action): what calibration is fitted on and judged by.
+    pub answers: Vec<Option<Answer>>,
+}
+
+/// A frame's answer inside a segment (or lingering after one).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Answer {
+    pub class: usize,
+    /// The model's confidence: calibrated probability, or margin ([`crate::Pipeline::confidence`]).
+    pub confidence: f32,
+    pub evidence: crate::calibration::Evidence,
 }
 
 /// The shares of each true action at which `early_accuracy` is taken, in %.
@@ -207,7 +219,7 @@ mod tests {
         // A false alarm in the background.
         asserted[25] = Some(1);
         let segments = vec![(3, 12, Some(0)), (14, 24, Some(1)), (25, 26, Some(1)), (12, 14, None)];
-        let (e, c) = ContinuousEvaluation::from_streams(&[StreamDecisions { truth, asserted, segments }]);
+        let (e, c) = ContinuousEvaluation::from_streams(&[StreamDecisions { truth, asserted, segments, ..Default::default() }]);
         assert_eq!((c.action_frames, c.true_segments, c.found_segments, c.matched_segments), (20, 2, 3, 2));
         assert_eq!(e.frame_accuracy, 10.0 / 20.0);
         assert_eq!(e.background_false_alarm, 1.0 / 6.0);

@@ -26,8 +26,9 @@ pub const MAGIC: &[u8; 8] = b"ASOMMODL";
 /// posture detector (older files: retrain); 7: the config gained `som.prefix_readouts` and
 /// the pipeline their layers; 8: the joint layout gained its wire id, sides, parents, SDK names,
 /// `stands_for` and averaged anchors (layouts became files), the preprocessor the training
-/// people's mean skeleton (for reading other layouts).
-pub const FORMAT_VERSION: u32 = 8;
+/// people's mean skeleton (for reading other layouts); 9: the pipeline gained its confidence
+/// calibration (`asom calibrate`).
+pub const FORMAT_VERSION: u32 = 9;
 pub const HEADER_LEN: usize = 24;
 /// The largest payload the loader accepts (and the decoder's allocation bound).
 pub const MAX_PAYLOAD: u64 = 1 << 30;

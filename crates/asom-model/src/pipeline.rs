@@ -13,6 +13,7 @@ use std::sync::{mpsc, Mutex};
 use serde::{Deserialize, Serialize};
 
 use crate::asom::{Asom, Trajectory};
+use crate::calibration::{Calibration, Evidence};
 use crate::config::{Architecture, Embedding, Mirror, PipelineConfig, SomDistance};
 use crate::error::{ModelError, Result};
 use crate::layout::{JointLayout, JointMapping};
@@ -100,6 +101,10 @@ pub struct Pipeline {
     /// over `segment.energy_frames`, metres): the scale of a continuous stream's onset and
     /// offset thresholds.
     motion_median: f32,
+    /// The map from a prediction's evidence to the probability that it is right, fitted on
+    /// validation streams after training (`asom calibrate`); `None` until then, when a
+    /// prediction's confidence is its margin.
+    calibration: Option<Calibration>,
     /// The mirror a canonical-mirror model reads sequences through; derived from the
     /// preprocessor, so not stored in files.
     #[serde(skip)]
@@ -176,6 +181,7 @@ impl PipelineConfig {
     /// bit, on any number of threads.
     pub fn fit_on_threads(&self, data: &Dataset, seed: u64, threads: usize, progress: &mut dyn FnMut(Progress)) -> Result<Pipeline> {
         self.validate()?;
+        unknown_confidence_needs_calibration(&self.segment, false)?;
         check_training_data(data)?;
         let sequences: Vec<&Sequence> = data.sequences.iter().map(|s| &s.sequence).collect();
         let preprocessor = Preprocessor::fit(&self.preprocess, &data.layout, &sequences)?;
@@ -244,6 +250,7 @@ impl PipelineConfig {
             simulated_readouts,
             prefix_readouts,
             mean_training_frames,
+            calibration: None,
         })
     }
 
@@ -449,6 +456,17 @@ fn unit_length(v: &mut [f32]) {
     }
 }
 
+/// `segment.unknown_confidence` is a probability: only a calibrated model's confidence is one.
+fn unknown_confidence_needs_calibration(segment: &crate::config::SegmentConfig, calibrated: bool) -> Result<()> {
+    if segment.unknown_confidence > 0.0 && !calibrated {
+        return Err(ModelError::InvalidConfig {
+            field: "segment.unknown_confidence".into(),
+            reason: format!("{} is a probability, which only a calibrated model's confidence is: calibrate the model on validation streams first (asom calibrate --unknown-confidence), or use segment.unknown_below (a margin)", segment.unknown_confidence),
+        });
+    }
+    Ok(())
+}
+
 fn check_fraction(fraction: f32) -> Result<()> {
     if (0.0..=1.0).contains(&fraction) {
         Ok(())
@@ -575,6 +593,42 @@ impl Pipeline {
         self.motion_median
     }
 
+    /// The calibration of this model's confidences, if it has been calibrated.
+    pub fn calibration(&self) -> Option<&Calibration> {
+        self.calibration.as_ref()
+    }
+
+    /// This model with its confidences calibrated (fitted on validation streams: see
+    /// [`crate::calibration`]); nothing else changes.
+    pub fn with_calibration(&self, calibration: Calibration) -> Pipeline {
+        let mut model = self.clone();
+        model.calibration = Some(calibration);
+        model
+    }
+
+    /// This model as fitted, its confidences margins again (and `segment.unknown_confidence`,
+    /// a probability, off).
+    pub fn without_calibration(&self) -> Pipeline {
+        let mut model = self.clone();
+        model.calibration = None;
+        model.config.segment.unknown_confidence = 0.0;
+        model
+    }
+
+    /// What a prediction's confidence is computed from.
+    pub fn evidence(&self, prediction: &Prediction) -> Evidence {
+        Evidence::of(prediction, self.mean_training_frames)
+    }
+
+    /// A prediction's confidence: the probability that it names the right action for a
+    /// calibrated model, the margin of its two best output activities (eq. 9) otherwise.
+    pub fn confidence(&self, prediction: &Prediction) -> f32 {
+        match &self.calibration {
+            Some(c) => c.confidence(&self.evidence(prediction)),
+            None => crate::segment::margin(&prediction.recognition.scores),
+        }
+    }
+
     /// This model with other continuous-stream settings (`segment.*`), e.g. thresholds chosen
     /// on validation streams after fitting. `energy_frames` must stay as fitted: the training
     /// motion scale was measured over it.
@@ -585,6 +639,7 @@ impl Pipeline {
                 reason: format!("the model measured its training motion over {} frames; refit to change it", self.config.segment.energy_frames),
             });
         }
+        unknown_confidence_needs_calibration(&segment, self.calibration.is_some())?;
         let mut model = self.clone();
         model.config.segment = segment;
         model.config.validate()?;
@@ -788,6 +843,10 @@ impl Pipeline {
     /// Checks that a decoded pipeline is internally consistent; rebuilds derived data.
     pub(crate) fn check_and_refresh(&mut self) -> std::result::Result<(), String> {
         self.config.validate().map_err(|e| e.to_string())?;
+        if let Some(c) = &self.calibration {
+            c.check()?;
+        }
+        unknown_confidence_needs_calibration(&self.config.segment, self.calibration.is_some()).map_err(|e| e.to_string())?;
         self.preprocessor.layout().validate().map_err(|e| e.to_string())?;
         if self.preprocessor.canonical_skeleton().len() != self.preprocessor.layout().joint_count() {
             return Err("the canonical skeleton does not match the layout's joints".into());

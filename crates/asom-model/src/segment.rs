@@ -13,8 +13,9 @@
 //! frames, or the segment grows past `max_length`, the segment ends with its final
 //! recognition; a walk (the pelvis covering ground) makes it no action. Between segments the
 //! answer is "no action" (after an action's final lingers `linger` frames); inside one whose
-//! best class leads the next by less than `unknown_below` (the margin of eq. 9's activities)
-//! it is "unknown", not a forced choice. `detector = "motion"` uses the energy alone.
+//! best class leads the next by less than `unknown_below` (the margin of eq. 9's activities),
+//! or, for a calibrated model ([`crate::calibration`]), whose probability of being right is
+//! below `unknown_confidence`, it is "unknown", not a forced choice. `detector = "motion"` uses the energy alone.
 //!
 //! Everything is causal and deterministic, so the recognizer on a live stream and
 //! `asom eval --continuous` on a file of the same frames find the same segments and make the
@@ -26,7 +27,7 @@ use glam::Vec3;
 
 use crate::config::{Detector, InProgress, SegmentConfig};
 use crate::layout::JointLayout;
-use crate::metrics::StreamDecisions;
+use crate::metrics::{Answer, StreamDecisions};
 use crate::pipeline::{Pipeline, Prediction};
 use crate::sequence::ContinuousStream;
 use crate::preprocess::{FrameEncoder, FrameRejection};
@@ -108,11 +109,59 @@ pub fn read_stream(model: &Pipeline, stream: &ContinuousStream, horizon: usize) 
         }
         out.truth.push(*label);
         out.asserted.push(reading.activity.asserted());
+        out.answers.push(answer(model, reading.activity, reading.prediction.as_ref()));
     }
     if let Some(e) = reader.close() {
         out.segments.push(found(e));
     }
     out
+}
+
+/// The stream with its actions cut where its labels say, the segmenter replaced by the truth:
+/// each labelled run read from its first frame by its own reader, answered at every frame
+/// as [`read_stream`] answers inside a segment (the run's last frame with its final), "no
+/// action" outside. Not causal (it knows where actions begin and end): the ceiling a
+/// segmenter is measured against, `asom eval --continuous --cut-by-truth`.
+pub fn read_stream_cut_by_truth(model: &Pipeline, stream: &ContinuousStream, horizon: usize) -> StreamDecisions {
+    let mut out = StreamDecisions::default();
+    let mut runs = stream.true_segments().into_iter().peekable();
+    let mut open: Option<(SequenceReader<'_>, usize, usize)> = None;
+    for (t, (frame, label)) in stream.frames.iter().zip(&stream.labels).enumerate() {
+        if runs.peek().is_some_and(|r| r.0 == t) {
+            let (_, end, _) = runs.next().expect("peeked");
+            open = Some((model.reader(), out.truth.len(), end));
+        }
+        let (activity, prediction) = match &mut open {
+            Some((reader, first, end)) => {
+                if reader.push(frame).is_err() {
+                    continue;
+                }
+                if t + 1 == *end {
+                    let prediction = reader.finish();
+                    let activity = prediction.as_ref().map_or(Activity::NoAction, |p| judge(model, p));
+                    out.segments.push((*first, out.truth.len() + 1, activity.asserted()));
+                    open = None;
+                    (activity, prediction)
+                } else {
+                    let prediction = reader.predict(horizon);
+                    (prediction.as_ref().map_or(Activity::NoAction, |p| judge(model, p)), prediction)
+                }
+            }
+            None => (Activity::NoAction, None),
+        };
+        out.truth.push(*label);
+        out.asserted.push(activity.asserted());
+        out.answers.push(answer(model, activity, prediction.as_ref()));
+    }
+    out
+}
+
+/// The class an answer names (asserted or unknown), its confidence and evidence.
+fn answer(model: &Pipeline, activity: Activity, prediction: Option<&Prediction>) -> Option<Answer> {
+    let (Activity::Action { class, confidence } | Activity::Unknown { class, confidence }, Some(p)) = (activity, prediction) else {
+        return None;
+    };
+    Some(Answer { class, confidence, evidence: model.evidence(p) })
 }
 
 /// An ended segment's answer, still given for `frames` more frames.
@@ -365,13 +414,21 @@ impl<'m> ContinuousReader<'m> {
     }
 
     fn activity_of(&self, p: &Prediction) -> Activity {
-        let class = p.recognition.class;
-        let confidence = margin(&p.recognition.scores);
-        if confidence < self.config.unknown_below {
-            Activity::Unknown { class, confidence }
-        } else {
-            Activity::Action { class, confidence }
-        }
+        judge(self.model, p)
+    }
+}
+
+/// The answer a prediction inside a segment gives: its class, unless its margin is below
+/// `segment.unknown_below` or its (calibrated) confidence below `segment.unknown_confidence`.
+fn judge(model: &Pipeline, p: &Prediction) -> Activity {
+    let config = &model.config().segment;
+    let class = p.recognition.class;
+    let confidence = model.confidence(p);
+    let unsure = margin(&p.recognition.scores) < config.unknown_below || (model.calibration().is_some() && confidence < config.unknown_confidence);
+    if unsure {
+        Activity::Unknown { class, confidence }
+    } else {
+        Activity::Action { class, confidence }
     }
 }
 

@@ -37,10 +37,10 @@ fn configs() -> Vec<(&'static str, PipelineConfig)> {
 #[test]
 fn trained_models_are_the_bits_they_always_were() {
     let data = dataset(&SynthConfig { subjects: 3, repetitions: 1, ..Default::default() });
-    // Model format 8 (layouts as files) stores more of the joint layout, the training
-    // people's mean skeleton and `preprocess.up`; the weights are the same (decisions of five reference models
-    // byte-identical to format 7's, issue 16).
-    let expected: [(&str, u32); 4] = [("asom", 1320577244), ("som", 123618456), ("euclidean", 4252334363), ("posture", 1900217540)];
+    // Model format 9 stores the confidence calibration (none here) and `segment.unknown_confidence`;
+    // the weights are the same (a demo model's segmented and continuous decisions, frame by
+    // frame, identical to format 8's; format 8 had stored more of the joint layout, issue 16).
+    let expected: [(&str, u32); 4] = [("asom", 1411230800), ("som", 4066573205), ("euclidean", 580525986), ("posture", 2062190839)];
     let got: Vec<(&str, u32)> = configs()
         .into_iter()
         .map(|(name, config)| (name, crc32fast::hash(&config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes"))))

@@ -259,7 +259,9 @@ function drawTimeline(d) {
     if (s.truth >= 0) { ctx.fillStyle = PALETTE[s.truth % PALETTE.length]; ctx.fillRect(a, lanes[1].y, b - a, 22); }
     if (b - a > 60 && s.state !== "no_action") {
       ctx.fillStyle = "#111827";
-      ctx.fillText(className(d.classes, s.action), a + 3, lanes[0].y + 15);
+      // A calibrated model's confidence is a probability; a margin is shown as a number.
+      const sure = d.confidence === "probability" ? ` ${Math.round(100 * s.confidence)} %` : ` ${fmt(s.confidence, 2)}`;
+      ctx.fillText(className(d.classes, s.action) + (b - a > 110 ? sure : ""), a + 3, lanes[0].y + 15);
     }
   }
 }

@@ -70,7 +70,8 @@ pub struct TimelineSpan {
     pub state: asom_proto::ActivityState,
     /// The action named (`u32::MAX` for no action).
     pub action: u32,
-    /// The highest confidence (score margin) seen in the span.
+    /// The highest confidence seen in the span (a probability for a calibrated model, a
+    /// score margin otherwise).
     pub confidence: f32,
     /// The frames' ground truth, -1 when they carry none.
     pub truth: i32,
@@ -190,6 +191,9 @@ pub struct StreamDetail {
     /// The class names of the model that made the prediction (empty until a recognizer's
     /// status named them).
     pub classes: Vec<String>,
+    /// What the model's confidences are: "probability" (calibrated) or "margin" (also until
+    /// a status named the model).
+    pub confidence: String,
     pub history: Vec<HistoryPoint>,
     /// The last minute: predicted states and actions, and the truth where frames carry it.
     pub timeline: Vec<TimelineSpan>,
@@ -412,25 +416,24 @@ impl Dashboard {
         let chosen = selected
             .and_then(|id| self.streams.get(&id))
             .or_else(|| self.streams.values().max_by_key(|s| (s.updated_ms, std::cmp::Reverse(s.last.stream_id))));
-        let selected = chosen.map(|s| StreamDetail {
-            stream_key: s.last.stream_id.to_string(),
-            prediction: s.last.clone(),
-            classes: self
-                .models
-                .get(&s.last.model_id)
-                .or_else(|| self.models.values().next())
-                .map(|m| m.classes.clone())
-                .unwrap_or_default(),
-            history: s.history.iter().cloned().collect(),
-            timeline: s.timeline.iter().cloned().collect(),
-            trace: s.trace.as_ref().map(|t| TraceView {
-                frame_sequence: t.frame_sequence,
-                map_rows: t.map_rows,
-                map_cols: t.map_cols,
-                observed: t.observed.clone(),
-                simulated: t.simulated.clone(),
-                activity: t.activity.clone(),
-            }),
+        let selected = chosen.map(|s| {
+            let model = self.models.get(&s.last.model_id).or_else(|| self.models.values().next());
+            StreamDetail {
+                stream_key: s.last.stream_id.to_string(),
+                prediction: s.last.clone(),
+                classes: model.map(|m| m.classes.clone()).unwrap_or_default(),
+                confidence: model.map_or_else(|| "margin".into(), |m| m.confidence.clone()),
+                history: s.history.iter().cloned().collect(),
+                timeline: s.timeline.iter().cloned().collect(),
+                trace: s.trace.as_ref().map(|t| TraceView {
+                    frame_sequence: t.frame_sequence,
+                    map_rows: t.map_rows,
+                    map_cols: t.map_cols,
+                    observed: t.observed.clone(),
+                    simulated: t.simulated.clone(),
+                    activity: t.activity.clone(),
+                }),
+            }
         });
         let recognizers = self
             .recognizers
@@ -537,6 +540,7 @@ mod tests {
                 map_rows: 4,
                 map_cols: 5,
                 horizon_frames: 40,
+                confidence: "margin".into(),
             },
             counters: Counters { frames_accepted: accepted, ..Counters::default() },
             streams: Vec::new(),

@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use asom_model::config::Architecture;
 use asom_model::preprocess::FrameRejection;
-use asom_model::segment::{margin, EndedSegment};
+use asom_model::segment::EndedSegment;
 use asom_model::layout::{builtin_layouts, JointMapping};
 use asom_model::tracking::JointFill;
 use asom_model::{Activity, ContinuousReader, JointLayout, Pipeline, SequenceReader, Vec3};
@@ -245,6 +245,7 @@ impl<'m> Engine<'m> {
             map_rows: grid.rows as u32,
             map_cols: grid.cols as u32,
             horizon_frames: horizon,
+            confidence: if model.calibration().is_some() { "probability" } else { "margin" }.into(),
         };
         Ok(Engine {
             model,
@@ -440,7 +441,7 @@ impl<'m> Engine<'m> {
         } else if observed % self.config.predict_every == 0 {
             let prediction = reader.predict(self.horizon as usize).expect("a frame was accepted");
             let Reading::Marked { onset, .. } = &stream.reading else { unreachable!() };
-            let output = wire_output(&self.info, self.config.trace_activity, frame.stream_id, stream, PredictionKind::Partial, marked_activity(&prediction), Some(prediction), *onset);
+            let output = wire_output(&self.info, self.config.trace_activity, frame.stream_id, stream, PredictionKind::Partial, marked_activity(self.model, &prediction), Some(prediction), *onset);
             self.published(frame.stream_id, &output);
             out.push(output);
         }
@@ -510,7 +511,7 @@ impl<'m> Engine<'m> {
             Reading::Marked { reader, onset } => {
                 let prediction = reader.finish()?;
                 let onset = *onset;
-                wire_output(&self.info, self.config.trace_activity, stream_id, &stream, kind, marked_activity(&prediction), Some(prediction), onset)
+                wire_output(&self.info, self.config.trace_activity, stream_id, &stream, kind, marked_activity(self.model, &prediction), Some(prediction), onset)
             }
             Reading::Continuous { reader, onset, .. } => {
                 let ended = reader.close()?;
@@ -593,9 +594,9 @@ fn refusal(refused: FrameRejection) -> Rejection {
 }
 
 /// A marked sequence always names its best class (as before segmentation existed); the
-/// margin goes along as its confidence.
-fn marked_activity(p: &asom_model::Prediction) -> Activity {
-    Activity::Action { class: p.recognition.class, confidence: margin(&p.recognition.scores) }
+/// model's confidence (calibrated probability, or margin) goes along.
+fn marked_activity(model: &Pipeline, p: &asom_model::Prediction) -> Activity {
+    Activity::Action { class: p.recognition.class, confidence: model.confidence(p) }
 }
 
 /// The final of an ended segment: its action, or no action for one too short to be one.
@@ -1000,33 +1001,58 @@ mod tests {
     #[test]
     fn unknown_answers_of_an_open_set_stream_are_the_offline_readers_frame_by_frame() {
         let (model, _) = model();
-        // A margin that leaves some answers unknown on this small model, on a performer who
-        // also does actions it never learned (all ten built-in ones; it knows eight).
+        // A margin that leaves some answers unknown on this small model.
         let model = model.with_segment_overrides("[segment]\nunknown_below = 0.05\n").unwrap();
+        open_set_online_equals_offline(&model);
+    }
+
+    /// A calibrated model: the confidence on the wire is the offline reader's probability, to
+    /// the bit, and "unknown" below `unknown_confidence` falls on the same frames.
+    #[test]
+    fn calibrated_confidences_and_unknowns_are_the_offline_readers_frame_by_frame() {
+        let (model, _) = model();
+        // Calibrated on performers of subjects the model was not trained on (it saw 1 and 2).
+        let config = SynthConfig { subjects: 8, ..Default::default() };
+        let validation: Vec<_> = (3..=8).map(|s| asom_data::synth::continuous::stream(&config, &Default::default(), &synth::Subject::new(config.seed, s), 1)).collect();
+        let horizon = model.mean_training_frames().round() as usize;
+        let decisions: Vec<_> = validation.iter().map(|s| asom_model::segment::read_stream(&model, s, horizon)).collect();
+        let calibration = asom_model::calibration::Calibration::fit(&asom_model::calibration::readings(&decisions)).unwrap();
+        let model = model.with_calibration(calibration).with_segment_overrides("[segment]\nunknown_confidence = 0.5\n").unwrap();
+        let engine = Engine::new(&model, 44, EngineConfig::default()).unwrap();
+        assert_eq!(engine.model_info().confidence, "probability");
+        let live = open_set_online_equals_offline(&model);
+        assert!(live.iter().all(|&(_, _, c)| (0.0..=1.0).contains(&c)), "probabilities");
+    }
+
+    /// A performer who also does actions the model never learned (all ten built-in ones; it
+    /// knows eight), streamed without marks: every frame's state, class and confidence as
+    /// the offline reader gives them, with some answers unknown and some actions.
+    fn open_set_online_equals_offline(model: &Pipeline) -> Vec<(ActivityState, Option<usize>, f32)> {
         let config = SynthConfig { subjects: 10, actions: synth::Action::ALL.to_vec(), ..Default::default() };
         let stream = asom_data::synth::continuous::stream(&config, &Default::default(), &synth::Subject::new(config.seed, 9), 1);
         let horizon = model.mean_training_frames().round() as usize;
         let mut reader = model.continuous_reader();
-        let offline: Vec<(ActivityState, Option<usize>)> = stream
+        let offline: Vec<(ActivityState, Option<usize>, f32)> = stream
             .frames
             .iter()
             .map(|f| match reader.read(f, horizon).unwrap().activity {
-                Activity::NoAction => (ActivityState::NoAction, None),
-                Activity::Unknown { class, .. } => (ActivityState::Unknown, Some(class)),
-                Activity::Action { class, .. } => (ActivityState::Action, Some(class)),
+                Activity::NoAction => (ActivityState::NoAction, None, 0.0),
+                Activity::Unknown { class, confidence } => (ActivityState::Unknown, Some(class), confidence),
+                Activity::Action { class, confidence } => (ActivityState::Action, Some(class), confidence),
             })
             .collect();
-        let mut engine = Engine::new(&model, 43, EngineConfig::default()).unwrap();
+        let mut engine = Engine::new(model, 43, EngineConfig::default()).unwrap();
         let mut live = Vec::new();
         for f in unmarked(&stream.frames, 5, 1) {
             let mut out = Vec::new();
             engine.on_frame(&f, 0, Instant::now(), &mut out).unwrap();
             let p = &out[0].prediction;
-            live.push((p.state, (p.state != ActivityState::NoAction).then_some(p.action as usize)));
+            live.push((p.state, (p.state != ActivityState::NoAction).then_some(p.action as usize), p.confidence));
         }
         assert_eq!(live, offline);
         let states = |s: ActivityState| live.iter().filter(|a| a.0 == s).count();
         assert!(states(ActivityState::Unknown) > 0 && states(ActivityState::Action) > 0, "both answered: {live:?}");
+        live
     }
 
     #[test]
