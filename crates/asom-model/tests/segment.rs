@@ -143,3 +143,24 @@ fn turning_on_the_spot_and_walking_through_are_no_action() {
     };
     assert!(walking_answers(&off) > walking_answers(&model) + 30, "{} {}", walking_answers(&off), walking_answers(&model));
 }
+
+/// Cut by its labels, a stream has exactly its true actions as segments, each final the
+/// model's recognition of that action's frames, and "no action" everywhere else.
+#[test]
+fn cut_by_truth_the_segments_are_the_labelled_actions() {
+    let model = model();
+    let config = SynthConfig { subjects: 10, ..Default::default() };
+    let data = continuous::dataset(&config, &ContinuousConfig::default(), &[9], 1);
+    let stream = &data.streams[0];
+    let d = asom_model::segment::read_stream_cut_by_truth(&model, stream, 40);
+    let truth: Vec<(usize, usize)> = stream.true_segments().iter().map(|r| (r.0, r.1)).collect();
+    let found: Vec<(usize, usize)> = d.segments.iter().map(|s| (s.0, s.1)).collect();
+    assert_eq!(found, truth, "every frame is accepted, so indices are the stream's");
+    for (&(first, end, label), &(_, _, asserted)) in stream.true_segments().iter().zip(&d.segments) {
+        let whole = asom_model::Sequence { id: "cut".into(), frames: stream.frames[first..end].to_vec() };
+        assert_eq!(asserted, Some(model.recognise(&whole).unwrap().class), "action {label} at {first}");
+    }
+    assert!(d.truth.iter().zip(&d.asserted).all(|(t, a)| t.is_some() || a.is_none()), "no action outside the labels");
+    let (e, _) = ContinuousEvaluation::from_streams(&[d]);
+    assert_eq!(e.background_false_alarm, 0.0);
+}
