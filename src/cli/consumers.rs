@@ -234,6 +234,8 @@ struct WatchState {
     streams: BTreeMap<u64, StreamView>,
     /// Class names from a recognizer's status, for naming the ground truth.
     classes: Vec<String>,
+    /// Whether that recognizer's confidences are calibrated probabilities (shown as %).
+    probabilities: bool,
     finals: u64,
     /// Finals of sequences cut short (expired, source stopped, length cap): not scored.
     finals_cut: u64,
@@ -341,7 +343,8 @@ impl WatchState {
                 format!(", an action found from frame {}{right}", p.segment_onset_sequence)
             }
         };
-        format!("stream {:>4}: {} after {} frames{how}{truth}", p.stream_id, shown_action(p), p.frames_observed)
+        let sure = if self.probabilities && p.state != asom_proto::ActivityState::NoAction { format!(" ({:.0} % sure)", 100.0 * p.confidence) } else { String::new() };
+        format!("stream {:>4}: {}{sure} after {} frames{how}{truth}", p.stream_id, shown_action(p), p.frames_observed)
     }
 
     /// When the answers inside an action segment became right and stayed right, as a share of
@@ -368,12 +371,18 @@ impl WatchState {
     fn render(&self, rows: usize) -> String {
         let mut s = String::new();
         s.push_str("\x1b[2J\x1b[Hasom watch: live intended-action predictions\n\n");
-        s.push_str(&format!("{:>8}  {:<16} {:>6} {:>9} {:>7}  {:<10} {:<16}\n", "stream", "predicted", "score", "observed", "ahead", "kind", "truth"));
+        let sure = if self.probabilities { "sure" } else { "margin" };
+        s.push_str(&format!("{:>8}  {:<16} {:>6} {:>9} {:>7}  {:<10} {:<16}\n", "stream", "predicted", sure, "observed", "ahead", "kind", "truth"));
         let mut recent: Vec<&StreamView> = self.streams.values().collect();
         recent.sort_by_key(|v| std::cmp::Reverse(v.updated));
         for v in recent.into_iter().take(rows) {
             let p = &v.last;
-            let score = p.scores.get(p.action as usize).copied().unwrap_or(f32::NAN);
+            // The confidence: a calibrated model's probability of being right, or the margin.
+            let sure = match (p.state, self.probabilities) {
+                (asom_proto::ActivityState::NoAction, _) => String::new(),
+                (_, true) => format!("{:.0} %", 100.0 * p.confidence),
+                (_, false) => format!("{:.3}", p.confidence),
+            };
             let kind = if p.kind.is_final() { "final" } else { "partial" };
             let truth = if p.true_label >= 0 {
                 if p.true_label as u32 == p.action { "ok".to_string() } else { format!("was {}", self.class_name(p.true_label)) }
@@ -381,8 +390,8 @@ impl WatchState {
                 String::new()
             };
             s.push_str(&format!(
-                "{:>8}  {:<16} {:>6.3} {:>9} {:>7}  {:<10} {:<16}\n",
-                p.stream_id, shown_action(p), score, p.frames_observed, p.frames_simulated, kind, truth
+                "{:>8}  {:<16} {:>6} {:>9} {:>7}  {:<10} {:<16}\n",
+                p.stream_id, shown_action(p), sure, p.frames_observed, p.frames_simulated, kind, truth
             ));
         }
         s.push_str(&format!("\n{}\n", self.summary()));
@@ -393,11 +402,11 @@ impl WatchState {
     }
 }
 
-/// The class names of a recognizer's model, from its status queryable.
-async fn query_classes(session: &zenoh::Session, keys: &Keys, id: &str) -> Option<Vec<String>> {
+/// The model of a recognizer, from its status queryable.
+async fn query_model(session: &zenoh::Session, keys: &Keys, id: &str) -> Option<asom_proto::ModelInfo> {
     let replies = asom_link::query_status(session, keys, Duration::from_secs(2)).await.ok()?;
     let status = replies.statuses.into_iter().find(|s| s.recognizer_id == id)?;
-    Some(status.model.classes)
+    Some(status.model)
 }
 
 pub fn watch(args: &WatchArgs) -> Result<()> {
@@ -438,7 +447,10 @@ pub fn watch(args: &WatchArgs) -> Result<()> {
                     let Ok(sample) = s else { break };
                     let (id, up) = state.recognizers.update(&sample);
                     if up && state.classes.is_empty() {
-                        state.classes = query_classes(&session, &keys, &id).await.unwrap_or_default();
+                        if let Some(model) = query_model(&session, &keys, &id).await {
+                            state.probabilities = model.confidence == "probability";
+                            state.classes = model.classes;
+                        }
                     }
                     let event = format!("recognizer {id} {}", if up { "is up" } else { "went away" });
                     if !terminal { println!("{event}"); }

@@ -69,6 +69,8 @@ pub struct DemoArgs {
 
 #[derive(Serialize)]
 struct DemoResult {
+    /// Answers of the validation performers the A-SOM's confidence was calibrated on.
+    calibrated_on: u32,
     training_sequences: usize,
     test_sequences: usize,
     classes: Vec<String>,
@@ -99,7 +101,8 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         let p = Pipeline::load(path).ok()?;
         (p.config() == wanted && p.class_names() == training.class_names.as_slice()).then_some(p)
     };
-    let (asom, som) = match (args.retrain, reusable(&model_path, &asom_config), reusable(&som_path, &som_config)) {
+    let calibrated_before = |p: Pipeline| p.calibration().is_some().then_some(p);
+    let (asom, som) = match (args.retrain, reusable(&model_path, &asom_config).and_then(calibrated_before), reusable(&som_path, &som_config)) {
         (false, Some(a), Some(s)) => {
             info!(model = %model_path.display(), "reusing the models trained with this config (--retrain to train again)");
             (a, s)
@@ -114,7 +117,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             });
             let (asom, som) = (asom?, som?);
             som.save(&som_path).with_context(|| format!("saving {}", som_path.display()))?;
-            (asom, som)
+            (calibrate(asom, &args.synthetic)?, som)
         }
     };
 
@@ -131,6 +134,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     let model_bytes = std::fs::metadata(&model_path)?.len();
 
     let result = DemoResult {
+        calibrated_on: asom.calibration().map_or(0, |c| c.fitted_on().0),
         training_sequences: training.sequences.len(),
         test_sequences: test.sequences.len(),
         classes: training.class_names.clone(),
@@ -160,6 +164,25 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     })
 }
 
+/// The A-SOM model with its confidence calibrated on continuous performers of three subjects
+/// past the dataset's (validation people: neither trained on nor streamed live), so the
+/// live part's confidences are probabilities.
+fn calibrate(model: Pipeline, synthetic: &SyntheticArgs) -> Result<Pipeline> {
+    let config = synthetic.config();
+    let subjects: Vec<u32> = (config.subjects + 1..=config.subjects + VALIDATION_SUBJECTS).collect();
+    let config = asom_data::synth::SynthConfig { subjects: config.subjects + VALIDATION_SUBJECTS, ..config };
+    let streams = asom_data::synth::continuous::dataset(&config, &Default::default(), &subjects, 2);
+    ensure!(streams.class_names == model.class_names(), "the validation performers' actions are not the model's");
+    let horizon = model.mean_training_frames().round().max(1.0) as usize;
+    let decisions = asom_experiments::parallel::map(&streams.streams, |s| asom_model::segment::read_stream(&model, s, horizon));
+    let calibration = asom_model::calibration::Calibration::fit(&asom_model::calibration::readings(&decisions)).context("calibrating the demo model")?;
+    info!(subjects = ?subjects, answers = calibration.fitted_on().0, "confidence calibrated on validation performers");
+    Ok(model.with_calibration(calibration))
+}
+
+/// Validation subjects the demo calibrates on.
+const VALIDATION_SUBJECTS: u32 = 3;
+
 fn with_architecture(base: &asom_model::PipelineConfig, architecture: Architecture) -> asom_model::PipelineConfig {
     asom_model::PipelineConfig { architecture, ..base.clone() }
 }
@@ -186,6 +209,9 @@ fn print_report(r: &DemoResult) {
     println!("\nper-class recall, whole sequences (A-SOM)");
     for c in &r.asom[0].per_class {
         println!("  {:<16} {:6.2} %  ({} of {})", c.name, 100.0 * c.recall, c.correct, c.support);
+    }
+    if r.calibrated_on > 0 {
+        println!("\nconfidence calibrated on {} answers to performers of three validation subjects: live confidences are probabilities", r.calibrated_on);
     }
     println!("\nmodel file {} ({} bytes) reloads to the same decisions; {:.1} s in all", r.model_file, r.model_bytes, r.seconds);
 }

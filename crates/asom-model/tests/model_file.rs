@@ -135,10 +135,10 @@ fn a_valid_checksum_over_inconsistent_content_is_still_refused() {
     }
     // A weight set to NaN decodes but fails validation. The payload ends with the output
     // layer's weights, the empty lists of simulated and prefix readouts (one byte each), the
-    // mean training length and the training motion median (four bytes each): the 9th weight
-    // from the end of the output layer.
+    // mean training length and the training motion median (four bytes each) and the absent
+    // calibration (one byte): the 9th weight from the end of the output layer.
     let mut corrupt = bytes.to_vec();
-    let weights_end = corrupt.len() - 10;
+    let weights_end = corrupt.len() - 11;
     corrupt[weights_end - 36..weights_end - 32].copy_from_slice(&f32::NAN.to_le_bytes());
     let result = Pipeline::from_bytes(&with_checksum(corrupt));
     assert!(result.is_err(), "a NaN weight was accepted");
@@ -202,4 +202,27 @@ fn segment_settings_are_stored_as_text_so_a_file_without_a_newer_setting_takes_i
     let bad = with_segment_text(&model, |t| t.replace("rest_onset = 0.2", "rest_onset = -1.0"));
     let e = Pipeline::from_bytes(&bad).unwrap_err().to_string();
     assert!(e.contains("segment.rest_onset"), "{e}");
+}
+
+/// A calibrated model keeps its calibration through its file; one whose calibration is
+/// inconsistent (more answers right than it was fitted on) is refused.
+#[test]
+fn a_calibration_survives_the_file_and_a_bad_one_is_refused() {
+    use asom_model::calibration::{Calibration, Evidence};
+    let readings: Vec<(Evidence, bool)> =
+        (0..200).map(|k| (Evidence { margin: (k % 20) as f32 / 100.0, best: 0.5, observed_share: (k % 7) as f32 / 5.0 }, k % 20 > 6 || k % 3 == 0)).collect();
+    let calibration = Calibration::fit(&readings).expect("fits");
+    let (fitted, right) = calibration.fitted_on();
+    assert_eq!((fitted, right), (200, readings.iter().filter(|r| r.1).count() as u32));
+    let model = fit(1).with_calibration(calibration.clone());
+    let bytes = model.to_bytes().unwrap();
+    let back = Pipeline::from_bytes(&bytes).unwrap();
+    assert_eq!(back.calibration(), Some(&calibration));
+    assert_eq!(back, model);
+    // The payload ends with the calibration's counts, right last (a one-byte varint below 251).
+    assert!(right < 251 && *bytes.last().unwrap() == right as u8);
+    let mut corrupt = bytes.clone();
+    *corrupt.last_mut().unwrap() = 250;
+    let e = Pipeline::from_bytes(&with_checksum(corrupt)).unwrap_err();
+    assert!(matches!(e, ModelFileError::Inconsistent(ref why) if why.contains("calibration")), "{e}");
 }
