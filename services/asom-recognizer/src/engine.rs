@@ -739,6 +739,40 @@ mod tests {
         }
     }
 
+    /// START ... END with a calibrated model: every partial's and the final's confidence is
+    /// the offline reader's probability for the same frames, to the bit.
+    #[test]
+    fn marked_confidences_of_a_calibrated_model_are_the_offline_readers() {
+        let (model, data) = model();
+        let readings: Vec<(asom_model::calibration::Evidence, bool)> = data
+            .sequences
+            .iter()
+            .flat_map(|s| {
+                let mut reader = model.reader();
+                s.sequence.frames.iter().filter_map(|f| {
+                    reader.push(f).ok()?;
+                    let p = reader.predict(40)?;
+                    Some((model.evidence(&p), p.recognition.class == s.label))
+                }).collect::<Vec<_>>()
+            })
+            .collect();
+        let model = model.with_calibration(asom_model::calibration::Calibration::fit(&readings).unwrap());
+        let mut engine = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(40), ..Default::default() }).unwrap();
+        let s = &data.sequences[3];
+        let mut out = Vec::new();
+        for f in &frames_of(&s.sequence, 1, 7) {
+            engine.on_frame(f, 0, Instant::now(), &mut out).unwrap();
+        }
+        let mut reader = model.reader();
+        let n = s.sequence.frames.len();
+        for (k, (o, f)) in out.iter().zip(&s.sequence.frames).enumerate() {
+            reader.push(f).unwrap();
+            let offline = if k + 1 == n { reader.finish() } else { reader.predict(40) }.unwrap();
+            assert_eq!(o.prediction.confidence.to_bits(), model.confidence(&offline).to_bits(), "frame {k}");
+            assert!((0.0..=1.0).contains(&o.prediction.confidence));
+        }
+    }
+
     /// Which way round the body is: the sign of (right hip - left hip) x (neck - centre) along
     /// the camera's z. A relabelling without the reflection, or a reflection without the
     /// relabelling, flips it; the true mirror image keeps it.
