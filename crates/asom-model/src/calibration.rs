@@ -18,7 +18,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
-use crate::metrics::StreamDecisions;
+use crate::metrics::{Answer, StreamDecisions};
 use crate::pipeline::Prediction;
 use crate::segment::margin;
 
@@ -263,19 +263,20 @@ fn solve(mut a: [[f64; INPUTS]; INPUTS], mut b: [f64; INPUTS]) -> Option<[f64; I
 /// Every answered frame of `decisions` as a calibration reading: its evidence, and whether
 /// the class it named is the frame's true action (naming one where there is none is wrong).
 pub fn readings(decisions: &[StreamDecisions]) -> Vec<(Evidence, bool)> {
-    decisions
-        .iter()
-        .flat_map(|d| d.truth.iter().zip(&d.answers))
-        .filter_map(|(truth, answer)| answer.as_ref().map(|a| (a.evidence, *truth == Some(a.class))))
-        .collect()
+    answered(decisions, |a| a.evidence)
 }
 
 /// Every answered frame of `decisions` as (confidence given, was it right).
 pub fn scored(decisions: &[StreamDecisions]) -> Vec<(f32, bool)> {
+    answered(decisions, |a| a.confidence)
+}
+
+/// Something of every answered frame, and whether its answer named the frame's true action.
+fn answered<T>(decisions: &[StreamDecisions], of: impl Fn(&Answer) -> T) -> Vec<(T, bool)> {
     decisions
         .iter()
         .flat_map(|d| d.truth.iter().zip(&d.answers))
-        .filter_map(|(truth, answer)| answer.as_ref().map(|a| (a.confidence, *truth == Some(a.class))))
+        .filter_map(|(truth, answer)| answer.as_ref().map(|a| (of(a), *truth == Some(a.class))))
         .collect()
 }
 
