@@ -365,6 +365,11 @@ pub struct SegmentConfig {
     /// The segment starts this many frames before that run (its quiet beginning, as training
     /// sequences have one).
     pub pre_roll: usize,
+    /// Other onsets the segment is also read from, as more pre-rolls (frames before the run):
+    /// each one more reader with its own A-SOM state, and every answer is the most confident
+    /// reader's (the segment's bounds stay `pre_roll`'s). Empty (default): one reader. Each
+    /// costs a reader's work inside segments.
+    pub onset_hypotheses: Vec<usize>,
     /// It ends when the energy stays below `offset` x the training median for
     /// `offset_frames` frames.
     pub offset: f32,
@@ -453,6 +458,12 @@ impl SegmentConfig {
                 return Err(invalid_config(field, format!("{frames} must be at most 300 frames")));
             }
         }
+        if let Some(h) = g.onset_hypotheses.iter().find(|&&h| h > 300 || h == g.pre_roll) {
+            return Err(invalid_config("segment.onset_hypotheses", format!("{h}: each must be at most 300 frames and differ from segment.pre_roll (read already)")));
+        }
+        if g.onset_hypotheses.len() > 8 {
+            return Err(invalid_config("segment.onset_hypotheses", format!("{} hypotheses: at most 8 (each costs a reader)", g.onset_hypotheses.len())));
+        }
         positive("segment.onset", g.onset)?;
         positive("segment.offset", g.offset)?;
         if g.offset > g.onset {
@@ -492,6 +503,7 @@ impl Default for SegmentConfig {
             onset: 0.9,
             onset_frames: 2,
             pre_roll: 6,
+            onset_hypotheses: Vec::new(),
             offset: 0.3,
             offset_frames: 3,
             max_length: 2.5,

@@ -181,10 +181,35 @@ enum Ending {
     Walked,
 }
 
-/// A segment being read.
+/// A segment being read: by its reader from the segment's onset, and by one more reader per
+/// other onset hypothesis (`segment.onset_hypotheses`).
 struct Open<'m> {
     info: SegmentInfo,
     reader: SequenceReader<'m>,
+    alternatives: Vec<SequenceReader<'m>>,
+}
+
+impl<'m> Open<'m> {
+    fn readers(&self) -> impl Iterator<Item = &SequenceReader<'m>> {
+        std::iter::once(&self.reader).chain(&self.alternatives)
+    }
+
+    /// The prediction to answer with: the readers' whose two best output activities lie
+    /// furthest apart (the segment's own reader on a tie). The margin, not a calibrated
+    /// confidence: the calibration also weighs the share observed, which differs between the
+    /// readers by their pre-rolls alone. Judged on the predictions themselves (simulated to
+    /// the horizon), not on the observed parts alone, which picked worse on validation streams
+    /// (docs/results.md run 15): each hypothesis costs a prediction.
+    fn most_confident(&self, predict: impl Fn(&SequenceReader<'m>) -> Option<Prediction>) -> Option<Prediction> {
+        let mut best: Option<(f32, Prediction)> = None;
+        for p in self.readers().filter_map(predict) {
+            let clarity = margin(&p.recognition.scores);
+            if best.as_ref().is_none_or(|(c, _)| clarity > *c) {
+                best = Some((clarity, p));
+            }
+        }
+        best.map(|(_, p)| p)
+    }
 }
 
 /// One continuous stream being segmented and read by a fitted [`Pipeline`].
@@ -231,7 +256,7 @@ impl<'m> ContinuousReader<'m> {
             meter: MotionMeter::new(config.energy_frames, model.preprocessor().layout()),
             track: WalkTrack::new(config.walking_frames),
             rest: RestPosture::new(config.rest_rate),
-            recent: VecDeque::with_capacity(config.pre_roll + config.onset_frames + 1),
+            recent: VecDeque::with_capacity(longest_pre_roll(config) + config.onset_frames + 1),
             run: 0,
             still: 0,
             open: None,
@@ -272,7 +297,7 @@ impl<'m> ContinuousReader<'m> {
         match self.open.as_mut() {
             None => {
                 // The oldest buffered frame's storage takes the new one once the buffer is full.
-                let mut slot = if self.recent.len() >= self.config.pre_roll + self.config.onset_frames {
+                let mut slot = if self.recent.len() >= longest_pre_roll(self.config) + self.config.onset_frames {
                     self.recent.pop_front().unwrap_or_default()
                 } else {
                     Vec::with_capacity(frame.len())
@@ -293,6 +318,9 @@ impl<'m> ContinuousReader<'m> {
                 // The stream's encoder took the frame, so the segment's takes it too (the same
                 // checks); were it refused, the segment would only be a frame shorter.
                 let _ = open.reader.push(frame);
+                for r in &mut open.alternatives {
+                    let _ = r.push(frame);
+                }
                 open.info.frames += 1;
                 let long = open.info.frames >= self.max_frames;
                 self.run = if quiet { self.run + 1 } else { 0 };
@@ -350,7 +378,7 @@ impl<'m> ContinuousReader<'m> {
                 Some(l) => (l.activity, l.prediction.clone()),
                 None => (Activity::NoAction, None),
             },
-            Some(open) => match self.predict_in_progress(&open.reader, horizon) {
+            Some(open) => match open.most_confident(|r| self.predict_in_progress(r, horizon)) {
                 Some(p) => (self.activity_of(&p), Some(p)),
                 None => (Activity::NoAction, None),
             },
@@ -382,14 +410,22 @@ impl<'m> ContinuousReader<'m> {
 
     /// A new segment on the buffered frames; the last of them is frame `index`.
     fn begin(&mut self, index: u64) {
-        let mut reader = self.model.reader();
-        let frames = self.recent.len();
-        for f in self.recent.drain(..) {
-            let _ = reader.push(&f);
-        }
+        // Each reader starts on the last `pre roll + onset_frames` buffered frames.
+        let held = self.recent.len();
+        let start = |pre_roll: usize| -> SequenceReader<'m> {
+            let mut reader = self.model.reader();
+            for f in self.recent.iter().skip(held.saturating_sub(pre_roll + self.config.onset_frames)) {
+                let _ = reader.push(f);
+            }
+            reader
+        };
+        let reader = start(self.config.pre_roll);
+        let alternatives = self.config.onset_hypotheses.iter().map(|&h| start(h)).collect();
+        let frames = held.min(self.config.pre_roll + self.config.onset_frames);
+        self.recent.clear();
         self.segments += 1;
         let info = SegmentInfo { id: self.segments, onset: index + 1 - frames as u64, frames };
-        self.open = Some(Open { info, reader });
+        self.open = Some(Open { info, reader, alternatives });
         self.linger = None;
         self.run = 0;
     }
@@ -405,7 +441,7 @@ impl<'m> ContinuousReader<'m> {
         if open.info.frames < self.min_frames || ending == Ending::Walked {
             return Some(EndedSegment { info: open.info, activity: Activity::NoAction, prediction: None });
         }
-        let prediction = open.reader.finish();
+        let prediction = open.most_confident(SequenceReader::finish);
         let activity = prediction.as_ref().map_or(Activity::NoAction, |p| self.activity_of(p));
         if self.config.linger > 0 && activity != Activity::NoAction {
             self.linger = Some(Linger { activity, prediction: prediction.clone(), frames: self.config.linger });
@@ -430,6 +466,11 @@ fn judge(model: &Pipeline, p: &Prediction) -> Activity {
     } else {
         Activity::Action { class, confidence }
     }
+}
+
+/// The longest pre-roll any onset hypothesis needs buffered.
+fn longest_pre_roll(config: &crate::config::SegmentConfig) -> usize {
+    config.onset_hypotheses.iter().copied().fold(config.pre_roll, usize::max)
 }
 
 /// How far the best output activity leads the second best (the whole best one when there is

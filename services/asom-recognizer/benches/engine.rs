@@ -112,6 +112,10 @@ fn main() {
         let best = (0..3).map(|_| time(&model, &unmarked, config.clone())).min_by(|a, b| a.0.total_cmp(&b.0)).unwrap();
         println!("{name:<44} {:>12.1} {:>9}", best.0, best.1);
     }
+    // Each onset hypothesis is one more reader inside segments (`segment.onset_hypotheses`).
+    let hypotheses = model.with_segment_overrides("[segment]\nonset_hypotheses = [0]\n").unwrap();
+    let best = (0..3).map(|_| time(&hypotheses, &unmarked, every(1))).min_by(|a, b| a.0.total_cmp(&b.0)).unwrap();
+    println!("{:<44} {:>12.1} {:>9}", "same, one more onset hypothesis", best.0, best.1);
     let continuous = continuous_frames(20);
     let actions = continuous.len();
     println!("{actions} frames of 20 continuous synthetic performers (no START / END)");
@@ -123,4 +127,6 @@ fn main() {
         let best = (0..3).map(|_| time(&model, &continuous, config.clone())).min_by(|a, b| a.0.total_cmp(&b.0)).unwrap();
         println!("{name:<44} {:>12.1} {:>9}", best.0, best.1);
     }
+    let best = (0..3).map(|_| time(&hypotheses, &continuous, every(1))).min_by(|a, b| a.0.total_cmp(&b.0)).unwrap();
+    println!("{:<44} {:>12.1} {:>9}", "continuous, one more onset hypothesis", best.0, best.1);
 }

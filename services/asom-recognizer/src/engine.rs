@@ -999,6 +999,22 @@ mod tests {
         assert_ne!(answers, simulated, "the prefix readouts answered nothing differently");
     }
 
+    /// Onset hypotheses: more readers per segment, the clearest one answering. Every frame's
+    /// state, class and confidence are still the offline reader's, the segments are the
+    /// same, and inside them the answer is never less clear than the one reader's, sometimes
+    /// clearer.
+    #[test]
+    fn with_onset_hypotheses_a_continuous_stream_gets_the_answers_asom_eval_gives_it() {
+        let (model, _) = model();
+        let one = model.with_segment_overrides("[segment]\nunknown_below = 0.05\n").unwrap();
+        let several = model.with_segment_overrides("[segment]\nunknown_below = 0.05\nonset_hypotheses = [0, 20]\n").unwrap();
+        let (one, several) = (open_set_online_equals_offline(&one), open_set_online_equals_offline(&several));
+        assert_eq!(one.len(), several.len());
+        let inside: Vec<(f32, f32)> = one.iter().zip(&several).filter(|(a, b)| a.1.is_some() && b.1.is_some()).map(|(a, b)| (a.2, b.2)).collect();
+        assert!(inside.iter().all(|(a, b)| b >= a), "the clearest reader answers");
+        assert!(inside.iter().any(|(a, b)| b > a), "the other onsets were never clearer");
+    }
+
     /// Every frame's answer and every final the engine gives a continuous performer, checked
     /// against the offline reader; returns the answers.
     fn continuous_online_equals_offline(model: &Pipeline) -> Vec<Option<usize>> {
