@@ -379,6 +379,17 @@ fn calibrate_makes_confidences_probabilities_and_refuses_what_needs_one() {
     calibrate.extend(validation);
     let o = asom(&calibrate);
     assert!(!o.status.success() && stderr(&o).contains("within [0, 1)"), "{}", stderr(&o));
+    // Recordings cut by hand (every sequence one action) are joined into streams per subject,
+    // as a benchmark's are, not read as streams that begin mid-action.
+    let recordings = dir.path().join("recordings.jsonl");
+    let o = asom(&["convert", "--dataset", "synthetic", "--subjects", "5", "--split", "all", "--repetitions", "1", "--out", recordings.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = asom(&["eval", "--model", &model, "--continuous", "--dataset", recordings.to_str().unwrap(), "--test-subjects", "4,5", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("every sequence is one labelled action"), "{}", stderr(&o));
+    let joined: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(joined["background_false_alarm"].as_f64().is_some(), "{joined}");
+
     // Nothing to fit on: a validation stream of a person who never moves gets no answer.
     let streams = dir.path().join("streams.jsonl");
     let o = asom(&["streams", "--out", streams.to_str().unwrap(), "--subjects", "4", "--test-subjects", "4", "--continuous-streams", "1"]);

@@ -215,35 +215,31 @@ impl DataArgs {
     /// The continuous test streams the flags ask for: a `.csv` / `.jsonl` file of continuous
     /// streams (split by subject: `--split all`, or `cross-subject` with `--test-subjects`);
     /// continuous synthetic performers of the test subjects; or the test subjects' sequences
-    /// of a benchmark joined back to back ([`crate::continuous`], seeded by `--split-seed`).
+    /// of a benchmark, or of a file of recordings (every sequence one labelled action),
+    /// joined back to back ([`crate::continuous`], seeded by `--split-seed`).
     pub fn continuous_test(&self) -> Result<ContinuousDataset> {
-        let data = if generic::is_recordings_file(&self.dataset) {
-            let (mut data, report) = generic::load_continuous(Path::new(&self.dataset))
-                .map_err(|problem| SelectError::Load { dataset: self.dataset.clone(), problem })?;
-            eprintln!("{}: {} streams; {}", data.name, data.streams.len(), report.summary_lines().join("; "));
-            match self.split {
-                SplitArg::All => {}
-                SplitArg::CrossSubject if !self.test_subjects.is_empty() => data.streams.retain(|s| self.test_subjects.contains(&s.subject)),
-                SplitArg::CrossSubject => {
-                    return Err(SelectError::Continuous("a file of streams splits by --test-subjects, or use --split all".into()))
+        let streams_file = match generic::is_recordings_file(&self.dataset) {
+            true => Some(self.streams_file()?),
+            false => None,
+        };
+        let data = match streams_file {
+            Some(Some(data)) => data,
+            // Not a file of streams: sequences to join, as a benchmark's are.
+            Some(None) | None => {
+                if self.split == SplitArg::Paper {
+                    return Err(SelectError::Continuous("the paper's split puts a subject in training and test alike: use --split cross-subject".into()));
                 }
-                SplitArg::Paper => return Err(SelectError::Continuous("the paper's split draws sequences, not streams: use --split all or cross-subject".into())),
-            }
-            data
-        } else {
-            if self.split == SplitArg::Paper {
-                return Err(SelectError::Continuous("the paper's split puts a subject in training and test alike: use --split cross-subject".into()));
-            }
-            let all = self.load()?;
-            let test = all.subset(&self.split_of(&all).test);
-            if self.dataset == "synthetic" {
-                let mut subjects: Vec<u32> = test.sequences.iter().map(|s| s.subject).collect();
-                subjects.sort_unstable();
-                subjects.dedup();
-                let continuous = synth::continuous::ContinuousConfig::default();
-                synth::continuous::dataset(&self.synthetic.config(), &continuous, &subjects, self.synthetic.continuous_streams)
-            } else {
-                crate::continuous::join_by_subject(&test, self.split_seed)
+                let all = self.load()?;
+                let test = all.subset(&self.split_of(&all).test);
+                if self.dataset == "synthetic" {
+                    let mut subjects: Vec<u32> = test.sequences.iter().map(|s| s.subject).collect();
+                    subjects.sort_unstable();
+                    subjects.dedup();
+                    let continuous = synth::continuous::ContinuousConfig::default();
+                    synth::continuous::dataset(&self.synthetic.config(), &continuous, &subjects, self.synthetic.continuous_streams)
+                } else {
+                    crate::continuous::join_by_subject(&test, self.split_seed)
+                }
             }
         };
         if data.streams.is_empty() {
@@ -251,6 +247,28 @@ impl DataArgs {
         }
         info!(dataset = %data.name, streams = data.streams.len(), "continuous streams");
         Ok(data)
+    }
+
+    /// The `--dataset` file read as continuous streams, split by subject; `None` when every
+    /// sequence in it is one labelled action throughout (recordings cut by hand, to be joined).
+    fn streams_file(&self) -> Result<Option<ContinuousDataset>> {
+        let (mut data, report) = generic::load_continuous(Path::new(&self.dataset))
+            .map_err(|problem| SelectError::Load { dataset: self.dataset.clone(), problem })?;
+        let one_action = |labels: &[Option<usize>]| labels.first().is_some_and(|first| first.is_some() && labels.iter().all(|l| l == first));
+        if data.streams.iter().all(|s| one_action(&s.labels)) {
+            eprintln!("{}: every sequence is one labelled action: read as recordings, each test subject's joined into a continuous stream", data.name);
+            return Ok(None);
+        }
+        eprintln!("{}: {} streams; {}", data.name, data.streams.len(), report.summary_lines().join("; "));
+        match self.split {
+            SplitArg::All => {}
+            SplitArg::CrossSubject if !self.test_subjects.is_empty() => data.streams.retain(|s| self.test_subjects.contains(&s.subject)),
+            SplitArg::CrossSubject => {
+                return Err(SelectError::Continuous("a file of streams splits by --test-subjects, or use --split all".into()))
+            }
+            SplitArg::Paper => return Err(SelectError::Continuous("the paper's split draws sequences, not streams: use --split all or cross-subject".into())),
+        }
+        Ok(Some(data))
     }
 }
 

@@ -37,10 +37,11 @@ fn configs() -> Vec<(&'static str, PipelineConfig)> {
 #[test]
 fn trained_models_are_the_bits_they_always_were() {
     let data = dataset(&SynthConfig { subjects: 3, repetitions: 1, ..Default::default() });
-    // Model format 9 stores the confidence calibration (none here) and `segment.unknown_confidence`;
+    // Model format 9 stores the confidence calibration (none here), `segment.unknown_confidence`
+    // and `segment.onset_hypotheses`;
     // the weights are the same (a demo model's segmented and continuous decisions, frame by
     // frame, identical to format 8's; format 8 had stored more of the joint layout, issue 16).
-    let expected: [(&str, u32); 4] = [("asom", 1411230800), ("som", 4066573205), ("euclidean", 580525986), ("posture", 2062190839)];
+    let expected: [(&str, u32); 4] = [("asom", 1870883055), ("som", 3006911480), ("euclidean", 2493561781), ("posture", 2544917834)];
     let got: Vec<(&str, u32)> = configs()
         .into_iter()
         .map(|(name, config)| (name, crc32fast::hash(&config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes"))))
