@@ -300,7 +300,8 @@ fn replay_schedule(args: &IngestArgs, source_id: u64) -> Result<Schedule> {
 }
 
 fn send_schedule(sink: &Sink, mut schedule: Schedule, args: &IngestArgs, stop: &AtomicBool) -> Result<u64> {
-    let start = Instant::now();
+    let mut start = Instant::now();
+    let frame_period = Duration::from_secs_f64(1.0 / args.fps.max(1e-3));
     let limit = (args.source == SourceKind::Synthetic && args.duration > 0.0).then(|| Duration::from_secs_f64(args.duration));
     let mut sent = 0u64;
     let mut last_report = Instant::now();
@@ -309,6 +310,13 @@ fn send_schedule(sink: &Sink, mut schedule: Schedule, args: &IngestArgs, stop: &
             break;
         }
         if !args.fast {
+            // Behind by more than a frame (the first performances are generated on demand, or
+            // the machine stalled): a camera cannot capture the past, so the schedule moves
+            // on from now rather than sending the missed frames in a burst.
+            let lag = start.elapsed().saturating_sub(due.at);
+            if lag > frame_period {
+                start += lag;
+            }
             let wait = due.at.saturating_sub(start.elapsed());
             if !wait.is_zero() {
                 std::thread::sleep(wait);
