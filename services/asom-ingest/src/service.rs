@@ -300,8 +300,8 @@ fn replay_schedule(args: &IngestArgs, source_id: u64) -> Result<Schedule> {
 }
 
 fn send_schedule(sink: &Sink, mut schedule: Schedule, args: &IngestArgs, stop: &AtomicBool) -> Result<u64> {
-    let mut start = Instant::now();
-    let frame_period = Duration::from_secs_f64(1.0 / args.fps.max(1e-3));
+    let start = Instant::now();
+    let mut pace = Pace::new(Duration::from_secs_f64(1.0 / args.fps.max(1e-3)));
     let limit = (args.source == SourceKind::Synthetic && args.duration > 0.0).then(|| Duration::from_secs_f64(args.duration));
     let mut sent = 0u64;
     let mut last_report = Instant::now();
@@ -310,14 +310,7 @@ fn send_schedule(sink: &Sink, mut schedule: Schedule, args: &IngestArgs, stop: &
             break;
         }
         if !args.fast {
-            // Behind by more than a frame (the first performances are generated on demand, or
-            // the machine stalled): a camera cannot capture the past, so the schedule moves
-            // on from now rather than sending the missed frames in a burst.
-            let lag = start.elapsed().saturating_sub(due.at);
-            if lag > frame_period {
-                start += lag;
-            }
-            let wait = due.at.saturating_sub(start.elapsed());
+            let wait = pace.wait(due.at, start.elapsed());
             if !wait.is_zero() {
                 std::thread::sleep(wait);
             }
@@ -332,6 +325,30 @@ fn send_schedule(sink: &Sink, mut schedule: Schedule, args: &IngestArgs, stop: &
         }
     }
     Ok(sent)
+}
+
+/// When a scheduled frame is sent. Behind by more than a frame period (the first
+/// performances are generated on demand, or the machine stalled), the schedule moves on from
+/// now instead of sending the missed frames in a burst: a camera cannot capture the past.
+struct Pace {
+    period: Duration,
+    /// How far the schedule has moved on so far.
+    shift: Duration,
+}
+
+impl Pace {
+    fn new(period: Duration) -> Self {
+        Pace { period, shift: Duration::ZERO }
+    }
+
+    /// How long to wait before sending a frame due `due` after the start, `elapsed` after it.
+    fn wait(&mut self, due: Duration, elapsed: Duration) -> Duration {
+        let lag = elapsed.saturating_sub(due + self.shift);
+        if lag > self.period {
+            self.shift += lag;
+        }
+        (due + self.shift).saturating_sub(elapsed)
+    }
 }
 
 /// The stdin line parser, knowing the `--layout` files and the `--classes-from` model's classes.
@@ -383,4 +400,33 @@ fn send_stdin(sink: &Sink, mut parser: LineParser, paced: bool, source_id: u64, 
         warn!(rejected, sent, "stdin lines rejected");
     }
     Ok(sent)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Pace;
+    use std::time::Duration;
+
+    const MS: Duration = Duration::from_millis(1);
+
+    #[test]
+    fn on_time_frames_wait_for_their_moment_and_a_small_lag_is_caught_up() {
+        let mut pace = Pace::new(33 * MS);
+        assert_eq!(pace.wait(33 * MS, 10 * MS), 23 * MS);
+        // 20 ms late, less than a frame: sent at once, the schedule keeps its times.
+        assert_eq!(pace.wait(66 * MS, 86 * MS), Duration::ZERO);
+        assert_eq!(pace.wait(99 * MS, 90 * MS), 9 * MS);
+    }
+
+    #[test]
+    fn a_lag_past_a_frame_moves_the_schedule_on_instead_of_bursting() {
+        let mut pace = Pace::new(33 * MS);
+        // 300 ms behind at the first frame (a slow start): sent now ...
+        assert_eq!(pace.wait(Duration::ZERO, 300 * MS), Duration::ZERO);
+        // ... and the next frames keep their spacing from there, not all at once.
+        assert_eq!(pace.wait(33 * MS, 301 * MS), 32 * MS);
+        assert_eq!(pace.wait(66 * MS, 333 * MS), 33 * MS);
+        // Frames due at the same moment (other streams of that tick) go together.
+        assert_eq!(pace.wait(66 * MS, 366 * MS), Duration::ZERO);
+    }
 }
