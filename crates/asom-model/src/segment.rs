@@ -15,7 +15,10 @@
 //! answer is "no action" (after an action's final lingers `linger` frames); inside one whose
 //! best class leads the next by less than `unknown_below` (the margin of eq. 9's activities),
 //! or, for a calibrated model ([`crate::calibration`]), whose probability of being right is
-//! below `unknown_confidence`, it is "unknown", not a forced choice. `detector = "motion"` uses the energy alone.
+//! below `unknown_confidence`, it is "unknown", not a forced choice. `onset_hypotheses` reads
+//! a segment from other onsets too and answers with the clearest prediction. `detector =
+//! "motion"` uses the energy alone; [`read_stream_cut_by_truth`] replaces the segmenter by the
+//! labels (the ceiling it is measured against).
 //!
 //! Everything is causal and deterministic, so the recognizer on a live stream and
 //! `asom eval --continuous` on a file of the same frames find the same segments and make the
@@ -125,29 +128,34 @@ pub fn read_stream(model: &Pipeline, stream: &ContinuousStream, horizon: usize) 
 pub fn read_stream_cut_by_truth(model: &Pipeline, stream: &ContinuousStream, horizon: usize) -> StreamDecisions {
     let mut out = StreamDecisions::default();
     let mut runs = stream.true_segments().into_iter().peekable();
+    // The run being read: its reader, first answered frame and end frame in the stream.
     let mut open: Option<(SequenceReader<'_>, usize, usize)> = None;
     for (t, (frame, label)) in stream.frames.iter().zip(&stream.labels).enumerate() {
         if runs.peek().is_some_and(|r| r.0 == t) {
             let (_, end, _) = runs.next().expect("peeked");
             open = Some((model.reader(), out.truth.len(), end));
         }
-        let (activity, prediction) = match &mut open {
-            Some((reader, first, end)) => {
-                if reader.push(frame).is_err() {
+        let (activity, prediction) = match open.take() {
+            None => (Activity::NoAction, None),
+            Some((mut reader, first, end)) => {
+                // A frame the preprocessing refuses is left out, as `read_stream` leaves it.
+                let accepted = reader.push(frame).is_ok();
+                let prediction = if t + 1 < end {
+                    let prediction = if accepted { reader.predict(horizon) } else { None };
+                    open = Some((reader, first, end));
+                    prediction
+                } else {
+                    // The run's last frame: its final, even when this frame was refused.
+                    let last = reader.finish();
+                    let asserted = last.as_ref().map_or(Activity::NoAction, |p| judge(model, p)).asserted();
+                    out.segments.push((first, out.truth.len() + usize::from(accepted), asserted));
+                    last
+                };
+                if !accepted {
                     continue;
                 }
-                if t + 1 == *end {
-                    let prediction = reader.finish();
-                    let activity = prediction.as_ref().map_or(Activity::NoAction, |p| judge(model, p));
-                    out.segments.push((*first, out.truth.len() + 1, activity.asserted()));
-                    open = None;
-                    (activity, prediction)
-                } else {
-                    let prediction = reader.predict(horizon);
-                    (prediction.as_ref().map_or(Activity::NoAction, |p| judge(model, p)), prediction)
-                }
+                (prediction.as_ref().map_or(Activity::NoAction, |p| judge(model, p)), prediction)
             }
-            None => (Activity::NoAction, None),
         };
         out.truth.push(*label);
         out.asserted.push(activity.asserted());
