@@ -10,7 +10,7 @@ use asom_model::Pipeline;
 use clap::Args;
 use serde::Serialize;
 
-use super::continuous::{confidence_line, read_streams, with_segment_config};
+use super::continuous::{confidence_line, read_streams, with_segment_config, ReadingArgs};
 
 #[derive(Args, Debug)]
 pub struct CalibrateArgs {
@@ -24,14 +24,8 @@ pub struct CalibrateArgs {
     /// (`segment.unknown_confidence` of the written model; 0: never).
     #[arg(long, default_value_t = 0.0)]
     pub unknown_confidence: f32,
-    /// Frames an action is assumed to last, as the recognizer's --horizon (default: the
-    /// model's mean training length).
-    #[arg(long)]
-    pub horizon: Option<u32>,
-    /// A TOML file with a [segment] table: the continuous-stream settings to read the
-    /// validation streams with, kept in the written model.
-    #[arg(long, value_name = "FILE")]
-    pub segment_config: Option<PathBuf>,
+    #[command(flatten)]
+    pub reading: ReadingArgs,
     /// The validation streams: the test side of these flags (as `asom eval --continuous`
     /// reads them), which must hold people the model was not trained on, e.g. `--dataset msr2
     /// --test-subjects 9` for a model trained on subjects 1, 3, 5, 7.
@@ -65,12 +59,12 @@ struct CalibrationSummary {
 
 pub fn calibrate(args: &CalibrateArgs) -> Result<()> {
     let loaded = Pipeline::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
-    let tuned = with_segment_config(&loaded, args.segment_config.as_deref())?;
+    let tuned = with_segment_config(&loaded, args.reading.segment_config.as_deref())?;
     // Read with the margin as confidence, so that what is fitted does not depend on an
     // earlier calibration.
     let model = tuned.unwrap_or(loaded);
     let uncalibrated = model.without_calibration();
-    let (data, decisions, horizon) = read_streams(&uncalibrated, &args.data, args.horizon, false)?;
+    let (data, decisions, horizon) = read_streams(&uncalibrated, &args.data, args.reading.horizon, false)?;
     let fitted_on = readings(&decisions);
     let calibration = Calibration::fit(&fitted_on).with_context(|| format!("calibrating on {}", data.name))?;
     let calibrated = uncalibrated.with_calibration(calibration.clone());

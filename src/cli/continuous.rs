@@ -10,6 +10,21 @@ use clap::Args;
 
 use super::train::EvalArgs;
 
+/// How continuous streams are read: `asom eval --continuous` and `asom calibrate`.
+#[derive(Args, Clone, Debug)]
+pub struct ReadingArgs {
+    /// Continuous streams: frames an action is assumed to last, as the recognizer's --horizon
+    /// (default: the model's mean training length).
+    #[arg(long)]
+    pub horizon: Option<u32>,
+    /// Continuous streams: a TOML file with a [segment] table changing the model's
+    /// continuous-stream settings (e.g. `onset = 0.7`), to choose them on validation streams
+    /// without refitting; the recognizer takes the same file (`asom calibrate` keeps them in
+    /// the model it writes).
+    #[arg(long, value_name = "FILE")]
+    pub segment_config: Option<PathBuf>,
+}
+
 #[derive(Args, Debug)]
 pub struct StreamsArgs {
     /// Where to write the streams (JSON Lines, docs/data-formats.md).
@@ -83,10 +98,10 @@ pub(super) fn read_streams(model: &Pipeline, data: &DataArgs, horizon: Option<u3
 }
 
 pub fn eval(args: &EvalArgs, model: &Pipeline) -> Result<()> {
-    let tuned = with_segment_config(model, args.segment_config.as_deref())?;
+    let tuned = with_segment_config(model, args.reading.segment_config.as_deref())?;
     let model = tuned.as_ref().unwrap_or(model);
     anyhow::ensure!(args.simulated == [0], "--simulated does not apply to --continuous: predictions simulate up to --horizon");
-    let (data, decisions, horizon) = read_streams(model, &args.data, args.horizon, args.cut_by_truth)?;
+    let (data, decisions, horizon) = read_streams(model, &args.data, args.reading.horizon, args.cut_by_truth)?;
     if let Some(path) = &args.decisions {
         write_decisions(path, &data, &decisions)?;
     }

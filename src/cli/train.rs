@@ -67,15 +67,8 @@ pub struct EvalArgs {
     /// actions (not causal): the ceiling the segmenter is measured against.
     #[arg(long, requires = "continuous")]
     pub cut_by_truth: bool,
-    /// With --continuous: frames an action is assumed to last, as the recognizer's --horizon
-    /// (default: the model's mean training length).
-    #[arg(long)]
-    pub horizon: Option<u32>,
-    /// With --continuous: a TOML file with a [segment] table changing the model's
-    /// continuous-stream settings (e.g. `onset = 0.7`), to choose them on validation streams
-    /// without refitting; the recognizer takes the same file.
-    #[arg(long, value_name = "FILE")]
-    pub segment_config: Option<PathBuf>,
+    #[command(flatten)]
+    pub reading: super::continuous::ReadingArgs,
     /// Lose joints of the test sequences on purpose, `random:SHARE` (each joint of each frame)
     /// or `burst:SHARE` (half-second runs), as a tracker does: sent at the origin with
     /// confidence 0 (docs/results.md run 14).
