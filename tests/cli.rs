@@ -366,6 +366,13 @@ fn calibrate_makes_confidences_probabilities_and_refuses_what_needs_one() {
     assert!(stdout(&o).contains("confidence    margin"), "{}", stdout(&o));
     let o = asom(&["eval", "--model", &calibrated, "--continuous", "--subjects", "3", "--test-subjects", "3", "--repetitions", "1"]);
     assert!(o.status.success() && stdout(&o).contains("calibration error"), "{}{}", stdout(&o), stderr(&o));
+    // Calibrated START ... END: fitted on the validation people's sequences; `asom eval`
+    // reports the confidences of the partials and finals as published.
+    let marked = dir.path().join("marked.asom").display().to_string();
+    let o = asom(&["calibrate", "--marked", "--model", &model, "--out", &marked, "--subjects", "5", "--test-subjects", "4,5", "--repetitions", "1"]);
+    assert!(o.status.success() && stdout(&o).contains("read START ... END"), "{}{}", stdout(&o), stderr(&o));
+    let o = asom(&["eval", "--model", &marked, "--subjects", "3", "--test-subjects", "3", "--repetitions", "1"]);
+    assert!(o.status.success() && stdout(&o).contains("START ... END partials and finals, as published"), "{}{}", stdout(&o), stderr(&o));
 
     // A probability threshold on a model whose confidence is a margin.
     let threshold = write(dir.path(), "unknown.toml", "[segment]\nunknown_confidence = 0.5\n");

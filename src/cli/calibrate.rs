@@ -5,7 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use asom_data::select::DataArgs;
-use asom_model::calibration::{readings, reliability, scored, Calibration};
+use asom_model::calibration::{readings, reliability, scored, Calibration, Evidence};
+use asom_model::segment::margin;
 use asom_model::Pipeline;
 use clap::Args;
 use serde::Serialize;
@@ -26,6 +27,11 @@ pub struct CalibrateArgs {
     pub unknown_confidence: f32,
     #[command(flatten)]
     pub reading: ReadingArgs,
+    /// Fit on START ... END sequences (every frame's partial and every final, as the
+    /// recognizer publishes them for marked streams) instead of continuous streams:
+    /// calibrate in the mode you deploy (docs/results.md run 15).
+    #[arg(long)]
+    pub marked: bool,
     /// The validation streams: the test side of these flags (as `asom eval --continuous`
     /// reads them), which must hold people the model was not trained on, e.g. `--dataset msr2
     /// --test-subjects 9` for a model trained on subjects 1, 3, 5, 7.
@@ -64,16 +70,15 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<()> {
     // earlier calibration.
     let model = tuned.unwrap_or(loaded);
     let uncalibrated = model.without_calibration();
-    let (data, decisions, horizon) = read_streams(&uncalibrated, &args.data, args.reading.horizon, false)?;
-    let fitted_on = readings(&decisions);
-    let calibration = Calibration::fit(&fitted_on).with_context(|| format!("calibrating on {}", data.name))?;
+    let (read, fitted_on, margins) = if args.marked { validation_sequences(&uncalibrated, args)? } else { validation_streams(&uncalibrated, args)? };
+    let calibration = Calibration::fit(&fitted_on).with_context(|| format!("calibrating on {read}"))?;
     let calibrated = uncalibrated.with_calibration(calibration.clone());
     let calibrated = calibrated
         .with_segment_config(asom_model::config::SegmentConfig { unknown_confidence: args.unknown_confidence, ..calibrated.config().segment.clone() })
         .context("--unknown-confidence")?;
     calibrated.save(&args.out).with_context(|| format!("saving the model to {}", args.out.display()))?;
     // In-sample: the same answers, their margins against their probabilities.
-    let margins = reliability(&scored(&decisions));
+    let margins = reliability(&margins);
     let probabilities = reliability(&fitted_on.iter().map(|(e, right)| (calibration.confidence(e), *right)).collect::<Vec<_>>());
     let summary = CalibrationSummary {
         model: args.out.display().to_string(),
@@ -90,7 +95,7 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<()> {
     if args.json {
         return super::print_json(&summary);
     }
-    println!("{}: {} streams read (horizon {horizon} frames)", data.name, data.streams.len());
+    println!("{read}");
     println!("fitted on {}", confidence_line(&uncalibrated, &margins));
     println!("calibrated: {}", confidence_line(&calibrated, &probabilities));
     let c: Vec<String> = summary.coefficients.iter().map(|c| format!("{c:.3}")).collect();
@@ -98,4 +103,59 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<()> {
     let unknown = if args.unknown_confidence > 0.0 { format!(", \"unknown\" below {:.2}", args.unknown_confidence) } else { String::new() };
     println!("wrote {}{unknown}", summary.model);
     Ok(())
+}
+
+/// What was read, and its answers' calibration readings and margins (with rightness).
+type Validation = (String, Vec<(Evidence, bool)>, Vec<(f32, bool)>);
+
+/// The answers on the validation streams, read as the recognizer reads streams without marks.
+fn validation_streams(model: &Pipeline, args: &CalibrateArgs) -> Result<Validation> {
+    let (data, decisions, horizon) = read_streams(model, &args.data, args.reading.horizon, false)?;
+    let read = format!("{}: {} streams read (horizon {horizon} frames)", data.name, data.streams.len());
+    Ok((read, readings(&decisions), scored(&decisions)))
+}
+
+/// The answers on the validation sequences (the test side of the split), read START ... END.
+fn validation_sequences(model: &Pipeline, args: &CalibrateArgs) -> Result<Validation> {
+    let (_, validation) = args.data.train_test()?;
+    let (validation, mapping) = validation.in_model_terms(model)?;
+    if let Some(mapping) = &mapping {
+        super::say_mapping(mapping, model.preprocessor().layout());
+    }
+    let answers = marked_answers(model, &validation.sequences);
+    let read = format!("{}: {} sequences read START ... END, every frame's partial and the final", validation.name, validation.sequences.len());
+    let fitted_on = answers.iter().map(|(p, right)| (model.evidence(p), *right)).collect();
+    let margins = answers.iter().map(|(p, right)| (margin(&p.recognition.scores), *right)).collect();
+    Ok((read, fitted_on, margins))
+}
+
+/// A model's answers on START ... END sequences, as the recognizer publishes them: every
+/// frame's partial (predicted to the model's mean training length, the recognizer's default
+/// horizon) and every final, each with whether it named the sequence's action.
+pub fn marked_answers(model: &Pipeline, sequences: &[asom_model::LabelledSequence]) -> Vec<(asom_model::Prediction, bool)> {
+    let horizon = model.mean_training_frames().round().max(1.0) as usize;
+    let per_sequence = asom_experiments::parallel::map(sequences, |s| {
+        let mut reader = model.reader();
+        let mut answers = Vec::new();
+        for frame in &s.sequence.frames {
+            if reader.push(frame).is_ok() {
+                answers.extend(reader.predict(horizon));
+            }
+        }
+        answers.extend(reader.finish());
+        answers
+            .into_iter()
+            .map(|p| {
+                let right = p.recognition.class == s.label;
+                (p, right)
+            })
+            .collect::<Vec<_>>()
+    });
+    per_sequence.concat()
+}
+
+/// How a calibrated model's confidences go with its START ... END answers' rightness.
+pub fn marked_reliability(model: &Pipeline, sequences: &[asom_model::LabelledSequence]) -> asom_model::calibration::Reliability {
+    let scored: Vec<(f32, bool)> = marked_answers(model, sequences).iter().map(|(p, right)| (model.confidence(p), *right)).collect();
+    reliability(&scored)
 }

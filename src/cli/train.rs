@@ -259,6 +259,10 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     if prefix_readouts.is_empty() && results.iter().any(|e| e.evaluation.simulated_fraction > 0.0) {
         println!("(the model has no prefix readouts, som.prefix_readouts: its whole-sequence readout read the prefixes)");
     }
+    if pipeline.calibration().is_some() {
+        let r = super::calibrate::marked_reliability(&pipeline, &test.sequences);
+        println!("START ... END partials and finals, as published: {}", super::continuous::confidence_line(&pipeline, &r));
+    }
     Ok(())
 }
 
