@@ -552,6 +552,54 @@ fn python_examples_publish_frames_and_decode_predictions() {
     assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
 }
 
+/// Joints lost as a tracker loses them (at the origin, confidence 0, in half-second bursts),
+/// sent through `asom ingest`'s stdin to a recognizer started with `--min-confidence 0.5`:
+/// every final is what `asom eval --dropout burst:0.3 --min-confidence 0.5` decides on the
+/// same frames (the fill rule, live as offline).
+#[test]
+fn joints_sent_with_a_low_confidence_are_filled_live_as_asom_eval_fills_them() {
+    let net = net("fill");
+    let mut test = test_split();
+    let confidence = asom_data::dropout::lose_joints(&mut test.sequences, asom_data::dropout::Dropout::Burst(0.3), 5);
+    let decisions = net.dir.join("decisions.jsonl");
+    let lossy = ["--dropout", "burst:0.3", "--dropout-seed", "5", "--min-confidence", "0.5"];
+    run(asom().args(["eval", "--model", &trained().model, "--decisions", decisions.to_str().unwrap()]).args(lossy).args(DATA));
+    let offline = offline_decisions(&decisions);
+    // The fill matters here: read as sent, the same frames decide otherwise.
+    let as_sent = net.dir.join("as-sent.jsonl");
+    run(asom().args(["eval", "--model", &trained().model, "--decisions", as_sent.to_str().unwrap()]).args(&lossy[..4]).args(DATA));
+    assert_ne!(offline_decisions(&as_sent), offline, "filling changed no decision: the test could not tell");
+    let mut lines = String::new();
+    for (i, (s, conf)) in test.sequences.iter().zip(&confidence).enumerate() {
+        let last = s.sequence.frames.len() - 1;
+        for (k, (joints, c)) in s.sequence.frames.iter().zip(conf).enumerate() {
+            let joints: Vec<[f32; 3]> = joints.iter().map(|p| [p.x, p.y, p.z]).collect();
+            let line = serde_json::json!({ "stream": 700 + i, "layout": "kinect-v1", "joints": joints, "confidence": c, "start": k == 0, "end": k == last });
+            lines.push_str(&format!("{line}\n"));
+        }
+    }
+    assert!(confidence.iter().flatten().flatten().any(|&c| c == 0.0), "joints were lost");
+
+    let mut recognizer = net.recognizer(&["--min-confidence", "0.5"]);
+    let (mut record, out) = net.record("finals.jsonl");
+    let mut ingest = net.ingest(&["--source", "stdin"]).stdin(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
+    std::io::Write::write_all(ingest.stdin.as_mut().unwrap(), lines.as_bytes()).unwrap();
+    drop(ingest.stdin.take());
+    assert!(ingest.wait().unwrap().success());
+    let status = net.wait_accepted(total_frames());
+    assert_eq!(status["counters"]["frames_rejected"], serde_json::json!({}), "{}", status["counters"]);
+    recognizer.signal(libc::SIGTERM);
+    assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
+    assert!(record.wait_exit(Duration::from_secs(10)).success());
+    let all = finals(&out);
+    assert_eq!(all.len(), TEST_SEQUENCES);
+    for p in all {
+        let index = (p["stream_id"].as_u64().unwrap() - 700) as usize;
+        assert_eq!(p["kind"], "final_end", "{p}");
+        assert_eq!(p["action"].as_u64().unwrap(), offline[index], "sequence {index}: live and offline differ");
+    }
+}
+
 /// MediaPipe Pose landmarks (written here: the test split re-expressed in MediaPipe's 33
 /// landmarks with its y-down axes) through `examples/python/mediapipe_bridge.py` into `asom
 /// ingest`'s stdin and a recognizer of a Kinect v1 model that accepts `mediapipe-pose`: every
