@@ -331,7 +331,8 @@ fn bad_frames_and_payloads_are_counted_while_other_streams_carry_on() {
 /// `asom eval --continuous` gives it offline.
 #[test]
 fn a_continuous_stream_through_the_ingest_gets_the_answers_asom_eval_gives_it() {
-    continuous_online_equals_offline("continuous", &trained().model);
+    let (_, confidence) = continuous_online_equals_offline("continuous", &trained().model);
+    assert_eq!(confidence, "margin");
 }
 
 /// The same with a calibrated model that answers "unknown" below a probability: the same
@@ -346,14 +347,15 @@ fn a_calibrated_models_confidences_and_unknowns_through_the_ingest_are_asom_eval
     ]));
     let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(summary["readings"].as_u64().unwrap() >= 50 && summary["auroc"].as_f64().unwrap() > 0.5, "{summary}");
-    let states = continuous_online_equals_offline("calibrated", calibrated.to_str().unwrap());
+    let (states, confidence) = continuous_online_equals_offline("calibrated", calibrated.to_str().unwrap());
+    assert_eq!(confidence, "probability", "the status says what the confidence is");
     assert!(states.iter().any(|s| s == "unknown") && states.iter().any(|s| s == "action"), "{states:?}");
 }
 
 /// Streams one continuous test stream through ingest and recognizer and checks every frame's
 /// answer, state and confidence and every segment against `asom eval --continuous`; returns
-/// the states seen.
-fn continuous_online_equals_offline(name: &str, model: &str) -> Vec<String> {
+/// the states seen and what the status says the confidence is.
+fn continuous_online_equals_offline(name: &str, model: &str) -> (Vec<String>, String) {
     let net = net(name);
     let streams = net.dir.join("streams.jsonl");
     run(asom().args(["streams", "--out", streams.to_str().unwrap(), "--continuous-streams", "1"]).args(DATA));
@@ -383,7 +385,7 @@ fn continuous_online_equals_offline(name: &str, model: &str) -> Vec<String> {
     std::io::Write::write_all(ingest.stdin.as_mut().unwrap(), lines.as_bytes()).unwrap();
     drop(ingest.stdin.take());
     assert!(ingest.wait().unwrap().success());
-    net.wait_accepted(answers.len() as u64);
+    let status = net.wait_accepted(answers.len() as u64);
     recognizer.signal(libc::SIGTERM);
     assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
     assert!(record.wait_exit(Duration::from_secs(10)).success());
@@ -409,7 +411,8 @@ fn continuous_online_equals_offline(name: &str, model: &str) -> Vec<String> {
         .collect();
     assert_eq!(live_segments, segments, "the same segments with the same finals");
     assert!(segments.len() >= 3, "{segments:?}");
-    per_frame.iter().map(|p| p["state"].as_str().unwrap().to_string()).collect()
+    let states = per_frame.iter().map(|p| p["state"].as_str().unwrap().to_string()).collect();
+    (states, status["model"]["confidence"].as_str().unwrap_or_default().to_string())
 }
 
 
