@@ -129,29 +129,11 @@ fn validation_sequences(model: &Pipeline, args: &CalibrateArgs) -> Result<Valida
     Ok((read, fitted_on, margins))
 }
 
-/// A model's answers on START ... END sequences, as the recognizer publishes them: every
-/// frame's partial (predicted to the model's mean training length, the recognizer's default
-/// horizon) and every final, each with whether it named the sequence's action.
+/// A model's answers on START ... END sequences, as the recognizer publishes them, with the
+/// model's mean training length as the horizon (the recognizer's default).
 pub fn marked_answers(model: &Pipeline, sequences: &[asom_model::LabelledSequence]) -> Vec<(asom_model::Prediction, bool)> {
     let horizon = model.mean_training_frames().round().max(1.0) as usize;
-    let per_sequence = asom_experiments::parallel::map(sequences, |s| {
-        let mut reader = model.reader();
-        let mut answers = Vec::new();
-        for frame in &s.sequence.frames {
-            if reader.push(frame).is_ok() {
-                answers.extend(reader.predict(horizon));
-            }
-        }
-        answers.extend(reader.finish());
-        answers
-            .into_iter()
-            .map(|p| {
-                let right = p.recognition.class == s.label;
-                (p, right)
-            })
-            .collect::<Vec<_>>()
-    });
-    per_sequence.concat()
+    asom_experiments::parallel::map(sequences, |s| asom_model::calibration::marked_answers(model, s, horizon)).concat()
 }
 
 /// How a calibrated model's confidences go with its START ... END answers' rightness.

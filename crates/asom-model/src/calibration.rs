@@ -19,7 +19,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
 use crate::metrics::{Answer, StreamDecisions};
-use crate::pipeline::Prediction;
+use crate::pipeline::{Pipeline, Prediction};
+use crate::sequence::LabelledSequence;
 use crate::segment::margin;
 
 /// What a confidence is computed from, for one prediction.
@@ -258,6 +259,27 @@ fn solve(mut a: [[f64; INPUTS]; INPUTS], mut b: [f64; INPUTS]) -> Option<[f64; I
         x[row] = (b[row] - tail) / a[row][row];
     }
     Some(x)
+}
+
+/// One START ... END sequence read as the recognizer reads a marked stream: every frame's
+/// partial (simulated up to `horizon` frames) and the final, each with whether it named the
+/// sequence's action. What `asom calibrate --marked` fits on.
+pub fn marked_answers(model: &Pipeline, sequence: &LabelledSequence, horizon: usize) -> Vec<(Prediction, bool)> {
+    let mut reader = model.reader();
+    let mut answers = Vec::new();
+    for frame in &sequence.sequence.frames {
+        if reader.push(frame).is_ok() {
+            answers.extend(reader.predict(horizon));
+        }
+    }
+    answers.extend(reader.finish());
+    answers
+        .into_iter()
+        .map(|p| {
+            let right = p.recognition.class == sequence.label;
+            (p, right)
+        })
+        .collect()
 }
 
 /// Every answered frame of `decisions` as a calibration reading: its evidence, and whether

@@ -747,14 +747,8 @@ mod tests {
         let readings: Vec<(asom_model::calibration::Evidence, bool)> = data
             .sequences
             .iter()
-            .flat_map(|s| {
-                let mut reader = model.reader();
-                s.sequence.frames.iter().filter_map(|f| {
-                    reader.push(f).ok()?;
-                    let p = reader.predict(40)?;
-                    Some((model.evidence(&p), p.recognition.class == s.label))
-                }).collect::<Vec<_>>()
-            })
+            .flat_map(|s| asom_model::calibration::marked_answers(&model, s, 40))
+            .map(|(p, right)| (model.evidence(&p), right))
             .collect();
         let model = model.with_calibration(asom_model::calibration::Calibration::fit(&readings).unwrap());
         let mut engine = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(40), ..Default::default() }).unwrap();
