@@ -163,6 +163,30 @@ impl Net {
 
     /// Waits until the recognizer has taken `frames` frames in all (it publishes a fresh status
     /// every 100 ms).
+    /// The test split's sequences as `asom ingest` stdin lines (`lines`, stream `base + i`
+    /// for sequence i) into a recognizer started with `extra`: nothing rejected, and every
+    /// final is the offline decision `offline[i]`.
+    fn finals_through_stdin(&self, extra: &[&str], lines: &[u8], base: u64, offline: &[u64]) {
+        let mut recognizer = self.recognizer(extra);
+        let (mut record, out) = self.record("finals.jsonl");
+        let mut ingest = self.ingest(&["--source", "stdin"]).stdin(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
+        std::io::Write::write_all(ingest.stdin.as_mut().unwrap(), lines).unwrap();
+        drop(ingest.stdin.take());
+        assert!(ingest.wait().unwrap().success());
+        let status = self.wait_accepted(total_frames());
+        assert_eq!(status["counters"]["frames_rejected"], serde_json::json!({}), "{}", status["counters"]);
+        recognizer.signal(libc::SIGTERM);
+        assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
+        assert!(record.wait_exit(Duration::from_secs(10)).success());
+        let all = finals(&out);
+        assert_eq!(all.len(), TEST_SEQUENCES);
+        for p in all {
+            let index = (p["stream_id"].as_u64().unwrap() - base) as usize;
+            assert_eq!(p["kind"], "final_end", "{p}");
+            assert_eq!(p["action"].as_u64().unwrap(), offline[index], "sequence {index}: live and offline differ");
+        }
+    }
+
     fn wait_accepted(&self, frames: u64) -> serde_json::Value {
         let until = Instant::now() + Duration::from_secs(30);
         loop {
@@ -583,24 +607,7 @@ fn joints_sent_with_a_low_confidence_are_filled_live_as_asom_eval_fills_them() {
     }
     assert!(confidence.iter().flatten().flatten().any(|&c| c == 0.0), "joints were lost");
 
-    let mut recognizer = net.recognizer(&["--min-confidence", "0.5"]);
-    let (mut record, out) = net.record("finals.jsonl");
-    let mut ingest = net.ingest(&["--source", "stdin"]).stdin(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
-    std::io::Write::write_all(ingest.stdin.as_mut().unwrap(), lines.as_bytes()).unwrap();
-    drop(ingest.stdin.take());
-    assert!(ingest.wait().unwrap().success());
-    let status = net.wait_accepted(total_frames());
-    assert_eq!(status["counters"]["frames_rejected"], serde_json::json!({}), "{}", status["counters"]);
-    recognizer.signal(libc::SIGTERM);
-    assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
-    assert!(record.wait_exit(Duration::from_secs(10)).success());
-    let all = finals(&out);
-    assert_eq!(all.len(), TEST_SEQUENCES);
-    for p in all {
-        let index = (p["stream_id"].as_u64().unwrap() - 700) as usize;
-        assert_eq!(p["kind"], "final_end", "{p}");
-        assert_eq!(p["action"].as_u64().unwrap(), offline[index], "sequence {index}: live and offline differ");
-    }
+    net.finals_through_stdin(&["--min-confidence", "0.5"], lines.as_bytes(), 700, &offline);
 }
 
 /// MediaPipe Pose landmarks (written here: the test split re-expressed in MediaPipe's 33
@@ -636,26 +643,9 @@ fn mediapipe_landmarks_through_the_bridge_are_recognised_as_asom_eval_recognises
     run(asom().args(["eval", "--model", &trained().model, "--dataset", recordings_file.to_str().unwrap(), "--split", "all"]).args(["--decisions", decisions.to_str().unwrap()]));
     let offline = offline_decisions(&decisions);
 
-    let mut recognizer = net.recognizer(&["--accept-layout", "mediapipe-pose"]);
-    let (mut record, out) = net.record("finals.jsonl");
     let converted = Command::new("python3").arg(&bridge).args(["--landmarks", landmarks_file.to_str().unwrap(), "--marked"]).output().unwrap();
     assert!(converted.status.success(), "mediapipe_bridge.py: {}", String::from_utf8_lossy(&converted.stderr));
-    let mut ingest = net.ingest(&["--source", "stdin"]).stdin(Stdio::piped()).spawn().unwrap();
-    std::io::Write::write_all(ingest.stdin.as_mut().unwrap(), &converted.stdout).unwrap();
-    drop(ingest.stdin.take());
-    assert!(ingest.wait().unwrap().success());
-    let status = net.wait_accepted(total_frames());
-    assert_eq!(status["counters"]["frames_rejected"], serde_json::json!({}), "{}", status["counters"]);
-    recognizer.signal(libc::SIGTERM);
-    assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
-    assert!(record.wait_exit(Duration::from_secs(10)).success());
-    let all = finals(&out);
-    assert_eq!(all.len(), TEST_SEQUENCES);
-    for p in all {
-        let index = (p["stream_id"].as_u64().unwrap() - 500) as usize;
-        assert_eq!(p["kind"], "final_end", "{p}");
-        assert_eq!(p["action"].as_u64().unwrap(), offline[index], "sequence {index}: live and offline differ");
-    }
+    net.finals_through_stdin(&["--accept-layout", "mediapipe-pose"], &converted.stdout, 500, &offline);
 }
 
 #[test]
