@@ -705,6 +705,19 @@ fn the_load_test_measures_every_hop_and_plots_latency() {
     assert!(hops["predictions_received"].as_u64().unwrap() >= sent);
     assert!(report["latency_ms"]["p50"].as_f64().unwrap() > 0.0);
     assert!(report["recognizer"]["peak_rss_mib"].as_f64().unwrap() > 1.0);
+    // The engine alone was measured in-process on the very frames the ingest then sent.
+    assert_eq!(report["engine"]["frames"].as_u64().unwrap(), sent, "{}", report["engine"]);
+    let engine = report["engine_us_per_frame"].as_f64().unwrap();
+    let paced = report["engine"]["paced_us_per_frame"].as_f64().unwrap();
+    let cpu = report["recognizer_cpu_us_per_frame"].as_f64().unwrap();
+    assert!(engine > 0.0 && paced > 0.0 && cpu > 0.0, "{report}");
+    assert!((report["overhead_ratio"].as_f64().unwrap() - cpu / engine).abs() < 1e-9 * cpu / engine);
+    assert!((report["overhead_ratio_paced"].as_f64().unwrap() - cpu / paced).abs() < 1e-9 * cpu / paced);
+    // Where the recognizer's time went, from its own clocks (status counters).
+    assert!(report["recognizer_engine_us_per_frame"].as_f64().unwrap() > 0.0, "{report}");
+    assert!(report["recognizer_publish_us_per_frame"].as_f64().unwrap() > 0.0, "{report}");
+    let cores = report["recognizer_cores"].as_f64().unwrap();
+    assert!(cores > 0.0 && cores <= report["engine"]["threads"].as_f64().unwrap(), "{report}");
     assert!(out.join("loadtest.json").exists());
     // The figures need a font (CI installs fonts-dejavu-core); without one they are skipped
     // with a warning and the report above still stands.
@@ -751,6 +764,77 @@ fn wait_until(limit: Duration, what: &str, mut done: impl FnMut() -> bool) {
 /// Two recognizers behind a router share the streams (each served exactly once), a stream
 /// moves to the survivor when its recognizer is killed, and everyone resumes after the router
 /// itself is killed and restarted.
+/// Frames of test sequence `index` as a capture process publishes them on `stream`.
+fn sequence_frames(index: usize, stream: u64) -> Vec<asom_proto::SkeletonFrame> {
+    let split = test_split();
+    let frames = &split.sequences[index].sequence.frames;
+    frames
+        .iter()
+        .enumerate()
+        .map(|(k, joints)| {
+            let mut f = asom_proto::SkeletonFrame::new(stream, k as u64, asom_proto::LayoutId::KinectV1);
+            for (slot, j) in f.positions.iter_mut().zip(joints) {
+                *slot = j.to_array();
+            }
+            f.source_id = 77;
+            f.flags = if k == 0 { asom_proto::SkeletonFrame::START } else { 0 }
+                | if k + 1 == frames.len() { asom_proto::SkeletonFrame::END } else { 0 };
+            f
+        })
+        .collect()
+}
+
+/// A publisher that never notifies the wake-up service (an older or hand-written one) is
+/// still read, and decides as `asom eval`; traces go out only while someone subscribes.
+#[test]
+fn an_unnotified_publisher_is_read_and_traces_go_only_to_their_subscribers() {
+    use iceoryx2::prelude::*;
+    let net = net("unnotified");
+    let mut recognizer = net.recognizer(&[]);
+    let (mut record, out) = net.record("finals.jsonl");
+    let config = asom_link::IceoryxArgs { iceoryx_prefix: Some(net.prefix.clone()), ..Default::default() }.config().unwrap();
+    let ports = asom_link::iceoryx::open(&config, &asom_proto::Keys::default(), "unnotified-publisher").unwrap();
+    let publisher = ports.frames.publisher_builder().create().unwrap();
+    wait_until(Duration::from_secs(30), "the recognizer's frame subscriber", || ports.frames.dynamic_config().number_of_subscribers() > 0);
+    let send = |frames: &[asom_proto::SkeletonFrame]| {
+        for f in frames {
+            publisher.send_copy(*f).unwrap();
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    };
+    let first = sequence_frames(0, 900);
+    send(&first);
+    let status = net.wait_accepted(first.len() as u64);
+    let counters = &status["counters"];
+    assert!(counters["predictions_published"].as_u64().unwrap() >= first.len() as u64, "{counters}");
+    assert_eq!(counters["traces_published"], 0, "nobody subscribes to traces: {counters}");
+
+    // Someone subscribes to traces: they start to flow (the first may go by before the
+    // subscription reaches the recognizer, so sequences are sent until one arrives).
+    let session = zenoh::Wait::wait(zenoh::open(peer_of(&net.endpoint))).unwrap();
+    let traces = zenoh::Wait::wait(session.declare_subscriber(asom_proto::Keys::default().all_traces())).unwrap();
+    let mut stream = 901;
+    let mut sent = first.len() as u64;
+    let until = Instant::now() + Duration::from_secs(30);
+    while traces.try_recv().ok().flatten().is_none() {
+        assert!(Instant::now() < until, "no trace reached a trace subscriber");
+        let frames = sequence_frames(1, stream);
+        send(&frames);
+        sent += frames.len() as u64;
+        stream += 1;
+    }
+    let status = net.wait_accepted(sent);
+    assert!(status["counters"]["traces_published"].as_u64().unwrap() > 0, "{}", status["counters"]);
+    recognizer.signal(libc::SIGTERM);
+    assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
+    assert!(record.wait_exit(Duration::from_secs(10)).success());
+    let finals = finals(&out);
+    let of_first: Vec<_> = finals.iter().filter(|p| p["stream_id"] == 900).collect();
+    assert_eq!(of_first.len(), 1, "{finals:?}");
+    assert_eq!(of_first[0]["kind"], "final_end");
+    assert_eq!(of_first[0]["action"].as_u64().unwrap(), trained().offline[0], "live and offline differ");
+}
+
 #[test]
 fn recognizers_behind_a_router_share_streams_take_over_and_survive_a_router_restart() {
     let dir = trained().dir.join("router");

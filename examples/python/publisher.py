@@ -51,6 +51,10 @@ def main() -> int:
     # The recognizer created the service with its settings; we only open it.
     service = node.service_builder(iox2.ServiceName.new(args.service)).publish_subscribe(SkeletonFrame).open()
     publisher = service.publisher_builder().create()
+    # After each send, tell the recognizer there is something to read: it sleeps until told
+    # (a publisher that does not notify is still read, up to 5 ms late).
+    wake = node.service_builder(iox2.ServiceName.new(args.service + "-ready")).event().open()
+    notifier = wake.notifier_builder().create()
 
     layout_id, joint_count = LAYOUTS["kinect-v1"]
     source_id = (time.time_ns() ^ 0x5EED) | 1
@@ -69,6 +73,7 @@ def main() -> int:
         for j in range(joint_count):
             frame.confidence[j] = 1.0
         publisher.send_copy(frame)
+        notifier.notify()
         time.sleep(1.0 / args.fps)
     print(f"sent {args.frames} frames on stream {args.stream}")
     return 0

@@ -121,6 +121,11 @@ impl Keys {
     pub fn ingest_event_service(&self) -> String {
         format!("{}/ingest-events", self.prefix)
     }
+
+    /// iceoryx2 event service a publisher notifies after sending frames or ingest events.
+    pub fn frames_ready_service(&self) -> String {
+        format!("{}/frames-ready", self.prefix)
+    }
 }
 
 #[cfg(test)]

@@ -145,8 +145,19 @@ pub struct Counters {
     pub frames_missing: u64,
     pub predictions_published: u64,
     pub finals_published: u64,
+    /// Traces put on Zenoh: only while some subscriber's key meets the trace keys (absent
+    /// from older recognizers: 0).
+    #[serde(default)]
+    pub traces_published: u64,
     pub streams_started: u64,
     pub streams_expired: u64,
+    /// Nanoseconds the workers spent inside the engine (frames in, predictions out), and
+    /// publishing its outputs on Zenoh: where a frame's time goes (absent from older
+    /// recognizers: 0).
+    #[serde(default)]
+    pub engine_ns: u64,
+    #[serde(default)]
+    pub publish_ns: u64,
 }
 
 impl Counters {
@@ -161,8 +172,11 @@ impl Counters {
         self.frames_missing += other.frames_missing;
         self.predictions_published += other.predictions_published;
         self.finals_published += other.finals_published;
+        self.traces_published += other.traces_published;
         self.streams_started += other.streams_started;
         self.streams_expired += other.streams_expired;
+        self.engine_ns += other.engine_ns;
+        self.publish_ns += other.publish_ns;
     }
 }
 

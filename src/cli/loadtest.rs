@@ -74,6 +74,25 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         h.frames_sent_by_ingest, h.frames_received_by_recognizer, h.lost_ingest_to_recognizer, h.frames_missing_at_recognizer, h.frames_rejected_by_recognizer
     );
     println!("  predictions: {} published, {} received ({} lost)", h.predictions_published, h.predictions_received, h.lost_recognizer_to_subscriber);
+    let e = &report.engine;
+    println!(
+        "  engine alone, in this process: {:.1} us per frame back to back, {:.0} frames/s on {} thread(s) at once, {:.1} us per frame at the load's pace",
+        report.engine_us_per_frame, e.frames_per_second_on_threads, e.threads, e.paced_us_per_frame
+    );
+    println!(
+        "  recognizer: {:.1} us of CPU per frame ({:.1} in its engine, {:.1} publishing, the rest receiving and in Zenoh's threads) = {:.2} x the engine back to back, {:.2} x at the load's pace",
+        report.recognizer_cpu_us_per_frame,
+        report.recognizer_engine_us_per_frame,
+        report.recognizer_publish_us_per_frame,
+        report.overhead_ratio,
+        report.overhead_ratio_paced
+    );
+    println!(
+        "  the recognizer had {:.2} cores (the ingest and this process took the rest): the engine alone would carry {:.0} streams there; sustained {:.0} % of that",
+        report.recognizer_cores,
+        report.engine_capacity_streams,
+        report.sustained_share_of_engine * 100.0
+    );
     for (name, u) in [("recognizer", report.recognizer), ("ingest", report.ingest), ("subscriber", report.subscriber)] {
         println!("  {name:<10} {:6.1} CPU s, peak {:6.1} MiB", u.cpu_seconds, u.peak_rss_mib);
     }

@@ -110,6 +110,15 @@ pub struct SyntheticArgs {
     pub synthetic_actions: u8,
 }
 
+impl Default for SyntheticArgs {
+    /// The flags' defaults, read from the flags themselves so that the two cannot differ.
+    fn default() -> Self {
+        let command = <Self as clap::Args>::augment_args(clap::Command::new("defaults"));
+        let matches = command.try_get_matches_from(["defaults"]).expect("every synthetic flag has a default");
+        <Self as clap::FromArgMatches>::from_arg_matches(&matches).expect("the defaults parse")
+    }
+}
+
 impl SyntheticArgs {
     pub fn config(&self) -> SynthConfig {
         let actions = synth::Action::ALL[..self.synthetic_actions as usize].to_vec();

@@ -1,10 +1,12 @@
 //! N synthetic streams at a given rate through the real processes (ingest -> iceoryx2 ->
 //! recognizer -> Zenoh -> this process's subscriber), measured at every hop.
 //!
-//! [`run`] goes in named phases: [`start_recognizer`] (and subscribe to its predictions),
-//! [`drive`] (the ingest's load, sampling the recognizer's memory), [`collect`] (the
-//! recognizer's counters once its queues drained, every process's CPU and memory), and the
-//! report ([`Report`], `loadtest.json`, and with the `plots` feature `latency.png` and
+//! [`run`] goes in named phases: [`engine_cost`] (the very frames the ingest will send, through
+//! the recognizer's engine in this process, first on one thread, then on as many as the
+//! recognizer gets: what the model alone costs, to hold the service against),
+//! [`start_recognizer`] (and subscribe to its predictions), [`drive`] (the ingest's load,
+//! sampling the recognizer's memory), [`collect`] (the recognizer's counters once its queues
+//! drained, every process's CPU and memory), and the report ([`Report`], `loadtest.json`, and with the `plots` feature `latency.png` and
 //! `memory.png`). Latency is timed on the predictions a frame triggered (partial and END
 //! finals); finals that idle expiry or a stop event triggered are counted, not timed.
 
@@ -59,6 +61,24 @@ pub struct Hops {
     pub lost_recognizer_to_subscriber: u64,
 }
 
+/// What the engine alone costs on the load's frames, measured in this process.
+#[derive(Serialize, Debug, Clone, Copy, Default)]
+pub struct EngineCost {
+    /// Frames measured: every frame the ingest sends in the run.
+    pub frames: usize,
+    /// One engine on one thread, microseconds per frame.
+    pub us_per_frame: f64,
+    /// Engine threads, one per recognizer worker (`--workers`; 0: one per core).
+    pub threads: usize,
+    /// Frames per second those threads carry at once, each on its share of the streams (as
+    /// the recognizer shares them: stream id modulo the workers).
+    pub frames_per_second_on_threads: f64,
+    /// Microseconds per frame inside the engine on those threads when each frame comes when
+    /// it is due, as in the live load: a thread that sleeps between frames finds its core
+    /// slower on waking (caches, clocks), which back-to-back runs never see.
+    pub paced_us_per_frame: f64,
+}
+
 /// What `loadtest.json` holds.
 #[derive(Serialize, Debug)]
 pub struct Report {
@@ -68,6 +88,31 @@ pub struct Report {
     pub predict_every: u32,
     pub offered_frames_per_second: f64,
     pub sustained_frames_per_second: f64,
+    /// The engine's own cost per frame on these frames (one thread, in-process).
+    pub engine_us_per_frame: f64,
+    /// The recognizer's CPU (every thread, from the first frame sent to the last prediction
+    /// published) per frame it accepted.
+    pub recognizer_cpu_us_per_frame: f64,
+    /// `recognizer_cpu_us_per_frame / engine_us_per_frame`: 1 is a service that costs nothing.
+    pub overhead_ratio: f64,
+    /// `recognizer_cpu_us_per_frame / engine.paced_us_per_frame`: the same against the engine
+    /// fed at the load's pace, what the service adds on a machine that slows idle cores.
+    pub overhead_ratio_paced: f64,
+    /// Of the recognizer's time per frame: inside its engine, and inside Zenoh's puts (the
+    /// workers' own clocks, from its status); the rest of its CPU is receiving, waking and
+    /// Zenoh's threads.
+    pub recognizer_engine_us_per_frame: f64,
+    pub recognizer_publish_us_per_frame: f64,
+    /// Cores left to the recognizer during the load: the machine's, less what the ingest and
+    /// this process (the subscriber) used meanwhile, at most its engine threads.
+    pub recognizer_cores: f64,
+    /// Streams at this rate the engine alone could carry on those cores (its rate per thread
+    /// with all threads busy at once).
+    pub engine_capacity_streams: f64,
+    /// Sustained frames per second as a share of that capacity (meaningful at saturation;
+    /// below it, the offered load's share).
+    pub sustained_share_of_engine: f64,
+    pub engine: EngineCost,
     pub latency_ms: Percentiles,
     pub hops: Hops,
     pub recognizer: ProcessUse,
@@ -106,6 +151,11 @@ pub struct Recognizer {
 /// The ingest's run: frames it sent and what it used, with the recognizer's memory meanwhile.
 pub struct Load {
     pub frames_sent: u64,
+    /// The recognizer's and this process's CPU seconds when the ingest started.
+    pub recognizer_cpu_at_start: f64,
+    pub subscriber_cpu_at_start: f64,
+    /// From the ingest's start to its end.
+    pub wall_seconds: f64,
     pub ingest: ProcessUse,
     pub recognizer_memory: Vec<(f64, f64)>,
 }
@@ -129,11 +179,19 @@ pub fn run(plan: &Plan) -> Result<Outcome> {
     }
     asom_model::Pipeline::load(&plan.model).map_err(ExperimentError::model(format!("loading {}", plan.model.display())))?;
     std::fs::create_dir_all(&plan.out_dir).map_err(ExperimentError::io(&plan.out_dir))?;
+    let engine = engine_cost(plan)?;
+    info!(
+        us_per_frame = engine.us_per_frame,
+        threads = engine.threads,
+        frames_per_second = engine.frames_per_second_on_threads,
+        paced_us_per_frame = engine.paced_us_per_frame,
+        "the engine alone"
+    );
     let prefix = format!("asom_load_{}", std::process::id());
     let recognizer = start_recognizer(plan, &prefix)?;
     info!(streams = plan.streams, fps = plan.fps, seconds = plan.seconds, "load starts");
     let load = drive(plan, &prefix, recognizer.pid)?;
-    let report = collect(plan, recognizer, load)?;
+    let report = collect(plan, recognizer, load, engine)?;
     let json_path = plan.out_dir.join("loadtest.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&report)?).map_err(ExperimentError::io(&json_path))?;
     let what = if plan.continuous { "continuous streams" } else { "streams" };
@@ -144,6 +202,70 @@ pub fn run(plan: &Plan) -> Result<Outcome> {
         tracing::warn!("figures not drawn: {e}");
     }
     Ok(Outcome { report, title, json_path, figures })
+}
+
+/// The frames the ingest will send (`asom_ingest::SyntheticLoad`, the same streams, order and
+/// marks) through the recognizer's engine with the recognizer's settings: on one thread back
+/// to back, on one thread per recognizer worker at once (each on its streams, as the
+/// recognizer shares them), and on those threads again at the load's own pace (each frame
+/// when it is due). The last takes as long as the load itself.
+pub fn engine_cost(plan: &Plan) -> Result<EngineCost> {
+    let model = asom_model::Pipeline::load(&plan.model).map_err(ExperimentError::model(format!("loading {}", plan.model.display())))?;
+    let frames = asom_ingest::SyntheticLoad::with_defaults(plan.streams, plan.continuous)
+        .frames(plan.fps, plan.seconds)
+        .map_err(|e| ExperimentError::Loadtest(format!("the synthetic load: {e:#}")))?;
+    let config = asom_recognizer::EngineConfig { predict_every: plan.predict_every, ..Default::default() };
+    let n = frames.len().max(1) as f64;
+    let all: Vec<&Due> = frames.iter().collect();
+    let one_thread = engine_run(&model, &config, &all, None)?;
+    let threads = match plan.workers {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    }
+    .clamp(1, 64);
+    let shares: Vec<Vec<&Due>> = (0..threads).map(|t| frames.iter().filter(|f| (f.1.stream_id % threads as u64) as usize == t).collect()).collect();
+    let on_threads = |paced: Option<Instant>| -> Result<(Duration, Duration)> {
+        let started = Instant::now();
+        let busy = std::thread::scope(|scope| {
+            let handles: Vec<_> = shares.iter().map(|share| scope.spawn(|| engine_run(&model, &config, share, paced))).collect();
+            handles.into_iter().map(|h| h.join().map_err(|_| ExperimentError::Loadtest("an engine thread panicked".into()))?).sum::<Result<Duration>>()
+        })?;
+        Ok((started.elapsed(), busy))
+    };
+    let (wall, _) = on_threads(None)?;
+    let (_, paced_busy) = on_threads(Some(Instant::now()))?;
+    Ok(EngineCost {
+        frames: frames.len(),
+        us_per_frame: one_thread.as_secs_f64() * 1e6 / n,
+        threads,
+        frames_per_second_on_threads: n / wall.as_secs_f64().max(1e-9),
+        paced_us_per_frame: paced_busy.as_secs_f64() * 1e6 / n,
+    })
+}
+
+/// A frame of the load and when it is due from the start.
+type Due = (Duration, asom_proto::SkeletonFrame);
+
+/// One engine through `frames`: back to back, or (`paced`: the load's start) each frame not
+/// before it is due. Returns the time spent inside the engine.
+fn engine_run(model: &asom_model::Pipeline, config: &asom_recognizer::EngineConfig, frames: &[&Due], paced: Option<Instant>) -> Result<Duration> {
+    let mut engine = asom_recognizer::Engine::new(model, 1, config.clone()).map_err(|e| ExperimentError::Loadtest(format!("the engine: {e}")))?;
+    let mut outputs = Vec::new();
+    let mut busy = Duration::ZERO;
+    for (due, frame) in frames {
+        if let Some(start) = paced {
+            let wait = (start + *due).saturating_duration_since(Instant::now());
+            if !wait.is_zero() {
+                std::thread::sleep(wait);
+            }
+        }
+        let started = Instant::now();
+        // A frame the recognizer would reject costs it little; it is timed all the same.
+        let _ = engine.on_frame(frame, 0, started, &mut outputs);
+        busy += started.elapsed();
+        outputs.clear();
+    }
+    Ok(busy)
 }
 
 /// Starts the recognizer on loopback, subscribes to every prediction and waits until the
@@ -234,6 +356,8 @@ impl Recognizer {
 /// Runs the ingest's synthetic load to its end, sampling its CPU and the recognizer's
 /// memory; the frames it sent come from its summary line.
 pub fn drive(plan: &Plan, iceoryx_prefix: &str, recognizer_pid: u32) -> Result<Load> {
+    let recognizer_cpu_at_start = process_use(recognizer_pid).map_or(0.0, |u| u.cpu_seconds);
+    let subscriber_cpu_at_start = process_use(std::process::id()).map_or(0.0, |u| u.cpu_seconds);
     let mut ingest = Command::new(&plan.exe)
         .args(["ingest", "--source", "synthetic", "--iceoryx-prefix", iceoryx_prefix])
         .args(["--streams", &plan.streams.to_string(), "--fps", &plan.fps.to_string(), "--duration", &plan.seconds.to_string()])
@@ -271,7 +395,8 @@ pub fn drive(plan: &Plan, iceoryx_prefix: &str, recognizer_pid: u32) -> Result<L
         return Err(ExperimentError::Loadtest(format!("the ingest failed ({status}); see {}", log.display())));
     }
     let frames_sent = ingest_summary(&mut ingest).ok_or_else(|| ExperimentError::Loadtest(format!("the ingest printed no summary; see {}", log.display())))?;
-    Ok(Load { frames_sent, ingest: ingest_use, recognizer_memory: memory })
+    let wall_seconds = started.elapsed().as_secs_f64();
+    Ok(Load { frames_sent, recognizer_cpu_at_start, subscriber_cpu_at_start, wall_seconds, ingest: ingest_use, recognizer_memory: memory })
 }
 
 /// `frames_sent` from the ingest's JSON summary line on stdout.
@@ -283,7 +408,7 @@ fn ingest_summary(ingest: &mut Child) -> Option<u64> {
 
 /// Reads the recognizer's counters and every process's use, stops the recognizer, and
 /// counts and times what the subscriber received.
-pub fn collect(plan: &Plan, recognizer: Recognizer, load: Load) -> Result<Report> {
+pub fn collect(plan: &Plan, recognizer: Recognizer, load: Load, engine: EngineCost) -> Result<Report> {
     let counters = recognizer.settled_counters(load.frames_sent)?;
     let recognizer_use = process_use(recognizer.pid).unwrap_or_default();
     let subscriber_use = process_use(std::process::id()).unwrap_or_default();
@@ -293,13 +418,29 @@ pub fn collect(plan: &Plan, recognizer: Recognizer, load: Load) -> Result<Report
     let mut latencies: Vec<f64> = timed.iter().map(|(c, r)| r.saturating_sub(*c) as f64 / 1e6).collect();
     let rejected: u64 = counters.frames_rejected.values().sum();
     let sent = load.frames_sent;
+    let sustained = counters.frames_accepted as f64 / plan.seconds;
+    let recognizer_cpu_us_per_frame = (recognizer_use.cpu_seconds - load.recognizer_cpu_at_start) * 1e6 / counters.frames_accepted.max(1) as f64;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+    let others = (load.ingest.cpu_seconds + subscriber_use.cpu_seconds - load.subscriber_cpu_at_start) / load.wall_seconds.max(1e-9);
+    let recognizer_cores = (cores - others).clamp(0.0, engine.threads as f64);
+    let engine_capacity = recognizer_cores * engine.frames_per_second_on_threads / engine.threads.max(1) as f64;
     Ok(Report {
         streams: plan.streams,
         fps: plan.fps,
         seconds: plan.seconds,
         predict_every: plan.predict_every,
         offered_frames_per_second: plan.streams as f64 * plan.fps,
-        sustained_frames_per_second: counters.frames_accepted as f64 / plan.seconds,
+        sustained_frames_per_second: sustained,
+        engine_us_per_frame: engine.us_per_frame,
+        recognizer_cpu_us_per_frame,
+        overhead_ratio: recognizer_cpu_us_per_frame / engine.us_per_frame.max(1e-9),
+        overhead_ratio_paced: recognizer_cpu_us_per_frame / engine.paced_us_per_frame.max(1e-9),
+        recognizer_engine_us_per_frame: counters.engine_ns as f64 / 1e3 / counters.frames_accepted.max(1) as f64,
+        recognizer_publish_us_per_frame: counters.publish_ns as f64 / 1e3 / counters.frames_accepted.max(1) as f64,
+        recognizer_cores,
+        engine_capacity_streams: engine_capacity / plan.fps,
+        sustained_share_of_engine: sustained / engine_capacity.max(1e-9),
+        engine,
         latency_ms: percentiles(&mut latencies).unwrap_or_default(),
         hops: Hops {
             frames_sent_by_ingest: sent,

@@ -1,12 +1,16 @@
-//! iceoryx2: the settings of a process (config file, shared-memory prefix) and the two
+//! iceoryx2: the settings of a process (config file, shared-memory prefix) and the three
 //! services every process opens with the same parameters (an opener must not ask for more
-//! than the creator set up). A C++ or Python publisher uses these too
+//! than the creator set up): frames and ingest events (publish-subscribe), and the event
+//! service a publisher notifies after sending, so that a recognizer sleeps until there is
+//! something to read instead of polling. A C++ or Python publisher uses these too
 //! (`docs/wire-format.md`).
 
 use std::path::PathBuf;
 
 use asom_proto::{IngestEvent, Keys, SkeletonFrame};
 use clap::Args;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -25,11 +29,17 @@ pub type FramePublisher = Publisher<ipc::Service, SkeletonFrame, ()>;
 pub type FrameSubscriber = Subscriber<ipc::Service, SkeletonFrame, ()>;
 pub type EventPublisher = Publisher<ipc::Service, IngestEvent, ()>;
 pub type EventSubscriber = Subscriber<ipc::Service, IngestEvent, ()>;
+/// Told after frames or ingest events were sent (`<prefix>/frames-ready`).
+pub type WakeNotifier = Notifier<ipc::Service>;
+/// Sleeps until a publisher says it sent something.
+pub type WakeListener = Listener<ipc::Service>;
 
 pub struct Ports {
     pub node: Node<ipc::Service>,
     pub frames: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, SkeletonFrame, ()>,
     pub events: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, IngestEvent, ()>,
+    /// The wake-up service: publishers notify it after a send, the recognizer listens.
+    pub wake: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
 }
 
 /// Creates a node (after removing what crashed processes left behind) and opens or creates
@@ -69,7 +79,15 @@ pub fn open(config: &iceoryx2::config::Config, keys: &Keys, node_name: &str) -> 
         .max_nodes(MAX_NODES)
         .open_or_create()
         .map_err(|e| format!("opening iceoryx2 service {}: {e:?}", keys.ingest_event_service()))?;
-    Ok(Ports { node, frames, events })
+    let wake = node
+        .service_builder(&service_name(keys.frames_ready_service())?)
+        .event()
+        .max_notifiers(MAX_PUBLISHERS)
+        .max_listeners(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| format!("opening iceoryx2 service {}: {e:?}", keys.frames_ready_service()))?;
+    Ok(Ports { node, frames, events, wake })
 }
 
 /// iceoryx2 settings.

@@ -9,4 +9,4 @@ pub mod jsonl;
 pub mod schedule;
 pub mod service;
 
-pub use service::{run, IngestArgs};
+pub use service::{run, IngestArgs, SyntheticLoad};

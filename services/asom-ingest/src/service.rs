@@ -4,7 +4,7 @@
 
 use std::io::BufRead;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -40,6 +40,9 @@ pub enum Transport {
     Zenoh,
 }
 
+/// `--stream-seed` unless told.
+pub const DEFAULT_STREAM_SEED: u64 = 1000;
+
 #[derive(Args, Clone, Debug)]
 pub struct IngestArgs {
     /// Where frames come from.
@@ -52,7 +55,7 @@ pub struct IngestArgs {
     #[arg(long, default_value_t = 10.0)]
     pub duration: f64,
     /// Synthetic: seed of the streams' subjects and actions.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = DEFAULT_STREAM_SEED)]
     pub stream_seed: u64,
     /// Synthetic: continuous performers (walking in, idle, actions in a row, pauses,
     /// turning) with no START / END marks, instead of one marked performance after another.
@@ -140,8 +143,28 @@ fn random_source_id() -> u64 {
     asom_model::rng::Rng::derive(mixed, 1).next_u64() | 1
 }
 
+/// A failed wake-up is not a lost frame (the recognizer also looks on its own every few
+/// milliseconds): it is logged the 1st, 2nd, 4th ... time.
+fn notify(wake: &iceoryx::WakeNotifier, failures: &AtomicU64) {
+    if let Err(e) = wake.notify() {
+        let n = failures.fetch_add(1, Ordering::Relaxed) + 1;
+        if n.is_power_of_two() {
+            warn!("waking the recognizer failed ({n} times): {e:?}");
+        }
+    }
+}
+
+// One sink per process, built once: the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
 enum Sink {
-    Iceoryx { ports: iceoryx::Ports, frames: iceoryx::FramePublisher, events: iceoryx::EventPublisher },
+    Iceoryx {
+        ports: iceoryx::Ports,
+        frames: iceoryx::FramePublisher,
+        events: iceoryx::EventPublisher,
+        /// Wakes the recognizer after each send: it sleeps until told.
+        wake: iceoryx::WakeNotifier,
+        wake_failures: AtomicU64,
+    },
     Zenoh {
         session: zenoh::Session,
         keys: Keys,
@@ -154,8 +177,9 @@ enum Sink {
 impl Sink {
     fn send(&self, frame: &SkeletonFrame) -> Result<()> {
         match self {
-            Sink::Iceoryx { frames, .. } => {
+            Sink::Iceoryx { frames, wake, wake_failures, .. } => {
                 frames.send_copy(*frame).map_err(|e| anyhow!("iceoryx2 send: {e:?}"))?;
+                notify(wake, wake_failures);
             }
             Sink::Zenoh { session, keys, .. } => {
                 session
@@ -168,10 +192,11 @@ impl Sink {
     }
 
     fn announce(&self, event: IngestEvent) {
-        if let Sink::Iceoryx { events, .. } = self {
+        if let Sink::Iceoryx { events, wake, wake_failures, .. } = self {
             if let Err(e) = events.send_copy(event) {
                 warn!("announcing {:?}: {e:?}", event.kind());
             }
+            notify(wake, wake_failures);
         }
     }
 
@@ -196,7 +221,7 @@ pub fn run(args: IngestArgs) -> Result<()> {
 
     // Build the plan first: a bad dataset flag fails before anything is opened.
     let schedule = match args.source {
-        SourceKind::Synthetic => Some(synthetic_schedule(&args, source_id)?),
+        SourceKind::Synthetic => Some(args.synthetic_load().schedule(args.fps, source_id)?),
         SourceKind::Replay => Some(replay_schedule(&args, source_id)?),
         SourceKind::Stdin => None,
     };
@@ -207,7 +232,8 @@ pub fn run(args: IngestArgs) -> Result<()> {
             let ports = iceoryx::open(&config, &keys, &format!("asom-ingest-{}", std::process::id())).map_err(|e| anyhow!(e))?;
             let frames = ports.frames.publisher_builder().create().map_err(|e| anyhow!("creating the frame publisher: {e:?}"))?;
             let events = ports.events.publisher_builder().create().map_err(|e| anyhow!("creating the event publisher: {e:?}"))?;
-            Sink::Iceoryx { ports, frames, events }
+            let wake = ports.wake.notifier_builder().create().map_err(|e| anyhow!("creating the wake-up notifier: {e:?}"))?;
+            Sink::Iceoryx { ports, frames, events, wake, wake_failures: AtomicU64::new(0) }
         }
         Transport::Zenoh => {
             let runtime = asom_link::runtime(1)?;
@@ -264,24 +290,73 @@ fn install_signal_flag(stop: Arc<AtomicBool>) -> Result<()> {
     Ok(())
 }
 
-fn synthetic_schedule(args: &IngestArgs, source_id: u64) -> Result<Schedule> {
-    anyhow::ensure!(args.streams >= 1 && args.streams <= 100_000, "--streams {}: give 1 to 100000", args.streams);
-    let config = args.data.synthetic.config();
-    let feeds: Vec<Box<dyn Feed + Send>> = (0..args.streams as u64)
-        .map(|i| {
-            // Subjects the demo model never trained on: ids past the training subjects.
-            let subject = Subject::new(config.seed, config.subjects + 1 + (i % 1000) as u32);
-            Box::new(SynthFeed {
-                config: config.clone(),
-                stream_id: args.stream_base + i,
-                rng: asom_model::rng::Rng::derive(args.stream_seed, i),
-                subject,
-                repetition: 0,
-                continuous: args.continuous,
-            }) as Box<dyn Feed + Send>
-        })
-        .collect();
-    Schedule::new(feeds, args.fps, &asom_model::JointLayout::kinect_v1(), source_id).map_err(Into::into)
+/// The streams `--source synthetic` sends, as a value: a load test rebuilds in its own
+/// process the very frames the ingest sends, in the same order ([`SyntheticLoad::frames`]).
+#[derive(Clone, Debug)]
+pub struct SyntheticLoad {
+    pub streams: usize,
+    pub continuous: bool,
+    /// Seed of the streams' subjects and actions (`--stream-seed`).
+    pub stream_seed: u64,
+    /// Added to every stream id (`--stream-base`).
+    pub stream_base: u64,
+    /// The synthetic actions' settings (`--data-seed`, `--subjects`, ...).
+    pub synthetic: asom_data::select::SyntheticArgs,
+}
+
+impl SyntheticLoad {
+    /// `streams` streams with every other setting at its flag's default.
+    pub fn with_defaults(streams: usize, continuous: bool) -> Self {
+        SyntheticLoad { streams, continuous, stream_seed: DEFAULT_STREAM_SEED, stream_base: 0, synthetic: Default::default() }
+    }
+
+    /// Every stream's feed, in the order the frames go out at `fps`.
+    pub fn schedule(&self, fps: f64, source_id: u64) -> Result<Schedule> {
+        anyhow::ensure!(self.streams >= 1 && self.streams <= 100_000, "--streams {}: give 1 to 100000", self.streams);
+        let config = self.synthetic.config();
+        let feeds: Vec<Box<dyn Feed + Send>> = (0..self.streams as u64)
+            .map(|i| {
+                // Subjects the demo model never trained on: ids past the training subjects.
+                let subject = Subject::new(config.seed, config.subjects + 1 + (i % 1000) as u32);
+                Box::new(SynthFeed {
+                    config: config.clone(),
+                    stream_id: self.stream_base + i,
+                    rng: asom_model::rng::Rng::derive(self.stream_seed, i),
+                    subject,
+                    repetition: 0,
+                    continuous: self.continuous,
+                }) as Box<dyn Feed + Send>
+            })
+            .collect();
+        Schedule::new(feeds, fps, &asom_model::JointLayout::kinect_v1(), source_id).map_err(Into::into)
+    }
+
+    /// The frames a run of `seconds` at `fps` sends, in send order, each with when it is due
+    /// from the start (capture times left at 0: the ingest stamps them as it sends).
+    pub fn frames(&self, fps: f64, seconds: f64) -> Result<Vec<(Duration, SkeletonFrame)>> {
+        let mut schedule = self.schedule(fps, 0)?;
+        let limit = Duration::from_secs_f64(seconds.max(0.0));
+        let mut frames = Vec::new();
+        while let Some(due) = schedule.next_due() {
+            if due.at >= limit {
+                break;
+            }
+            frames.push((due.at, due.frame));
+        }
+        Ok(frames)
+    }
+}
+
+impl IngestArgs {
+    fn synthetic_load(&self) -> SyntheticLoad {
+        SyntheticLoad {
+            streams: self.streams,
+            continuous: self.continuous,
+            stream_seed: self.stream_seed,
+            stream_base: self.stream_base,
+            synthetic: self.data.synthetic.clone(),
+        }
+    }
 }
 
 fn replay_schedule(args: &IngestArgs, source_id: u64) -> Result<Schedule> {

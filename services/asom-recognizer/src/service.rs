@@ -1,16 +1,18 @@
 //! The daemon: transports around an [`Engine`].
 //!
-//! Threads: the receive thread owns the iceoryx2 ports (they are not `Send`), polls shared
-//! memory and the queue of frames that came over Zenoh, and hands each frame to the worker
-//! that owns its stream (stream id modulo the worker count). Each worker runs an [`Engine`]
-//! and publishes its outputs at once with Zenoh's `put` (congestion control: drop, so a slow
-//! consumer cannot hold the recognizer back). A small tokio runtime serves the status
-//! queryable, receives Zenoh frames and waits for SIGINT / SIGTERM.
+//! Threads: the receive thread owns the iceoryx2 ports (they are not `Send`), sleeps until a
+//! publisher notifies the wake-up service (or a few milliseconds pass, for publishers that do
+//! not), drains shared memory and hands each frame to the worker that owns its stream
+//! (stream id modulo the worker count). Frames that come over Zenoh go to their worker from
+//! the subscriber's callback. Each worker runs an [`Engine`] and publishes its outputs at once
+//! with Zenoh's `put` (congestion control: drop, so a slow consumer cannot hold the recognizer
+//! back); traces only while someone subscribes to them. A small tokio runtime serves the
+//! status queryable, receives Zenoh frames and waits for SIGINT / SIGTERM.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, TrySendError};
-use std::sync::{Arc, Mutex};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex, RwLock};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context, Result};
@@ -128,12 +130,14 @@ impl RecognizerArgs {
     }
 }
 
-/// Frames from Zenoh wait here for the engine thread; when it is full they are counted and dropped.
-const ZENOH_FRAME_QUEUE: usize = 4096;
 /// How often idle streams are expired and the status snapshot refreshed.
 const HOUSEKEEPING: Duration = Duration::from_millis(100);
-/// Sleep when a poll found nothing (bounds the added latency, keeps an idle daemon cheap).
-const IDLE_POLL: Duration = Duration::from_micros(200);
+/// With nothing to read, the receive thread sleeps until a publisher notifies the wake-up
+/// service, or this long: a publisher that does not notify is read this late at most, and
+/// an idle daemon wakes 200 times a second instead of thousands.
+const UNNOTIFIED_POLL: Duration = Duration::from_millis(5);
+/// How often the receive thread looks at the stop flag when it has no iceoryx2 to wait on.
+const STOP_CHECK: Duration = Duration::from_millis(20);
 
 pub fn run(args: RecognizerArgs) -> Result<()> {
     let (mut model, model_id) =
@@ -155,11 +159,10 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
     let board = Arc::new(StatusBoard::new(&id, info.clone(), engines.len()));
     let stop = Arc::new(AtomicBool::new(false));
     declare_status(&runtime, &session, &keys, &id, board.clone())?;
-    let (_frame_subscribers, zenoh_frames) = subscribe_zenoh_frames(&args, &session, &keys, &board)?;
-    let membership = std::sync::RwLock::new(crate::share::Membership::new(&id));
-    let membership = Arc::new(membership);
+    let membership = Arc::new(RwLock::new(crate::share::Membership::new(&id)));
     let _peers = if args.share_with_peers { Some(follow_peers(&session, &keys, membership.clone())?) } else { None };
-    let share = args.share_with_peers.then_some(&*membership);
+    let (handoff, worker_inputs) = Handoff::new(engines.len(), args.share_with_peers.then(|| membership.clone()));
+    let _frame_subscribers = subscribe_zenoh_frames(&args, &session, &keys, &board, &handoff)?;
     let stop_on_signal = stop.clone();
     runtime.spawn(async move {
         asom_link::wait_for_signal().await;
@@ -183,9 +186,9 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
         "recognizer ready"
     );
 
-    let publisher = Publisher { session: &session, keys: &keys, encoding: args.encoding };
-    let inputs = Inputs { iceoryx: iceoryx_config.as_ref(), keys: &keys, node_name: format!("asom-recognizer-{id}"), zenoh_frames, share };
-    let result = serve(engines, inputs, &publisher, &board, &stop);
+    let publisher = Publisher::new(&session, &keys, args.encoding, &board)?;
+    let inputs = Inputs { iceoryx: iceoryx_config.as_ref(), keys: &keys, node_name: format!("asom-recognizer-{id}"), handoff };
+    let result = serve(engines, worker_inputs, inputs, &publisher, &board, &stop);
     drop(token);
     session.close().wait().map_err(|e| anyhow!("closing the Zenoh session: {e}"))?;
     let counters = board.snapshot().counters;
@@ -240,21 +243,27 @@ fn declare_status(runtime: &tokio::runtime::Runtime, session: &zenoh::Session, k
 
 type FrameSubscriber = zenoh::pubsub::Subscriber<()>;
 
-/// With `--zenoh-frames`, subscribers to the frame keys feeding a bounded queue (overflow
-/// counted on the board); the queue's receiving end goes to the receive thread.
-fn subscribe_zenoh_frames(args: &RecognizerArgs, session: &zenoh::Session, keys: &Keys, board: &Arc<StatusBoard>) -> Result<(Vec<FrameSubscriber>, Receiver<Vec<u8>>)> {
-    let (tx, rx) = sync_channel::<Vec<u8>>(ZENOH_FRAME_QUEUE);
+/// With `--zenoh-frames`, subscribers to the frame keys whose callbacks hand each frame to
+/// its worker; a full worker queue drops the frame and counts it on the board.
+fn subscribe_zenoh_frames(args: &RecognizerArgs, session: &zenoh::Session, keys: &Keys, board: &Arc<StatusBoard>, handoff: &Handoff) -> Result<Vec<FrameSubscriber>> {
     let mut subscribers = Vec::new();
     if args.zenoh_frames {
         let frame_keys = if args.frames_keys.is_empty() { vec![keys.all_frames()] } else { args.frames_keys.clone() };
         for key in frame_keys {
             let board = board.clone();
-            let tx = tx.clone();
+            let handoff = handoff.clone();
             let subscriber = session
                 .declare_subscriber(key.clone())
-                .callback(move |sample| match tx.try_send(sample.payload().to_bytes().into_owned()) {
-                    Ok(()) => {}
-                    Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                .callback(move |sample| {
+                    let (worker, input) = match SkeletonFrame::from_bytes(&sample.payload().to_bytes()) {
+                        Ok(frame) if !handoff.mine(frame.stream_id) => return,
+                        Ok(frame) => (handoff.worker_of(frame.stream_id), Input::Frame(frame, now_ns())),
+                        Err(e) => {
+                            debug!("Zenoh frame payload rejected: {e}");
+                            (0, Input::BadPayload)
+                        }
+                    };
+                    if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = handoff.workers[worker].try_send(input) {
                         board.zenoh_overflow.fetch_add(1, Ordering::Relaxed);
                     }
                 })
@@ -263,11 +272,11 @@ fn subscribe_zenoh_frames(args: &RecognizerArgs, session: &zenoh::Session, keys:
             subscribers.push(subscriber);
         }
     }
-    Ok((subscribers, rx))
+    Ok(subscribers)
 }
 
 /// Who else serves this namespace, from their liveliness tokens (history: the ones already up).
-fn follow_peers(session: &zenoh::Session, keys: &Keys, membership: Arc<std::sync::RwLock<crate::share::Membership>>) -> Result<FrameSubscriber> {
+fn follow_peers(session: &zenoh::Session, keys: &Keys, membership: Arc<RwLock<crate::share::Membership>>) -> Result<FrameSubscriber> {
     session
         .liveliness()
         .declare_subscriber(keys.all_recognizers_alive())
@@ -282,24 +291,49 @@ fn follow_peers(session: &zenoh::Session, keys: &Keys, membership: Arc<std::sync
         .map_err(|e| anyhow!("following the other recognizers: {e}"))
 }
 
+/// How frames reach the workers: one bounded queue per worker, a stream always to the same
+/// one, and (when recognizers share the namespace) only the streams this one serves.
+#[derive(Clone)]
+struct Handoff {
+    workers: Vec<SyncSender<Input>>,
+    share: Option<Arc<RwLock<crate::share::Membership>>>,
+}
+
+impl Handoff {
+    /// The hand-off and each worker's end of its queue.
+    fn new(workers: usize, share: Option<Arc<RwLock<crate::share::Membership>>>) -> (Self, Vec<Receiver<Input>>) {
+        let (senders, receivers) = (0..workers).map(|_| sync_channel::<Input>(iceoryx::FRAME_QUEUE / workers)).unzip();
+        (Handoff { workers: senders, share }, receivers)
+    }
+
+    fn worker_of(&self, stream: u64) -> usize {
+        (stream % self.workers.len() as u64) as usize
+    }
+
+    /// Frames of streams another live recognizer serves are not ours: skipped, not counted.
+    fn mine(&self, stream: u64) -> bool {
+        self.share.as_ref().is_none_or(|m| m.read().unwrap_or_else(|p| p.into_inner()).owns(stream))
+    }
+
+    /// Blocks while the worker's queue is full; false when the worker has gone (shutdown).
+    fn hand(&self, worker: usize, input: Input) -> bool {
+        self.workers[worker].send(input).is_ok()
+    }
+}
+
 /// Where the receive thread takes frames from.
 struct Inputs<'a> {
     iceoryx: Option<&'a iceoryx2::config::Config>,
     keys: &'a Keys,
     node_name: String,
-    zenoh_frames: Receiver<Vec<u8>>,
-    share: Option<&'a std::sync::RwLock<crate::share::Membership>>,
+    handoff: Handoff,
 }
 
 /// The engine threads and the receive thread, until a signal stops them.
-fn serve(engines: Vec<Engine<'_>>, inputs: Inputs<'_>, publisher: &Publisher<'_>, board: &StatusBoard, stop: &AtomicBool) -> Result<()> {
-    let workers = engines.len();
+fn serve(engines: Vec<Engine<'_>>, worker_inputs: Vec<Receiver<Input>>, inputs: Inputs<'_>, publisher: &Publisher<'_>, board: &StatusBoard, stop: &AtomicBool) -> Result<()> {
     std::thread::scope(|scope| {
-        let mut senders = Vec::new();
         let mut handles = Vec::new();
-        for (index, engine) in engines.into_iter().enumerate() {
-            let (tx, rx) = sync_channel::<Input>(iceoryx::FRAME_QUEUE / workers);
-            senders.push(tx);
+        for (index, (engine, rx)) in engines.into_iter().zip(worker_inputs).enumerate() {
             handles.push(
                 std::thread::Builder::new()
                     .name(format!("engine-{index}"))
@@ -307,10 +341,18 @@ fn serve(engines: Vec<Engine<'_>>, inputs: Inputs<'_>, publisher: &Publisher<'_>
                     .expect("spawning an engine thread"),
             );
         }
-        let Inputs { iceoryx, keys, node_name, zenoh_frames, share } = inputs;
+        let Inputs { iceoryx, keys, node_name, handoff } = inputs;
         let received = std::thread::Builder::new()
             .name("receive".into())
-            .spawn_scoped(scope, move || receive_loop(senders, iceoryx, keys, &node_name, zenoh_frames, share, stop))
+            .spawn_scoped(scope, move || {
+                let result = receive_loop(&handoff, iceoryx, keys, &node_name, stop);
+                // The Zenoh callbacks hold the queues open too: say so in order, after every
+                // frame already handed over, so that nothing accepted is lost.
+                for worker in 0..handoff.workers.len() {
+                    handoff.hand(worker, Input::Shutdown);
+                }
+                result
+            })
             .expect("spawning the receive thread")
             .join()
             .map_err(|_| anyhow!("the receive thread panicked"))?;
@@ -328,6 +370,8 @@ enum Input {
     Frame(SkeletonFrame, u64),
     SourceStopped(u64),
     BadPayload,
+    /// No more input: close every stream and stop.
+    Shutdown,
 }
 
 /// The live status, assembled from every worker's last report when a query comes in.
@@ -337,6 +381,8 @@ pub(crate) struct StatusBoard {
     shards: Vec<Mutex<(asom_proto::Counters, Vec<asom_proto::StreamStatus>)>>,
     /// Frames from Zenoh dropped because the queue to the workers was full.
     zenoh_overflow: std::sync::atomic::AtomicU64,
+    /// Traces put on Zenoh (the publishers count them; the engines do not know who listens).
+    traces_published: std::sync::atomic::AtomicU64,
 }
 
 impl StatusBoard {
@@ -353,6 +399,7 @@ impl StatusBoard {
             started: Instant::now(),
             shards: (0..workers).map(|_| Mutex::new(Default::default())).collect(),
             zenoh_overflow: Default::default(),
+            traces_published: Default::default(),
         }
     }
 
@@ -365,6 +412,7 @@ impl StatusBoard {
             status.streams.extend(shard.1.iter().cloned());
         }
         status.counters.payloads_rejected += self.zenoh_overflow.load(Ordering::Relaxed);
+        status.counters.traces_published += self.traces_published.load(Ordering::Relaxed);
         status.streams.sort_by_key(|s| s.stream_id);
         status
     }
@@ -374,16 +422,45 @@ struct Publisher<'a> {
     session: &'a zenoh::Session,
     keys: &'a Keys,
     encoding: WireFormat,
+    board: &'a StatusBoard,
+    /// Whether any subscriber's key meets the trace keys: traces are encoded and put only
+    /// then (most consumers want predictions alone; a trace is the larger message).
+    traces_wanted: Arc<AtomicBool>,
+    /// Declared on every trace key only for its matching status, kept for the listener's sake.
+    _trace_watch: zenoh::pubsub::Publisher<'a>,
+    _trace_matching: zenoh::matching::MatchingListener<()>,
 }
 
-impl Publisher<'_> {
+impl<'a> Publisher<'a> {
+    fn new(session: &'a zenoh::Session, keys: &'a Keys, encoding: WireFormat, board: &'a StatusBoard) -> Result<Self> {
+        let watch = session
+            .declare_publisher(keys.all_traces())
+            .wait()
+            .map_err(|e| anyhow!("declaring the trace publisher {}: {e}", keys.all_traces()))?;
+        let traces_wanted = Arc::new(AtomicBool::new(false));
+        let wanted = traces_wanted.clone();
+        let matching = watch
+            .matching_listener()
+            .callback(move |status| {
+                wanted.store(status.matching(), Ordering::Relaxed);
+                debug!(matching = status.matching(), "trace subscribers changed");
+            })
+            .wait()
+            .map_err(|e| anyhow!("following the trace subscribers: {e}"))?;
+        // The listener reports changes; the status now comes from the publisher itself.
+        if let Ok(status) = watch.matching_status().wait() {
+            traces_wanted.fetch_or(status.matching(), Ordering::Relaxed);
+        }
+        Ok(Publisher { session, keys, encoding, board, traces_wanted, _trace_watch: watch, _trace_matching: matching })
+    }
+
     fn publish(&self, outputs: &mut Vec<Output>) {
         for mut o in outputs.drain(..) {
             let stream = o.prediction.stream_id;
             let is_final = o.prediction.kind.is_final();
             o.prediction.published_time_ns = now_ns();
             let prediction = encode(&o.prediction, self.encoding);
-            let trace = o.trace.as_ref().map(|t| encode(t, self.encoding));
+            let trace = o.trace.as_ref().filter(|_| self.traces_wanted.load(Ordering::Relaxed)).map(|t| encode(t, self.encoding));
             let encoding = || match self.encoding {
                 WireFormat::Bincode => Encoding::APPLICATION_OCTET_STREAM,
                 WireFormat::Json => Encoding::APPLICATION_JSON,
@@ -405,6 +482,7 @@ impl Publisher<'_> {
             put(self.keys.prediction(stream), prediction, "asom.Prediction.v2");
             if let Some(trace) = trace {
                 put(self.keys.trace(stream), trace, "asom.SimulatedTrace.v1");
+                self.board.traces_published.fetch_add(1, Ordering::Relaxed);
             }
         }
     }
@@ -425,23 +503,30 @@ fn log_rejection(engine: &Engine<'_>, stream: u64, why: &crate::engine::Rejectio
 fn worker_loop(mut engine: Engine<'_>, index: usize, inputs: Receiver<Input>, publisher: &Publisher<'_>, board: &StatusBoard) {
     let mut outputs = Vec::new();
     let mut last_housekeeping = Instant::now();
-    let report = |engine: &Engine<'_>, now: Instant| {
+    // Time inside the engine and inside Zenoh's puts, for the status (where a frame's time goes).
+    let mut busy = Busy::default();
+    let report = |engine: &Engine<'_>, busy: &Busy, now: Instant| {
+        let mut counters = engine.counters().clone();
+        counters.engine_ns = busy.engine_ns;
+        counters.publish_ns = busy.publish_ns;
         let mut shard = board.shards[index].lock().unwrap_or_else(|p| p.into_inner());
-        *shard = (engine.counters().clone(), engine.stream_status(now));
+        *shard = (counters, engine.stream_status(now));
     };
     loop {
         match inputs.recv_timeout(HOUSEKEEPING) {
             Ok(Input::Frame(frame, received)) => {
-                if let Err(why) = engine.on_frame(&frame, received, Instant::now(), &mut outputs) {
+                let started = Instant::now();
+                if let Err(why) = engine.on_frame(&frame, received, started, &mut outputs) {
                     log_rejection(&engine, frame.stream_id, &why);
                 }
-                publisher.publish(&mut outputs);
+                busy.publish(started, publisher, &mut outputs);
             }
             Ok(Input::SourceStopped(source)) => {
                 engine.on_source_stopped(source, &mut outputs);
                 publisher.publish(&mut outputs);
             }
             Ok(Input::BadPayload) => engine.count_bad_payload(),
+            Ok(Input::Shutdown) => break,
             Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
             // The receiver has stopped: shut down.
             Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
@@ -451,106 +536,110 @@ fn worker_loop(mut engine: Engine<'_>, index: usize, inputs: Receiver<Input>, pu
             last_housekeeping = now;
             engine.expire_idle(now, &mut outputs);
             publisher.publish(&mut outputs);
-            report(&engine, now);
+            report(&engine, &busy, now);
         }
     }
     // Nothing accepted is lost on shutdown: open streams get their final recognition.
     engine.close_all(PredictionKind::FinalExpired, &mut outputs);
     publisher.publish(&mut outputs);
-    report(&engine, Instant::now());
+    report(&engine, &busy, Instant::now());
+}
+
+/// A worker's time inside the engine and inside publishing, in nanoseconds.
+#[derive(Default)]
+struct Busy {
+    engine_ns: u64,
+    publish_ns: u64,
+}
+
+impl Busy {
+    /// Publishes what a frame produced (the engine began on it at `started`), timing both.
+    fn publish(&mut self, started: Instant, publisher: &Publisher<'_>, outputs: &mut Vec<Output>) {
+        let engine_done = Instant::now();
+        publisher.publish(outputs);
+        self.engine_ns += engine_done.duration_since(started).as_nanos() as u64;
+        self.publish_ns += engine_done.elapsed().as_nanos() as u64;
+    }
 }
 
 /// The receiving thread: owns the iceoryx2 ports (not `Send`), takes frames from shared
-/// memory and from the Zenoh queue, and hands each to its stream's worker. A full worker
-/// queue blocks here, so the overflow happens in iceoryx2's buffer, oldest frame first, and
-/// shows up as `frames_missing`.
-fn receive_loop(
-    workers: Vec<std::sync::mpsc::SyncSender<Input>>,
-    iceoryx_config: Option<&iceoryx2::config::Config>,
-    keys: &Keys,
-    node_name: &str,
-    zenoh_frames: Receiver<Vec<u8>>,
-    share: Option<&std::sync::RwLock<crate::share::Membership>>,
-    stop: &AtomicBool,
-) -> Result<()> {
-    // Frames of streams another live recognizer serves are not ours: skipped, not counted.
-    let mine = |stream: u64| share.is_none_or(|m| m.read().unwrap_or_else(|p| p.into_inner()).owns(stream));
-    let ports = match iceoryx_config {
-        Some(config) => Some(iceoryx::open(config, keys, node_name).map_err(|e| anyhow!(e))?),
-        None => None,
+/// memory and hands each to its stream's worker, then sleeps until a publisher notifies the
+/// wake-up service (or [`UNNOTIFIED_POLL`] passes). A full worker queue blocks here, so the
+/// overflow happens in iceoryx2's buffer, oldest frame first, and shows up as
+/// `frames_missing`.
+fn receive_loop(handoff: &Handoff, iceoryx_config: Option<&iceoryx2::config::Config>, keys: &Keys, node_name: &str, stop: &AtomicBool) -> Result<()> {
+    let Some(config) = iceoryx_config else {
+        // Zenoh frames only: their callbacks hand them over; wait for the signal.
+        while !stop.load(Ordering::Relaxed) {
+            std::thread::sleep(STOP_CHECK);
+        }
+        return Ok(());
     };
-    let subscribers = match &ports {
-        Some(p) => Some((
-            p.frames.subscriber_builder().create().map_err(|e| anyhow!("creating the frame subscriber: {e:?}"))?,
-            p.events.subscriber_builder().create().map_err(|e| anyhow!("creating the event subscriber: {e:?}"))?,
-        )),
-        None => None,
-    };
-    let shard = |stream: u64| (stream % workers.len() as u64) as usize;
-    // A worker that has gone means shutdown is under way; nothing more to hand out.
-    let hand = |index: usize, input: Input| workers[index].send(input).is_ok();
+    let ports = iceoryx::open(config, keys, node_name).map_err(|e| anyhow!(e))?;
+    let frames = ports.frames.subscriber_builder().create().map_err(|e| anyhow!("creating the frame subscriber: {e:?}"))?;
+    let events = ports.events.subscriber_builder().create().map_err(|e| anyhow!("creating the event subscriber: {e:?}"))?;
+    let wake = ports.wake.listener_builder().create().map_err(|e| anyhow!("creating the wake-up listener: {e:?}"))?;
     let mut receive_errors = 0u64;
     while !stop.load(Ordering::Relaxed) {
-        let mut busy = false;
-        if let Some((frames, events)) = &subscribers {
-            // Bounded batches keep events and Zenoh frames from starving under load.
-            for _ in 0..1024 {
-                match frames.receive() {
-                    Ok(Some(sample)) => {
-                        busy = true;
-                        let frame: SkeletonFrame = *sample;
-                        drop(sample);
-                        if !mine(frame.stream_id) {
-                            continue;
-                        }
-                        if !hand(shard(frame.stream_id), Input::Frame(frame, now_ns())) {
-                            return Ok(());
-                        }
-                    }
-                    Ok(None) => break,
-                    Err(e) => {
-                        receive_errors += 1;
-                        if receive_errors.is_power_of_two() {
-                            warn!("iceoryx2 receive failed ({receive_errors} times): {e:?}");
-                        }
-                        break;
-                    }
+        let Some(drained) = hand_frames(&frames, handoff, &mut receive_errors) else { return Ok(()) };
+        hand_events(&events, handoff);
+        if drained {
+            // Notifications for what was just read wake the wait below at once; harmless.
+            if let Err(e) = wake.timed_wait(|_| {}, UNNOTIFIED_POLL) {
+                receive_errors += 1;
+                if receive_errors.is_power_of_two() {
+                    warn!("waiting on the iceoryx2 wake-up service failed ({receive_errors} times): {e:?}");
                 }
+                std::thread::sleep(UNNOTIFIED_POLL);
             }
-            while let Ok(Some(sample)) = events.receive() {
-                let event = *sample;
-                match event.kind() {
-                    Some(IngestEventKind::Started) => {
-                        info!(source = format!("{:#x}", event.source_id), pid = event.pid, "capture source started")
-                    }
-                    Some(IngestEventKind::Stopped) => {
-                        info!(source = format!("{:#x}", event.source_id), pid = event.pid, "capture source stopped");
-                        for w in 0..workers.len() {
-                            hand(w, Input::SourceStopped(event.source_id));
-                        }
-                    }
-                    None => warn!(kind = event.kind, "unknown ingest event ignored"),
-                }
-            }
-        }
-        for _ in 0..1024 {
-            let Ok(bytes) = zenoh_frames.try_recv() else { break };
-            busy = true;
-            match SkeletonFrame::from_bytes(&bytes) {
-                Ok(frame) => {
-                    if mine(frame.stream_id) {
-                        hand(shard(frame.stream_id), Input::Frame(frame, now_ns()));
-                    }
-                }
-                Err(e) => {
-                    debug!("Zenoh frame payload rejected: {e}");
-                    hand(0, Input::BadPayload);
-                }
-            }
-        }
-        if !busy {
-            std::thread::sleep(IDLE_POLL);
         }
     }
     Ok(())
+}
+
+/// Frames taken from shared memory in one pass at most, so that events are not starved.
+const FRAMES_PER_PASS: usize = 1024;
+
+/// Hands the frames waiting in shared memory to their workers: `Some(true)` when the queue
+/// was drained, `Some(false)` when more may be waiting, `None` when the workers have gone.
+fn hand_frames(frames: &iceoryx::FrameSubscriber, handoff: &Handoff, receive_errors: &mut u64) -> Option<bool> {
+    for _ in 0..FRAMES_PER_PASS {
+        match frames.receive() {
+            Ok(Some(sample)) => {
+                let frame: SkeletonFrame = *sample;
+                drop(sample);
+                if handoff.mine(frame.stream_id) && !handoff.hand(handoff.worker_of(frame.stream_id), Input::Frame(frame, now_ns())) {
+                    return None;
+                }
+            }
+            Ok(None) => return Some(true),
+            Err(e) => {
+                *receive_errors += 1;
+                if receive_errors.is_power_of_two() {
+                    warn!("iceoryx2 receive failed ({receive_errors} times): {e:?}");
+                }
+                return Some(true);
+            }
+        }
+    }
+    Some(false)
+}
+
+/// Logs the capture sources' start and stop; a stop goes to every worker (its streams end).
+fn hand_events(events: &iceoryx::EventSubscriber, handoff: &Handoff) {
+    while let Ok(Some(sample)) = events.receive() {
+        let event = *sample;
+        match event.kind() {
+            Some(IngestEventKind::Started) => {
+                info!(source = format!("{:#x}", event.source_id), pid = event.pid, "capture source started")
+            }
+            Some(IngestEventKind::Stopped) => {
+                info!(source = format!("{:#x}", event.source_id), pid = event.pid, "capture source stopped");
+                for w in 0..handoff.workers.len() {
+                    handoff.hand(w, Input::SourceStopped(event.source_id));
+                }
+            }
+            None => warn!(kind = event.kind, "unknown ingest event ignored"),
+        }
+    }
 }
