@@ -1126,6 +1126,26 @@ fn a_running_ingest_reaches_the_recognizer_that_replaces_a_killed_one() {
 /// Past saturation frames are dropped oldest-first and counted; when the load falls the
 /// service is whole again: the next replay is recognised exactly as offline, with no frame
 /// missing.
+/// Told to shed, a recognizer that falls behind (a replay sent all at once) skips the
+/// partials of frames that waited, loses nothing and still decides every sequence as
+/// `asom eval` does.
+#[test]
+fn a_recognizer_behind_sheds_late_partials_and_keeps_every_final() {
+    let net = net("shed");
+    let mut recognizer = net.recognizer(&["--workers", "1", "--shed-partials-after-ms", "1"]);
+    let (mut record, out) = net.record("finals.jsonl");
+    run(net.ingest(&["--source", "replay", "--concurrency", "8", "--fast"]).args(DATA));
+    let status = net.wait_accepted(total_frames());
+    let counters = &status["counters"];
+    assert!(counters["partials_shed"].as_u64().unwrap() > 0, "nothing was late: {counters}");
+    assert_eq!(counters["frames_missing"], 0, "{counters}");
+    assert_eq!(counters["frames_accepted"].as_u64().unwrap(), total_frames());
+    recognizer.signal(libc::SIGTERM);
+    assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
+    assert!(record.wait_exit(Duration::from_secs(10)).success());
+    assert_matches_offline(&finals(&out), 0);
+}
+
 #[test]
 fn after_an_overload_the_recognizer_recovers_completely() {
     let net = net("overload");

@@ -39,6 +39,10 @@ pub struct LoadtestArgs {
     /// in a row, pauses): the recognizer segments them.
     #[arg(long)]
     pub continuous: bool,
+    /// The recognizer skips the partial prediction of a frame that waited longer than this
+    /// (its `--shed-partials-after-ms`; 0: never).
+    #[arg(long, default_value_t = 0.0, value_name = "MS")]
+    pub shed_partials_after_ms: f64,
     /// Print the report as JSON on stdout.
     #[arg(long)]
     pub json: bool,
@@ -55,6 +59,7 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         workers: args.workers,
         port: args.port,
         continuous: args.continuous,
+        shed_partials_after_ms: args.shed_partials_after_ms,
         out_dir: args.out_dir.clone(),
     };
     let outcome = loadtest::run(&plan).with_context(|| format!("the load test of {} (run `asom demo` first, or pass --model)", args.model.display()))?;
@@ -73,7 +78,10 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         "  frames: {} sent, {} received by the recognizer ({} lost on the way, {} missing from sequences, {} rejected)",
         h.frames_sent_by_ingest, h.frames_received_by_recognizer, h.lost_ingest_to_recognizer, h.frames_missing_at_recognizer, h.frames_rejected_by_recognizer
     );
-    println!("  predictions: {} published, {} received ({} lost)", h.predictions_published, h.predictions_received, h.lost_recognizer_to_subscriber);
+    println!(
+        "  predictions: {} published, {} received ({} lost), {} partials skipped as too late",
+        h.predictions_published, h.predictions_received, h.lost_recognizer_to_subscriber, h.partials_shed
+    );
     let e = &report.engine;
     println!(
         "  engine alone, in this process: {:.1} us per frame back to back, {:.0} frames/s on {} thread(s) at once, {:.1} us per frame at the load's pace",

@@ -44,6 +44,8 @@ pub struct Plan {
     pub port: u16,
     /// Continuous synthetic performers without START / END (the recognizer segments them).
     pub continuous: bool,
+    /// The recognizer's `--shed-partials-after-ms` (0: every frame answered).
+    pub shed_partials_after_ms: f64,
     /// Where loadtest.json, the figures and the process logs go.
     pub out_dir: PathBuf,
 }
@@ -56,6 +58,8 @@ pub struct Hops {
     pub frames_missing_at_recognizer: u64,
     pub frames_rejected_by_recognizer: u64,
     pub lost_ingest_to_recognizer: u64,
+    /// Partial predictions the recognizer skipped because their frame came too late.
+    pub partials_shed: u64,
     pub predictions_published: u64,
     pub predictions_received: u64,
     pub lost_recognizer_to_subscriber: u64,
@@ -278,7 +282,7 @@ pub fn start_recognizer(plan: &Plan, iceoryx_prefix: &str) -> Result<Recognizer>
         Command::new(&plan.exe)
             .args(["recognizer", "--model", &plan.model.display().to_string(), "--id", "load", "--listen", &endpoint])
             .args(["--iceoryx-prefix", iceoryx_prefix, "--predict-every", &plan.predict_every.to_string()])
-            .args(["--workers", &plan.workers.to_string()])
+            .args(["--workers", &plan.workers.to_string(), "--shed-partials-after-ms", &plan.shed_partials_after_ms.to_string()])
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(log_file(&plan.out_dir, "recognizer.log")?),
@@ -448,6 +452,7 @@ pub fn collect(plan: &Plan, recognizer: Recognizer, load: Load, engine: EngineCo
             frames_missing_at_recognizer: counters.frames_missing,
             frames_rejected_by_recognizer: rejected,
             lost_ingest_to_recognizer: sent.saturating_sub(counters.frames_received),
+            partials_shed: counters.partials_shed,
             predictions_published: counters.predictions_published,
             predictions_received: received_total,
             lost_recognizer_to_subscriber: counters.predictions_published.saturating_sub(received_total),

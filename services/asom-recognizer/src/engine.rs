@@ -293,15 +293,27 @@ impl<'m> Engine<'m> {
     /// and the final recognition of a sequence or segment that this frame ended or restarted.
     /// A rejected frame changes nothing but the counters.
     pub fn on_frame(&mut self, frame: &SkeletonFrame, received_ns: u64, now: Instant, out: &mut Vec<Output>) -> Result<(), Rejection> {
+        self.read(frame, received_ns, now, true, out)
+    }
+
+    /// [`Engine::on_frame`] for a frame that waited too long to be worth a partial answer (the
+    /// recognizer is behind): it is read as any other, and a final it brings goes out, but no
+    /// partial prediction is made for it (counted as `partials_shed`). The stream's state and
+    /// its finals are exactly what [`Engine::on_frame`] would leave.
+    pub fn on_late_frame(&mut self, frame: &SkeletonFrame, received_ns: u64, now: Instant, out: &mut Vec<Output>) -> Result<(), Rejection> {
+        self.read(frame, received_ns, now, false, out)
+    }
+
+    fn read(&mut self, frame: &SkeletonFrame, received_ns: u64, now: Instant, answer: bool, out: &mut Vec<Output>) -> Result<(), Rejection> {
         self.counters.frames_received += 1;
         self.admit(frame)?;
         self.open_stream(frame, received_ns, now, out);
         self.frame_in_model_layout(frame);
         let stream = self.streams.get_mut(&frame.stream_id).expect("opened above");
         if matches!(stream.reading, Reading::Marked { .. }) {
-            self.read_marked(frame, out)
+            self.read_marked(frame, answer, out)
         } else {
-            self.read_continuous(frame, out)
+            self.read_continuous(frame, answer, out)
         }
     }
 
@@ -416,8 +428,8 @@ impl<'m> Engine<'m> {
     }
 
     /// A frame of a marked sequence: read, then the final at END or the length cap, else a
-    /// prediction every `predict_every` frames.
-    fn read_marked(&mut self, frame: &SkeletonFrame, out: &mut Vec<Output>) -> Result<(), Rejection> {
+    /// prediction every `predict_every` frames (unless the frame came too late to `answer`).
+    fn read_marked(&mut self, frame: &SkeletonFrame, answer: bool, out: &mut Vec<Output>) -> Result<(), Rejection> {
         let stream = self.streams.get_mut(&frame.stream_id).expect("caller checked");
         let Reading::Marked { reader, .. } = &mut stream.reading else { unreachable!("caller checked") };
         if let Err(refused) = reader.push(&self.frame_buffer) {
@@ -438,6 +450,8 @@ impl<'m> Engine<'m> {
             if let Some(o) = self.finish(frame.stream_id, old, kind) {
                 out.push(o);
             }
+        } else if observed % self.config.predict_every == 0 && !answer {
+            self.counters.partials_shed += 1;
         } else if observed % self.config.predict_every == 0 {
             let prediction = reader.predict(self.horizon as usize).expect("a frame was accepted");
             let Reading::Marked { onset, .. } = &stream.reading else { unreachable!() };
@@ -449,13 +463,18 @@ impl<'m> Engine<'m> {
     }
 
     /// A frame of a continuous stream: read; a segment that ended publishes its final, and
-    /// every `predict_every` frames the stream's answer goes out (an action, unknown, or none).
-    fn read_continuous(&mut self, frame: &SkeletonFrame, out: &mut Vec<Output>) -> Result<(), Rejection> {
+    /// every `predict_every` frames the stream's answer goes out (an action, unknown, or
+    /// none), unless the frame came too late to `answer`.
+    fn read_continuous(&mut self, frame: &SkeletonFrame, answer: bool, out: &mut Vec<Output>) -> Result<(), Rejection> {
         let horizon = self.horizon as usize;
         let stream = self.streams.get_mut(&frame.stream_id).expect("caller checked");
         let Reading::Continuous { reader, recent, onset } = &mut stream.reading else { unreachable!("caller checked") };
         let index = reader.accepted();
-        let answer_now = (index + 1) % self.config.predict_every as u64 == 0;
+        let due = (index + 1) % self.config.predict_every as u64 == 0;
+        if due && !answer {
+            self.counters.partials_shed += 1;
+        }
+        let answer_now = due && answer;
         let read = if answer_now {
             reader.read(&self.frame_buffer, horizon).map(|r| (r.step, Some((r.activity, r.prediction))))
         } else {
@@ -1040,6 +1059,50 @@ mod tests {
         assert_eq!(finals, offline_finals, "the same segments, begun at the same frames, with the same finals");
         assert!(finals.len() >= 3 && answers.iter().any(|a| a.is_some()) && answers.iter().any(|a| a.is_none()), "{finals:?}");
         answers
+    }
+
+    /// Frames read late (the recognizer behind) get no partial, and change nothing else: the
+    /// other frames' answers and every final are those of a reading with no frame late, for a
+    /// marked sequence and a continuous stream alike.
+    #[test]
+    fn late_frames_get_no_partial_and_change_no_other_answer_nor_any_final() {
+        let (model, data) = model();
+        let config = SynthConfig { subjects: 10, ..Default::default() };
+        let continuous = asom_data::synth::continuous::ContinuousConfig { actions_per_stream: 3, ..Default::default() };
+        let performer = asom_data::synth::continuous::stream(&config, &continuous, &synth::Subject::new(config.seed, 9), 0);
+        for frames in [frames_of(&data.sequences[0].sequence, 1, 7), unmarked(&performer.frames, 2, 1)] {
+            let answered = |late: &dyn Fn(usize) -> bool| {
+                let mut engine = Engine::new(&model, 42, EngineConfig::default()).unwrap();
+                let mut per_frame = Vec::new();
+                for (i, f) in frames.iter().enumerate() {
+                    let mut out = Vec::new();
+                    if late(i) {
+                        engine.on_late_frame(f, 0, Instant::now(), &mut out).unwrap();
+                    } else {
+                        engine.on_frame(f, 0, Instant::now(), &mut out).unwrap();
+                    }
+                    per_frame.push(out.into_iter().map(|o| o.prediction).collect::<Vec<_>>());
+                }
+                (per_frame, engine.counters().clone())
+            };
+            let (all, all_counters) = answered(&|_| false);
+            let (some, counters) = answered(&|i| i % 3 == 1);
+            let mut shed = 0;
+            for (i, (a, b)) in all.iter().zip(&some).enumerate() {
+                if i % 3 == 1 {
+                    // A late frame keeps only what is not a partial (a final it brings).
+                    let kept: Vec<_> = a.iter().filter(|p| p.kind != PredictionKind::Partial).cloned().collect();
+                    shed += a.len() - kept.len();
+                    assert_eq!(b, &kept, "frame {i}");
+                } else {
+                    assert_eq!(a, b, "frame {i}: an answer changed");
+                }
+            }
+            assert!(shed > 0);
+            assert_eq!(counters.partials_shed, shed as u64);
+            assert_eq!(counters.frames_accepted, all_counters.frames_accepted);
+            assert_eq!(counters.predictions_published + shed as u64, all_counters.predictions_published);
+        }
     }
 
     #[test]

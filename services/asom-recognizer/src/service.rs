@@ -93,6 +93,13 @@ pub struct RecognizerArgs {
     /// Engine threads; streams are shared among them by id (0: one per core).
     #[arg(long, default_value_t = 0)]
     pub workers: usize,
+    /// Skip the partial prediction of a frame that waited longer than this since it was
+    /// received (the recognizer is behind: a burst of new streams, many actions at once): it
+    /// is still read, finals are unchanged, and a consumer gets fresh partials rather than
+    /// late ones (counted as `partials_shed`). 0: never skip, every frame answered as
+    /// `asom eval` answers it.
+    #[arg(long, default_value_t = 0.0, value_name = "MS")]
+    pub shed_partials_after_ms: f64,
     /// Encoding of predictions and traces: bincode (docs/wire-format.md) or json.
     #[arg(long, default_value = "bincode")]
     pub encoding: WireFormat,
@@ -112,6 +119,11 @@ impl RecognizerArgs {
             self.idle_timeout
         );
         anyhow::ensure!((0.0..=1.0).contains(&self.min_confidence), "--min-confidence {}: give a confidence in [0, 1]", self.min_confidence);
+        anyhow::ensure!(
+            self.shed_partials_after_ms.is_finite() && (0.0..=60_000.0).contains(&self.shed_partials_after_ms),
+            "--shed-partials-after-ms {}: give milliseconds in [0, 60000] (0: never)",
+            self.shed_partials_after_ms
+        );
         Ok(EngineConfig {
             min_confidence: self.min_confidence,
             predict_every: self.predict_every,
@@ -188,7 +200,8 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
 
     let publisher = Publisher::new(&session, &keys, args.encoding, &board)?;
     let inputs = Inputs { iceoryx: iceoryx_config.as_ref(), keys: &keys, node_name: format!("asom-recognizer-{id}"), handoff };
-    let result = serve(engines, worker_inputs, inputs, &publisher, &board, &stop);
+    let late_after_ns = (args.shed_partials_after_ms > 0.0).then_some((args.shed_partials_after_ms * 1e6) as u64);
+    let result = serve(engines, worker_inputs, inputs, &publisher, &board, &stop, late_after_ns);
     drop(token);
     session.close().wait().map_err(|e| anyhow!("closing the Zenoh session: {e}"))?;
     let counters = board.snapshot().counters;
@@ -330,14 +343,22 @@ struct Inputs<'a> {
 }
 
 /// The engine threads and the receive thread, until a signal stops them.
-fn serve(engines: Vec<Engine<'_>>, worker_inputs: Vec<Receiver<Input>>, inputs: Inputs<'_>, publisher: &Publisher<'_>, board: &StatusBoard, stop: &AtomicBool) -> Result<()> {
+fn serve(
+    engines: Vec<Engine<'_>>,
+    worker_inputs: Vec<Receiver<Input>>,
+    inputs: Inputs<'_>,
+    publisher: &Publisher<'_>,
+    board: &StatusBoard,
+    stop: &AtomicBool,
+    late_after_ns: Option<u64>,
+) -> Result<()> {
     std::thread::scope(|scope| {
         let mut handles = Vec::new();
         for (index, (engine, rx)) in engines.into_iter().zip(worker_inputs).enumerate() {
             handles.push(
                 std::thread::Builder::new()
                     .name(format!("engine-{index}"))
-                    .spawn_scoped(scope, move || worker_loop(engine, index, rx, publisher, board))
+                    .spawn_scoped(scope, move || worker_loop(engine, index, rx, publisher, board, late_after_ns))
                     .expect("spawning an engine thread"),
             );
         }
@@ -499,8 +520,9 @@ fn log_rejection(engine: &Engine<'_>, stream: u64, why: &crate::engine::Rejectio
     }
 }
 
-/// One worker: an engine for the streams `stream_id % workers == index`.
-fn worker_loop(mut engine: Engine<'_>, index: usize, inputs: Receiver<Input>, publisher: &Publisher<'_>, board: &StatusBoard) {
+/// One worker: an engine for the streams `stream_id % workers == index`; a frame received
+/// more than `late_after_ns` ago gets no partial prediction.
+fn worker_loop(mut engine: Engine<'_>, index: usize, inputs: Receiver<Input>, publisher: &Publisher<'_>, board: &StatusBoard, late_after_ns: Option<u64>) {
     let mut outputs = Vec::new();
     let mut last_housekeeping = Instant::now();
     // Time inside the engine and inside Zenoh's puts, for the status (where a frame's time goes).
@@ -516,7 +538,9 @@ fn worker_loop(mut engine: Engine<'_>, index: usize, inputs: Receiver<Input>, pu
         match inputs.recv_timeout(HOUSEKEEPING) {
             Ok(Input::Frame(frame, received)) => {
                 let started = Instant::now();
-                if let Err(why) = engine.on_frame(&frame, received, started, &mut outputs) {
+                let late = late_after_ns.is_some_and(|limit| now_ns().saturating_sub(received) > limit);
+                let read = if late { engine.on_late_frame(&frame, received, started, &mut outputs) } else { engine.on_frame(&frame, received, started, &mut outputs) };
+                if let Err(why) = read {
                     log_rejection(&engine, frame.stream_id, &why);
                 }
                 busy.publish(started, publisher, &mut outputs);
