@@ -716,6 +716,8 @@ fn the_load_test_measures_every_hop_and_plots_latency() {
     // Where the recognizer's time went, from its own clocks (status counters).
     assert!(report["recognizer_engine_us_per_frame"].as_f64().unwrap() > 0.0, "{report}");
     assert!(report["recognizer_publish_us_per_frame"].as_f64().unwrap() > 0.0, "{report}");
+    let threads = report["recognizer_threads_us_per_frame"].as_object().unwrap();
+    assert!(threads.keys().any(|name| name.starts_with("engine-")), "the workers' CPU by thread: {threads:?}");
     let cores = report["recognizer_cores"].as_f64().unwrap();
     assert!(cores > 0.0 && cores <= report["engine"]["threads"].as_f64().unwrap(), "{report}");
     assert!(out.join("loadtest.json").exists());

@@ -95,6 +95,8 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         report.overhead_ratio,
         report.overhead_ratio_paced
     );
+    let threads: Vec<String> = report.recognizer_threads_us_per_frame.iter().filter(|(_, us)| **us >= 0.5).map(|(name, us)| format!("{name} {us:.1}")).collect();
+    println!("  recognizer CPU per frame by thread (us): {}", threads.join(", "));
     println!(
         "  the recognizer had {:.2} cores (the ingest and this process took the rest): the engine alone would carry {:.0} streams there; sustained {:.0} % of that",
         report.recognizer_cores,

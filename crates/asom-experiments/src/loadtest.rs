@@ -22,7 +22,7 @@ use tracing::info;
 use zenoh::Wait;
 
 use crate::error::{ExperimentError, Result};
-use crate::measure::{latency_over_time, percentiles, process_use, resident_mib, Percentiles, ProcessUse};
+use crate::measure::{latency_over_time, percentiles, process_use, resident_mib, thread_cpu, Percentiles, ProcessUse};
 use crate::processes::Children;
 
 /// What to run.
@@ -107,6 +107,9 @@ pub struct Report {
     /// Zenoh's threads.
     pub recognizer_engine_us_per_frame: f64,
     pub recognizer_publish_us_per_frame: f64,
+    /// The recognizer's CPU per frame by thread name during the load (`engine-0`, ...: the
+    /// workers; `receive`: iceoryx2 and the hand-off; `tx-0`, `rx-0`, `net-0`, ...: Zenoh's).
+    pub recognizer_threads_us_per_frame: std::collections::BTreeMap<String, f64>,
     /// Cores left to the recognizer during the load: the machine's, less what the ingest and
     /// this process (the subscriber) used meanwhile, at most its engine threads.
     pub recognizer_cores: f64,
@@ -157,6 +160,7 @@ pub struct Load {
     pub frames_sent: u64,
     /// The recognizer's and this process's CPU seconds when the ingest started.
     pub recognizer_cpu_at_start: f64,
+    pub recognizer_threads_at_start: std::collections::BTreeMap<String, f64>,
     pub subscriber_cpu_at_start: f64,
     /// From the ingest's start to its end.
     pub wall_seconds: f64,
@@ -361,6 +365,7 @@ impl Recognizer {
 /// memory; the frames it sent come from its summary line.
 pub fn drive(plan: &Plan, iceoryx_prefix: &str, recognizer_pid: u32) -> Result<Load> {
     let recognizer_cpu_at_start = process_use(recognizer_pid).map_or(0.0, |u| u.cpu_seconds);
+    let recognizer_threads_at_start = thread_cpu(recognizer_pid);
     let subscriber_cpu_at_start = process_use(std::process::id()).map_or(0.0, |u| u.cpu_seconds);
     let mut ingest = Command::new(&plan.exe)
         .args(["ingest", "--source", "synthetic", "--iceoryx-prefix", iceoryx_prefix])
@@ -400,7 +405,7 @@ pub fn drive(plan: &Plan, iceoryx_prefix: &str, recognizer_pid: u32) -> Result<L
     }
     let frames_sent = ingest_summary(&mut ingest).ok_or_else(|| ExperimentError::Loadtest(format!("the ingest printed no summary; see {}", log.display())))?;
     let wall_seconds = started.elapsed().as_secs_f64();
-    Ok(Load { frames_sent, recognizer_cpu_at_start, subscriber_cpu_at_start, wall_seconds, ingest: ingest_use, recognizer_memory: memory })
+    Ok(Load { frames_sent, recognizer_cpu_at_start, recognizer_threads_at_start, subscriber_cpu_at_start, wall_seconds, ingest: ingest_use, recognizer_memory: memory })
 }
 
 /// `frames_sent` from the ingest's JSON summary line on stdout.
@@ -415,6 +420,12 @@ fn ingest_summary(ingest: &mut Child) -> Option<u64> {
 pub fn collect(plan: &Plan, recognizer: Recognizer, load: Load, engine: EngineCost) -> Result<Report> {
     let counters = recognizer.settled_counters(load.frames_sent)?;
     let recognizer_use = process_use(recognizer.pid).unwrap_or_default();
+    let accepted = counters.frames_accepted.max(1) as f64;
+    let recognizer_threads_us_per_frame = thread_cpu(recognizer.pid)
+        .into_iter()
+        .map(|(name, cpu)| (name.clone(), (cpu - load.recognizer_threads_at_start.get(&name).copied().unwrap_or(0.0)) * 1e6 / accepted))
+        .filter(|(_, us)| *us > 0.0)
+        .collect();
     let subscriber_use = process_use(std::process::id()).unwrap_or_default();
     let arrivals = recognizer.stop()?;
     let received_total = arrivals.len() as u64;
@@ -441,6 +452,7 @@ pub fn collect(plan: &Plan, recognizer: Recognizer, load: Load, engine: EngineCo
         overhead_ratio_paced: recognizer_cpu_us_per_frame / engine.paced_us_per_frame.max(1e-9),
         recognizer_engine_us_per_frame: counters.engine_ns as f64 / 1e3 / counters.frames_accepted.max(1) as f64,
         recognizer_publish_us_per_frame: counters.publish_ns as f64 / 1e3 / counters.frames_accepted.max(1) as f64,
+        recognizer_threads_us_per_frame,
         recognizer_cores,
         engine_capacity_streams: engine_capacity / plan.fps,
         sustained_share_of_engine: sustained / engine_capacity.max(1e-9),

@@ -48,6 +48,24 @@ pub fn process_use(pid: u32) -> Option<ProcessUse> {
     Some(ProcessUse { cpu_seconds: ticks / hz.max(1.0), peak_rss_mib: hwm_kib / 1024.0 })
 }
 
+/// CPU seconds (user + system) of each thread of a live process, summed over threads of the
+/// same name (Zenoh's and tokio's pools name theirs alike), from /proc.
+pub fn thread_cpu(pid: u32) -> std::collections::BTreeMap<String, f64> {
+    let mut by_name = std::collections::BTreeMap::new();
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else { return by_name };
+    // SAFETY: sysconf has no memory effects.
+    let hz = (unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64).max(1.0);
+    for task in tasks.flatten() {
+        let Ok(stat) = std::fs::read_to_string(task.path().join("stat")) else { continue };
+        let (Some((head, after)), Some(open)) = (stat.rsplit_once(')'), stat.find('(')) else { continue };
+        let name = head[open + 1..].to_string();
+        let fields: Vec<&str> = after.split_whitespace().collect();
+        let ticks = |i: usize| fields.get(i).and_then(|f| f.parse::<f64>().ok()).unwrap_or(0.0);
+        *by_name.entry(name).or_insert(0.0) += (ticks(11) + ticks(12)) / hz;
+    }
+    by_name
+}
+
 /// Current resident memory of a process in MiB.
 pub fn resident_mib(pid: u32) -> Option<f64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
