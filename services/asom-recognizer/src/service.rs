@@ -667,3 +667,37 @@ fn hand_events(events: &iceoryx::EventSubscriber, handoff: &Handoff) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: RecognizerArgs,
+    }
+
+    fn engine_config(flags: &[&str]) -> Result<EngineConfig> {
+        let cli = Cli::try_parse_from(["asom-recognizer", "--model", "m.asom"].iter().chain(flags)).map_err(|e| anyhow!("{e}"))?;
+        cli.args.engine_config()
+    }
+
+    /// Bad numbers on the command line are refused with the flag's name, before anything opens.
+    #[test]
+    fn bad_engine_flags_are_refused_naming_the_flag() {
+        for (flags, named) in [
+            (&["--shed-partials-after-ms=-1"][..], "--shed-partials-after-ms"),
+            (&["--shed-partials-after-ms", "NaN"][..], "--shed-partials-after-ms"),
+            (&["--shed-partials-after-ms", "1e9"][..], "--shed-partials-after-ms"),
+            (&["--idle-timeout", "0"][..], "--idle-timeout"),
+            (&["--min-confidence", "2"][..], "--min-confidence"),
+        ] {
+            let error = engine_config(flags).expect_err(&format!("{flags:?} accepted"));
+            assert!(format!("{error:#}").contains(named), "{flags:?}: {error:#}");
+        }
+        assert!(engine_config(&["--shed-partials-after-ms", "5"]).is_ok());
+        assert!(engine_config(&[]).is_ok());
+    }
+}
