@@ -156,12 +156,12 @@ pub struct Counters {
     /// recognizers: 0).
     #[serde(default)]
     pub engine_ns: u64,
+    #[serde(default)]
+    pub publish_ns: u64,
     /// Partial predictions not made because their frame waited longer than the recognizer's
     /// `--shed-partials-after-ms` (absent from older recognizers: 0).
     #[serde(default)]
     pub partials_shed: u64,
-    #[serde(default)]
-    pub publish_ns: u64,
 }
 
 impl Counters {
@@ -180,8 +180,8 @@ impl Counters {
         self.streams_started += other.streams_started;
         self.streams_expired += other.streams_expired;
         self.engine_ns += other.engine_ns;
-        self.partials_shed += other.partials_shed;
         self.publish_ns += other.publish_ns;
+        self.partials_shed += other.partials_shed;
     }
 }
 

@@ -185,9 +185,9 @@ pub fn run(plan: &Plan) -> Result<Outcome> {
     if plan.streams == 0 {
         return Err(ExperimentError::Invalid("at least one stream".into()));
     }
-    asom_model::Pipeline::load(&plan.model).map_err(ExperimentError::model(format!("loading {}", plan.model.display())))?;
+    let model = asom_model::Pipeline::load(&plan.model).map_err(ExperimentError::model(format!("loading {}", plan.model.display())))?;
     std::fs::create_dir_all(&plan.out_dir).map_err(ExperimentError::io(&plan.out_dir))?;
-    let engine = engine_cost(plan)?;
+    let engine = engine_cost(plan, &model)?;
     info!(
         us_per_frame = engine.us_per_frame,
         threads = engine.threads,
@@ -217,25 +217,20 @@ pub fn run(plan: &Plan) -> Result<Outcome> {
 /// to back, on one thread per recognizer worker at once (each on its streams, as the
 /// recognizer shares them), and on those threads again at the load's own pace (each frame
 /// when it is due). The last takes as long as the load itself.
-pub fn engine_cost(plan: &Plan) -> Result<EngineCost> {
-    let model = asom_model::Pipeline::load(&plan.model).map_err(ExperimentError::model(format!("loading {}", plan.model.display())))?;
+pub fn engine_cost(plan: &Plan, model: &asom_model::Pipeline) -> Result<EngineCost> {
     let frames = asom_ingest::SyntheticLoad::with_defaults(plan.streams, plan.continuous)
         .frames(plan.fps, plan.seconds)
         .map_err(|e| ExperimentError::Loadtest(format!("the synthetic load: {e:#}")))?;
     let config = asom_recognizer::EngineConfig { predict_every: plan.predict_every, ..Default::default() };
     let n = frames.len().max(1) as f64;
     let all: Vec<&Due> = frames.iter().collect();
-    let one_thread = engine_run(&model, &config, &all, None)?;
-    let threads = match plan.workers {
-        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
-        n => n,
-    }
-    .clamp(1, 64);
+    let one_thread = engine_run(model, &config, &all, None)?;
+    let threads = asom_recognizer::worker_count(plan.workers);
     let shares: Vec<Vec<&Due>> = (0..threads).map(|t| frames.iter().filter(|f| (f.1.stream_id % threads as u64) as usize == t).collect()).collect();
     let on_threads = |paced: Option<Instant>| -> Result<(Duration, Duration)> {
         let started = Instant::now();
         let busy = std::thread::scope(|scope| {
-            let handles: Vec<_> = shares.iter().map(|share| scope.spawn(|| engine_run(&model, &config, share, paced))).collect();
+            let handles: Vec<_> = shares.iter().map(|share| scope.spawn(|| engine_run(model, &config, share, paced))).collect();
             handles.into_iter().map(|h| h.join().map_err(|_| ExperimentError::Loadtest("an engine thread panicked".into()))?).sum::<Result<Duration>>()
         })?;
         Ok((started.elapsed(), busy))
@@ -434,7 +429,7 @@ pub fn collect(plan: &Plan, recognizer: Recognizer, load: Load, engine: EngineCo
     let rejected: u64 = counters.frames_rejected.values().sum();
     let sent = load.frames_sent;
     let sustained = counters.frames_accepted as f64 / plan.seconds;
-    let recognizer_cpu_us_per_frame = (recognizer_use.cpu_seconds - load.recognizer_cpu_at_start) * 1e6 / counters.frames_accepted.max(1) as f64;
+    let recognizer_cpu_us_per_frame = (recognizer_use.cpu_seconds - load.recognizer_cpu_at_start) * 1e6 / accepted;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
     let others = (load.ingest.cpu_seconds + subscriber_use.cpu_seconds - load.subscriber_cpu_at_start) / load.wall_seconds.max(1e-9);
     let recognizer_cores = (cores - others).clamp(0.0, engine.threads as f64);
@@ -450,8 +445,8 @@ pub fn collect(plan: &Plan, recognizer: Recognizer, load: Load, engine: EngineCo
         recognizer_cpu_us_per_frame,
         overhead_ratio: recognizer_cpu_us_per_frame / engine.us_per_frame.max(1e-9),
         overhead_ratio_paced: recognizer_cpu_us_per_frame / engine.paced_us_per_frame.max(1e-9),
-        recognizer_engine_us_per_frame: counters.engine_ns as f64 / 1e3 / counters.frames_accepted.max(1) as f64,
-        recognizer_publish_us_per_frame: counters.publish_ns as f64 / 1e3 / counters.frames_accepted.max(1) as f64,
+        recognizer_engine_us_per_frame: counters.engine_ns as f64 / 1e3 / accepted,
+        recognizer_publish_us_per_frame: counters.publish_ns as f64 / 1e3 / accepted,
         recognizer_threads_us_per_frame,
         recognizer_cores,
         engine_capacity_streams: engine_capacity / plan.fps,

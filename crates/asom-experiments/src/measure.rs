@@ -36,16 +36,10 @@ pub struct ProcessUse {
 
 /// CPU seconds (user + system) and peak resident memory of a live process, from /proc.
 pub fn process_use(pid: u32) -> Option<ProcessUse> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // Fields after the parenthesised command name; utime and stime are the 12th and 13th.
-    let after = stat.rsplit_once(')')?.1;
-    let fields: Vec<&str> = after.split_whitespace().collect();
-    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
-    // SAFETY: sysconf has no memory effects.
-    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    let (_, cpu_seconds) = stat_cpu(&std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?)?;
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let hwm_kib: f64 = status.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()?;
-    Some(ProcessUse { cpu_seconds: ticks / hz.max(1.0), peak_rss_mib: hwm_kib / 1024.0 })
+    Some(ProcessUse { cpu_seconds, peak_rss_mib: hwm_kib / 1024.0 })
 }
 
 /// CPU seconds (user + system) of each thread of a live process, summed over threads of the
@@ -53,17 +47,24 @@ pub fn process_use(pid: u32) -> Option<ProcessUse> {
 pub fn thread_cpu(pid: u32) -> std::collections::BTreeMap<String, f64> {
     let mut by_name = std::collections::BTreeMap::new();
     let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else { return by_name };
-    // SAFETY: sysconf has no memory effects.
-    let hz = (unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64).max(1.0);
     for task in tasks.flatten() {
         let Ok(stat) = std::fs::read_to_string(task.path().join("stat")) else { continue };
-        let (Some((head, after)), Some(open)) = (stat.rsplit_once(')'), stat.find('(')) else { continue };
-        let name = head[open + 1..].to_string();
-        let fields: Vec<&str> = after.split_whitespace().collect();
-        let ticks = |i: usize| fields.get(i).and_then(|f| f.parse::<f64>().ok()).unwrap_or(0.0);
-        *by_name.entry(name).or_insert(0.0) += (ticks(11) + ticks(12)) / hz;
+        let Some((name, cpu)) = stat_cpu(&stat) else { continue };
+        *by_name.entry(name.to_string()).or_insert(0.0) += cpu;
     }
     by_name
+}
+
+/// The command (or thread) name and CPU seconds of a /proc `stat` line.
+fn stat_cpu(stat: &str) -> Option<(&str, f64)> {
+    let (head, after) = stat.rsplit_once(')')?;
+    let name = &head[head.find('(')? + 1..];
+    // Fields after the parenthesised name; utime and stime are the 12th and 13th.
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    // SAFETY: sysconf has no memory effects.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    Some((name, ticks / hz.max(1.0)))
 }
 
 /// Current resident memory of a process in MiB.

@@ -444,15 +444,16 @@ impl<'m> Engine<'m> {
         }
         self.counters.frames_accepted += 1;
         let observed = reader.observed() as u32;
+        let due = observed % self.config.predict_every == 0;
         if frame.is_end() || observed >= self.config.max_sequence_frames {
             let kind = if frame.is_end() { PredictionKind::FinalEnd } else { PredictionKind::FinalLengthCap };
             let old = self.streams.remove(&frame.stream_id).expect("present");
             if let Some(o) = self.finish(frame.stream_id, old, kind) {
                 out.push(o);
             }
-        } else if observed % self.config.predict_every == 0 && !answer {
+        } else if due && !answer {
             self.counters.partials_shed += 1;
-        } else if observed % self.config.predict_every == 0 {
+        } else if due {
             let prediction = reader.predict(self.horizon as usize).expect("a frame was accepted");
             let Reading::Marked { onset, .. } = &stream.reading else { unreachable!() };
             let output = wire_output(&self.info, self.config.trace_activity, frame.stream_id, stream, PredictionKind::Partial, marked_activity(self.model, &prediction), Some(prediction), *onset);

@@ -11,4 +11,4 @@ pub mod service;
 pub mod share;
 
 pub use engine::{Engine, EngineConfig, EngineError, Output, Rejection};
-pub use service::{run, RecognizerArgs};
+pub use service::{run, worker_count, RecognizerArgs};

@@ -215,13 +215,18 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
     result
 }
 
-/// One engine per worker thread (`--workers`, 0: one per core), the stream limit shared.
-fn engines<'m>(args: &RecognizerArgs, model: &'m Pipeline, model_id: u64) -> Result<Vec<Engine<'m>>> {
-    let workers = match args.workers {
+/// The engine threads `--workers N` gives: N, or one per core for 0, at most 64.
+pub fn worker_count(requested: usize) -> usize {
+    match requested {
         0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
         n => n,
     }
-    .clamp(1, 64);
+    .clamp(1, 64)
+}
+
+/// One engine per worker thread (`--workers`, 0: one per core), the stream limit shared.
+fn engines<'m>(args: &RecognizerArgs, model: &'m Pipeline, model_id: u64) -> Result<Vec<Engine<'m>>> {
+    let workers = worker_count(args.workers);
     let mut config = args.engine_config()?;
     config.max_streams = config.max_streams.div_ceil(workers);
     let engines = (0..workers)
