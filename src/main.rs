@@ -59,6 +59,9 @@ enum Command {
     Record(cli::consumers::RecordArgs),
     /// Ask the running recognizers for their model, streams and counters (JSON).
     Status(cli::consumers::StatusArgs),
+    /// Make running recognizers serve another model without stopping: open sequences finish
+    /// on the old one, new ones use the new one (or send them SIGHUP after replacing the file).
+    SwapModel(cli::swap::SwapModelArgs),
     /// Drive N synthetic streams through the real processes and measure every hop.
     Loadtest(cli::loadtest::LoadtestArgs),
     /// Serve a live web dashboard of the recognizers (http://127.0.0.1:7480/ by default).
@@ -109,6 +112,7 @@ fn main() -> ExitCode {
         Command::Watch(args) => cli::consumers::watch(args),
         Command::Record(args) => cli::consumers::record(args),
         Command::Status(args) => cli::consumers::status(args),
+        Command::SwapModel(args) => cli::swap::run(args),
         Command::Loadtest(args) => cli::loadtest::run(args),
         Command::Router(args) => cli::router::run(args),
         Command::Dashboard(args) => asom_dashboard::run(args.clone()),

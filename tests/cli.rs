@@ -27,7 +27,7 @@ fn write(dir: &Path, name: &str, text: &str) -> String {
 fn help_names_every_subcommand() {
     let o = asom(&["--help"]);
     assert!(o.status.success());
-    for sub in ["demo", "train", "eval", "info", "config", "recognizer", "ingest", "watch", "record", "status", "--settings"] {
+    for sub in ["demo", "train", "eval", "info", "config", "recognizer", "ingest", "watch", "record", "status", "swap-model", "--settings"] {
         assert!(stdout(&o).contains(sub), "--help does not mention {sub}");
     }
 }
@@ -121,6 +121,11 @@ fn a_corrupt_model_file_is_refused_with_its_name() {
     let o = asom(&["info", "/nonexistent/model.asom"]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("/nonexistent/model.asom"));
+    // Checked before it is sent: no recognizer needed to hear why.
+    let o = asom(&["swap-model", "--model", &model, "--timeout", "1"]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.contains("corrupt.asom") && e.contains("truncated") && !e.contains("no recognizer answered"), "{e}");
 }
 
 #[test]

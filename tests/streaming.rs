@@ -763,9 +763,6 @@ fn wait_until(limit: Duration, what: &str, mut done: impl FnMut() -> bool) {
     }
 }
 
-/// Two recognizers behind a router share the streams (each served exactly once), a stream
-/// moves to the survivor when its recognizer is killed, and everyone resumes after the router
-/// itself is killed and restarted.
 /// Frames of test sequence `index` as a capture process publishes them on `stream`.
 fn sequence_frames(index: usize, stream: u64) -> Vec<asom_proto::SkeletonFrame> {
     let split = test_split();
@@ -837,6 +834,9 @@ fn an_unnotified_publisher_is_read_and_traces_go_only_to_their_subscribers() {
     assert_eq!(of_first[0]["action"].as_u64().unwrap(), trained().offline[0], "live and offline differ");
 }
 
+/// Two recognizers behind a router share the streams (each served exactly once), a stream
+/// moves to the survivor when its recognizer is killed, and everyone resumes after the router
+/// itself is killed and restarted.
 #[test]
 fn recognizers_behind_a_router_share_streams_take_over_and_survive_a_router_restart() {
     let dir = trained().dir.join("router");
@@ -1172,4 +1172,100 @@ fn after_an_overload_the_recognizer_recovers_completely() {
     recognizer.signal(libc::SIGTERM);
     assert!(record.wait_exit(Duration::from_secs(15)).success());
     assert_matches_offline(&finals(&out), 0);
+}
+
+/// A model swapped in while a replay runs at its nominal rate: `asom swap-model` sends a new
+/// file, a file truncated in place and a newer-format one are refused with the reason while
+/// the model serves on, SIGHUP takes the first model back from its file. No frame is lost
+/// or refused, every sequence is read by one model from START to END with the decision
+/// `asom eval` gives it with that model, and the status and model token name the model last
+/// swapped in.
+#[test]
+fn a_model_swapped_while_streams_run_loses_no_frame_and_each_sequence_keeps_its_model() {
+    use zenoh::Wait;
+    let net = net("swap");
+    let first = trained();
+    let other = net.dir.join("other.asom");
+    run(asom().args(["train", "--config", first.dir.join("small.toml").to_str().unwrap(), "--seed", "2", "--out", other.to_str().unwrap()]).args(DATA));
+    let decisions = net.dir.join("other-decisions.jsonl");
+    run(asom().args(["eval", "--model", other.to_str().unwrap(), "--decisions", decisions.to_str().unwrap()]).args(DATA));
+    let other_offline = offline_decisions(&decisions);
+    let id_of = |path: &Path| asom_model::model_file::model_id(&std::fs::read(path).unwrap()).to_string();
+    let (first_id, other_id) = (id_of(Path::new(&first.model)), id_of(&other));
+    assert_ne!(first_id, other_id);
+    let served = net.dir.join("served.asom");
+    std::fs::copy(&first.model, &served).unwrap();
+
+    let mut recognizer = net.recognizer_of(served.to_str().unwrap(), &[]);
+    let (mut record, out) = net.record_with("all.jsonl", &[]);
+    let mut replay = net.ingest(&["--source", "replay", "--concurrency", "8"]).args(DATA).stderr(Stdio::null()).spawn().unwrap();
+    wait_until(Duration::from_secs(30), "the first frames", || net.status()["counters"]["frames_accepted"].as_u64().unwrap() > 0);
+    let swapped = run(asom().args(["swap-model", "--connect", &net.endpoint, "--model", other.to_str().unwrap()]));
+    let swapped: serde_json::Value = serde_json::from_slice(&swapped.stdout).unwrap();
+    assert_eq!((&swapped[0]["previous_model_id"], &swapped[0]["model"]["model_id"]), (&first_id.clone().into(), &other_id.clone().into()), "{swapped}");
+    wait_until(Duration::from_secs(30), "a sequence read by the new model", || {
+        finals_of_file(&out).iter().any(|p| p["model_id"] == other_id.as_str())
+    });
+
+    // A file truncated in place, and bytes of a newer format: refused, the model serves on.
+    let bytes = std::fs::read(&other).unwrap();
+    std::fs::write(&served, &bytes[..bytes.len() / 2]).unwrap();
+    recognizer.signal(libc::SIGHUP);
+    wait_until(Duration::from_secs(30), "the truncated file refused", || net.status()["counters"]["model_swaps_refused"] == 1);
+    let mut newer = bytes.clone();
+    newer[8..12].copy_from_slice(&(asom_model::model_file::FORMAT_VERSION + 1).to_le_bytes());
+    let session = zenoh::open(peer_of(&net.endpoint)).wait().unwrap();
+    let key = asom_proto::Keys::new("asom").unwrap().recognizer_swap("t");
+    let replies = session.get(&key).payload(newer).timeout(Duration::from_secs(10)).wait().unwrap();
+    let refusal = replies.recv().expect("the recognizer answers").into_result().expect_err("a newer format was taken");
+    let why = refusal.payload().try_to_string().unwrap().into_owned();
+    assert!(why.contains("recognizer t") && why.contains("newer"), "{why}");
+    assert_eq!(net.status()["model"]["model_id"], other_id.as_str());
+
+    std::fs::copy(&first.model, &served).unwrap();
+    recognizer.signal(libc::SIGHUP);
+    wait_until(Duration::from_secs(30), "the first model back", || net.status()["counters"]["models_swapped"] == 2);
+    assert!(replay.wait().unwrap().success());
+    let status = net.wait_accepted(total_frames());
+    let counters = &status["counters"];
+    assert_eq!(counters["frames_accepted"].as_u64().unwrap(), total_frames(), "{counters}");
+    assert_eq!(counters["frames_missing"], 0, "{counters}");
+    assert_eq!(counters["frames_rejected"], serde_json::json!({}), "{counters}");
+    assert_eq!(counters["model_swaps_refused"], 2, "{counters}");
+    assert_eq!(status["model"]["model_id"], first_id.as_str());
+    let tokens: Vec<String> = session
+        .liveliness()
+        .get(asom_proto::Keys::new("asom").unwrap().recognizer_models("t"))
+        .timeout(Duration::from_secs(5))
+        .wait()
+        .unwrap()
+        .iter()
+        .filter_map(|r| r.into_result().ok().map(|s| s.key_expr().to_string()))
+        .collect();
+    let first_hex = format!("{:016x}", first_id.parse::<u64>().unwrap());
+    assert_eq!(tokens, [format!("asom/alive/model/t/{first_hex}")], "one model token, the served model's");
+    session.close().wait().unwrap();
+    recognizer.signal(libc::SIGTERM);
+    assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
+    assert!(record.wait_exit(Duration::from_secs(10)).success());
+
+    // Stream i is test sequence i: all its predictions from one model, its final that model's.
+    let predictions = finals_of_file(&out);
+    let mut models = std::collections::BTreeMap::<u64, std::collections::BTreeSet<String>>::new();
+    for p in &predictions {
+        models.entry(p["stream_id"].as_u64().unwrap()).or_default().insert(p["model_id"].as_str().unwrap().to_string());
+    }
+    assert_eq!(models.len(), TEST_SEQUENCES);
+    assert!(models.values().all(|m| m.len() == 1), "a sequence read by two models: {models:?}");
+    let finals: Vec<&serde_json::Value> = predictions.iter().filter(|p| p["kind"] == "final_end").collect();
+    assert_eq!(finals.len(), TEST_SEQUENCES);
+    let mut by_model = std::collections::BTreeMap::<&str, usize>::new();
+    for p in finals {
+        let index = p["stream_id"].as_u64().unwrap() as usize;
+        let model = p["model_id"].as_str().unwrap();
+        let offline = if model == first_id { first.offline[index] } else { other_offline[index] };
+        assert_eq!(p["action"].as_u64().unwrap(), offline, "sequence {index} on model {model}: live and offline differ");
+        *by_model.entry(model).or_default() += 1;
+    }
+    assert_eq!(by_model.len(), 2, "both models read sequences: {by_model:?}");
 }

@@ -107,6 +107,26 @@ impl Keys {
         format!("{}/status/recognizer/*", self.prefix)
     }
 
+    /// The recognizer's swap-model queryable: a query with a model file's bytes as payload
+    /// (or none: reload the file it was started with) replaces the model it serves.
+    pub fn recognizer_swap(&self, id: &str) -> String {
+        format!("{}/control/recognizer/{id}/swap-model", self.prefix)
+    }
+
+    pub fn all_recognizer_swap(&self) -> String {
+        format!("{}/control/recognizer/*/swap-model", self.prefix)
+    }
+
+    /// A liveliness token naming the model a recognizer serves (16 hex digits), replaced
+    /// when the model is: the token key itself carries no payload.
+    pub fn recognizer_model(&self, id: &str, model_id: u64) -> String {
+        format!("{}/alive/model/{id}/{model_id:016x}", self.prefix)
+    }
+
+    pub fn recognizer_models(&self, id: &str) -> String {
+        format!("{}/alive/model/{id}/*", self.prefix)
+    }
+
     /// The last chunk of a key, parsed as a stream id (`asom/prediction/17` -> 17).
     pub fn stream_of(key: &str) -> Option<u64> {
         key.rsplit('/').next()?.parse().ok()

@@ -162,6 +162,13 @@ pub struct Counters {
     /// `--shed-partials-after-ms` (absent from older recognizers: 0).
     #[serde(default)]
     pub partials_shed: u64,
+    /// Models this recognizer took without stopping (`asom swap-model`, SIGHUP), and swaps it
+    /// refused because the new model did not load or could not serve (absent from older
+    /// recognizers: 0).
+    #[serde(default)]
+    pub models_swapped: u64,
+    #[serde(default)]
+    pub model_swaps_refused: u64,
 }
 
 impl Counters {
@@ -182,6 +189,8 @@ impl Counters {
         self.engine_ns += other.engine_ns;
         self.publish_ns += other.publish_ns;
         self.partials_shed += other.partials_shed;
+        self.models_swapped += other.models_swapped;
+        self.model_swaps_refused += other.model_swaps_refused;
     }
 }
 
@@ -199,6 +208,18 @@ pub struct StreamStatus {
     pub frames_missing: u64,
     pub last_action: Option<String>,
     pub idle_ms: u64,
+}
+
+/// The reply of a recognizer's swap-model queryable (JSON) when the new model serves: new
+/// sequences are read by it from now on, open ones finish on the model they began on. A
+/// refused swap is an error reply whose payload is the reason, as UTF-8 text.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelSwap {
+    pub recognizer_id: String,
+    #[serde(with = "crate::wide_id")]
+    pub previous_model_id: u64,
+    /// The model now served.
+    pub model: ModelInfo,
 }
 
 /// The reply of a recognizer's status queryable (JSON).

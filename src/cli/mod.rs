@@ -11,6 +11,7 @@ pub mod loadtest;
 pub mod router;
 pub mod progress;
 pub mod reproduce;
+pub mod swap;
 pub mod train;
 
 use std::path::Path;

@@ -153,6 +153,9 @@ enum Reading<'m> {
         /// a segment that begins on buffered frames began.
         recent: VecDeque<(u64, u64, u64)>,
         onset: Option<Onset>,
+        /// Added to the reader's segment ids: segments the stream had under an earlier model
+        /// (a hot swap) keep their numbers, and the next is one higher.
+        segment_base: u64,
     },
 }
 
@@ -191,6 +194,8 @@ pub struct Engine<'m> {
     counters: Counters,
     frame_buffer: Vec<Vec3>,
     raw_buffer: Vec<Vec3>,
+    /// Segment ids continuous streams handed over by an earlier model's engine had used.
+    segment_bases: HashMap<u64, u64>,
 }
 
 /// The layouts a model reads: its own, every built-in one that maps onto it without a stand-in,
@@ -257,6 +262,7 @@ impl<'m> Engine<'m> {
             counters: Counters::default(),
             frame_buffer: Vec::new(),
             raw_buffer: Vec::new(),
+            segment_bases: HashMap::new(),
         })
     }
 
@@ -396,10 +402,11 @@ impl<'m> Engine<'m> {
         } else {
             self.counters.streams_started += 1;
             let marked = frame.is_start() || frame.is_end() || !self.config.segment_unmarked;
+            let segment_base = self.segment_bases.remove(&frame.stream_id).unwrap_or(0);
             let reading = if marked {
                 Reading::Marked { reader: model.reader(), onset: Onset { id: 1, sequence: frame.sequence, time_ns: frame.capture_time_ns } }
             } else {
-                Reading::Continuous { reader: model.continuous_reader(), recent: VecDeque::new(), onset: None }
+                Reading::Continuous { reader: model.continuous_reader(), recent: VecDeque::new(), onset: None, segment_base }
             };
             self.streams.insert(
                 frame.stream_id,
@@ -469,7 +476,7 @@ impl<'m> Engine<'m> {
     fn read_continuous(&mut self, frame: &SkeletonFrame, answer: bool, out: &mut Vec<Output>) -> Result<(), Rejection> {
         let horizon = self.horizon as usize;
         let stream = self.streams.get_mut(&frame.stream_id).expect("caller checked");
-        let Reading::Continuous { reader, recent, onset } = &mut stream.reading else { unreachable!("caller checked") };
+        let Reading::Continuous { reader, recent, onset, segment_base } = &mut stream.reading else { unreachable!("caller checked") };
         let index = reader.accepted();
         let due = (index + 1) % self.config.predict_every as u64 == 0;
         if due && !answer {
@@ -493,7 +500,7 @@ impl<'m> Engine<'m> {
         if step.began {
             let segment = reader.segment().expect("a segment began");
             let (_, sequence, time_ns) = recent.iter().copied().find(|r| r.0 == segment.onset).unwrap_or((0, frame.sequence, frame.capture_time_ns));
-            *onset = Some(Onset { id: segment.id, sequence, time_ns });
+            *onset = Some(Onset { id: *segment_base + segment.id, sequence, time_ns });
         }
         let output = match (step.ended, answer) {
             (Some(ended), _) => {
@@ -542,6 +549,49 @@ impl<'m> Engine<'m> {
         self.counters.predictions_published += 1;
         self.counters.finals_published += 1;
         Some(output)
+    }
+
+    /// Whether this engine reads the stream now.
+    pub fn has_stream(&self, stream_id: u64) -> bool {
+        self.streams.contains_key(&stream_id)
+    }
+
+    /// Whether a frame of the stream would begin something new here: a START, or a continuous
+    /// stream between actions (no segment open). The point where a hot swap moves a stream
+    /// to the new model: what began on the old model ends on it.
+    pub fn begins_anew(&self, frame: &SkeletonFrame) -> bool {
+        frame.is_start()
+            || self.streams.get(&frame.stream_id).is_some_and(|s| match &s.reading {
+                Reading::Continuous { reader, .. } => reader.segment().is_none() && !frame.is_end(),
+                Reading::Marked { .. } => false,
+            })
+    }
+
+    /// Lets go of a stream another engine (a newer model's) reads from now on: a marked one
+    /// gets its final as a START would give it (`final_expired`); a continuous one, between
+    /// actions, has none. Returns the segment ids the stream used, for
+    /// [`Engine::continue_segments`].
+    pub fn hand_over(&mut self, stream_id: u64, out: &mut Vec<Output>) -> u64 {
+        let Some(stream) = self.streams.remove(&stream_id) else { return 0 };
+        let used = match &stream.reading {
+            Reading::Continuous { onset, segment_base, .. } => onset.map_or(*segment_base, |o| o.id),
+            Reading::Marked { .. } => 0,
+        };
+        if matches!(stream.reading, Reading::Marked { .. }) {
+            self.counters.streams_expired += 1;
+        }
+        if let Some(o) = self.finish(stream_id, stream, PredictionKind::FinalExpired) {
+            out.push(o);
+        }
+        used
+    }
+
+    /// The stream, when it opens here as continuous, numbers its segments after `used` (the
+    /// ids it had under the engine that handed it over).
+    pub fn continue_segments(&mut self, stream_id: u64, used: u64) {
+        if used > 0 {
+            self.segment_bases.insert(stream_id, used);
+        }
     }
 
     /// Streams of a source that announced it stopped: final recognitions, then forgotten.
@@ -695,28 +745,32 @@ fn wire_output(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use asom_data::synth::{self, SynthConfig};
     use asom_model::PipelineConfig;
     use asom_proto::LayoutId;
 
-    fn model() -> (Pipeline, asom_model::Dataset) {
+    pub(crate) fn model() -> (Pipeline, asom_model::Dataset) {
         small_model("", "")
     }
 
     /// A 10 x 10 A-SOM and SOM layer fitted briefly on two synthetic subjects, with extra
     /// `[preprocess]` and `[som]` lines.
     fn small_model(preprocess: &str, som: &str) -> (Pipeline, asom_model::Dataset) {
+        small_model_of_seed(preprocess, som, 1)
+    }
+
+    pub(crate) fn small_model_of_seed(preprocess: &str, som: &str, seed: u64) -> (Pipeline, asom_model::Dataset) {
         let config = PipelineConfig::from_toml(&format!(
             "[preprocess]\nattention = \"all\"\n{preprocess}[asom]\nrows = 10\ncols = 10\nepochs = 3\n[som]\nrows = 10\ncols = 10\nepochs = 20\n{som}"
         ))
         .unwrap();
         let data = synth::dataset(&SynthConfig { subjects: 2, repetitions: 1, ..Default::default() });
-        (config.fit(&data, 1, &mut |_| {}).unwrap(), data)
+        (config.fit(&data, seed, &mut |_| {}).unwrap(), data)
     }
 
-    fn frames_of(sequence: &asom_model::Sequence, stream: u64, source: u64) -> Vec<SkeletonFrame> {
+    pub(crate) fn frames_of(sequence: &asom_model::Sequence, stream: u64, source: u64) -> Vec<SkeletonFrame> {
         let n = sequence.frames.len();
         sequence
             .frames
@@ -982,7 +1036,7 @@ mod tests {
     }
 
     /// A continuous stream's frames, numbered by their index, without START / END.
-    fn unmarked(frames: &[asom_model::Frame], stream: u64, body: u32) -> Vec<SkeletonFrame> {
+    pub(crate) fn unmarked(frames: &[asom_model::Frame], stream: u64, body: u32) -> Vec<SkeletonFrame> {
         frames
             .iter()
             .enumerate()

@@ -4,11 +4,14 @@
 //! simulation) and runs without any transport; [`service`] wires it to iceoryx2 (frames from
 //! a capture process on this machine), Zenoh (frames from other machines; predictions,
 //! traces, a liveliness token and a status queryable out) and the process's signals;
-//! [`share`] decides which streams this recognizer serves when several share a namespace.
+//! [`share`] decides which streams this recognizer serves when several share a namespace;
+//! [`swap`] lets a new model take over without stopping.
 
 pub mod engine;
 pub mod service;
 pub mod share;
+pub mod swap;
 
 pub use engine::{Engine, EngineConfig, EngineError, Output, Rejection};
 pub use service::{run, worker_count, RecognizerArgs};
+pub use swap::SwappableEngine;

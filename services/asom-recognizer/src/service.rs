@@ -7,9 +7,11 @@
 //! the subscriber's callback. Each worker runs an [`Engine`] and publishes its outputs at once
 //! with Zenoh's `put` (congestion control: drop, so a slow consumer cannot hold the recognizer
 //! back); traces only while someone subscribes to them. A small tokio runtime serves the
-//! status queryable, receives Zenoh frames and waits for SIGINT / SIGTERM.
+//! status and swap-model queryables, receives Zenoh frames and waits for SIGINT / SIGTERM
+//! (stop) and SIGHUP (reload the model file). A new model goes to every worker in its queue,
+//! in order with the frames ([`crate::swap`]).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex, RwLock};
@@ -19,7 +21,7 @@ use anyhow::{anyhow, Context, Result};
 use asom_link::{iceoryx, IceoryxArgs, KeyArgs, Role, ZenohArgs};
 use asom_model::Pipeline;
 use asom_proto::{
-    encode, now_ns, IngestEventKind, Keys, PredictionKind, RecognizerStatus, SkeletonFrame, WireFormat,
+    encode, now_ns, IngestEventKind, Keys, ModelInfo, ModelSwap, PredictionKind, RecognizerStatus, SkeletonFrame, WireFormat,
 };
 use clap::Args;
 use tracing::{debug, info, warn};
@@ -28,6 +30,7 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::Wait;
 
 use crate::engine::{Engine, EngineConfig, Output};
+use crate::swap::SwappableEngine;
 
 /// Everything `asom recognizer` / `asom-recognizer` can be told.
 #[derive(Args, Clone, Debug)]
@@ -152,16 +155,12 @@ const UNNOTIFIED_POLL: Duration = Duration::from_millis(5);
 const STOP_CHECK: Duration = Duration::from_millis(20);
 
 pub fn run(args: RecognizerArgs) -> Result<()> {
-    let (mut model, model_id) =
-        Pipeline::load_with_id(&args.model).with_context(|| format!("loading the model {}", args.model.display()))?;
-    if let Some(path) = &args.segment_config {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        model = model.with_segment_overrides(&text).with_context(|| format!("in {}", path.display()))?;
-    }
+    let (model, model_id) = load_model(&ModelSource::File(args.model.clone()), args.segment_config.as_deref())?;
     let keys = args.keys.keys()?;
     let id = args.id.clone().unwrap_or_else(|| format!("r{}", std::process::id()));
     Keys::check_id(&id)?;
-    let engines = engines(&args, &model, model_id)?;
+    let model = Arc::new(model);
+    let (engines, engine_config) = engines(&args, &model, model_id)?;
     let info = engines[0].model_info().clone();
     let iceoryx_config = if args.no_iceoryx { None } else { Some(args.iceoryx.config()?) };
     anyhow::ensure!(iceoryx_config.is_some() || args.zenoh_frames, "with --no-iceoryx, pass --zenoh-frames: there would be no input");
@@ -181,6 +180,9 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
         info!("signal received, shutting down");
         stop_on_signal.store(true, Ordering::SeqCst);
     });
+    let swapper = Arc::new(Swapper::new(&args, engine_config, handoff.clone(), board.clone(), &session, &keys, &id, info.clone())?);
+    declare_swap(&runtime, &session, &keys, &id, swapper.clone())?;
+    reload_on_hangup(&runtime, swapper)?;
     let token = session
         .liveliness()
         .declare_token(keys.recognizer_alive(&id))
@@ -224,19 +226,167 @@ pub fn worker_count(requested: usize) -> usize {
     .clamp(1, 64)
 }
 
-/// One engine per worker thread (`--workers`, 0: one per core), the stream limit shared.
-fn engines<'m>(args: &RecognizerArgs, model: &'m Pipeline, model_id: u64) -> Result<Vec<Engine<'m>>> {
+/// Where a model comes from: a file (at start, on SIGHUP, on an empty swap query), or the
+/// bytes of one sent with a swap query.
+enum ModelSource {
+    File(PathBuf),
+    Bytes(Vec<u8>),
+}
+
+/// Loads a model, with the `--segment-config` changes applied, and its wire id.
+fn load_model(source: &ModelSource, segment_config: Option<&Path>) -> Result<(Pipeline, u64)> {
+    let (model, model_id) = match source {
+        ModelSource::File(path) => Pipeline::load_with_id(path).with_context(|| format!("loading the model {}", path.display()))?,
+        ModelSource::Bytes(bytes) => (
+            Pipeline::from_bytes(bytes).context("reading the model file sent with the query")?,
+            asom_model::model_file::model_id(bytes),
+        ),
+    };
+    let Some(path) = segment_config else { return Ok((model, model_id)) };
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    Ok((model.with_segment_overrides(&text).with_context(|| format!("in {}", path.display()))?, model_id))
+}
+
+/// One engine per worker thread (`--workers`, 0: one per core), the stream limit shared;
+/// and the settings each was made with (a swapped-in model gets the same).
+fn engines(args: &RecognizerArgs, model: &Arc<Pipeline>, model_id: u64) -> Result<(Vec<SwappableEngine>, EngineConfig)> {
     let workers = worker_count(args.workers);
     let mut config = args.engine_config()?;
     config.max_streams = config.max_streams.div_ceil(workers);
+    let engine = Engine::new(model, model_id, config.clone()).context("the model cannot be served")?;
+    info!(layouts = engine.readable_layouts().join(", "), "frames of these layouts are read");
     let engines = (0..workers)
-        .map(|_| Engine::new(model, model_id, config.clone()))
+        .map(|_| SwappableEngine::new(model.clone(), model_id, config.clone()))
         .collect::<Result<Vec<_>, _>>()
         .context("the model cannot be served")?;
-    if let Some(engine) = engines.first() {
-        info!(layouts = engine.readable_layouts().join(", "), "frames of these layouts are read");
+    Ok((engines, config))
+}
+
+/// Takes new models while the recognizer serves: loads and checks one, hands it to every
+/// worker, and says so on the status and with a new model token. One swap at a time; a
+/// model that does not load or cannot serve changes nothing.
+struct Swapper {
+    model_path: PathBuf,
+    segment_config: Option<PathBuf>,
+    config: EngineConfig,
+    handoff: Handoff,
+    board: Arc<StatusBoard>,
+    session: zenoh::Session,
+    keys: Keys,
+    id: String,
+    /// The model served now and its liveliness token.
+    serving: Mutex<(ModelInfo, zenoh::liveliness::LivelinessToken)>,
+}
+
+impl Swapper {
+    #[allow(clippy::too_many_arguments)]
+    fn new(args: &RecognizerArgs, config: EngineConfig, handoff: Handoff, board: Arc<StatusBoard>, session: &zenoh::Session, keys: &Keys, id: &str, info: ModelInfo) -> Result<Self> {
+        let token = declare_model_token(session, keys, id, info.model_id)?;
+        Ok(Swapper {
+            model_path: args.model.clone(),
+            segment_config: args.segment_config.clone(),
+            config,
+            handoff,
+            board,
+            session: session.clone(),
+            keys: keys.clone(),
+            id: id.to_string(),
+            serving: Mutex::new((info, token)),
+        })
     }
-    Ok(engines)
+
+    /// The model file the recognizer was started with, read again.
+    fn own_file(&self) -> ModelSource {
+        ModelSource::File(self.model_path.clone())
+    }
+
+    /// Swaps in the model from `source` (`via` names the request in the log), or says why not.
+    fn swap(&self, source: ModelSource, via: &str) -> Result<ModelSwap> {
+        let result = self.try_swap(source);
+        match &result {
+            Ok(swap) => {
+                self.board.models_swapped.fetch_add(1, Ordering::Relaxed);
+                info!(via, previous = format!("{:#x}", swap.previous_model_id), model_id = format!("{:#x}", swap.model.model_id), "model swapped: new sequences use it");
+            }
+            Err(e) => {
+                self.board.model_swaps_refused.fetch_add(1, Ordering::Relaxed);
+                warn!(via, "model swap refused, the old model serves on: {e:#}");
+            }
+        }
+        result
+    }
+
+    fn try_swap(&self, source: ModelSource) -> Result<ModelSwap> {
+        let mut serving = self.serving.lock().unwrap_or_else(|p| p.into_inner());
+        let (model, model_id) = load_model(&source, self.segment_config.as_deref())?;
+        let info = crate::swap::check_successor(&model, model_id, &self.config, &serving.0.layout)?;
+        let model = Arc::new(model);
+        for worker in 0..self.handoff.workers.len() {
+            anyhow::ensure!(self.handoff.hand(worker, Input::Swap(model.clone(), model_id)), "the recognizer is shutting down");
+        }
+        self.board.set_model(info.clone());
+        let token = declare_model_token(&self.session, &self.keys, &self.id, model_id)?;
+        let previous = std::mem::replace(&mut *serving, (info.clone(), token));
+        Ok(ModelSwap { recognizer_id: self.id.clone(), previous_model_id: previous.0.model_id, model: info })
+    }
+}
+
+fn declare_model_token(session: &zenoh::Session, keys: &Keys, id: &str, model_id: u64) -> Result<zenoh::liveliness::LivelinessToken> {
+    session
+        .liveliness()
+        .declare_token(keys.recognizer_model(id, model_id))
+        .wait()
+        .map_err(|e| anyhow!("declaring the model token: {e}"))
+}
+
+/// The swap-model queryable: a query's payload is a model file (none: reload `--model`);
+/// the reply is a [`ModelSwap`] (JSON), or an error reply saying why the old model serves on.
+fn declare_swap(runtime: &tokio::runtime::Runtime, session: &zenoh::Session, keys: &Keys, id: &str, swapper: Arc<Swapper>) -> Result<()> {
+    let (key, id) = (keys.recognizer_swap(id), id.to_string());
+    let queryable = session.declare_queryable(&key).wait().map_err(|e| anyhow!("declaring the swap-model queryable: {e}"))?;
+    runtime.spawn(async move {
+        while let Ok(query) = queryable.recv_async().await {
+            let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+            let swapper = swapper.clone();
+            let swapped = tokio::task::spawn_blocking(move || {
+                let source = if bytes.is_empty() { swapper.own_file() } else { ModelSource::Bytes(bytes) };
+                swapper.swap(source, "query")
+            })
+            .await;
+            let replied = match swapped {
+                Ok(Ok(swap)) => query.reply(key.clone(), encode(&swap, WireFormat::Json)).encoding(Encoding::APPLICATION_JSON).await,
+                Ok(Err(e)) => query.reply_err(format!("recognizer {id}: {e:#}")).await,
+                Err(e) => query.reply_err(format!("recognizer {id}: the swap failed: {e}")).await,
+            };
+            if let Err(e) = replied {
+                debug!("swap-model reply failed: {e}");
+            }
+        }
+    });
+    Ok(())
+}
+
+/// SIGHUP: the `--model` file was replaced in place; read it again and swap it in.
+fn reload_on_hangup(runtime: &tokio::runtime::Runtime, swapper: Arc<Swapper>) -> Result<()> {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        // Registered here, before "ready": from now on SIGHUP no longer ends the process.
+        let mut hangups = {
+            let _context = runtime.enter();
+            signal(SignalKind::hangup()).context("listening for SIGHUP")?
+        };
+        runtime.spawn(async move {
+            while hangups.recv().await.is_some() {
+                let swapper = swapper.clone();
+                // The outcome is logged and counted by the swap itself.
+                let _ = tokio::task::spawn_blocking(move || swapper.swap(swapper.own_file(), "SIGHUP")).await;
+            }
+        });
+    }
+    #[cfg(not(unix))]
+    let _ = (runtime, swapper);
+    Ok(())
 }
 
 /// The status queryable, answered from the board on the runtime.
@@ -349,7 +499,7 @@ struct Inputs<'a> {
 
 /// The engine threads and the receive thread, until a signal stops them.
 fn serve(
-    engines: Vec<Engine<'_>>,
+    engines: Vec<SwappableEngine>,
     worker_inputs: Vec<Receiver<Input>>,
     inputs: Inputs<'_>,
     publisher: &Publisher<'_>,
@@ -396,6 +546,8 @@ enum Input {
     Frame(SkeletonFrame, u64),
     SourceStopped(u64),
     BadPayload,
+    /// A new model (and its id) for new sequences.
+    Swap(Arc<Pipeline>, u64),
     /// No more input: close every stream and stop.
     Shutdown,
 }
@@ -403,12 +555,16 @@ enum Input {
 /// The live status, assembled from every worker's last report when a query comes in.
 pub(crate) struct StatusBoard {
     template: RecognizerStatus,
+    /// The model served now (a swap replaces it).
+    model: RwLock<ModelInfo>,
     started: Instant,
     shards: Vec<Mutex<(asom_proto::Counters, Vec<asom_proto::StreamStatus>)>>,
     /// Frames from Zenoh dropped because the queue to the workers was full.
     zenoh_overflow: std::sync::atomic::AtomicU64,
     /// Traces put on Zenoh (the publishers count them; the engines do not know who listens).
     traces_published: std::sync::atomic::AtomicU64,
+    models_swapped: std::sync::atomic::AtomicU64,
+    model_swaps_refused: std::sync::atomic::AtomicU64,
 }
 
 impl StatusBoard {
@@ -418,20 +574,28 @@ impl StatusBoard {
                 recognizer_id: id.to_string(),
                 version: env!("CARGO_PKG_VERSION").into(),
                 uptime_ms: 0,
-                model,
+                model: model.clone(),
                 counters: Default::default(),
                 streams: Vec::new(),
             },
+            model: RwLock::new(model),
             started: Instant::now(),
             shards: (0..workers).map(|_| Mutex::new(Default::default())).collect(),
             zenoh_overflow: Default::default(),
             traces_published: Default::default(),
+            models_swapped: Default::default(),
+            model_swaps_refused: Default::default(),
         }
+    }
+
+    fn set_model(&self, model: ModelInfo) {
+        *self.model.write().unwrap_or_else(|p| p.into_inner()) = model;
     }
 
     fn snapshot(&self) -> RecognizerStatus {
         let mut status = self.template.clone();
         status.uptime_ms = self.started.elapsed().as_millis() as u64;
+        status.model = self.model.read().unwrap_or_else(|p| p.into_inner()).clone();
         for shard in &self.shards {
             let shard = shard.lock().unwrap_or_else(|p| p.into_inner());
             status.counters.add(&shard.0);
@@ -439,6 +603,8 @@ impl StatusBoard {
         }
         status.counters.payloads_rejected += self.zenoh_overflow.load(Ordering::Relaxed);
         status.counters.traces_published += self.traces_published.load(Ordering::Relaxed);
+        status.counters.models_swapped += self.models_swapped.load(Ordering::Relaxed);
+        status.counters.model_swaps_refused += self.model_swaps_refused.load(Ordering::Relaxed);
         status.streams.sort_by_key(|s| s.stream_id);
         status
     }
@@ -514,10 +680,12 @@ impl<'a> Publisher<'a> {
     }
 }
 
-/// Logs a rejection at warn the 1st, 2nd, 4th, 8th ... time its reason occurs, so a flood of
-/// bad frames is visible without drowning the log.
-fn log_rejection(engine: &Engine<'_>, stream: u64, why: &crate::engine::Rejection) {
-    let count = engine.counters().frames_rejected.get(why.code()).copied().unwrap_or(0);
+/// Logs a rejection at warn the 1st, 2nd, 4th, 8th ... time its reason occurs (in this
+/// worker), so a flood of bad frames is visible without drowning the log.
+fn log_rejection(seen: &mut std::collections::HashMap<&'static str, u64>, stream: u64, why: &crate::engine::Rejection) {
+    let count = seen.entry(why.code()).or_default();
+    *count += 1;
+    let count = *count;
     if count.is_power_of_two() {
         warn!(stream, reason = why.code(), count, "frame rejected: {why}");
     } else {
@@ -527,13 +695,14 @@ fn log_rejection(engine: &Engine<'_>, stream: u64, why: &crate::engine::Rejectio
 
 /// One worker: an engine for the streams `stream_id % workers == index`; a frame received
 /// more than `late_after_ns` ago gets no partial prediction.
-fn worker_loop(mut engine: Engine<'_>, index: usize, inputs: Receiver<Input>, publisher: &Publisher<'_>, board: &StatusBoard, late_after_ns: Option<u64>) {
+fn worker_loop(mut engine: SwappableEngine, index: usize, inputs: Receiver<Input>, publisher: &Publisher<'_>, board: &StatusBoard, late_after_ns: Option<u64>) {
     let mut outputs = Vec::new();
     let mut last_housekeeping = Instant::now();
+    let mut rejections = std::collections::HashMap::new();
     // Time inside the engine and inside Zenoh's puts, for the status (where a frame's time goes).
     let mut busy = Busy::default();
-    let report = |engine: &Engine<'_>, busy: &Busy, now: Instant| {
-        let mut counters = engine.counters().clone();
+    let report = |engine: &SwappableEngine, busy: &Busy, now: Instant| {
+        let mut counters = engine.counters();
         counters.engine_ns = busy.engine_ns;
         counters.publish_ns = busy.publish_ns;
         let mut shard = board.shards[index].lock().unwrap_or_else(|p| p.into_inner());
@@ -544,9 +713,8 @@ fn worker_loop(mut engine: Engine<'_>, index: usize, inputs: Receiver<Input>, pu
             Ok(Input::Frame(frame, received)) => {
                 let started = Instant::now();
                 let late = late_after_ns.is_some_and(|limit| now_ns().saturating_sub(received) > limit);
-                let read = if late { engine.on_late_frame(&frame, received, started, &mut outputs) } else { engine.on_frame(&frame, received, started, &mut outputs) };
-                if let Err(why) = read {
-                    log_rejection(&engine, frame.stream_id, &why);
+                if let Err(why) = engine.read(&frame, received, started, late, &mut outputs) {
+                    log_rejection(&mut rejections, frame.stream_id, &why);
                 }
                 busy.publish(started, publisher, &mut outputs);
             }
@@ -555,6 +723,12 @@ fn worker_loop(mut engine: Engine<'_>, index: usize, inputs: Receiver<Input>, pu
                 publisher.publish(&mut outputs);
             }
             Ok(Input::BadPayload) => engine.count_bad_payload(),
+            Ok(Input::Swap(model, model_id)) => {
+                // Checked by the swapper with the same settings: not expected to fail.
+                if let Err(e) = engine.swap(model, model_id) {
+                    warn!(worker = index, "the new model cannot be served here, the old one serves on: {e}");
+                }
+            }
             Ok(Input::Shutdown) => break,
             Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
             // The receiver has stopped: shut down.
