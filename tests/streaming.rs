@@ -1269,3 +1269,123 @@ fn a_model_swapped_while_streams_run_loses_no_frame_and_each_sequence_keeps_its_
     }
     assert_eq!(by_model.len(), 2, "both models read sequences: {by_model:?}");
 }
+
+impl Net {
+    /// `asom record --frames FILE` with these extra flags; returned once it has subscribed.
+    fn record_frames(&self, file: &str, extra: &[&str]) -> (Proc, PathBuf) {
+        let out = self.dir.join(file);
+        let child = asom()
+            .args(["record", "--frames", out.to_str().unwrap(), "--iceoryx-prefix", &self.prefix, "--duration", "120"])
+            .args(extra)
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(self.dir.join(format!("{file}.log"))).unwrap())
+            .spawn()
+            .unwrap();
+        let log = self.dir.join(format!("{file}.log"));
+        wait_until(Duration::from_secs(30), "the recorder to subscribe", || std::fs::read_to_string(&log).unwrap_or_default().contains("recording the frames"));
+        (Proc(child), out)
+    }
+}
+
+/// The frames of live streams recorded to the generic JSON Lines format read back as exactly
+/// the sequences sent, under the label and subject given; a recorder killed mid-stream
+/// leaves a file whose every complete line reads back (a torn last line skipped).
+#[test]
+fn recorded_frames_read_back_as_the_sequences_sent_even_after_a_kill() {
+    let net = net("record-frames");
+    let (mut recorder, file) = net.record_frames("new.jsonl", &["--label", "new action", "--subject", "9", "--sequence-prefix", "t-"]);
+    run(net.ingest(&["--source", "replay", "--concurrency", "8", "--fast"]).args(DATA));
+    let lines = || std::fs::read_to_string(&file).unwrap().lines().count() as u64;
+    wait_until(Duration::from_secs(30), "every frame recorded", || lines() >= total_frames());
+    recorder.signal(libc::SIGTERM);
+    assert!(recorder.wait_exit(Duration::from_secs(10)).success());
+    assert_eq!(lines(), total_frames());
+    let (recorded, report) = asom_data::generic::load(&file).unwrap();
+    assert_eq!(report.torn_last_lines_skipped, 0);
+    assert_eq!(recorded.class_names, ["new action"]);
+    let sent = test_split();
+    assert_eq!(recorded.sequences.len(), sent.sequences.len());
+    for s in &recorded.sequences {
+        let index: usize = s.sequence.id.trim_start_matches("t-s").trim_end_matches("-1").parse().unwrap();
+        assert_eq!(s.subject, 9);
+        assert_eq!(s.sequence.frames, sent.sequences[index].sequence.frames, "{}: not the frames sent", s.sequence.id);
+    }
+
+    // Killed while frames flow: what it wrote reads back, each sequence a prefix of the sent one.
+    let (mut recorder, file) = net.record_frames("killed.jsonl", &["--label", "new action", "--sequence-prefix", "t-"]);
+    let mut replay = net.ingest(&["--source", "replay", "--concurrency", "8"]).args(DATA).stderr(Stdio::null()).spawn().unwrap();
+    wait_until(Duration::from_secs(30), "some frames recorded", || std::fs::read_to_string(&file).unwrap().lines().count() > 100);
+    recorder.signal(libc::SIGKILL);
+    recorder.wait_exit(Duration::from_secs(10));
+    assert!(replay.wait().unwrap().success());
+    let (recorded, _) = asom_data::generic::load(&file).expect("a killed recording reads back");
+    assert!(!recorded.sequences.is_empty());
+    for s in &recorded.sequences {
+        let index: usize = s.sequence.id.trim_start_matches("t-s").trim_end_matches("-1").parse().unwrap();
+        let sent = &sent.sequences[index].sequence.frames;
+        assert_eq!(s.sequence.frames[..], sent[..s.sequence.frames.len()], "{}", s.sequence.id);
+    }
+}
+
+/// Teaching the robot a new action, as docs/deploy.md walks through it: a model that knows
+/// seven actions serves; performers of an eighth are recorded live with `asom record
+/// --frames` (one run a person), `asom train` learns from those recordings together with the
+/// old data, `asom eval` scores the new model on the person held out, and `asom swap-model`
+/// puts it into service: the held-out person's new action, streamed, is answered by the new
+/// model exactly as `asom eval` answers it, and recognised as the new action.
+#[test]
+fn a_new_action_recorded_live_is_trained_evaluated_and_swapped_into_service() {
+    let net = net("teach");
+    let small = trained().dir.join("small.toml");
+    let small = small.to_str().unwrap();
+    let file = |name: &str| net.dir.join(name).display().to_string();
+    let known = "high wave,two hand wave,clap,punch,forward kick,side kick,bend";
+    let convert = |classes: &str, split: &[&str], out: &str| {
+        run(asom().args(["convert", "--dataset", "synthetic", "--subjects", "4", "--part", "test", "--classes", classes, "--out", &file(out)]).args(split));
+    };
+    convert(known, &["--split", "all"], "known.jsonl");
+    run(asom().args(["train", "--config", small, "--dataset", &file("known.jsonl"), "--test-subjects", "4", "--out", &file("old.asom")]));
+    let mut recognizer = net.recognizer_of(&file("old.asom"), &[]);
+    let mut taught = std::fs::read_to_string(file("known.jsonl")).unwrap();
+    for subject in 1..=4 {
+        let performer = format!("jog-{subject}.jsonl");
+        convert("jog", &["--test-subjects", &subject.to_string()], &performer);
+        let frames = std::fs::read_to_string(file(&performer)).unwrap().lines().count();
+        let recording = format!("rec-{subject}.jsonl");
+        let (mut recorder, out) = net.record_frames(&recording, &["--label", "new action", "--subject", &subject.to_string()]);
+        run(&mut net.ingest(&["--source", "replay", "--dataset", &file(&performer), "--split", "all", "--fast"]));
+        wait_until(Duration::from_secs(30), "the performer recorded", || std::fs::read_to_string(&out).unwrap().lines().count() >= frames);
+        recorder.signal(libc::SIGTERM);
+        assert!(recorder.wait_exit(Duration::from_secs(10)).success());
+        taught.push_str(&std::fs::read_to_string(&out).unwrap());
+    }
+    std::fs::write(file("taught.jsonl"), taught).unwrap();
+    let data = ["--dataset", &file("taught.jsonl"), "--test-subjects", "4"];
+    run(asom().args(["train", "--config", small, "--out", &file("new.asom")]).args(data));
+    run(asom().args(["eval", "--model", &file("new.asom"), "--decisions", &file("decisions.jsonl")]).args(data));
+    let info: serde_json::Value = serde_json::from_slice(&run(asom().args(["info", &file("new.asom"), "--json"])).stdout).unwrap();
+    let new_action = info["classes"].as_array().unwrap().iter().position(|c| c == "new action").expect("the new model knows the new action") as u64;
+    // asom eval's answer for each of the held-out person's recorded new-action sequences.
+    let offline: Vec<u64> = std::fs::read_to_string(file("decisions.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|d| d["label"] == new_action)
+        .map(|d| d["predicted"]["0"].as_u64().unwrap())
+        .collect();
+    assert_eq!(offline.len(), 3, "subject 4 performed the new action three times");
+    assert!(offline.iter().filter(|&&p| p == new_action).count() >= 2, "asom eval does not recognise the new action: {offline:?}");
+
+    run(asom().args(["swap-model", "--connect", &net.endpoint, "--model", &file("new.asom")]));
+    let (mut record, out) = net.record("finals.jsonl");
+    run(&mut net.ingest(&["--source", "replay", "--dataset", &file("rec-4.jsonl"), "--split", "all"]));
+    wait_until(Duration::from_secs(30), "three finals", || finals_of_file(&out).len() >= 3);
+    recognizer.signal(libc::SIGTERM);
+    assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
+    assert!(record.wait_exit(Duration::from_secs(10)).success());
+    let new_id = asom_model::model_file::model_id(&std::fs::read(file("new.asom")).unwrap()).to_string();
+    let mut live: Vec<(u64, u64)> = finals(&out).iter().map(|p| (p["stream_id"].as_u64().unwrap(), p["action"].as_u64().unwrap())).collect();
+    live.sort_unstable();
+    assert!(finals(&out).iter().all(|p| p["model_id"] == new_id.as_str()), "answered by the new model");
+    assert_eq!(live.into_iter().map(|(_, a)| a).collect::<Vec<_>>(), offline, "live and offline differ");
+}

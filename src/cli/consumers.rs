@@ -50,8 +50,10 @@ pub struct WatchArgs {
 #[derive(Args, Clone, Debug)]
 pub struct RecordArgs {
     /// JSON Lines file to write (default: stdout).
-    #[arg(long, short)]
+    #[arg(long, short, conflicts_with = "frames")]
     pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub frames: super::record_frames::FrameRecordArgs,
     /// Only final recognitions, not the per-frame predictions.
     #[arg(long)]
     pub finals_only: bool,
@@ -108,8 +110,11 @@ async fn until(deadline: Option<Instant>) {
 }
 
 pub fn record(args: &RecordArgs) -> Result<()> {
-    let keys = args.keys.keys()?;
     let deadline = deadline(&args.stop)?;
+    if let Some(path) = &args.frames.frames {
+        return super::record_frames::record(&args.frames, path, &args.keys, &args.zenoh, deadline);
+    }
+    let keys = args.keys.keys()?;
     let mut out: Box<dyn Write + Send> = match &args.out {
         Some(path) => Box::new(std::io::BufWriter::new(
             std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,

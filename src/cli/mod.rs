@@ -10,6 +10,7 @@ pub mod live;
 pub mod loadtest;
 pub mod router;
 pub mod progress;
+pub mod record_frames;
 pub mod reproduce;
 pub mod swap;
 pub mod train;

@@ -32,6 +32,27 @@ struct JsonFrame {
     joints: Vec<[f32; 3]>,
 }
 
+/// A file's rows, by line number, and the line number of a torn last line that was skipped.
+struct Rows {
+    rows: Vec<(usize, Row)>,
+    torn_last_line: Option<usize>,
+}
+
+impl Rows {
+    fn whole(rows: Vec<(usize, Row)>) -> Self {
+        Rows { rows, torn_last_line: None }
+    }
+
+    /// The rows, with a skipped torn line reported.
+    fn reported(self, report: &mut LoadReport, source: &str) -> Vec<(usize, Row)> {
+        if let Some(line) = self.torn_last_line {
+            report.torn_last_lines_skipped += 1;
+            report.issue(format!("{source}:{line}"), "the last line is incomplete (an interrupted recording?): skipped");
+        }
+        self.rows
+    }
+}
+
 struct Row {
     sequence: String,
     label: String,
@@ -47,17 +68,25 @@ pub fn parse_jsonl(text: &str, source: &str) -> Result<(Dataset, LoadReport), Lo
 
 /// Parses CSV text with a header row; `source` names the file in errors.
 pub fn parse_csv(text: &str, source: &str) -> Result<(Dataset, LoadReport), LoadError> {
-    assemble(csv_rows(text, source)?, source)
+    assemble(Rows::whole(csv_rows(text, source)?), source)
 }
 
-fn jsonl_rows(text: &str, source: &str) -> Result<Vec<(usize, Row)>, LoadError> {
+/// The rows of JSON Lines text. A last line without its newline that ends before its object
+/// does is torn (the writer was interrupted): skipped and reported, not an error; anywhere
+/// else, or wrong in another way, it is one.
+fn jsonl_rows(text: &str, source: &str) -> Result<Rows, LoadError> {
     let mut rows = Vec::new();
+    let lines = text.lines().count();
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
             continue;
         }
         let location = || format!("{source}:{}", i + 1);
-        let f: JsonFrame = serde_json::from_str(line).map_err(|e| LoadError::Malformed { location: location(), reason: json_reason(line, &e) })?;
+        let f: JsonFrame = match serde_json::from_str(line) {
+            Ok(f) => f,
+            Err(e) if e.is_eof() && i + 1 == lines && !text.ends_with('\n') => return Ok(Rows { rows, torn_last_line: Some(i + 1) }),
+            Err(e) => return Err(LoadError::Malformed { location: location(), reason: json_reason(line, &e) }),
+        };
         rows.push((i + 1, Row {
             sequence: f.sequence,
             label: f.label,
@@ -66,7 +95,7 @@ fn jsonl_rows(text: &str, source: &str) -> Result<Vec<(usize, Row)>, LoadError> 
             joints: f.joints.iter().map(|&[x, y, z]| Vec3::new(x, y, z)).collect(),
         }));
     }
-    Ok(rows)
+    Ok(Rows::whole(rows))
 }
 
 /// What is wrong with a JSON line, in the reader's terms: JSON has no NaN or infinity, which
@@ -151,11 +180,12 @@ fn common_layout(rows: &[(usize, Row)], source: &str) -> Result<JointLayout, Loa
     Ok(layout)
 }
 
-fn assemble(rows: Vec<(usize, Row)>, source: &str) -> Result<(Dataset, LoadReport), LoadError> {
+fn assemble(rows: Rows, source: &str) -> Result<(Dataset, LoadReport), LoadError> {
     let malformed = |line: usize, reason: String| LoadError::Malformed { location: format!("{source}:{line}"), reason };
+    let mut report = LoadReport { files_read: 1, ..Default::default() };
+    let rows = rows.reported(&mut report, source);
     let layout = common_layout(&rows, source)?;
     let class_names: Vec<String> = rows.iter().map(|(_, r)| r.label.clone()).collect::<BTreeSet<_>>().into_iter().collect();
-    let mut report = LoadReport { files_read: 1, ..Default::default() };
     let mut order: Vec<String> = Vec::new();
     let mut by_id: BTreeMap<String, LabelledSequence> = BTreeMap::new();
     for (line, row) in rows {
@@ -198,11 +228,11 @@ pub fn is_recordings_file(name: &str) -> bool {
 }
 
 /// The rows of a `.csv` or `.jsonl` file, and the name errors give it.
-fn read_rows(path: &Path) -> Result<(Vec<(usize, Row)>, String), LoadError> {
+fn read_rows(path: &Path) -> Result<(Rows, String), LoadError> {
     let text = std::fs::read_to_string(path).map_err(|e| LoadError::io(path, e))?;
     let source = path.display().to_string();
     let rows = match path.extension().and_then(|e| e.to_str()) {
-        Some("csv") => csv_rows(&text, &source)?,
+        Some("csv") => Rows::whole(csv_rows(&text, &source)?),
         Some("jsonl") | Some("ndjson") => jsonl_rows(&text, &source)?,
         _ => return Err(LoadError::Malformed { location: source, reason: "expected a .csv or .jsonl file".into() }),
     };
@@ -228,12 +258,13 @@ pub fn parse_continuous_jsonl(text: &str, source: &str) -> Result<(ContinuousDat
     assemble_continuous(jsonl_rows(text, source)?, source)
 }
 
-fn assemble_continuous(rows: Vec<(usize, Row)>, source: &str) -> Result<(ContinuousDataset, LoadReport), LoadError> {
+fn assemble_continuous(rows: Rows, source: &str) -> Result<(ContinuousDataset, LoadReport), LoadError> {
     let malformed = |line: usize, reason: String| LoadError::Malformed { location: format!("{source}:{line}"), reason };
+    let mut report = LoadReport { files_read: 1, ..Default::default() };
+    let rows = rows.reported(&mut report, source);
     let layout = common_layout(&rows, source)?;
     let class_names: Vec<String> =
         rows.iter().filter(|(_, r)| !r.label.is_empty()).map(|(_, r)| r.label.clone()).collect::<BTreeSet<_>>().into_iter().collect();
-    let mut report = LoadReport { files_read: 1, ..Default::default() };
     let mut order: Vec<String> = Vec::new();
     let mut by_id: BTreeMap<String, ContinuousStream> = BTreeMap::new();
     for (line, row) in rows {
@@ -281,8 +312,8 @@ pub fn write_continuous_jsonl(data: &ContinuousDataset, out: &mut dyn std::io::W
     Ok(())
 }
 
-/// One JSON Lines row of this format.
-fn write_row(out: &mut dyn std::io::Write, sequence: &str, label: &str, subject: u32, layout: &str, frame: &[Vec3]) -> std::io::Result<()> {
+/// One JSON Lines row of this format, written whole with its newline.
+pub fn write_row(out: &mut dyn std::io::Write, sequence: &str, label: &str, subject: u32, layout: &str, frame: &[Vec3]) -> std::io::Result<()> {
     let line = serde_json::json!({
         "sequence": sequence,
         "label": label,
@@ -290,7 +321,9 @@ fn write_row(out: &mut dyn std::io::Write, sequence: &str, label: &str, subject:
         "layout": layout,
         "joints": frame.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
     });
-    writeln!(out, "{line}")
+    let mut text = line.to_string();
+    text.push('\n');
+    out.write_all(text.as_bytes())
 }
 
 #[cfg(test)]
@@ -328,6 +361,21 @@ mod tests {
         for (a, b) in back.sequences.iter().zip(&data.sequences) {
             assert_eq!((&a.sequence, back.class_names[a.label].as_str(), a.subject), (&b.sequence, data.class_names[b.label].as_str(), b.subject));
         }
+    }
+
+    #[test]
+    fn a_torn_last_line_is_skipped_and_reported_and_a_torn_line_elsewhere_is_an_error() {
+        let whole = format!("{{\"sequence\": \"a\", \"label\": \"wave\", \"layout\": \"florence\", \"joints\": [{}]}}\n", florence_joints(0.0));
+        let torn = &whole[..whole.len() / 2];
+        let (data, report) = parse_jsonl(&format!("{whole}{whole}{torn}"), "rec.jsonl").unwrap();
+        assert_eq!((data.sequences[0].sequence.frames.len(), report.torn_last_lines_skipped), (2, 1));
+        assert_eq!(report.issues[0].location, "rec.jsonl:3");
+        let (streams, report) = parse_continuous_jsonl(&format!("{whole}{torn}"), "rec.jsonl").unwrap();
+        assert_eq!((streams.streams[0].frames.len(), report.torn_last_lines_skipped), (1, 1));
+        let e = parse_jsonl(&format!("{whole}{torn}\n{whole}"), "rec.jsonl").unwrap_err().to_string();
+        assert!(e.contains("rec.jsonl:2"), "{e}");
+        let e = parse_jsonl(&format!("{whole}{torn}\n"), "rec.jsonl").unwrap_err().to_string();
+        assert!(e.contains("rec.jsonl:2"), "a last line with its newline is whole, and wrong: {e}");
     }
 
     #[test]

@@ -27,6 +27,8 @@ pub struct LoadReport {
     pub malformed_files_excluded: usize,
     /// Sequences outside the requested subset.
     pub sequences_not_in_subset: usize,
+    /// Incomplete last lines of JSON Lines files (an interrupted recording), skipped.
+    pub torn_last_lines_skipped: usize,
     pub issues: Vec<Issue>,
 }
 
@@ -47,6 +49,7 @@ impl LoadReport {
             (self.empty_sequences_excluded, "empty sequences excluded"),
             (self.malformed_files_excluded, "malformed files excluded"),
             (self.sequences_not_in_subset, "sequences outside the subset"),
+            (self.torn_last_lines_skipped, "incomplete last lines skipped"),
         ];
         for (n, what) in counts {
             if n > 0 {

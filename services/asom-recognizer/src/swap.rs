@@ -229,12 +229,12 @@ mod tests {
 
         let of = |stream: u64, model: u64| out.iter().filter(move |o| o.prediction.stream_id == stream && o.prediction.model_id == model);
         assert_eq!(of(1, 1).count(), first.len(), "every frame of the open sequence answered by the old model");
-        let old_final = of(1, 1).last().unwrap();
+        let old_final = of(1, 1).next_back().unwrap();
         assert_eq!(old_final.prediction.kind, asom_proto::PredictionKind::FinalEnd);
         let offline = old.recognise(a).unwrap();
         assert_eq!((old_final.prediction.action as usize, &old_final.prediction.scores), (offline.class, &offline.scores));
         assert_eq!(of(2, 2).count(), 3, "a stream begun after the swap is the new model's");
-        let new_final = of(1, 2).last().unwrap();
+        let new_final = of(1, 2).next_back().unwrap();
         assert_eq!(of(1, 2).count(), b.frames.len(), "the next sequence is the new model's, every frame");
         let offline = new.recognise(b).unwrap();
         assert_eq!((new_final.prediction.action as usize, &new_final.prediction.scores), (offline.class, &offline.scores));
