@@ -1389,3 +1389,175 @@ fn a_new_action_recorded_live_is_trained_evaluated_and_swapped_into_service() {
     assert!(finals(&out).iter().all(|p| p["model_id"] == new_id.as_str()), "answered by the new model");
     assert_eq!(live.into_iter().map(|(_, a)| a).collect::<Vec<_>>(), offline, "live and offline differ");
 }
+
+/// Certificates for a TLS test, written under `dir`: a CA, the router's certificate for
+/// 127.0.0.1 signed by it, and another CA nobody trusts. Generated per run, never committed.
+fn certificates(dir: &Path) {
+    use rcgen::{BasicConstraints, CertificateParams, IsCa, KeyPair};
+    let ca = |name: &str| {
+        let key = KeyPair::generate().unwrap();
+        let mut params = CertificateParams::new(Vec::<String>::new()).unwrap();
+        params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+        params.distinguished_name.push(rcgen::DnType::CommonName, name);
+        let cert = params.self_signed(&key).unwrap();
+        std::fs::write(dir.join(format!("{name}.pem")), cert.pem()).unwrap();
+        (cert, key)
+    };
+    let (site_ca, site_key) = ca("ca");
+    ca("untrusted-ca");
+    let router_key = KeyPair::generate().unwrap();
+    let router = CertificateParams::new(vec!["127.0.0.1".to_string()]).unwrap().signed_by(&router_key, &site_ca, &site_key).unwrap();
+    std::fs::write(dir.join("router-cert.pem"), router.pem()).unwrap();
+    std::fs::write(dir.join("router-key.pem"), router_key.serialize_pem()).unwrap();
+}
+
+/// A deploy config with its site-specific parts replaced by this test's: the router's address
+/// (loopback), and the certificate and credential files under `dir`.
+fn deploy_config(name: &str, dir: &Path, endpoint: &str) -> PathBuf {
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/zenoh").join(name)).unwrap();
+    let at = |file: &str| dir.join(file).display().to_string();
+    let text = text
+        .replace("tls/0.0.0.0:7447", endpoint)
+        .replace("tls/router.example.lan:7447", endpoint)
+        .replace("/etc/zenoh/tls/router-cert.pem", &at("router-cert.pem"))
+        .replace("/etc/zenoh/tls/router-key.pem", &at("router-key.pem"))
+        .replace("/etc/zenoh/credentials.txt", &at("credentials.txt"))
+        .replace("/etc/asom/tls/ca.pem", &at("ca.pem"));
+    assert!(!text.contains("/etc/") && !text.contains("example.lan") && !text.contains("0.0.0.0"), "{name}: a site-specific part left: {text}");
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// A Zenoh client of the router at `endpoint` with this user (None: no credentials), over
+/// TLS trusting `ca` (None: plain TCP); it gives up after 3 s instead of retrying forever.
+fn client_of(endpoint: &str, dir: &Path, user: Option<(&str, &str)>, ca: Option<&str>) -> zenoh::Result<zenoh::Session> {
+    use zenoh::Wait;
+    let tls = ca.map_or(String::new(), |ca| format!("link: {{ tls: {{ root_ca_certificate: {:?} }} }},", dir.join(ca).display().to_string()));
+    let auth = user.map_or(String::new(), |(u, p)| format!("auth: {{ usrpwd: {{ user: {u:?}, password: {p:?} }} }},"));
+    let text = format!(
+        "{{ mode: \"client\", connect: {{ endpoints: [{endpoint:?}], timeout_ms: 3000, exit_on_failure: true }}, listen: {{ endpoints: [] }}, scouting: {{ multicast: {{ enabled: false }} }}, transport: {{ {tls} {auth} }} }}"
+    );
+    zenoh::open(zenoh::Config::from_json5(&text).unwrap()).wait()
+}
+
+/// The deploy configs started for real, on loopback: the router (TLS only, passwords, the
+/// ACL), a recognizer and a dashboard user as its clients. The dashboard user gets every
+/// final; a client without TLS, with a wrong password or trusting another CA is refused; a
+/// user the ACL gives nothing hears nothing; the subscribe-only dashboard user can neither
+/// feed frames, nor fake a recognizer's liveliness token or status queryable, nor swap the
+/// model, while the operator may.
+#[test]
+fn the_deploy_configs_let_in_only_whom_they_name_and_only_for_what_they_allow() {
+    use zenoh::Wait;
+    let net = net("security");
+    let dir = &net.dir;
+    certificates(dir);
+    std::fs::write(dir.join("credentials.txt"), "recognizer-robot1:change-me\ndashboard:change-me-too\noperator:op-pass\nstranger:str-pass\n").unwrap();
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let endpoint = format!("tls/127.0.0.1:{port}");
+    let router_config = deploy_config("router.json5", dir, &endpoint);
+    let _router = Proc(asom().args(["router", "--zenoh-config", router_config.to_str().unwrap()]).stdout(Stdio::null()).stderr(std::fs::File::create(dir.join("router.log")).unwrap()).spawn().unwrap());
+    wait_until(Duration::from_secs(20), "the router to listen", || std::net::TcpStream::connect(("127.0.0.1", port)).is_ok());
+    let recognizer_config = deploy_config("recognizer-client.json5", dir, &endpoint);
+    let dashboard_config = deploy_config("dashboard-client.json5", dir, &endpoint);
+    let log = std::fs::File::create(dir.join("recognizer.log")).unwrap();
+    let mut recognizer = Proc(
+        asom()
+            .args(["recognizer", "--model", &trained().model, "--id", "robot1", "--zenoh-frames", "--iceoryx-prefix", &net.prefix])
+            .args(["--zenoh-config", recognizer_config.to_str().unwrap()])
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .unwrap(),
+    );
+    let operator = client_of(&endpoint, dir, Some(("operator", "op-pass")), Some("ca.pem")).expect("the operator connects");
+    let status_of = |session: &zenoh::Session| -> Vec<serde_json::Value> {
+        let replies = session.get("asom/status/recognizer/*").timeout(Duration::from_secs(3)).wait().unwrap();
+        replies.iter().filter_map(|r| r.into_result().ok()).map(|s| serde_json::from_slice(&s.payload().to_bytes()).unwrap()).collect()
+    };
+    wait_until(Duration::from_secs(30), "the recognizer behind the router", || !status_of(&operator).is_empty());
+
+    // Refused at the door.
+    assert!(client_of(&endpoint.replace("tls/", "tcp/"), dir, Some(("dashboard", "change-me-too")), None).is_err(), "plain TCP to a TLS router");
+    assert!(client_of(&endpoint, dir, Some(("dashboard", "wrong")), Some("ca.pem")).is_err(), "a wrong password");
+    assert!(client_of(&endpoint, dir, None, Some("ca.pem")).is_err(), "no credentials");
+    assert!(client_of(&endpoint, dir, Some(("dashboard", "change-me-too")), Some("untrusted-ca.pem")).is_err(), "a router certificate from a CA it does not trust");
+    // In, but given nothing by the ACL.
+    let stranger = client_of(&endpoint, dir, Some(("stranger", "str-pass")), Some("ca.pem")).expect("a known user connects");
+    let overheard = stranger.declare_subscriber("asom/**").wait().unwrap();
+    // The subscribe-only dashboard user tries to feed frames and to pass for a recognizer.
+    let dashboard = client_of(&endpoint, dir, Some(("dashboard", "change-me-too")), Some("ca.pem")).unwrap();
+    let fake_token = dashboard.liveliness().declare_token("asom/alive/recognizer/fake").wait().unwrap();
+    // Counted in the callback: a channel left full would stall the operator's session.
+    let heard = std::sync::Arc::new(std::sync::Mutex::new((0u64, false)));
+    let hearing = heard.clone();
+    let _predictions = operator
+        .declare_subscriber("asom/prediction/*")
+        .callback(move |s| {
+            let mut h = hearing.lock().unwrap();
+            h.0 += 1;
+            h.1 |= s.key_expr().as_str() == "asom/prediction/12345";
+        })
+        .wait()
+        .unwrap();
+    dashboard.put("asom/prediction/12345", "a fake prediction").wait().unwrap();
+    let fake_status = dashboard.declare_queryable("asom/status/recognizer/fake").callback(|q| {
+        let _ = q.reply("asom/status/recognizer/fake", "{}").wait();
+    });
+    let _fake_status = fake_status.wait().unwrap();
+    let (mut record, out) = {
+        let out = dir.join("finals.jsonl");
+        let child = asom()
+            .args(["record", "--exit-with-recognizer", "--finals-only", "--duration", "120", "--out", out.to_str().unwrap()])
+            .args(["--zenoh-config", dashboard_config.to_str().unwrap()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        wait_until(Duration::from_secs(30), "the dashboard user to see the recognizer", || std::fs::read_to_string(&out).unwrap_or_default().contains("\"alive\":true"));
+        (Proc(child), out)
+    };
+    for (k, frame) in sequence_frames(0, 999).iter().enumerate() {
+        dashboard.put("asom/frames/999", frame.to_bytes().to_vec()).wait().unwrap();
+        if k == 0 {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+    net.replay();
+    wait_until(Duration::from_secs(60), "every final", || finals_of_file(&out).len() >= TEST_SEQUENCES);
+
+    // Its status refreshes every 100 ms: wait until it counts every replayed frame.
+    let until = Instant::now() + Duration::from_secs(30);
+    while !status_of(&operator).iter().any(|s| s["counters"]["frames_accepted"].as_u64() >= Some(total_frames())) {
+        assert!(Instant::now() < until, "the status never counted every frame: {:?}", status_of(&operator));
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let statuses = status_of(&operator);
+    assert_eq!(statuses.len(), 1, "a faked status queryable answered: {statuses:?}");
+    let counters = &statuses[0]["counters"];
+    assert_eq!(counters["frames_received"].as_u64().unwrap(), total_frames(), "the dashboard user's frames got in: {counters}");
+    let tokens: Vec<String> = operator
+        .liveliness()
+        .get("asom/alive/recognizer/*")
+        .timeout(Duration::from_secs(3))
+        .wait()
+        .unwrap()
+        .iter()
+        .filter_map(|r| r.into_result().ok().map(|s| s.key_expr().to_string()))
+        .collect();
+    assert_eq!(tokens, ["asom/alive/recognizer/robot1"], "a faked liveliness token was seen");
+    assert!(overheard.try_recv().unwrap().is_none(), "a user the ACL names nowhere heard something");
+    let (heard, faked) = *heard.lock().unwrap();
+    assert!(heard > 0 && !faked, "the operator heard {heard} predictions, the dashboard user's among them: {faked}");
+    let swap = asom().args(["swap-model", "--zenoh-config", dashboard_config.to_str().unwrap(), "--model", &trained().model, "--timeout", "3"]).output().unwrap();
+    assert!(!swap.status.success(), "the dashboard user swapped the model");
+    let operator_config = dir.join("operator.json5");
+    std::fs::write(&operator_config, std::fs::read_to_string(&dashboard_config).unwrap().replace("\"dashboard\"", "\"operator\"").replace("change-me-too", "op-pass")).unwrap();
+    run(asom().args(["swap-model", "--zenoh-config", operator_config.to_str().unwrap(), "--model", &trained().model]));
+    drop(fake_token);
+    recognizer.signal(libc::SIGTERM);
+    assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
+    assert!(record.wait_exit(Duration::from_secs(10)).success());
+    assert_matches_offline(&finals_of_file(&out), 0);
+}
