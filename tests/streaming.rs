@@ -22,9 +22,17 @@ fn asom() -> Command {
 }
 
 fn run(cmd: &mut Command) -> Output {
-    let o = cmd.output().expect("asom runs");
+    run_with_pid(cmd).0
+}
+
+/// [`run`], also giving the process id (the demo's and the load test's iceoryx2 prefixes
+/// carry it).
+fn run_with_pid(cmd: &mut Command) -> (Output, u32) {
+    let child = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("asom runs");
+    let pid = child.id();
+    let o = child.wait_with_output().unwrap();
     assert!(o.status.success(), "{cmd:?} failed: {}", String::from_utf8_lossy(&o.stderr));
-    o
+    (o, pid)
 }
 
 /// A model trained once for the whole test binary, and `asom eval`'s offline decisions.
@@ -95,6 +103,34 @@ struct Net {
     endpoint: String,
     prefix: String,
     dir: PathBuf,
+}
+
+/// After the test's processes (dropped before it): none of the test's iceoryx2 files stay.
+impl Drop for Net {
+    fn drop(&mut self) {
+        let config = asom_link::IceoryxArgs { iceoryx_prefix: Some(self.prefix.clone()), ..Default::default() }.config().unwrap();
+        if let Err(e) = asom_link::iceoryx::remove_domain(&config) {
+            eprintln!("{}: {e}", self.prefix);
+        }
+    }
+}
+
+/// Files under /dev/shm and iceoryx2's root path whose name begins with `prefix`.
+fn iceoryx_files(prefix: &str) -> Vec<PathBuf> {
+    fn walk(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) {
+        for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            let path = entry.path();
+            if path.is_dir() {
+                walk(&path, prefix, out);
+            } else if entry.file_name().to_string_lossy().starts_with(prefix) {
+                out.push(path);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(Path::new("/dev/shm"), prefix, &mut out);
+    walk(Path::new("/tmp/iceoryx2"), prefix, &mut out);
+    out
 }
 
 fn net(name: &str) -> Net {
@@ -507,6 +543,14 @@ fn either_process_restarts_after_kill_9_without_clean_up() {
         let n = followed.iter().filter(|p| (base..base + TEST_SEQUENCES as u64).contains(&p["stream_id"].as_u64().unwrap())).count();
         assert_eq!(n, TEST_SEQUENCES, "the follower missed finals of the replay at {base}");
     }
+    // The killed processes' files were reclaimed by the next start on the prefix, and the
+    // clean exits removed their own: only the domain's node counter is left, and it goes
+    // with the domain.
+    let left = iceoryx_files(&net.prefix);
+    assert!(left.len() == 1 && left[0].to_string_lossy().ends_with(".global_mgmt"), "left after kill -9, restart and clean exits: {left:?}");
+    let config = asom_link::IceoryxArgs { iceoryx_prefix: Some(net.prefix.clone()), ..Default::default() }.config().unwrap();
+    assert_eq!(asom_link::iceoryx::remove_domain(&config).unwrap(), asom_link::iceoryx::DomainRemoval::Removed { dead_nodes: 0 });
+    assert_eq!(iceoryx_files(&net.prefix), Vec::<PathBuf>::new());
 }
 
 #[test]
@@ -515,9 +559,10 @@ fn the_demo_runs_its_live_part_as_processes_and_exits_cleanly() {
     let port = net.endpoint.rsplit(':').next().unwrap().to_string();
     let out = net.dir.join("out");
     let config = trained().dir.join("small.toml");
-    let o = run(asom()
+    let (o, pid) = run_with_pid(asom()
         .args(["demo", "--config", config.to_str().unwrap(), "--subjects", "4", "--train-subjects", "3", "--repetitions", "2"])
         .args(["--out-dir", out.to_str().unwrap(), "--streams", "3", "--live-seconds", "3", "--port", &port]));
+    assert_eq!(iceoryx_files(&format!("asom_demo_{pid}")), Vec::<PathBuf>::new(), "the demo left iceoryx2 files");
     let text = String::from_utf8_lossy(&o.stdout);
     // Off a terminal the watch prints one line per final recognition, then its summary.
     assert!(text.contains("recognizer demo is up"), "{text}");
@@ -690,9 +735,10 @@ fn the_load_test_measures_every_hop_and_plots_latency() {
     let net = net("load");
     let port = net.endpoint.rsplit(':').next().unwrap().to_string();
     let out = net.dir.join("out");
-    let o = run(asom()
+    let (o, pid) = run_with_pid(asom()
         .args(["loadtest", "--model", &trained().model, "--streams", "6", "--fps", "30", "--seconds", "2", "--port", &port])
         .args(["--out-dir", out.to_str().unwrap(), "--json"]));
+    assert_eq!(iceoryx_files(&format!("asom_load_{pid}")), Vec::<PathBuf>::new(), "the load test left iceoryx2 files");
     let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let hops = &report["hops"];
     let sent = hops["frames_sent_by_ingest"].as_u64().unwrap();

@@ -37,6 +37,8 @@ pub fn run(plan: &LivePlan) -> Result<()> {
         "--subjects".into(), plan.synthetic.subjects.to_string(),
         "--repetitions".into(), plan.synthetic.repetitions.to_string(),
     ];
+    // Dropped after the children: their shared-memory files go with the run.
+    let _domain = asom_link::iceoryx::PerRunDomain::new(&prefix)?;
     let mut children = Children::default();
     if let Some(address) = &plan.dashboard {
         return with_dashboard(plan, &exe, &endpoint, &prefix, &model, &synthetic, address, children);

@@ -196,6 +196,8 @@ pub fn run(plan: &Plan) -> Result<Outcome> {
         "the engine alone"
     );
     let prefix = format!("asom_load_{}", std::process::id());
+    // Dropped after the run's processes have exited: their shared-memory files go with it.
+    let _domain = asom_link::iceoryx::PerRunDomain::new(&prefix).map_err(|e| ExperimentError::Loadtest(e.to_string()))?;
     let recognizer = start_recognizer(plan, &prefix)?;
     info!(streams = plan.streams, fps = plan.fps, seconds = plan.seconds, "load starts");
     let load = drive(plan, &prefix, recognizer.pid)?;

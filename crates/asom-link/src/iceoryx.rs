@@ -90,6 +90,68 @@ pub fn open(config: &iceoryx2::config::Config, keys: &Keys, node_name: &str) -> 
     Ok(Ports { node, frames, events, wake })
 }
 
+/// What [`remove_domain`] found.
+#[derive(Debug, PartialEq, Eq)]
+pub enum DomainRemoval {
+    /// Nothing of the domain is left; this many dead nodes' resources were reclaimed first.
+    Removed { dead_nodes: usize },
+    /// A node is still alive (or cannot be told dead): nothing was removed.
+    InUse { nodes: usize },
+}
+
+/// Removes what an iceoryx2 domain (one prefix) holds once no process uses it: the resources
+/// of nodes whose processes died (their ports, and the services left without ports), then the
+/// domain's node counter, a 16-byte `<prefix>..._node.<version>.global_mgmt` file that
+/// iceoryx2 keeps for as long as the domain might be used again. For a prefix made for one
+/// run (the demo, the load test, a test), called after every process of the run has exited;
+/// a daemon's fixed prefix keeps its one counter file across restarts and needs none of this.
+/// While any node lives it removes nothing.
+pub fn remove_domain(config: &iceoryx2::config::Config) -> Result<DomainRemoval, String> {
+    let (mut in_use, mut dead) = (0, Vec::new());
+    Node::<ipc::Service>::list(config, |node| {
+        match node {
+            NodeState::Dead(view) => dead.push(view),
+            _ => in_use += 1,
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| format!("listing the iceoryx2 nodes: {e:?}"))?;
+    if in_use > 0 {
+        return Ok(DomainRemoval::InUse { nodes: in_use });
+    }
+    let dead_nodes = dead.len();
+    for view in dead {
+        view.try_remove_stale_resources().map_err(|e| format!("removing a dead node's resources: {e:?}"))?;
+    }
+    // SAFETY: no node of the domain is alive (checked above), and a per-run prefix is not
+    // opened by anyone after its run: nobody holds or is about to take the counter.
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(config) }
+        .map_err(|e| format!("removing the domain's node counter: {e:?}"))?;
+    Ok(DomainRemoval::Removed { dead_nodes })
+}
+
+/// A prefix made for one run, removed ([`remove_domain`]) when this guard goes: declare it
+/// before the processes of the run, so that it is dropped after they have exited.
+pub struct PerRunDomain {
+    config: iceoryx2::config::Config,
+}
+
+impl PerRunDomain {
+    pub fn new(prefix: &str) -> Result<Self, LinkError> {
+        Ok(PerRunDomain { config: IceoryxArgs { iceoryx_prefix: Some(prefix.to_string()), ..Default::default() }.config()? })
+    }
+}
+
+impl Drop for PerRunDomain {
+    fn drop(&mut self) {
+        match remove_domain(&self.config) {
+            Ok(DomainRemoval::Removed { .. }) => {}
+            Ok(DomainRemoval::InUse { nodes }) => tracing::warn!(nodes, "the run's iceoryx2 files are left: a process of it is still running"),
+            Err(e) => tracing::warn!("the run's iceoryx2 files are left: {e}"),
+        }
+    }
+}
+
 /// iceoryx2 settings.
 #[derive(Args, Clone, Debug, Default)]
 pub struct IceoryxArgs {
@@ -132,5 +194,47 @@ mod tests {
         assert!(prefix.config().is_err());
         let ok = IceoryxArgs { iceoryx_prefix: Some("asom_test_1".into()), ..Default::default() };
         assert_eq!(ok.config().unwrap().global.prefix, FileName::new(b"asom_test_1").unwrap());
+    }
+
+    /// Files anywhere under /dev/shm or iceoryx2's root path whose name begins with `prefix`.
+    pub(crate) fn files_of(prefix: &str) -> Vec<String> {
+        fn walk(dir: &std::path::Path, prefix: &str, out: &mut Vec<String>) {
+            for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+                let path = entry.path();
+                if path.is_dir() {
+                    walk(&path, prefix, out);
+                } else if entry.file_name().to_string_lossy().starts_with(prefix) {
+                    out.push(path.display().to_string());
+                }
+            }
+        }
+        let mut out = Vec::new();
+        walk(std::path::Path::new("/dev/shm"), prefix, &mut out);
+        walk(std::path::Path::new("/tmp/iceoryx2"), prefix, &mut out);
+        out
+    }
+
+    /// A clean exit leaves only the domain's node counter; removing the domain leaves nothing,
+    /// and is refused while a node lives.
+    #[test]
+    fn a_domain_nobody_uses_is_removed_to_the_last_file() {
+        let prefix = format!("asomu_{}_domain", std::process::id());
+        let config = IceoryxArgs { iceoryx_prefix: Some(prefix.clone()), ..Default::default() }.config().unwrap();
+        let keys = Keys::new("asom").unwrap();
+        {
+            let ports = open(&config, &keys, "domain-test").unwrap();
+            let publisher = ports.frames.publisher_builder().create().unwrap();
+            let subscriber = ports.frames.subscriber_builder().create().unwrap();
+            let listener = ports.wake.listener_builder().create().unwrap();
+            publisher.send_copy(SkeletonFrame::new(1, 0, asom_proto::LayoutId::KinectV1)).unwrap();
+            assert!(subscriber.receive().unwrap().is_some());
+            assert!(files_of(&prefix).len() > 3, "{:?}", files_of(&prefix));
+            assert_eq!(remove_domain(&config).unwrap(), DomainRemoval::InUse { nodes: 1 });
+            drop((publisher, subscriber, listener, ports));
+        }
+        let left = files_of(&prefix);
+        assert!(left.len() == 1 && left[0].ends_with(".global_mgmt"), "a clean exit left {left:?}");
+        assert_eq!(remove_domain(&config).unwrap(), DomainRemoval::Removed { dead_nodes: 0 });
+        assert_eq!(files_of(&prefix), Vec::<String>::new());
     }
 }
