@@ -109,8 +109,10 @@ struct Net {
 impl Drop for Net {
     fn drop(&mut self) {
         let config = asom_link::IceoryxArgs { iceoryx_prefix: Some(self.prefix.clone()), ..Default::default() }.config().unwrap();
-        if let Err(e) = asom_link::iceoryx::remove_domain(&config) {
-            eprintln!("{}: {e}", self.prefix);
+        match asom_link::iceoryx::remove_domain(&config) {
+            Ok(asom_link::iceoryx::DomainRemoval::Removed { .. }) => {}
+            Ok(in_use) => eprintln!("{}: iceoryx2 files left, {in_use:?}", self.prefix),
+            Err(e) => eprintln!("{}: iceoryx2 files left: {e}", self.prefix),
         }
     }
 }
