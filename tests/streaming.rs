@@ -1281,15 +1281,7 @@ fn a_model_swapped_while_streams_run_loses_no_frame_and_each_sequence_keeps_its_
     assert_eq!(counters["frames_rejected"], serde_json::json!({}), "{counters}");
     assert_eq!(counters["model_swaps_refused"], 2, "{counters}");
     assert_eq!(status["model"]["model_id"], first_id.as_str());
-    let tokens: Vec<String> = session
-        .liveliness()
-        .get(asom_proto::Keys::new("asom").unwrap().recognizer_models("t"))
-        .timeout(Duration::from_secs(5))
-        .wait()
-        .unwrap()
-        .iter()
-        .filter_map(|r| r.into_result().ok().map(|s| s.key_expr().to_string()))
-        .collect();
+    let tokens = liveliness_keys(&session, &asom_proto::Keys::new("asom").unwrap().recognizer_models("t"));
     let first_hex = format!("{:016x}", first_id.parse::<u64>().unwrap());
     assert_eq!(tokens, [format!("asom/alive/model/t/{first_hex}")], "one model token, the served model's");
     session.close().wait().unwrap();
@@ -1436,6 +1428,13 @@ fn a_new_action_recorded_live_is_trained_evaluated_and_swapped_into_service() {
     live.sort_unstable();
     assert!(finals(&out).iter().all(|p| p["model_id"] == new_id.as_str()), "answered by the new model");
     assert_eq!(live.into_iter().map(|(_, a)| a).collect::<Vec<_>>(), offline, "live and offline differ");
+}
+
+/// The keys of the liveliness tokens under `key` that `session` can see.
+fn liveliness_keys(session: &zenoh::Session, key: &str) -> Vec<String> {
+    use zenoh::Wait;
+    let replies = session.liveliness().get(key).timeout(Duration::from_secs(3)).wait().unwrap();
+    replies.iter().filter_map(|r| r.into_result().ok().map(|s| s.key_expr().to_string())).collect()
 }
 
 /// Certificates for a TLS test, written under `dir`: a CA, the router's certificate for
@@ -1585,15 +1584,7 @@ fn the_deploy_configs_let_in_only_whom_they_name_and_only_for_what_they_allow() 
     assert_eq!(statuses.len(), 1, "a faked status queryable answered: {statuses:?}");
     let counters = &statuses[0]["counters"];
     assert_eq!(counters["frames_received"].as_u64().unwrap(), total_frames(), "the dashboard user's frames got in: {counters}");
-    let tokens: Vec<String> = operator
-        .liveliness()
-        .get("asom/alive/recognizer/*")
-        .timeout(Duration::from_secs(3))
-        .wait()
-        .unwrap()
-        .iter()
-        .filter_map(|r| r.into_result().ok().map(|s| s.key_expr().to_string()))
-        .collect();
+    let tokens = liveliness_keys(&operator, "asom/alive/recognizer/*");
     assert_eq!(tokens, ["asom/alive/recognizer/robot1"], "a faked liveliness token was seen");
     assert!(overheard.try_recv().unwrap().is_none(), "a user the ACL names nowhere heard something");
     let (heard, faked) = *heard.lock().unwrap();

@@ -143,9 +143,9 @@ impl FrameRows {
 pub fn record(args: &FrameRecordArgs, path: &std::path::Path, keys: &KeyArgs, zenoh: &ZenohArgs, deadline: Option<Instant>) -> Result<()> {
     let keys = keys.keys()?;
     let prefix = args.sequence_prefix.clone().unwrap_or_else(|| format!("rec{}-", asom_proto::now_ns() / 1_000_000));
-    let mut rows = FrameRows::new(&args.label, args.subject, &prefix, &args.layout_files)?;
+    let rows = FrameRows::new(&args.label, args.subject, &prefix, &args.layout_files)?;
     let file = std::fs::OpenOptions::new().create(true).append(true).open(path).with_context(|| format!("opening {}", path.display()))?;
-    let mut out = std::io::BufWriter::new(file);
+    let mut recording = Recording { rows, out: std::io::BufWriter::new(file) };
     let stop = Arc::new(AtomicBool::new(false));
     let runtime = asom_link::runtime(1)?;
     let on_signal = stop.clone();
@@ -159,89 +159,89 @@ pub fn record(args: &FrameRecordArgs, path: &std::path::Path, keys: &KeyArgs, ze
         eprintln!("recording the frames of {from} to {}; Ctrl-C stops", path.display());
     };
     if args.zenoh_frames {
-        from_zenoh(&runtime, zenoh, &keys, &mut rows, &mut out, ready, done)?;
+        recording.take_from_zenoh(&runtime, zenoh, &keys, ready, done)?;
     } else {
-        from_iceoryx(&args.iceoryx, &keys, &mut rows, &mut out, ready, done)?;
+        recording.take_from_iceoryx(&args.iceoryx, &keys, ready, done)?;
     }
-    out.flush().with_context(|| format!("writing {}", path.display()))?;
-    let skipped: u64 = rows.skipped.values().sum();
-    eprintln!("recorded {} frames to {} ({} skipped)", rows.written, path.display(), skipped);
+    recording.out.flush().with_context(|| format!("writing {}", path.display()))?;
+    let skipped: u64 = recording.rows.skipped.values().sum();
+    eprintln!("recorded {} frames to {} ({} skipped)", recording.rows.written, path.display(), skipped);
     Ok(())
 }
 
 /// How long the reader sleeps with nothing to read, at most.
 const IDLE_WAIT: Duration = Duration::from_millis(20);
 
-/// Frames from iceoryx2 until `done`; `ready` is told once the subscriber is up.
-fn from_iceoryx(
-    iceoryx: &IceoryxArgs,
-    keys: &asom_proto::Keys,
-    rows: &mut FrameRows,
-    out: &mut impl Write,
-    ready: impl FnOnce(&str),
-    done: impl Fn() -> bool,
-) -> Result<()> {
-    let config = iceoryx.config()?;
-    let ports = asom_link::iceoryx::open(&config, keys, &format!("asom-record-{}", std::process::id())).map_err(|e| anyhow!(e))?;
-    let frames = ports.frames.subscriber_builder().create().map_err(|e| anyhow!("creating the frame subscriber: {e:?}"))?;
-    let wake = ports.wake.listener_builder().create().map_err(|e| anyhow!("creating the wake-up listener: {e:?}"))?;
-    ready(&format!("iceoryx2 service {}", keys.frame_service()));
-    while !done() {
-        let mut any = false;
-        while let Some(sample) = frames.receive().map_err(|e| anyhow!("receiving frames: {e:?}"))? {
-            let frame: SkeletonFrame = *sample;
-            drop(sample);
-            rows.write(&frame, out)?;
-            any = true;
-        }
-        if any {
-            out.flush()?;
-        } else if wake.timed_wait(|_| {}, IDLE_WAIT).is_err() {
-            std::thread::sleep(IDLE_WAIT);
-        }
-    }
-    Ok(())
+/// Rows going into a file.
+struct Recording<W: Write> {
+    rows: FrameRows,
+    out: W,
 }
 
-/// Frames from Zenoh until `done`; `ready` is told once the subscriber is up.
-fn from_zenoh(
-    runtime: &tokio::runtime::Runtime,
-    zenoh: &ZenohArgs,
-    keys: &asom_proto::Keys,
-    rows: &mut FrameRows,
-    out: &mut impl Write,
-    ready: impl FnOnce(&str),
-    done: impl Fn() -> bool,
-) -> Result<()> {
-    use zenoh::Wait;
-    let _context = runtime.enter();
-    let session = zenoh::open(zenoh.config(Role::Client)?).wait().map_err(|e| anyhow!("opening Zenoh: {e}"))?;
-    let subscriber = session
-        .declare_subscriber(keys.all_frames())
-        .with(zenoh::handlers::FifoChannel::new(65_536))
-        .wait()
-        .map_err(|e| anyhow!("subscribing to {}: {e}", keys.all_frames()))?;
-    ready(&keys.all_frames());
-    let mut bad = 0u64;
-    while !done() {
-        let Ok(Some(sample)) = subscriber.recv_timeout(IDLE_WAIT) else { continue };
-        let mut next = Some(sample);
-        while let Some(sample) = next {
-            match SkeletonFrame::from_bytes(&sample.payload().to_bytes()) {
-                Ok(frame) => rows.write(&frame, out)?,
-                Err(e) => {
-                    bad += 1;
-                    if bad.is_power_of_two() {
-                        warn!(bad, "undecodable frame payload on {}: {e}", sample.key_expr());
+impl<W: Write> Recording<W> {
+    /// Frames from iceoryx2 until `done`; `ready` is told once the subscriber is up.
+    fn take_from_iceoryx(&mut self, iceoryx: &IceoryxArgs, keys: &asom_proto::Keys, ready: impl FnOnce(&str), done: impl Fn() -> bool) -> Result<()> {
+        let config = iceoryx.config()?;
+        let ports = asom_link::iceoryx::open(&config, keys, &format!("asom-record-{}", std::process::id())).map_err(|e| anyhow!(e))?;
+        let frames = ports.frames.subscriber_builder().create().map_err(|e| anyhow!("creating the frame subscriber: {e:?}"))?;
+        let wake = ports.wake.listener_builder().create().map_err(|e| anyhow!("creating the wake-up listener: {e:?}"))?;
+        ready(&format!("iceoryx2 service {}", keys.frame_service()));
+        while !done() {
+            let mut any = false;
+            while let Some(sample) = frames.receive().map_err(|e| anyhow!("receiving frames: {e:?}"))? {
+                let frame: SkeletonFrame = *sample;
+                drop(sample);
+                self.rows.write(&frame, &mut self.out)?;
+                any = true;
+            }
+            if any {
+                self.out.flush()?;
+            } else if wake.timed_wait(|_| {}, IDLE_WAIT).is_err() {
+                std::thread::sleep(IDLE_WAIT);
+            }
+        }
+        Ok(())
+    }
+
+    /// Frames from Zenoh until `done`; `ready` is told once the subscriber is up.
+    fn take_from_zenoh(
+        &mut self,
+        runtime: &tokio::runtime::Runtime,
+        zenoh: &ZenohArgs,
+        keys: &asom_proto::Keys,
+        ready: impl FnOnce(&str),
+        done: impl Fn() -> bool,
+    ) -> Result<()> {
+        use zenoh::Wait;
+        let _context = runtime.enter();
+        let session = zenoh::open(zenoh.config(Role::Client)?).wait().map_err(|e| anyhow!("opening Zenoh: {e}"))?;
+        let subscriber = session
+            .declare_subscriber(keys.all_frames())
+            .with(zenoh::handlers::FifoChannel::new(65_536))
+            .wait()
+            .map_err(|e| anyhow!("subscribing to {}: {e}", keys.all_frames()))?;
+        ready(&keys.all_frames());
+        let mut bad = 0u64;
+        while !done() {
+            let Ok(Some(sample)) = subscriber.recv_timeout(IDLE_WAIT) else { continue };
+            let mut next = Some(sample);
+            while let Some(sample) = next {
+                match SkeletonFrame::from_bytes(&sample.payload().to_bytes()) {
+                    Ok(frame) => self.rows.write(&frame, &mut self.out)?,
+                    Err(e) => {
+                        bad += 1;
+                        if bad.is_power_of_two() {
+                            warn!(bad, "undecodable frame payload on {}: {e}", sample.key_expr());
+                        }
                     }
                 }
+                next = subscriber.try_recv().ok().flatten();
             }
-            next = subscriber.try_recv().ok().flatten();
+            self.out.flush()?;
         }
-        out.flush()?;
+        session.close().wait().map_err(|e| anyhow!("closing Zenoh: {e}"))?;
+        Ok(())
     }
-    session.close().wait().map_err(|e| anyhow!("closing Zenoh: {e}"))?;
-    Ok(())
 }
 
 #[cfg(test)]
