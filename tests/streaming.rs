@@ -117,22 +117,10 @@ impl Drop for Net {
     }
 }
 
-/// Files under /dev/shm and iceoryx2's root path whose name begins with `prefix`.
+/// The iceoryx2 files of a prefix (`asom_link::iceoryx::domain_files`).
 fn iceoryx_files(prefix: &str) -> Vec<PathBuf> {
-    fn walk(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) {
-        for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-            let path = entry.path();
-            if path.is_dir() {
-                walk(&path, prefix, out);
-            } else if entry.file_name().to_string_lossy().starts_with(prefix) {
-                out.push(path);
-            }
-        }
-    }
-    let mut out = Vec::new();
-    walk(Path::new("/dev/shm"), prefix, &mut out);
-    walk(Path::new("/tmp/iceoryx2"), prefix, &mut out);
-    out
+    let config = asom_link::IceoryxArgs { iceoryx_prefix: Some(prefix.to_string()), ..Default::default() }.config().unwrap();
+    asom_link::iceoryx::domain_files(&config)
 }
 
 fn net(name: &str) -> Net {

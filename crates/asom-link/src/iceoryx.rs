@@ -130,6 +130,27 @@ pub fn remove_domain(config: &iceoryx2::config::Config) -> Result<DomainRemoval,
     Ok(DomainRemoval::Removed { dead_nodes })
 }
 
+/// The files a domain (one prefix) has under /dev/shm and under iceoryx2's root path: what
+/// a process of it leaves behind, and what [`remove_domain`] removes.
+pub fn domain_files(config: &iceoryx2::config::Config) -> Vec<PathBuf> {
+    fn walk(dir: &std::path::Path, prefix: &[u8], out: &mut Vec<PathBuf>) {
+        for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            let path = entry.path();
+            if path.is_dir() {
+                walk(&path, prefix, out);
+            } else if entry.file_name().as_encoded_bytes().starts_with(prefix) {
+                out.push(path);
+            }
+        }
+    }
+    let prefix = config.global.prefix.as_bytes();
+    let root = PathBuf::from(String::from_utf8_lossy(config.global.root_path().as_bytes()).into_owned());
+    let mut out = Vec::new();
+    walk(std::path::Path::new("/dev/shm"), prefix, &mut out);
+    walk(&root, prefix, &mut out);
+    out
+}
+
 /// A prefix made for one run, removed ([`remove_domain`]) when this guard goes: declare it
 /// before the processes of the run, so that it is dropped after they have exited.
 pub struct PerRunDomain {
@@ -196,24 +217,6 @@ mod tests {
         assert_eq!(ok.config().unwrap().global.prefix, FileName::new(b"asom_test_1").unwrap());
     }
 
-    /// Files anywhere under /dev/shm or iceoryx2's root path whose name begins with `prefix`.
-    pub(crate) fn files_of(prefix: &str) -> Vec<String> {
-        fn walk(dir: &std::path::Path, prefix: &str, out: &mut Vec<String>) {
-            for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-                let path = entry.path();
-                if path.is_dir() {
-                    walk(&path, prefix, out);
-                } else if entry.file_name().to_string_lossy().starts_with(prefix) {
-                    out.push(path.display().to_string());
-                }
-            }
-        }
-        let mut out = Vec::new();
-        walk(std::path::Path::new("/dev/shm"), prefix, &mut out);
-        walk(std::path::Path::new("/tmp/iceoryx2"), prefix, &mut out);
-        out
-    }
-
     /// A clean exit leaves only the domain's node counter; removing the domain leaves nothing,
     /// and is refused while a node lives.
     #[test]
@@ -228,13 +231,13 @@ mod tests {
             let listener = ports.wake.listener_builder().create().unwrap();
             publisher.send_copy(SkeletonFrame::new(1, 0, asom_proto::LayoutId::KinectV1)).unwrap();
             assert!(subscriber.receive().unwrap().is_some());
-            assert!(files_of(&prefix).len() > 3, "{:?}", files_of(&prefix));
+            assert!(domain_files(&config).len() > 3, "{:?}", domain_files(&config));
             assert_eq!(remove_domain(&config).unwrap(), DomainRemoval::InUse { nodes: 1 });
             drop((publisher, subscriber, listener, ports));
         }
-        let left = files_of(&prefix);
-        assert!(left.len() == 1 && left[0].ends_with(".global_mgmt"), "a clean exit left {left:?}");
+        let left = domain_files(&config);
+        assert!(left.len() == 1 && left[0].to_string_lossy().ends_with(".global_mgmt"), "a clean exit left {left:?}");
         assert_eq!(remove_domain(&config).unwrap(), DomainRemoval::Removed { dead_nodes: 0 });
-        assert_eq!(files_of(&prefix), Vec::<String>::new());
+        assert_eq!(domain_files(&config), Vec::<PathBuf>::new());
     }
 }

@@ -66,13 +66,12 @@ pub struct SwappableEngine {
     retiring: Vec<ModelEngine>,
     /// What retired engines counted.
     retired: Counters,
-    swaps: u64,
 }
 
 impl SwappableEngine {
     pub fn new(model: Arc<Pipeline>, model_id: u64, config: EngineConfig) -> Result<Self, EngineError> {
         let current = ModelEngine::build(model, model_id, &config)?;
-        Ok(SwappableEngine { config, current, retiring: Vec::new(), retired: Counters::default(), swaps: 0 })
+        Ok(SwappableEngine { config, current, retiring: Vec::new(), retired: Counters::default() })
     }
 
     /// New streams and new sequences are read by `model` from now on; what is open goes on
@@ -80,12 +79,8 @@ impl SwappableEngine {
     pub fn swap(&mut self, model: Arc<Pipeline>, model_id: u64) -> Result<(), EngineError> {
         let next = ModelEngine::build(model, model_id, &self.config)?;
         let previous = std::mem::replace(&mut self.current, next);
-        self.swaps += 1;
-        if previous.engine().live_streams() > 0 {
-            self.retiring.push(previous);
-        } else {
-            self.retired.add(previous.engine().counters());
-        }
+        self.retiring.push(previous);
+        self.drop_finished();
         Ok(())
     }
 
