@@ -169,6 +169,12 @@ pub struct Counters {
     pub models_swapped: u64,
     #[serde(default)]
     pub model_swaps_refused: u64,
+    /// Frames of a flooding stream dropped before the engine: one stream held three quarters
+    /// of its worker's queue while the worker had other streams (docs/performance.md, "Limits
+    /// that hold"). Their gaps count in `frames_missing` once the stream goes on (absent from
+    /// older recognizers: 0).
+    #[serde(default)]
+    pub frames_shed: u64,
 }
 
 impl Counters {
@@ -191,6 +197,7 @@ impl Counters {
         self.partials_shed += other.partials_shed;
         self.models_swapped += other.models_swapped;
         self.model_swaps_refused += other.model_swaps_refused;
+        self.frames_shed += other.frames_shed;
     }
 }
 

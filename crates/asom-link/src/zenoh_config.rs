@@ -10,6 +10,12 @@ use crate::LinkError;
 /// Where the recognizer listens by default, and where the others connect.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 
+/// The largest Zenoh message a process takes (a model file sent with a swap query is the
+/// largest we send), unless its config file says otherwise.
+pub const MAX_MESSAGE_BYTES: usize = 64 << 20;
+const MAX_MESSAGE_KEY: &str = "transport/link/rx/max_message_size";
+const ZENOH_DEFAULT_MAX_MESSAGE: &str = "1073741824";
+
 /// Which side of the Zenoh link a process is on: it decides the default endpoints.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Role {
@@ -89,6 +95,13 @@ impl ZenohArgs {
             set(&mut config, "connect/timeout_ms", "-1".into())?;
             set(&mut config, "connect/exit_on_failure", "false".into())?;
         }
+        // Zenoh reassembles a message of up to 1 GiB from any peer by default: one bad or
+        // hostile sender could make a process hold that much. Ours are frames (584 bytes),
+        // predictions, statuses and model files (a Table 1 model is 4 MB), so 64 MiB bounds
+        // it; a config file that sets another value keeps it.
+        if config.get_json(MAX_MESSAGE_KEY).ok().as_deref() == Some(ZENOH_DEFAULT_MAX_MESSAGE) {
+            set(&mut config, MAX_MESSAGE_KEY, MAX_MESSAGE_BYTES.to_string())?;
+        }
         if !self.listen.is_empty() {
             set(&mut config, "listen/endpoints", json_list(&self.listen))?;
         }
@@ -113,6 +126,7 @@ mod tests {
             assert_eq!(c.get_json("scouting/multicast/enabled").unwrap(), "false");
             assert_eq!(c.get_json("listen/endpoints").unwrap().replace(' ', ""), listen);
             assert_eq!(c.get_json("connect/endpoints").unwrap().replace(' ', ""), connect);
+            assert_eq!(c.get_json(MAX_MESSAGE_KEY).unwrap(), MAX_MESSAGE_BYTES.to_string());
         }
     }
 

@@ -285,11 +285,6 @@ impl<'m> Engine<'m> {
         self.streams.len()
     }
 
-    /// Counts a payload that did not even parse as a frame.
-    pub fn count_bad_payload(&mut self) {
-        self.counters.payloads_rejected += 1;
-    }
-
     fn reject(&mut self, why: Rejection) -> Rejection {
         *self.counters.frames_rejected.entry(why.code().to_string()).or_default() += 1;
         why

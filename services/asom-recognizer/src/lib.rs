@@ -5,9 +5,11 @@
 //! a capture process on this machine), Zenoh (frames from other machines; predictions,
 //! traces, a liveliness token and a status queryable out) and the process's signals;
 //! [`share`] decides which streams this recognizer serves when several share a namespace;
-//! [`swap`] lets a new model take over without stopping.
+//! [`swap`] lets a new model take over without stopping; [`queue`] is a worker's input,
+//! fair among streams so that one flooding stream cannot hold the others back.
 
 pub mod engine;
+pub mod queue;
 pub mod service;
 pub mod share;
 pub mod swap;

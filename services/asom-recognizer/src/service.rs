@@ -3,7 +3,8 @@
 //! Threads: the receive thread owns the iceoryx2 ports (they are not `Send`), sleeps until a
 //! publisher notifies the wake-up service (or a few milliseconds pass, for publishers that do
 //! not), drains shared memory and hands each frame to the worker that owns its stream
-//! (stream id modulo the worker count). Frames that come over Zenoh go to their worker from
+//! (stream id modulo the worker count) through the worker's [`WorkQueue`], where streams take
+//! turns and a flooding stream is shed. Frames that come over Zenoh go to their worker from
 //! the subscriber's callback. Each worker runs an [`Engine`] and publishes its outputs at once
 //! with Zenoh's `put` (congestion control: drop, so a slow consumer cannot hold the recognizer
 //! back); traces only while someone subscribes to them. A small tokio runtime serves the
@@ -13,7 +14,6 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::{Duration, Instant};
 
@@ -30,6 +30,7 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::Wait;
 
 use crate::engine::{Engine, EngineConfig, Output};
+use crate::queue::{Control, Input, Offered, WorkQueue};
 use crate::swap::SwappableEngine;
 
 /// Everything `asom recognizer` / `asom-recognizer` can be told.
@@ -322,7 +323,7 @@ impl Swapper {
         let info = crate::swap::check_successor(&model, model_id, &self.config, &serving.0.layout)?;
         let model = Arc::new(model);
         for worker in 0..self.handoff.workers.len() {
-            anyhow::ensure!(self.handoff.hand(worker, Input::Swap(model.clone(), model_id)), "the recognizer is shutting down");
+            anyhow::ensure!(self.handoff.control(worker, Control::Swap(model.clone(), model_id)), "the recognizer is shutting down");
         }
         self.board.set_model(info.clone());
         let token = declare_model_token(&self.session, &self.keys, &self.id, model_id)?;
@@ -343,7 +344,12 @@ fn declare_model_token(session: &zenoh::Session, keys: &Keys, id: &str, model_id
 /// the reply is a [`ModelSwap`] (JSON), or an error reply saying why the old model serves on.
 fn declare_swap(runtime: &tokio::runtime::Runtime, session: &zenoh::Session, keys: &Keys, id: &str, swapper: Arc<Swapper>) -> Result<()> {
     let (key, id) = (keys.recognizer_swap(id), id.to_string());
-    let queryable = session.declare_queryable(&key).wait().map_err(|e| anyhow!("declaring the swap-model queryable: {e}"))?;
+    // One swap at a time; a few more may wait, the oldest dropped beyond (as for status).
+    let queryable = session
+        .declare_queryable(&key)
+        .with(zenoh::handlers::RingChannel::new(4))
+        .wait()
+        .map_err(|e| anyhow!("declaring the swap-model queryable: {e}"))?;
     runtime.spawn(async move {
         while let Ok(query) = queryable.recv_async().await {
             let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
@@ -389,18 +395,36 @@ fn reload_on_hangup(runtime: &tokio::runtime::Runtime, swapper: Arc<Swapper>) ->
     Ok(())
 }
 
+/// Status queries waiting to be answered at most: a flood of them drops the oldest (their
+/// askers get no reply) instead of holding up Zenoh's receiving thread, which also brings
+/// frames and swap queries.
+const STATUS_QUERIES_WAITING: usize = 64;
+/// A status answer is encoded again at most this often (or when a model swap changed it), so
+/// that a flood of queries costs the replies, not a snapshot of every stream each.
+const STATUS_REFRESH: Duration = Duration::from_millis(20);
+
 /// The status queryable, answered from the board on the runtime.
 fn declare_status(runtime: &tokio::runtime::Runtime, session: &zenoh::Session, keys: &Keys, id: &str, board: Arc<StatusBoard>) -> Result<()> {
     let queryable = session
         .declare_queryable(keys.recognizer_status(id))
+        .with(zenoh::handlers::RingChannel::new(STATUS_QUERIES_WAITING))
         .wait()
         .map_err(|e| anyhow!("declaring the status queryable: {e}"))?;
     // Replies carry this recognizer's own key: under the query's wildcard key every
     // recognizer's answer would look alike and be consolidated into one.
     let status_key = keys.recognizer_status(id);
     runtime.spawn(async move {
+        let mut answer: Option<(Instant, u64, zenoh::bytes::ZBytes)> = None;
         while let Ok(query) = queryable.recv_async().await {
-            let body = encode(&board.snapshot(), WireFormat::Json);
+            let swaps = board.swaps();
+            let body = match &answer {
+                Some((at, seen, body)) if at.elapsed() < STATUS_REFRESH && *seen == swaps => body.clone(),
+                _ => {
+                    let body = zenoh::bytes::ZBytes::from(encode(&board.snapshot(), WireFormat::Json));
+                    answer = Some((Instant::now(), swaps, body.clone()));
+                    body
+                }
+            };
             if let Err(e) = query.reply(status_key.clone(), body).encoding(Encoding::APPLICATION_JSON).await {
                 debug!("status reply failed: {e}");
             }
@@ -412,7 +436,8 @@ fn declare_status(runtime: &tokio::runtime::Runtime, session: &zenoh::Session, k
 type FrameSubscriber = zenoh::pubsub::Subscriber<()>;
 
 /// With `--zenoh-frames`, subscribers to the frame keys whose callbacks hand each frame to
-/// its worker; a full worker queue drops the frame and counts it on the board.
+/// its worker without waiting: a full worker queue drops the frame, a flooding stream's is
+/// shed, and both are counted on the board.
 fn subscribe_zenoh_frames(args: &RecognizerArgs, session: &zenoh::Session, keys: &Keys, board: &Arc<StatusBoard>, handoff: &Handoff) -> Result<Vec<FrameSubscriber>> {
     let mut subscribers = Vec::new();
     if args.zenoh_frames {
@@ -423,15 +448,16 @@ fn subscribe_zenoh_frames(args: &RecognizerArgs, session: &zenoh::Session, keys:
             let subscriber = session
                 .declare_subscriber(key.clone())
                 .callback(move |sample| {
-                    let (worker, input) = match SkeletonFrame::from_bytes(&sample.payload().to_bytes()) {
+                    let frame = match SkeletonFrame::from_bytes(&sample.payload().to_bytes()) {
                         Ok(frame) if !handoff.mine(frame.stream_id) => return,
-                        Ok(frame) => (handoff.worker_of(frame.stream_id), Input::Frame(frame, now_ns())),
+                        Ok(frame) => frame,
                         Err(e) => {
                             debug!("Zenoh frame payload rejected: {e}");
-                            (0, Input::BadPayload)
+                            board.bad_payloads.fetch_add(1, Ordering::Relaxed);
+                            return;
                         }
                     };
-                    if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = handoff.workers[worker].try_send(input) {
+                    if let Offered::Full | Offered::Closed = handoff.offer(frame, false) {
                         board.zenoh_overflow.fetch_add(1, Ordering::Relaxed);
                     }
                 })
@@ -459,19 +485,20 @@ fn follow_peers(session: &zenoh::Session, keys: &Keys, membership: Arc<RwLock<cr
         .map_err(|e| anyhow!("following the other recognizers: {e}"))
 }
 
-/// How frames reach the workers: one bounded queue per worker, a stream always to the same
-/// one, and (when recognizers share the namespace) only the streams this one serves.
+/// How frames reach the workers: one bounded queue per worker ([`WorkQueue`], fair among
+/// its streams), a stream always to the same one, and (when recognizers share the namespace)
+/// only the streams this one serves.
 #[derive(Clone)]
 struct Handoff {
-    workers: Vec<SyncSender<Input>>,
+    workers: Vec<Arc<WorkQueue>>,
     share: Option<Arc<RwLock<crate::share::Membership>>>,
 }
 
 impl Handoff {
-    /// The hand-off and each worker's end of its queue.
-    fn new(workers: usize, share: Option<Arc<RwLock<crate::share::Membership>>>) -> (Self, Vec<Receiver<Input>>) {
-        let (senders, receivers) = (0..workers).map(|_| sync_channel::<Input>(iceoryx::FRAME_QUEUE / workers)).unzip();
-        (Handoff { workers: senders, share }, receivers)
+    /// The hand-off; each worker takes from its queue.
+    fn new(workers: usize, share: Option<Arc<RwLock<crate::share::Membership>>>) -> (Self, Vec<Arc<WorkQueue>>) {
+        let queues: Vec<_> = (0..workers).map(|_| Arc::new(WorkQueue::new(iceoryx::FRAME_QUEUE / workers))).collect();
+        (Handoff { workers: queues.clone(), share }, queues)
     }
 
     fn worker_of(&self, stream: u64) -> usize {
@@ -483,10 +510,16 @@ impl Handoff {
         self.share.as_ref().is_none_or(|m| m.read().unwrap_or_else(|p| p.into_inner()).owns(stream))
     }
 
-    /// Blocks while the worker's queue is full; false when the worker has gone (shutdown).
-    fn hand(&self, worker: usize, input: Input) -> bool {
-        self.workers[worker].send(input).is_ok()
+    /// Offers a frame received now to its stream's worker; `wait`: for room in a full queue.
+    fn offer(&self, frame: SkeletonFrame, wait: bool) -> Offered {
+        self.workers[self.worker_of(frame.stream_id)].offer(frame, now_ns(), wait)
     }
+
+    /// Queues a control for a worker after its frames; false when the worker has gone.
+    fn control(&self, worker: usize, control: Control) -> bool {
+        self.workers[worker].control(control)
+    }
+
 }
 
 /// Where the receive thread takes frames from.
@@ -500,7 +533,7 @@ struct Inputs<'a> {
 /// The engine threads and the receive thread, until a signal stops them.
 fn serve(
     engines: Vec<SwappableEngine>,
-    worker_inputs: Vec<Receiver<Input>>,
+    worker_inputs: Vec<Arc<WorkQueue>>,
     inputs: Inputs<'_>,
     publisher: &Publisher<'_>,
     board: &StatusBoard,
@@ -525,7 +558,7 @@ fn serve(
                 // The Zenoh callbacks hold the queues open too: say so in order, after every
                 // frame already handed over, so that nothing accepted is lost.
                 for worker in 0..handoff.workers.len() {
-                    handoff.hand(worker, Input::Shutdown);
+                    handoff.control(worker, Control::Shutdown);
                 }
                 result
             })
@@ -539,19 +572,6 @@ fn serve(
     })
 }
 
-/// What the receiving thread hands a worker. Frames travel by value, so the hot path
-/// allocates nothing; the other variants are rare.
-#[allow(clippy::large_enum_variant)]
-enum Input {
-    Frame(SkeletonFrame, u64),
-    SourceStopped(u64),
-    BadPayload,
-    /// A new model (and its id) for new sequences.
-    Swap(Arc<Pipeline>, u64),
-    /// No more input: close every stream and stop.
-    Shutdown,
-}
-
 /// The live status, assembled from every worker's last report when a query comes in.
 pub(crate) struct StatusBoard {
     template: RecognizerStatus,
@@ -561,6 +581,8 @@ pub(crate) struct StatusBoard {
     shards: Vec<Mutex<(asom_proto::Counters, Vec<asom_proto::StreamStatus>)>>,
     /// Frames from Zenoh dropped because the queue to the workers was full.
     zenoh_overflow: std::sync::atomic::AtomicU64,
+    /// Zenoh frame payloads that are no frame.
+    bad_payloads: std::sync::atomic::AtomicU64,
     /// Traces put on Zenoh (the publishers count them; the engines do not know who listens).
     traces_published: std::sync::atomic::AtomicU64,
     models_swapped: std::sync::atomic::AtomicU64,
@@ -582,10 +604,16 @@ impl StatusBoard {
             started: Instant::now(),
             shards: (0..workers).map(|_| Mutex::new(Default::default())).collect(),
             zenoh_overflow: Default::default(),
+            bad_payloads: Default::default(),
             traces_published: Default::default(),
             models_swapped: Default::default(),
             model_swaps_refused: Default::default(),
         }
+    }
+
+    /// Swaps made and refused: a status encoded before a change is out of date.
+    fn swaps(&self) -> u64 {
+        self.models_swapped.load(Ordering::Relaxed) + self.model_swaps_refused.load(Ordering::Relaxed)
     }
 
     fn set_model(&self, model: ModelInfo) {
@@ -601,7 +629,7 @@ impl StatusBoard {
             status.counters.add(&shard.0);
             status.streams.extend(shard.1.iter().cloned());
         }
-        status.counters.payloads_rejected += self.zenoh_overflow.load(Ordering::Relaxed);
+        status.counters.payloads_rejected += self.zenoh_overflow.load(Ordering::Relaxed) + self.bad_payloads.load(Ordering::Relaxed);
         status.counters.traces_published += self.traces_published.load(Ordering::Relaxed);
         status.counters.models_swapped += self.models_swapped.load(Ordering::Relaxed);
         status.counters.model_swaps_refused += self.model_swaps_refused.load(Ordering::Relaxed);
@@ -695,7 +723,7 @@ fn log_rejection(seen: &mut std::collections::HashMap<&'static str, u64>, stream
 
 /// One worker: an engine for the streams `stream_id % workers == index`; a frame received
 /// more than `late_after_ns` ago gets no partial prediction.
-fn worker_loop(mut engine: SwappableEngine, index: usize, inputs: Receiver<Input>, publisher: &Publisher<'_>, board: &StatusBoard, late_after_ns: Option<u64>) {
+fn worker_loop(mut engine: SwappableEngine, index: usize, inputs: Arc<WorkQueue>, publisher: &Publisher<'_>, board: &StatusBoard, late_after_ns: Option<u64>) {
     let mut outputs = Vec::new();
     let mut last_housekeeping = Instant::now();
     let mut rejections = std::collections::HashMap::new();
@@ -705,12 +733,13 @@ fn worker_loop(mut engine: SwappableEngine, index: usize, inputs: Receiver<Input
         let mut counters = engine.counters();
         counters.engine_ns = busy.engine_ns;
         counters.publish_ns = busy.publish_ns;
+        counters.frames_shed = inputs.shed();
         let mut shard = board.shards[index].lock().unwrap_or_else(|p| p.into_inner());
         *shard = (counters, engine.stream_status(now));
     };
     loop {
-        match inputs.recv_timeout(HOUSEKEEPING) {
-            Ok(Input::Frame(frame, received)) => {
+        match inputs.take(HOUSEKEEPING) {
+            Some(Input::Frame(frame, received)) => {
                 let started = Instant::now();
                 let late = late_after_ns.is_some_and(|limit| now_ns().saturating_sub(received) > limit);
                 if let Err(why) = engine.read(&frame, received, started, late, &mut outputs) {
@@ -718,22 +747,20 @@ fn worker_loop(mut engine: SwappableEngine, index: usize, inputs: Receiver<Input
                 }
                 busy.publish(started, publisher, &mut outputs);
             }
-            Ok(Input::SourceStopped(source)) => {
+            Some(Input::Control(Control::SourceStopped(source))) => {
                 engine.on_source_stopped(source, &mut outputs);
                 publisher.publish(&mut outputs);
             }
-            Ok(Input::BadPayload) => engine.count_bad_payload(),
-            Ok(Input::Swap(model, model_id)) => {
+            Some(Input::Control(Control::Swap(model, model_id))) => {
                 // Checked by the swapper with the same settings: not expected to fail.
                 if let Err(e) = engine.swap(model, model_id) {
                     warn!(worker = index, "the new model cannot be served here, the old one serves on: {e}");
                 }
             }
-            Ok(Input::Shutdown) => break,
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
-            // The receiver has stopped: shut down.
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+            Some(Input::Control(Control::Shutdown)) => break,
+            None => {}
         }
+        inputs.set_live_streams(engine.live_streams());
         let now = Instant::now();
         if now.duration_since(last_housekeeping) >= HOUSEKEEPING {
             last_housekeeping = now;
@@ -742,6 +769,7 @@ fn worker_loop(mut engine: SwappableEngine, index: usize, inputs: Receiver<Input
             report(&engine, &busy, now);
         }
     }
+    inputs.close();
     // Nothing accepted is lost on shutdown: open streams get their final recognition.
     engine.close_all(PredictionKind::FinalExpired, &mut outputs);
     publisher.publish(&mut outputs);
@@ -767,9 +795,10 @@ impl Busy {
 
 /// The receiving thread: owns the iceoryx2 ports (not `Send`), takes frames from shared
 /// memory and hands each to its stream's worker, then sleeps until a publisher notifies the
-/// wake-up service (or [`UNNOTIFIED_POLL`] passes). A full worker queue blocks here, so the
-/// overflow happens in iceoryx2's buffer, oldest frame first, and shows up as
-/// `frames_missing`.
+/// wake-up service (or [`UNNOTIFIED_POLL`] passes). A full worker queue blocks here, so an
+/// overload overflows iceoryx2's buffer, oldest frame first, and shows up as
+/// `frames_missing`; a flooding stream's frames are shed instead ([`crate::queue`]), so that
+/// one stream cannot overflow it for everyone.
 fn receive_loop(handoff: &Handoff, iceoryx_config: Option<&iceoryx2::config::Config>, keys: &Keys, node_name: &str, stop: &AtomicBool) -> Result<()> {
     let Some(config) = iceoryx_config else {
         // Zenoh frames only: their callbacks hand them over; wait for the signal.
@@ -811,7 +840,7 @@ fn hand_frames(frames: &iceoryx::FrameSubscriber, handoff: &Handoff, receive_err
             Ok(Some(sample)) => {
                 let frame: SkeletonFrame = *sample;
                 drop(sample);
-                if handoff.mine(frame.stream_id) && !handoff.hand(handoff.worker_of(frame.stream_id), Input::Frame(frame, now_ns())) {
+                if handoff.mine(frame.stream_id) && handoff.offer(frame, true) == Offered::Closed {
                     return None;
                 }
             }
@@ -839,7 +868,7 @@ fn hand_events(events: &iceoryx::EventSubscriber, handoff: &Handoff) {
             Some(IngestEventKind::Stopped) => {
                 info!(source = format!("{:#x}", event.source_id), pid = event.pid, "capture source stopped");
                 for w in 0..handoff.workers.len() {
-                    handoff.hand(w, Input::SourceStopped(event.source_id));
+                    handoff.control(w, Control::SourceStopped(event.source_id));
                 }
             }
             None => warn!(kind = event.kind, "unknown ingest event ignored"),

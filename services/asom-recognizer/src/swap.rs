@@ -120,10 +120,6 @@ impl SwappableEngine {
         })
     }
 
-    pub fn count_bad_payload(&mut self) {
-        self.current.with(|e| e.count_bad_payload());
-    }
-
     pub fn on_source_stopped(&mut self, source_id: u64, out: &mut Vec<Output>) {
         self.each(|e| e.on_source_stopped(source_id, out));
     }

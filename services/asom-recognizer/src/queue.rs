@@ -1,0 +1,352 @@
+//! A worker's input queue: bounded, fair among streams, and in order with the controls.
+//!
+//! One stream that sends far more than the worker can read (a capture loop gone wrong, a
+//! replay sent all at once next to live streams) must not make the others wait or lose
+//! frames. Two rules see to it:
+//! - **Turns**: the worker takes one frame of each stream with frames waiting in turn, so a
+//!   frame of a quiet stream waits behind at most one frame of each other stream, not behind
+//!   the whole backlog of a busy one.
+//! - **Shedding**: a stream holding [`HOG_SHARE`] of the queue while the worker has other
+//!   streams has its further frames dropped (counted as shed) until it falls below, so the
+//!   rest of the queue stays free for the others and the receiving side never has to wait
+//!   for room on its account. A stream alone (a lone replay sent as fast as possible) is
+//!   never shed: the receiving side waits for room as before and nothing is lost.
+//!
+//! Controls (a capture source stopped, a new model, shutdown) keep their place among the
+//! frames: every frame queued before one is read before it, every frame queued after, after.
+//!
+//! No I/O; the worker and the receiving threads share it behind a mutex, and a frame is a
+//! few hundred bytes moved by value.
+
+use std::collections::{HashMap, VecDeque};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::time::Duration;
+
+use asom_model::Pipeline;
+use asom_proto::SkeletonFrame;
+
+/// The share of a worker's queue one stream may hold while the worker serves other streams.
+/// Three quarters: two streams of a replay sent at once hold about half each and are never
+/// shed; a flooding stream leaves a quarter of the queue to everyone else.
+pub const HOG_SHARE: f64 = 0.75;
+
+/// What the worker takes from its queue.
+#[allow(clippy::large_enum_variant)]
+pub enum Input {
+    /// A frame and when it was received (ns since the Unix epoch).
+    Frame(SkeletonFrame, u64),
+    Control(Control),
+}
+
+/// What the worker is told between frames.
+pub enum Control {
+    /// A capture source stopped: its streams end.
+    SourceStopped(u64),
+    /// A new model (and its id) for new sequences.
+    Swap(Arc<Pipeline>, u64),
+    /// No more input: close every stream and stop.
+    Shutdown,
+}
+
+/// What became of a frame offered to the queue.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Offered {
+    Queued,
+    /// Dropped: its stream holds [`HOG_SHARE`] of the queue while others are served.
+    Shed,
+    /// Dropped: the queue is full (only when offered without waiting).
+    Full,
+    /// The worker has gone.
+    Closed,
+}
+
+/// The frames queued between two controls, by stream, and the streams in turn.
+#[derive(Default)]
+struct Round {
+    frames: HashMap<u64, VecDeque<(SkeletonFrame, u64)>>,
+    turns: VecDeque<u64>,
+    then: Option<Control>,
+}
+
+#[derive(Default)]
+struct State {
+    rounds: VecDeque<Round>,
+    frames: usize,
+    /// Frames queued per stream, over all rounds.
+    by_stream: HashMap<u64, usize>,
+    closed: bool,
+}
+
+impl State {
+    /// The round new frames go to: the last one, unless a control ends it.
+    fn open_round(&mut self) -> &mut Round {
+        if self.rounds.back().is_none_or(|r| r.then.is_some()) {
+            self.rounds.push_back(Round::default());
+        }
+        self.rounds.back_mut().expect("just ensured")
+    }
+
+    fn push(&mut self, frame: SkeletonFrame, received_ns: u64) {
+        let stream = frame.stream_id;
+        let round = self.open_round();
+        let waiting = round.frames.entry(stream).or_default();
+        if waiting.is_empty() {
+            round.turns.push_back(stream);
+        }
+        waiting.push_back((frame, received_ns));
+        self.frames += 1;
+        *self.by_stream.entry(stream).or_default() += 1;
+    }
+
+    /// The next input in order, the next stream's turn within the first round.
+    fn pop(&mut self) -> Option<Input> {
+        loop {
+            let round = self.rounds.front_mut()?;
+            if let Some(stream) = round.turns.pop_front() {
+                let waiting = round.frames.get_mut(&stream).expect("a stream in turn has frames");
+                let (frame, received_ns) = waiting.pop_front().expect("a stream in turn has frames");
+                if waiting.is_empty() {
+                    round.frames.remove(&stream);
+                } else {
+                    round.turns.push_back(stream);
+                }
+                self.frames -= 1;
+                if let std::collections::hash_map::Entry::Occupied(mut left) = self.by_stream.entry(stream) {
+                    *left.get_mut() -= 1;
+                    if *left.get() == 0 {
+                        left.remove();
+                    }
+                }
+                return Some(Input::Frame(frame, received_ns));
+            }
+            let control = round.then.take();
+            // A round without a control is the last one, still open: nothing more to read.
+            control.as_ref()?;
+            self.rounds.pop_front();
+            return control.map(Input::Control);
+        }
+    }
+}
+
+/// One worker's queue; the receiving side offers, the worker takes.
+pub struct WorkQueue {
+    state: Mutex<State>,
+    /// Signalled when something is queued.
+    filled: Condvar,
+    /// Signalled when a frame leaves (room for a waiting offer).
+    emptied: Condvar,
+    capacity: usize,
+    hog_limit: usize,
+    /// The worker's live streams, as it last said ([`WorkQueue::set_live_streams`]).
+    live_streams: AtomicUsize,
+    shed: AtomicU64,
+}
+
+impl WorkQueue {
+    /// A queue of at most `capacity` frames (controls come on top; they are few).
+    pub fn new(capacity: usize) -> Self {
+        let capacity = capacity.max(1);
+        WorkQueue {
+            state: Mutex::new(State::default()),
+            filled: Condvar::new(),
+            emptied: Condvar::new(),
+            capacity,
+            hog_limit: ((capacity as f64 * HOG_SHARE).ceil() as usize).max(1),
+            live_streams: AtomicUsize::new(0),
+            shed: AtomicU64::new(0),
+        }
+    }
+
+    fn lock(&self) -> MutexGuard<'_, State> {
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Whether a frame of `stream` is to be shed now.
+    fn sheds(&self, state: &State, stream: u64) -> bool {
+        let held = state.by_stream.get(&stream).copied().unwrap_or(0);
+        let others = state.by_stream.len() > 1 || self.live_streams.load(Ordering::Relaxed) > 1;
+        held >= self.hog_limit && others
+    }
+
+    /// Offers a frame. `wait`: when the queue is full (and the frame is not shed), wait for
+    /// room rather than drop it.
+    pub fn offer(&self, frame: SkeletonFrame, received_ns: u64, wait: bool) -> Offered {
+        let mut state = self.lock();
+        loop {
+            if state.closed {
+                return Offered::Closed;
+            }
+            if self.sheds(&state, frame.stream_id) {
+                self.shed.fetch_add(1, Ordering::Relaxed);
+                return Offered::Shed;
+            }
+            if state.frames < self.capacity {
+                break;
+            }
+            if !wait {
+                return Offered::Full;
+            }
+            state = self.emptied.wait(state).unwrap_or_else(|p| p.into_inner());
+        }
+        state.push(frame, received_ns);
+        drop(state);
+        self.filled.notify_one();
+        Offered::Queued
+    }
+
+    /// Queues a control after every frame queued so far; false when the worker has gone.
+    pub fn control(&self, control: Control) -> bool {
+        let mut state = self.lock();
+        if state.closed {
+            return false;
+        }
+        state.open_round().then = Some(control);
+        drop(state);
+        self.filled.notify_one();
+        true
+    }
+
+    /// The next input, waiting at most `timeout` for one.
+    pub fn take(&self, timeout: Duration) -> Option<Input> {
+        let mut state = self.lock();
+        if state.rounds.iter().all(|r| r.turns.is_empty() && r.then.is_none()) {
+            state = self.filled.wait_timeout(state, timeout).unwrap_or_else(|p| p.into_inner()).0;
+        }
+        let input = state.pop();
+        if matches!(input, Some(Input::Frame(..))) {
+            drop(state);
+            self.emptied.notify_all();
+        }
+        input
+    }
+
+    /// The worker says how many streams it reads now (a stream alone is never shed).
+    pub fn set_live_streams(&self, streams: usize) {
+        self.live_streams.store(streams, Ordering::Relaxed);
+    }
+
+    /// The worker has stopped: offers fail from now on, and a waiting one returns.
+    pub fn close(&self) {
+        self.lock().closed = true;
+        self.emptied.notify_all();
+    }
+
+    /// Frames shed so far.
+    pub fn shed(&self) -> u64 {
+        self.shed.load(Ordering::Relaxed)
+    }
+
+    /// Frames queued now.
+    pub fn len(&self) -> usize {
+        self.lock().frames
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(stream: u64, sequence: u64) -> SkeletonFrame {
+        SkeletonFrame::of_layout(stream, sequence, 1, 20)
+    }
+
+    fn next(q: &WorkQueue) -> Option<(u64, u64)> {
+        match q.take(Duration::ZERO)? {
+            Input::Frame(f, _) => Some((f.stream_id, f.sequence)),
+            Input::Control(Control::SourceStopped(s)) => Some((u64::MAX, s)),
+            Input::Control(_) => Some((u64::MAX, u64::MAX)),
+        }
+    }
+
+    /// A quiet stream's frame is read after one frame of the busy stream, not its backlog;
+    /// each stream's frames stay in their order.
+    #[test]
+    fn streams_take_turns_and_keep_their_order() {
+        let q = WorkQueue::new(100);
+        for s in 0..5 {
+            assert_eq!(q.offer(frame(1, s), 0, false), Offered::Queued);
+        }
+        q.offer(frame(2, 0), 0, false);
+        q.offer(frame(2, 1), 0, false);
+        let order: Vec<_> = std::iter::from_fn(|| next(&q)).collect();
+        assert_eq!(order, [(1, 0), (2, 0), (1, 1), (2, 1), (1, 2), (1, 3), (1, 4)]);
+        assert!(q.is_empty());
+    }
+
+    /// Every frame queued before a control is read before it, every frame after, after.
+    #[test]
+    fn controls_keep_their_place_among_the_frames() {
+        let q = WorkQueue::new(100);
+        q.offer(frame(1, 0), 0, false);
+        q.offer(frame(2, 0), 0, false);
+        assert!(q.control(Control::SourceStopped(7)));
+        q.offer(frame(1, 1), 0, false);
+        assert!(q.control(Control::SourceStopped(8)));
+        let order: Vec<_> = std::iter::from_fn(|| next(&q)).collect();
+        assert_eq!(order, [(1, 0), (2, 0), (u64::MAX, 7), (1, 1), (u64::MAX, 8)]);
+    }
+
+    /// A stream holding three quarters of the queue is shed while another is served, and
+    /// queued again once it falls below; the other stream always finds room.
+    #[test]
+    fn a_hog_is_shed_while_others_are_served() {
+        let q = WorkQueue::new(8);
+        q.set_live_streams(2);
+        let offered: Vec<_> = (0..10).map(|s| q.offer(frame(1, s), 0, true)).collect();
+        assert_eq!(offered.iter().filter(|o| **o == Offered::Queued).count(), 6);
+        assert_eq!(offered[6..], [Offered::Shed; 4]);
+        assert_eq!(q.shed(), 4);
+        assert_eq!(q.offer(frame(2, 0), 0, false), Offered::Queued);
+        assert_eq!(q.offer(frame(2, 1), 0, false), Offered::Queued);
+        assert_eq!(q.offer(frame(3, 0), 0, false), Offered::Full);
+        // Below its share again after one frame read, then at it once more.
+        assert_eq!(next(&q), Some((1, 0)));
+        assert_eq!(q.offer(frame(1, 6), 0, false), Offered::Queued);
+        assert_eq!(q.offer(frame(1, 7), 0, false), Offered::Shed);
+        assert_eq!(next(&q), Some((2, 0)), "the other stream's turn");
+    }
+
+    /// A stream alone is never shed: the offer waits for room and nothing is lost.
+    #[test]
+    fn a_lone_stream_waits_for_room_and_loses_nothing() {
+        let q = Arc::new(WorkQueue::new(4));
+        q.set_live_streams(1);
+        let reader = {
+            let q = q.clone();
+            std::thread::spawn(move || {
+                let mut read = Vec::new();
+                while read.len() < 100 {
+                    if let Some(Input::Frame(f, _)) = q.take(Duration::from_millis(10)) {
+                        read.push(f.sequence);
+                    }
+                }
+                read
+            })
+        };
+        for s in 0..100 {
+            assert_eq!(q.offer(frame(1, s), 0, true), Offered::Queued);
+        }
+        assert_eq!(reader.join().unwrap(), (0..100).collect::<Vec<_>>());
+        assert_eq!(q.shed(), 0);
+    }
+
+    /// Once the worker has gone, a waiting offer returns and controls are refused.
+    #[test]
+    fn a_closed_queue_refuses_and_releases_a_waiting_offer() {
+        let q = Arc::new(WorkQueue::new(1));
+        q.offer(frame(1, 0), 0, true);
+        let waiting = {
+            let q = q.clone();
+            std::thread::spawn(move || q.offer(frame(1, 1), 0, true))
+        };
+        std::thread::sleep(Duration::from_millis(20));
+        q.close();
+        assert_eq!(waiting.join().unwrap(), Offered::Closed);
+        assert!(!q.control(Control::Shutdown));
+    }
+}
