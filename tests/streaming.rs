@@ -1188,8 +1188,7 @@ fn a_recognizer_behind_sheds_late_partials_and_keeps_every_final() {
 fn after_an_overload_the_recognizer_recovers_completely() {
     let net = net("overload");
     // One engine thread, a prediction on every frame, and 100 streams x 6 s of frames =
-    // 18,000 sent at once: more than the 4,096 held in shared memory plus the 4,096 queued
-    // for the worker.
+    // 18,000 sent at once: more than the 8,192 its queue holds.
     let recognizer = net.recognizer(&["--workers", "1"]);
     run(net.ingest(&["--source", "synthetic", "--streams", "100", "--duration", "6", "--fast"]).args(DATA).stderr(Stdio::null()));
     let mut overloaded = serde_json::Value::Null;
@@ -1199,6 +1198,7 @@ fn after_an_overload_the_recognizer_recovers_completely() {
     });
     let missing = overloaded["counters"]["frames_missing"].as_u64().unwrap();
     assert!(missing > 0, "the flood should have overflowed the queue: {}", overloaded["counters"]);
+    assert!(overloaded["counters"]["frames_shed"].as_u64().unwrap() > 0, "{}", overloaded["counters"]);
     // Load falls to a normal replay: every sequence decided as offline, nothing more missing.
     let (mut record, out) = net.record("after-overload.jsonl");
     let before = overloaded["counters"]["frames_accepted"].as_u64().unwrap();
@@ -1587,4 +1587,150 @@ fn the_deploy_configs_let_in_only_whom_they_name_and_only_for_what_they_allow() 
     assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
     assert!(record.wait_exit(Duration::from_secs(10)).success());
     assert_matches_offline(&finals_of_file(&out), 0);
+}
+
+/// The first stream id of a flood, far from a replay's (0 to 23).
+const FLOOD_STREAM: &str = "1000000";
+
+/// The recognizer's resident memory in MiB (Linux `/proc`).
+fn resident_mib(pid: u32) -> f64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+    status.lines().find_map(|l| l.strip_prefix("VmRSS:")?.trim().strip_suffix("kB")?.trim().parse::<f64>().ok()).unwrap_or(0.0) / 1024.0
+}
+
+/// Runs `during` while sampling process `pid`'s resident memory every 20 ms: (before, peak)
+/// in MiB, and what `during` returned.
+fn memory_during<T>(pid: u32, during: impl FnOnce() -> T) -> (f64, f64, T) {
+    let before = resident_mib(pid);
+    let done = std::sync::atomic::AtomicBool::new(false);
+    std::thread::scope(|scope| {
+        let sampler = scope.spawn(|| {
+            let mut peak = before;
+            while !done.load(std::sync::atomic::Ordering::Relaxed) {
+                peak = peak.max(resident_mib(pid));
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            peak
+        });
+        let out = during();
+        done.store(true, std::sync::atomic::Ordering::Relaxed);
+        (before, sampler.join().unwrap(), out)
+    })
+}
+
+/// A replay at its nominal rate beside a flood that `flood` starts (and stops when dropped):
+/// every replayed sequence is decided while the flood goes on (a starved stream would be
+/// decided only once it stopped), read whole (no frame lost) and decided as `asom eval`
+/// decides it, and the recognizer's memory grows by less than `FLOOD_MEMORY_MIB` while the
+/// flood lasts. Returns the status after.
+fn a_replay_beside(net: &Net, recognizer_flags: &[&str], flood: impl FnOnce(&Net) -> Box<dyn std::any::Any>) -> serde_json::Value {
+    /// What the queues, the flooding stream's state and Zenoh's buffers may add: a worker
+    /// queue holds 8,192 frames of 592 bytes (5 MB), the rest is the allocator's slack.
+    const FLOOD_MEMORY_MIB: f64 = 64.0;
+    let mut recognizer = net.recognizer(recognizer_flags);
+    let (mut record, out) = net.record("finals.jsonl");
+    let pid = recognizer.0.id();
+    let (before, peak, status) = memory_during(pid, || {
+        let flooding = flood(net);
+        std::thread::sleep(Duration::from_millis(500));
+        net.replay();
+        let replayed = |p: &&serde_json::Value| p["stream_id"].as_u64().is_some_and(|s| s < TEST_SEQUENCES as u64);
+        wait_until(Duration::from_secs(60), "every replayed sequence decided while the flood goes on", || {
+            finals_of_file(&out).iter().filter(replayed).count() == TEST_SEQUENCES
+        });
+        drop(flooding);
+        net.status()
+    });
+    eprintln!("{}: resident {before:.1} MiB before the flood, at most {peak:.1} MiB during it; {}", net.prefix, status["counters"]);
+    assert!(peak - before < FLOOD_MEMORY_MIB, "the recognizer grew from {before:.1} to {peak:.1} MiB under the flood");
+    recognizer.signal(libc::SIGTERM);
+    assert!(recognizer.wait_exit(Duration::from_secs(20)).success());
+    assert!(record.wait_exit(Duration::from_secs(20)).success());
+    let all = finals(&out);
+    assert_matches_offline(&all, 0);
+    let split = test_split();
+    for p in all.iter().filter(|p| p["stream_id"].as_u64().unwrap() < TEST_SEQUENCES as u64) {
+        let index = p["stream_id"].as_u64().unwrap() as usize;
+        assert_eq!(p["frames_observed"].as_u64().unwrap(), split.sequences[index].sequence.frames.len() as u64, "sequence {index} lost frames beside the flood");
+    }
+    status
+}
+
+/// An `asom ingest` flooding one stream at 100,000 frames a second (a capture loop gone
+/// wrong; a camera sends 30), stopped with SIGTERM when dropped.
+fn flooding_ingest(net: &Net, transport: &str) -> Box<dyn std::any::Any> {
+    struct Stopped(Proc);
+    impl Drop for Stopped {
+        fn drop(&mut self) {
+            self.0.signal(libc::SIGTERM);
+            assert!(self.0.wait_exit(Duration::from_secs(20)).success(), "the flooding ingest exits cleanly");
+        }
+    }
+    let mut ingest = net.ingest(&["--source", "synthetic", "--streams", "1", "--fps", "100000", "--duration", "120", "--stream-base", FLOOD_STREAM]);
+    ingest.args(["--transport", transport, "--connect", &net.endpoint]).stderr(Stdio::null());
+    Box::new(Stopped(Proc(ingest.spawn().unwrap())))
+}
+
+/// One stream flooding the shared-memory input is shed; the replay beside it loses nothing.
+#[test]
+fn a_stream_flooding_iceoryx2_is_shed_while_a_replay_beside_it_loses_nothing() {
+    let net = net("flood-iceoryx");
+    let status = a_replay_beside(&net, &[], |net| flooding_ingest(net, "iceoryx2"));
+    assert!(status["counters"]["frames_shed"].as_u64().unwrap() > 0, "no flood: {}", status["counters"]);
+}
+
+/// One stream flooding the Zenoh frame input is shed; the replay beside it (over shared
+/// memory, to the same workers) loses nothing.
+#[test]
+fn a_stream_flooding_zenoh_is_shed_while_a_replay_beside_it_loses_nothing() {
+    let net = net("flood-zenoh");
+    let status = a_replay_beside(&net, &["--zenoh-frames"], |net| flooding_ingest(net, "zenoh"));
+    assert!(status["counters"]["frames_shed"].as_u64().unwrap() > 0, "no flood: {}", status["counters"]);
+}
+
+/// Status queries sent at 20,000 a second, never waiting for an answer: the replay beside
+/// them loses nothing, the recognizer stays within its memory bound, and answers a status
+/// query once they stop.
+#[test]
+fn a_flood_of_status_queries_leaves_the_streams_and_the_memory_alone() {
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    use zenoh::Wait;
+    let net = net("flood-status");
+    let (sent, answered) = (std::sync::Arc::new(AtomicU64::new(0)), std::sync::Arc::new(AtomicU64::new(0)));
+    struct Querier(std::sync::Arc<AtomicBool>, Option<std::thread::JoinHandle<()>>);
+    impl Drop for Querier {
+        fn drop(&mut self) {
+            self.0.store(true, Ordering::Relaxed);
+            self.1.take().unwrap().join().unwrap();
+        }
+    }
+    let (counted_sent, counted_answers) = (sent.clone(), answered.clone());
+    a_replay_beside(&net, &[], move |net| {
+        let session = zenoh::open(peer_of(&net.endpoint)).wait().unwrap();
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let stopping = stop.clone();
+        let key = asom_proto::Keys::default().all_recognizer_status();
+        let thread = std::thread::spawn(move || {
+            while !stopping.load(Ordering::Relaxed) {
+                for _ in 0..200 {
+                    let answers = counted_answers.clone();
+                    let asked = session.get(&key).timeout(Duration::from_secs(2)).callback(move |reply| {
+                        if reply.result().is_ok() {
+                            answers.fetch_add(1, Ordering::Relaxed);
+                        }
+                    });
+                    if asked.wait().is_ok() {
+                        counted_sent.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            session.close().wait().unwrap();
+        });
+        Box::new(Querier(stop, Some(thread)))
+    });
+    let (sent, answered) = (sent.load(Ordering::Relaxed), answered.load(Ordering::Relaxed));
+    eprintln!("status queries: {sent} sent, {answered} answered");
+    assert!(sent > 10_000, "the flood sent {sent} queries");
+    assert!(answered <= sent);
 }

@@ -169,10 +169,10 @@ pub struct Counters {
     pub models_swapped: u64,
     #[serde(default)]
     pub model_swaps_refused: u64,
-    /// Frames of a flooding stream dropped before the engine: one stream held three quarters
-    /// of its worker's queue while the worker had other streams (docs/performance.md, "Limits
-    /// that hold"). Their gaps count in `frames_missing` once the stream goes on (absent from
-    /// older recognizers: 0).
+    /// Frames dropped before the engine: their worker's queue was full (the recognizer was
+    /// behind), or their stream held three quarters of it while the worker had other streams
+    /// (a flooding stream; docs/performance.md, "Limits that hold"). Their gaps count in
+    /// `frames_missing` too once the stream goes on (absent from older recognizers: 0).
     #[serde(default)]
     pub frames_shed: u64,
 }

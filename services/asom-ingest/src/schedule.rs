@@ -85,7 +85,7 @@ pub enum ScheduleError {
 impl std::fmt::Display for ScheduleError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            ScheduleError::Fps(v) => write!(f, "fps {v}: give a rate in (0, 1000]"),
+            ScheduleError::Fps(v) => write!(f, "fps {v}: give a rate in (0, {MAX_FPS}]"),
             ScheduleError::Layout { joints } => write!(f, "{joints} joints is more than a frame holds ({MAX_JOINTS})"),
         }
     }
@@ -93,9 +93,13 @@ impl std::fmt::Display for ScheduleError {
 
 impl std::error::Error for ScheduleError {}
 
+/// The highest rate a schedule keeps: far above any camera's, for floods that test the
+/// recognizer's limits (docs/performance.md).
+pub const MAX_FPS: f64 = 1_000_000.0;
+
 impl Schedule {
     pub fn new(feeds: Vec<Box<dyn Feed + Send>>, fps: f64, layout: &JointLayout, source_id: u64) -> Result<Self, ScheduleError> {
-        if !(fps.is_finite() && fps > 0.0 && fps <= 1000.0) {
+        if !(fps.is_finite() && fps > 0.0 && fps <= MAX_FPS) {
             return Err(ScheduleError::Fps(fps.to_string()));
         }
         let period = Duration::from_secs_f64(1.0 / fps);

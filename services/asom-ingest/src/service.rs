@@ -65,7 +65,8 @@ pub struct IngestArgs {
     #[arg(long, default_value_t = 8)]
     pub concurrency: usize,
     /// Frames per second per stream (the recorded rate: 30 for the synthetic actions and
-    /// Kinect recordings).
+    /// Kinect recordings). Up to 1,000,000: one stream far faster than a camera is a flood,
+    /// to see the recognizer's limits hold (docs/performance.md).
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
     /// Send as fast as possible instead of in real time.
@@ -405,21 +406,26 @@ fn send_schedule(sink: &Sink, mut schedule: Schedule, args: &IngestArgs, stop: &
 /// When a scheduled frame is sent. Behind by more than a frame period (the first
 /// performances are generated on demand, or the machine stalled), the schedule moves on from
 /// now instead of sending the missed frames in a burst: a camera cannot capture the past.
+/// Below [`Pace::LEAST_SLACK`] a lag is caught up all the same: at rates of thousands of
+/// frames a second a sleep overshoots the period by itself.
 struct Pace {
-    period: Duration,
+    /// The lag caught up rather than skipped: a frame period, at least [`Pace::LEAST_SLACK`].
+    slack: Duration,
     /// How far the schedule has moved on so far.
     shift: Duration,
 }
 
 impl Pace {
+    const LEAST_SLACK: Duration = Duration::from_millis(5);
+
     fn new(period: Duration) -> Self {
-        Pace { period, shift: Duration::ZERO }
+        Pace { slack: period.max(Self::LEAST_SLACK), shift: Duration::ZERO }
     }
 
     /// How long to wait before sending a frame due `due` after the start, `elapsed` after it.
     fn wait(&mut self, due: Duration, elapsed: Duration) -> Duration {
         let lag = elapsed.saturating_sub(due + self.shift);
-        if lag > self.period {
+        if lag > self.slack {
             self.shift += lag;
         }
         (due + self.shift).saturating_sub(elapsed)
@@ -503,5 +509,17 @@ mod tests {
         assert_eq!(pace.wait(66 * MS, 333 * MS), 33 * MS);
         // Frames due at the same moment (other streams of that tick) go together.
         assert_eq!(pace.wait(66 * MS, 366 * MS), Duration::ZERO);
+    }
+
+    /// At 100,000 frames a second a lag of a few periods (a sleep's overshoot) is caught up,
+    /// so the rate holds; past a few milliseconds the schedule moves on.
+    #[test]
+    fn a_fast_schedule_catches_up_small_lags() {
+        let us = Duration::from_micros(1);
+        let mut pace = Pace::new(10 * us);
+        assert_eq!(pace.wait(10 * us, 70 * us), Duration::ZERO);
+        assert_eq!(pace.wait(80 * us, 75 * us), 5 * us, "no shift for a 60 us lag");
+        assert_eq!(pace.wait(100 * us, 10 * MS), Duration::ZERO);
+        assert_eq!(pace.wait(110 * us, 10 * MS), 10 * us, "moved on past 5 ms");
     }
 }

@@ -7,10 +7,14 @@
 //!   frame of a quiet stream waits behind at most one frame of each other stream, not behind
 //!   the whole backlog of a busy one.
 //! - **Shedding**: a stream holding [`HOG_SHARE`] of the queue while the worker has other
-//!   streams has its further frames dropped (counted as shed) until it falls below, so the
-//!   rest of the queue stays free for the others and the receiving side never has to wait
-//!   for room on its account. A stream alone (a lone replay sent as fast as possible) is
-//!   never shed: the receiving side waits for room as before and nothing is lost.
+//!   streams has its further frames dropped until it falls below, so the rest of the queue
+//!   stays free for the others. A stream alone (a replay sent as fast as possible) may fill
+//!   the whole queue.
+//!
+//! Offers never wait: a full queue drops the frame. The receiving side must never stall on
+//! one stream: iceoryx2 reads the first publisher with frames waiting first, so a reader
+//! waiting on a flooding publisher would never reach the others, and Zenoh's callbacks must
+//! not block. Both kinds of drop are counted as shed.
 //!
 //! Controls (a capture source stopped, a new model, shutdown) keep their place among the
 //! frames: every frame queued before one is read before it, every frame queued after, after.
@@ -55,7 +59,7 @@ pub enum Offered {
     Queued,
     /// Dropped: its stream holds [`HOG_SHARE`] of the queue while others are served.
     Shed,
-    /// Dropped: the queue is full (only when offered without waiting).
+    /// Dropped: the queue is full.
     Full,
     /// The worker has gone.
     Closed,
@@ -134,8 +138,6 @@ pub struct WorkQueue {
     state: Mutex<State>,
     /// Signalled when something is queued.
     filled: Condvar,
-    /// Signalled when a frame leaves (room for a waiting offer).
-    emptied: Condvar,
     capacity: usize,
     hog_limit: usize,
     /// The worker's live streams, as it last said ([`WorkQueue::set_live_streams`]).
@@ -150,7 +152,6 @@ impl WorkQueue {
         WorkQueue {
             state: Mutex::new(State::default()),
             filled: Condvar::new(),
-            emptied: Condvar::new(),
             capacity,
             hog_limit: ((capacity as f64 * HOG_SHARE).ceil() as usize).max(1),
             live_streams: AtomicUsize::new(0),
@@ -169,25 +170,21 @@ impl WorkQueue {
         held >= self.hog_limit && others
     }
 
-    /// Offers a frame. `wait`: when the queue is full (and the frame is not shed), wait for
-    /// room rather than drop it.
-    pub fn offer(&self, frame: SkeletonFrame, received_ns: u64, wait: bool) -> Offered {
+    /// Offers a frame received at `received_ns`; a frame not queued is counted as shed.
+    pub fn offer(&self, frame: SkeletonFrame, received_ns: u64) -> Offered {
         let mut state = self.lock();
-        loop {
-            if state.closed {
-                return Offered::Closed;
-            }
-            if self.sheds(&state, frame.stream_id) {
-                self.shed.fetch_add(1, Ordering::Relaxed);
-                return Offered::Shed;
-            }
-            if state.frames < self.capacity {
-                break;
-            }
-            if !wait {
-                return Offered::Full;
-            }
-            state = self.emptied.wait(state).unwrap_or_else(|p| p.into_inner());
+        let dropped = if state.closed {
+            return Offered::Closed;
+        } else if self.sheds(&state, frame.stream_id) {
+            Some(Offered::Shed)
+        } else if state.frames >= self.capacity {
+            Some(Offered::Full)
+        } else {
+            None
+        };
+        if let Some(dropped) = dropped {
+            self.shed.fetch_add(1, Ordering::Relaxed);
+            return dropped;
         }
         state.push(frame, received_ns);
         drop(state);
@@ -213,12 +210,7 @@ impl WorkQueue {
         if state.rounds.iter().all(|r| r.turns.is_empty() && r.then.is_none()) {
             state = self.filled.wait_timeout(state, timeout).unwrap_or_else(|p| p.into_inner()).0;
         }
-        let input = state.pop();
-        if matches!(input, Some(Input::Frame(..))) {
-            drop(state);
-            self.emptied.notify_all();
-        }
-        input
+        state.pop()
     }
 
     /// The worker says how many streams it reads now (a stream alone is never shed).
@@ -226,13 +218,12 @@ impl WorkQueue {
         self.live_streams.store(streams, Ordering::Relaxed);
     }
 
-    /// The worker has stopped: offers fail from now on, and a waiting one returns.
+    /// The worker has stopped: offers fail from now on.
     pub fn close(&self) {
         self.lock().closed = true;
-        self.emptied.notify_all();
     }
 
-    /// Frames shed so far.
+    /// Frames dropped so far, shed or finding the queue full.
     pub fn shed(&self) -> u64 {
         self.shed.load(Ordering::Relaxed)
     }
@@ -269,10 +260,10 @@ mod tests {
     fn streams_take_turns_and_keep_their_order() {
         let q = WorkQueue::new(100);
         for s in 0..5 {
-            assert_eq!(q.offer(frame(1, s), 0, false), Offered::Queued);
+            assert_eq!(q.offer(frame(1, s), 0), Offered::Queued);
         }
-        q.offer(frame(2, 0), 0, false);
-        q.offer(frame(2, 1), 0, false);
+        q.offer(frame(2, 0), 0);
+        q.offer(frame(2, 1), 0);
         let order: Vec<_> = std::iter::from_fn(|| next(&q)).collect();
         assert_eq!(order, [(1, 0), (2, 0), (1, 1), (2, 1), (1, 2), (1, 3), (1, 4)]);
         assert!(q.is_empty());
@@ -282,71 +273,54 @@ mod tests {
     #[test]
     fn controls_keep_their_place_among_the_frames() {
         let q = WorkQueue::new(100);
-        q.offer(frame(1, 0), 0, false);
-        q.offer(frame(2, 0), 0, false);
+        q.offer(frame(1, 0), 0);
+        q.offer(frame(2, 0), 0);
         assert!(q.control(Control::SourceStopped(7)));
-        q.offer(frame(1, 1), 0, false);
+        q.offer(frame(1, 1), 0);
         assert!(q.control(Control::SourceStopped(8)));
         let order: Vec<_> = std::iter::from_fn(|| next(&q)).collect();
         assert_eq!(order, [(1, 0), (2, 0), (u64::MAX, 7), (1, 1), (u64::MAX, 8)]);
     }
 
     /// A stream holding three quarters of the queue is shed while another is served, and
-    /// queued again once it falls below; the other stream always finds room.
+    /// queued again once it falls below; the other stream finds room until the queue is full.
     #[test]
     fn a_hog_is_shed_while_others_are_served() {
         let q = WorkQueue::new(8);
         q.set_live_streams(2);
-        let offered: Vec<_> = (0..10).map(|s| q.offer(frame(1, s), 0, true)).collect();
-        assert_eq!(offered.iter().filter(|o| **o == Offered::Queued).count(), 6);
+        let offered: Vec<_> = (0..10).map(|s| q.offer(frame(1, s), 0)).collect();
+        assert_eq!(offered[..6], [Offered::Queued; 6]);
         assert_eq!(offered[6..], [Offered::Shed; 4]);
-        assert_eq!(q.shed(), 4);
-        assert_eq!(q.offer(frame(2, 0), 0, false), Offered::Queued);
-        assert_eq!(q.offer(frame(2, 1), 0, false), Offered::Queued);
-        assert_eq!(q.offer(frame(3, 0), 0, false), Offered::Full);
+        assert_eq!(q.offer(frame(2, 0), 0), Offered::Queued);
+        assert_eq!(q.offer(frame(2, 1), 0), Offered::Queued);
+        assert_eq!(q.offer(frame(3, 0), 0), Offered::Full);
+        assert_eq!(q.shed(), 5, "shed and full both counted");
         // Below its share again after one frame read, then at it once more.
         assert_eq!(next(&q), Some((1, 0)));
-        assert_eq!(q.offer(frame(1, 6), 0, false), Offered::Queued);
-        assert_eq!(q.offer(frame(1, 7), 0, false), Offered::Shed);
+        assert_eq!(q.offer(frame(1, 6), 0), Offered::Queued);
+        assert_eq!(q.offer(frame(1, 7), 0), Offered::Shed);
         assert_eq!(next(&q), Some((2, 0)), "the other stream's turn");
     }
 
-    /// A stream alone is never shed: the offer waits for room and nothing is lost.
+    /// A stream alone is not shed: it may fill the whole queue, and only then loses frames.
     #[test]
-    fn a_lone_stream_waits_for_room_and_loses_nothing() {
-        let q = Arc::new(WorkQueue::new(4));
+    fn a_lone_stream_fills_the_queue() {
+        let q = WorkQueue::new(8);
         q.set_live_streams(1);
-        let reader = {
-            let q = q.clone();
-            std::thread::spawn(move || {
-                let mut read = Vec::new();
-                while read.len() < 100 {
-                    if let Some(Input::Frame(f, _)) = q.take(Duration::from_millis(10)) {
-                        read.push(f.sequence);
-                    }
-                }
-                read
-            })
-        };
-        for s in 0..100 {
-            assert_eq!(q.offer(frame(1, s), 0, true), Offered::Queued);
-        }
-        assert_eq!(reader.join().unwrap(), (0..100).collect::<Vec<_>>());
-        assert_eq!(q.shed(), 0);
+        let offered: Vec<_> = (0..9).map(|s| q.offer(frame(1, s), 0)).collect();
+        assert_eq!(offered[..8], [Offered::Queued; 8]);
+        assert_eq!(offered[8], Offered::Full);
+        let read: Vec<_> = std::iter::from_fn(|| next(&q)).map(|(_, s)| s).collect();
+        assert_eq!(read, (0..8).collect::<Vec<_>>());
     }
 
-    /// Once the worker has gone, a waiting offer returns and controls are refused.
+    /// Once the worker has gone, frames and controls are refused.
     #[test]
-    fn a_closed_queue_refuses_and_releases_a_waiting_offer() {
-        let q = Arc::new(WorkQueue::new(1));
-        q.offer(frame(1, 0), 0, true);
-        let waiting = {
-            let q = q.clone();
-            std::thread::spawn(move || q.offer(frame(1, 1), 0, true))
-        };
-        std::thread::sleep(Duration::from_millis(20));
+    fn a_closed_queue_refuses() {
+        let q = WorkQueue::new(4);
         q.close();
-        assert_eq!(waiting.join().unwrap(), Offered::Closed);
+        assert_eq!(q.offer(frame(1, 0), 0), Offered::Closed);
         assert!(!q.control(Control::Shutdown));
+        assert_eq!(q.shed(), 0);
     }
 }

@@ -146,6 +146,9 @@ impl RecognizerArgs {
     }
 }
 
+/// Frames a worker's queue holds: as many as a recognizer used to hold in shared memory and
+/// its queues together, so that a replay sent all at once loses no more than before.
+const WORKER_QUEUE: usize = 2 * iceoryx::FRAME_QUEUE;
 /// How often idle streams are expired and the status snapshot refreshed.
 const HOUSEKEEPING: Duration = Duration::from_millis(100);
 /// With nothing to read, the receive thread sleeps until a publisher notifies the wake-up
@@ -436,8 +439,8 @@ fn declare_status(runtime: &tokio::runtime::Runtime, session: &zenoh::Session, k
 type FrameSubscriber = zenoh::pubsub::Subscriber<()>;
 
 /// With `--zenoh-frames`, subscribers to the frame keys whose callbacks hand each frame to
-/// its worker without waiting: a full worker queue drops the frame, a flooding stream's is
-/// shed, and both are counted on the board.
+/// its worker without waiting: a full worker queue, or a flooding stream's share of it,
+/// drops the frame, counted as shed.
 fn subscribe_zenoh_frames(args: &RecognizerArgs, session: &zenoh::Session, keys: &Keys, board: &Arc<StatusBoard>, handoff: &Handoff) -> Result<Vec<FrameSubscriber>> {
     let mut subscribers = Vec::new();
     if args.zenoh_frames {
@@ -457,9 +460,8 @@ fn subscribe_zenoh_frames(args: &RecognizerArgs, session: &zenoh::Session, keys:
                             return;
                         }
                     };
-                    if let Offered::Full | Offered::Closed = handoff.offer(frame, false) {
-                        board.zenoh_overflow.fetch_add(1, Ordering::Relaxed);
-                    }
+                    // Not queued: counted by the queue (shed) or the worker has gone (shutdown).
+                    handoff.offer(frame);
                 })
                 .wait()
                 .map_err(|e| anyhow!("subscribing to frames on {key:?}: {e}"))?;
@@ -497,7 +499,7 @@ struct Handoff {
 impl Handoff {
     /// The hand-off; each worker takes from its queue.
     fn new(workers: usize, share: Option<Arc<RwLock<crate::share::Membership>>>) -> (Self, Vec<Arc<WorkQueue>>) {
-        let queues: Vec<_> = (0..workers).map(|_| Arc::new(WorkQueue::new(iceoryx::FRAME_QUEUE / workers))).collect();
+        let queues: Vec<_> = (0..workers).map(|_| Arc::new(WorkQueue::new(WORKER_QUEUE))).collect();
         (Handoff { workers: queues.clone(), share }, queues)
     }
 
@@ -510,9 +512,9 @@ impl Handoff {
         self.share.as_ref().is_none_or(|m| m.read().unwrap_or_else(|p| p.into_inner()).owns(stream))
     }
 
-    /// Offers a frame received now to its stream's worker; `wait`: for room in a full queue.
-    fn offer(&self, frame: SkeletonFrame, wait: bool) -> Offered {
-        self.workers[self.worker_of(frame.stream_id)].offer(frame, now_ns(), wait)
+    /// Offers a frame received now to its stream's worker, never waiting.
+    fn offer(&self, frame: SkeletonFrame) -> Offered {
+        self.workers[self.worker_of(frame.stream_id)].offer(frame, now_ns())
     }
 
     /// Queues a control for a worker after its frames; false when the worker has gone.
@@ -579,8 +581,6 @@ pub(crate) struct StatusBoard {
     model: RwLock<ModelInfo>,
     started: Instant,
     shards: Vec<Mutex<(asom_proto::Counters, Vec<asom_proto::StreamStatus>)>>,
-    /// Frames from Zenoh dropped because the queue to the workers was full.
-    zenoh_overflow: std::sync::atomic::AtomicU64,
     /// Zenoh frame payloads that are no frame.
     bad_payloads: std::sync::atomic::AtomicU64,
     /// Traces put on Zenoh (the publishers count them; the engines do not know who listens).
@@ -603,7 +603,6 @@ impl StatusBoard {
             model: RwLock::new(model),
             started: Instant::now(),
             shards: (0..workers).map(|_| Mutex::new(Default::default())).collect(),
-            zenoh_overflow: Default::default(),
             bad_payloads: Default::default(),
             traces_published: Default::default(),
             models_swapped: Default::default(),
@@ -629,7 +628,7 @@ impl StatusBoard {
             status.counters.add(&shard.0);
             status.streams.extend(shard.1.iter().cloned());
         }
-        status.counters.payloads_rejected += self.zenoh_overflow.load(Ordering::Relaxed) + self.bad_payloads.load(Ordering::Relaxed);
+        status.counters.payloads_rejected += self.bad_payloads.load(Ordering::Relaxed);
         status.counters.traces_published += self.traces_published.load(Ordering::Relaxed);
         status.counters.models_swapped += self.models_swapped.load(Ordering::Relaxed);
         status.counters.model_swaps_refused += self.model_swaps_refused.load(Ordering::Relaxed);
@@ -795,10 +794,10 @@ impl Busy {
 
 /// The receiving thread: owns the iceoryx2 ports (not `Send`), takes frames from shared
 /// memory and hands each to its stream's worker, then sleeps until a publisher notifies the
-/// wake-up service (or [`UNNOTIFIED_POLL`] passes). A full worker queue blocks here, so an
-/// overload overflows iceoryx2's buffer, oldest frame first, and shows up as
-/// `frames_missing`; a flooding stream's frames are shed instead ([`crate::queue`]), so that
-/// one stream cannot overflow it for everyone.
+/// wake-up service (or [`UNNOTIFIED_POLL`] passes). It never waits for a worker: a frame
+/// that finds its worker's queue full, or its stream holding most of it, is shed
+/// ([`crate::queue`]); iceoryx2 reads the first publisher with frames waiting first, so a
+/// reader that waited on a flooding publisher would never reach the others.
 fn receive_loop(handoff: &Handoff, iceoryx_config: Option<&iceoryx2::config::Config>, keys: &Keys, node_name: &str, stop: &AtomicBool) -> Result<()> {
     let Some(config) = iceoryx_config else {
         // Zenoh frames only: their callbacks hand them over; wait for the signal.
@@ -840,7 +839,7 @@ fn hand_frames(frames: &iceoryx::FrameSubscriber, handoff: &Handoff, receive_err
             Ok(Some(sample)) => {
                 let frame: SkeletonFrame = *sample;
                 drop(sample);
-                if handoff.mine(frame.stream_id) && handoff.offer(frame, true) == Offered::Closed {
+                if handoff.mine(frame.stream_id) && handoff.offer(frame) == Offered::Closed {
                     return None;
                 }
             }
