@@ -1734,3 +1734,83 @@ fn a_flood_of_status_queries_leaves_the_streams_and_the_memory_alone() {
     assert!(sent > 10_000, "the flood sent {sent} queries");
     assert!(answered <= sent);
 }
+
+/// Threads of process `pid` (Linux `/proc`).
+fn thread_count(pid: u32) -> usize {
+    std::fs::read_dir(format!("/proc/{pid}/task")).map_or(0, |d| d.count())
+}
+
+/// One HTTP/1.1 request on a new connection, `Connection: close`: the status line and body.
+fn http_request(addr: &str, path: &str) -> std::io::Result<(String, String)> {
+    use std::io::{Read, Write};
+    let mut stream = std::net::TcpStream::connect(addr)?;
+    stream.set_read_timeout(Some(Duration::from_secs(60)))?;
+    write!(stream, "GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n")?;
+    let mut reply = String::new();
+    stream.read_to_string(&mut reply)?;
+    let (head, body) = reply.split_once("\r\n\r\n").unwrap_or((&reply, ""));
+    Ok((head.lines().next().unwrap_or_default().to_string(), body.to_string()))
+}
+
+/// The dashboard under a flood of HTTP clients: 300 connections that never send a request
+/// and 4 clients asking for the state as fast as they are answered, on a new connection
+/// each time, while a replay feeds it. No thread per connection (one each would add 300),
+/// its memory within a bound; it closes the silent connections, answers the flooding
+/// clients meanwhile, and a client that asks then gets the live streams.
+#[test]
+fn a_flood_of_http_clients_leaves_the_dashboard_bounded_and_answering() {
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    const FLOOD_MEMORY_MIB: f64 = 64.0;
+    let net = net("flood-http");
+    let _recognizer = net.recognizer(&[]);
+    let mut dashboard = Proc(
+        asom()
+            .args(["dashboard", "--connect", &net.endpoint, "--http", "127.0.0.1:0", "--status-every-ms", "200"])
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(net.dir.join("dashboard.log")).unwrap())
+            .spawn()
+            .unwrap(),
+    );
+    let mut line = String::new();
+    std::io::BufReader::new(dashboard.0.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    let addr = line.trim().strip_prefix("dashboard: http://").and_then(|u| u.strip_suffix('/')).unwrap_or_else(|| panic!("{line:?}")).to_string();
+    let pid = dashboard.0.id();
+    std::thread::sleep(Duration::from_millis(500));
+    let threads_before = thread_count(pid);
+    let (stop, answered) = (AtomicBool::new(false), AtomicU64::new(0));
+    let (before, peak, (threads_during, silent_closed, asked)) = memory_during(pid, || {
+        std::thread::scope(|scope| {
+            let silent: Vec<_> = (0..300).filter_map(|_| std::net::TcpStream::connect(&addr).ok()).collect();
+            for _ in 0..4 {
+                scope.spawn(|| {
+                    while !stop.load(Ordering::Relaxed) {
+                        if http_request(&addr, "/api/state").is_ok_and(|(status, _)| status.contains(" 200 ")) {
+                            answered.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                });
+            }
+            net.replay();
+            let threads_during = thread_count(pid);
+            // The first silent connection is closed by the dashboard (end of file), not by us.
+            let mut first = &silent[0];
+            first.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+            let silent_closed = std::io::Read::read(&mut first, &mut [0u8; 64]).is_ok_and(|n| n == 0);
+            let asked = http_request(&addr, "/api/state").unwrap();
+            stop.store(true, Ordering::Relaxed);
+            (threads_during, silent_closed, asked)
+        })
+    });
+    let answered = answered.load(Ordering::Relaxed);
+    eprintln!("dashboard: {threads_before} threads before, {threads_during} during; resident {before:.1} -> at most {peak:.1} MiB; {answered} floods answered");
+    // Zenoh starts a few threads of its own once data flows.
+    assert!(threads_during < threads_before + 16, "threads grew from {threads_before} to {threads_during} under the flood");
+    assert!(peak - before < FLOOD_MEMORY_MIB, "the dashboard grew from {before:.1} to {peak:.1} MiB");
+    assert!(silent_closed, "a connection that sent nothing was kept open");
+    assert!(answered > 100, "the flooding clients were answered {answered} times");
+    assert!(asked.0.contains(" 200 "), "{asked:?}");
+    let state: serde_json::Value = serde_json::from_str(&asked.1).unwrap();
+    assert!(state["stream_count"].as_u64().unwrap() > 0, "the dashboard lost the live streams: {state}");
+    dashboard.signal(libc::SIGTERM);
+    assert!(dashboard.wait_exit(Duration::from_secs(20)).success());
+}

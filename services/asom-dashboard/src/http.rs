@@ -2,9 +2,11 @@
 //! endpoint the page polls at display rate. Read-only: nothing a browser sends changes state.
 //!
 //! [`route`] answers a request without any socket (tested directly); [`HttpServer`] puts it
-//! on a listening address with a few worker threads.
+//! on a listening address with hyper on a small runtime of its own: each connection is a
+//! task, at most [`MAX_CONNECTIONS`] at once, and one that sends no request head within
+//! [`HEADER_TIMEOUT`] is closed, so a flood of clients or of idle connections costs bounded
+//! memory and no threads (docs/performance.md, "Limits that hold").
 
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -100,78 +102,133 @@ pub struct BindError {
     pub reason: String,
 }
 
-/// The listening side; stops its threads when dropped.
+/// Connections served at once; further ones wait in the kernel's backlog until one closes,
+/// so a flood of connections costs a bounded number of tasks and buffers (16 KiB each at
+/// most), never threads. Half the usual 1,024 open files a process may have.
+pub const MAX_CONNECTIONS: usize = 512;
+/// A client that has not sent a whole request head this long after connecting (or after its
+/// last answer) is dropped: a connection held open by sending nothing frees its slot.
+pub const HEADER_TIMEOUT: Duration = Duration::from_secs(5);
+/// A connection is closed after this long however busy; a browser simply reconnects.
+const CONNECTION_LIFETIME: Duration = Duration::from_secs(300);
+/// Bytes buffered per connection for a request head (the page's requests are short).
+const MAX_REQUEST_HEAD: usize = 16 * 1024;
+
+/// The listening side, on its own small async runtime; stops when dropped.
 pub struct HttpServer {
-    server: Arc<tiny_http::Server>,
-    stop: Arc<AtomicBool>,
-    workers: Vec<JoinHandle<()>>,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    thread: Option<JoinHandle<()>>,
     pub local_addr: String,
 }
 
 impl HttpServer {
+    /// Binds `address` and serves on `threads` runtime threads (at least one).
     pub fn start(address: &str, shared: Arc<Shared>, threads: usize) -> Result<HttpServer, BindError> {
-        let server = tiny_http::Server::http(address).map_err(|e| BindError { address: address.into(), reason: e.to_string() })?;
-        let local_addr = server.server_addr().to_string();
-        let server = Arc::new(server);
-        let stop = Arc::new(AtomicBool::new(false));
-        let workers = (0..threads.max(1))
-            .map(|i| {
-                let (server, shared, stop) = (server.clone(), shared.clone(), stop.clone());
-                std::thread::Builder::new()
-                    .name(format!("http-{i}"))
-                    .spawn(move || serve(&server, &shared, &stop))
-                    .expect("spawning an HTTP worker thread")
-            })
-            .collect();
-        Ok(HttpServer { server, stop, workers, local_addr })
+        let fail = |reason: String| BindError { address: address.into(), reason };
+        let listener = std::net::TcpListener::bind(address).map_err(|e| fail(e.to_string()))?;
+        listener.set_nonblocking(true).map_err(|e| fail(e.to_string()))?;
+        let local_addr = listener.local_addr().map_err(|e| fail(e.to_string()))?.to_string();
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(threads.max(1))
+            .thread_name("http")
+            .enable_all()
+            .build()
+            .map_err(|e| fail(format!("starting the HTTP runtime: {e}")))?;
+        let (stop, stopped) = tokio::sync::oneshot::channel();
+        let thread = std::thread::Builder::new()
+            .name("http-accept".into())
+            .spawn(move || runtime.block_on(accept(listener, shared, stopped)))
+            .map_err(|e| fail(format!("spawning the HTTP thread: {e}")))?;
+        Ok(HttpServer { stop: Some(stop), thread: Some(thread), local_addr })
     }
 }
 
 impl Drop for HttpServer {
     fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        for _ in &self.workers {
-            self.server.unblock();
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
         }
-        for w in self.workers.drain(..) {
-            let _ = w.join();
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
         }
     }
 }
 
-fn serve(server: &tiny_http::Server, shared: &Shared, stop: &AtomicBool) {
-    while !stop.load(Ordering::Relaxed) {
-        let request = match server.recv_timeout(Duration::from_millis(500)) {
-            Ok(Some(r)) => r,
-            Ok(None) => continue,
-            Err(e) => {
-                tracing::warn!("HTTP: {e}");
-                continue;
-            }
+/// Accepts connections while fewer than [`MAX_CONNECTIONS`] are open, each served on a task,
+/// until told to stop (the runtime's end then drops the open ones).
+async fn accept(listener: std::net::TcpListener, shared: Arc<Shared>, mut stop: tokio::sync::oneshot::Receiver<()>) {
+    let listener = match tokio::net::TcpListener::from_std(listener) {
+        Ok(l) => l,
+        Err(e) => return tracing::warn!("HTTP: {e}"),
+    };
+    let slots = Arc::new(tokio::sync::Semaphore::new(MAX_CONNECTIONS));
+    loop {
+        let slot = tokio::select! {
+            slot = slots.clone().acquire_owned() => slot,
+            _ = &mut stop => return,
         };
-        let reply = route(request.method().as_str(), request.url(), shared);
-        if reply.status >= 400 {
-            tracing::debug!(status = reply.status, url = request.url(), "HTTP request refused");
-        }
-        let head = request.method() == &tiny_http::Method::Head;
-        let mut response = tiny_http::Response::from_data(if head { Vec::new() } else { reply.body })
-            .with_status_code(reply.status);
-        for (name, value) in [
-            ("Content-Type", reply.content_type),
-            // Live data: never from a cache.
-            ("Cache-Control", "no-store"),
-            ("X-Content-Type-Options", "nosniff"),
-            // The page loads nothing from elsewhere, and nothing may frame it.
-            ("Content-Security-Policy", "default-src 'self'; frame-ancestors 'none'"),
-        ] {
-            if let Ok(h) = tiny_http::Header::from_bytes(name.as_bytes(), value.as_bytes()) {
-                response.add_header(h);
+        let Ok(slot) = slot else { return };
+        let accepted = tokio::select! {
+            accepted = listener.accept() => accepted,
+            _ = &mut stop => return,
+        };
+        match accepted {
+            Ok((stream, _)) => {
+                let shared = shared.clone();
+                tokio::spawn(async move {
+                    serve_connection(stream, shared).await;
+                    drop(slot);
+                });
             }
-        }
-        if let Err(e) = request.respond(response) {
-            tracing::debug!("HTTP: writing a reply: {e}");
+            Err(e) => {
+                // Out of file descriptors, say: try again shortly rather than spin.
+                tracing::warn!("HTTP: accepting a connection: {e}");
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
         }
     }
+}
+
+/// One connection's requests, in order, each answered by [`route`].
+async fn serve_connection(stream: tokio::net::TcpStream, shared: Arc<Shared>) {
+    let service = hyper::service::service_fn(move |request: hyper::Request<hyper::body::Incoming>| {
+        let reply = answer(&request, &shared);
+        async move { Ok::<_, std::convert::Infallible>(reply) }
+    });
+    let connection = hyper::server::conn::http1::Builder::new()
+        .timer(hyper_util::rt::TokioTimer::new())
+        .header_read_timeout(HEADER_TIMEOUT)
+        .max_buf_size(MAX_REQUEST_HEAD)
+        .serve_connection(hyper_util::rt::TokioIo::new(stream), service);
+    match tokio::time::timeout(CONNECTION_LIFETIME, connection).await {
+        Ok(Err(e)) => tracing::debug!("HTTP: {e}"),
+        Ok(Ok(())) | Err(_) => {}
+    }
+}
+
+/// The HTTP response to a request: [`route`]'s reply with the headers every answer carries.
+fn answer(request: &hyper::Request<hyper::body::Incoming>, shared: &Shared) -> hyper::Response<http_body_util::Full<bytes::Bytes>> {
+    let url = request.uri().path_and_query().map_or("/", |p| p.as_str());
+    let reply = route(request.method().as_str(), url, shared);
+    if reply.status >= 400 {
+        tracing::debug!(status = reply.status, url, "HTTP request refused");
+    }
+    let body = if request.method() == hyper::Method::HEAD { Vec::new() } else { reply.body };
+    let response = hyper::Response::builder()
+        .status(reply.status)
+        .header("Content-Type", reply.content_type)
+        // Live data: never from a cache.
+        .header("Cache-Control", "no-store")
+        .header("X-Content-Type-Options", "nosniff")
+        // The page loads nothing from elsewhere, and nothing may frame it.
+        .header("Content-Security-Policy", "default-src 'self'; frame-ancestors 'none'")
+        .body(http_body_util::Full::new(bytes::Bytes::from(body)));
+    // Every status and header here is ours and valid; should one not be, say so plainly.
+    response.unwrap_or_else(|e| {
+        let mut failed = hyper::Response::new(http_body_util::Full::new(bytes::Bytes::from(format!("building the reply: {e}"))));
+        *failed.status_mut() = hyper::StatusCode::INTERNAL_SERVER_ERROR;
+        failed
+    })
 }
 
 #[cfg(test)]
@@ -217,7 +274,7 @@ mod tests {
         let addr = server.local_addr.clone();
         let reply = http_get(&addr, b"GET /api/state HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
         assert!(reply.starts_with("HTTP/1.1 200"), "{reply}");
-        assert!(reply.contains("Cache-Control: no-store"));
+        assert!(reply.to_ascii_lowercase().contains("cache-control: no-store"), "{reply}");
         // Junk, a half request, then a good one: the server still answers.
         let _ = http_get(&addr, b"\x00\xff\xfe garbage\r\n\r\n");
         {

@@ -67,7 +67,7 @@ pub fn run(args: DashboardArgs) -> Result<()> {
     let keys = args.keys.keys()?;
     let zenoh_config = args.zenoh.config(Role::Client)?;
     let shared = Arc::new(Shared { dashboard: Mutex::new(Dashboard::new(config)), started: Instant::now(), max_rows: args.list_rows });
-    let http = HttpServer::start(&args.http, shared.clone(), 4)?;
+    let http = HttpServer::start(&args.http, shared.clone(), 2)?;
     // Where to look, on stdout: the one line a user (or a script) needs.
     println!("dashboard: http://{}/", http.local_addr);
     info!(address = %http.local_addr, prefix = keys.prefix(), "dashboard serving");
