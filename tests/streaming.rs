@@ -767,6 +767,20 @@ fn the_load_test_measures_every_hop_and_plots_latency() {
     } else {
         eprintln!("skipped: no DejaVu Sans font, so the load test drew no figures");
     }
+    // With a flood beside the load: the flood is sent and shed, every frame of the load
+    // still gets its predictions (the flood's are neither counted nor timed), and nothing
+    // is left in shared memory.
+    let (o, pid) = run_with_pid(asom()
+        .args(["loadtest", "--model", &trained().model, "--streams", "6", "--fps", "30", "--seconds", "2", "--port", &port])
+        .args(["--flood", "iceoryx", "--out-dir", out.to_str().unwrap(), "--json"]));
+    assert_eq!(iceoryx_files(&format!("asom_load_{pid}")), Vec::<PathBuf>::new(), "the flooded load test left iceoryx2 files");
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let flood = &report["flood"];
+    assert_eq!(flood["kind"], "iceoryx", "{flood}");
+    assert!(flood["sent"].as_u64().unwrap() > 10_000, "{flood}");
+    assert!(flood["frames_shed"].as_u64().unwrap() > 0, "{flood}");
+    let sent = report["hops"]["frames_sent_by_ingest"].as_u64().unwrap();
+    assert!(report["hops"]["predictions_received"].as_u64().unwrap() >= sent, "{}", report["hops"]);
 }
 
 fn free_endpoint() -> String {

@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use asom_experiments::loadtest::{self, Plan};
+use asom_experiments::loadtest::{self, Flood, FloodKind, Plan};
 use clap::Args;
 
 #[derive(Args, Clone, Debug)]
@@ -43,9 +43,24 @@ pub struct LoadtestArgs {
     /// (its `--shed-partials-after-ms`; 0: never).
     #[arg(long, default_value_t = 0.0, value_name = "MS")]
     pub shed_partials_after_ms: f64,
+    /// Flood one input of the recognizer beside the load: `iceoryx` or `zenoh` (one stream of
+    /// frames at --flood-rate, a capture loop gone wrong), or `status` (status queries at
+    /// --flood-rate, never waiting for answers). The load's latency is then timed under it.
+    #[arg(long, value_enum, value_name = "INPUT")]
+    pub flood: Option<FloodArg>,
+    /// Frames or queries a second of the flood. Default: 100,000 frames, 20,000 queries.
+    #[arg(long, value_name = "PER_SECOND")]
+    pub flood_rate: Option<f64>,
     /// Print the report as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum FloodArg {
+    Iceoryx,
+    Zenoh,
+    Status,
 }
 
 pub fn run(args: &LoadtestArgs) -> Result<()> {
@@ -61,6 +76,14 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         continuous: args.continuous,
         shed_partials_after_ms: args.shed_partials_after_ms,
         out_dir: args.out_dir.clone(),
+        flood: args.flood.map(|kind| {
+            let (kind, rate) = match kind {
+                FloodArg::Iceoryx => (FloodKind::Iceoryx, 100_000.0),
+                FloodArg::Zenoh => (FloodKind::Zenoh, 100_000.0),
+                FloodArg::Status => (FloodKind::Status, 20_000.0),
+            };
+            Flood { kind, rate: args.flood_rate.unwrap_or(rate) }
+        }),
     };
     let outcome = loadtest::run(&plan).with_context(|| format!("the load test of {} (run `asom demo` first, or pass --model)", args.model.display()))?;
     let report = &outcome.report;
@@ -103,6 +126,12 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         report.engine_capacity_streams,
         report.sustained_share_of_engine * 100.0
     );
+    if let Some(f) = &report.flood {
+        println!(
+            "  flood of {:?} at {:.0}/s beside it: {} sent, {} answered, {} frames shed by the recognizer (the counts above include the flood's frames)",
+            f.kind, f.rate, f.sent, f.answered, f.frames_shed
+        );
+    }
     for (name, u) in [("recognizer", report.recognizer), ("ingest", report.ingest), ("subscriber", report.subscriber)] {
         println!("  {name:<10} {:6.1} CPU s, peak {:6.1} MiB", u.cpu_seconds, u.peak_rss_mib);
     }

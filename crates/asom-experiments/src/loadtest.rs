@@ -48,6 +48,43 @@ pub struct Plan {
     pub shed_partials_after_ms: f64,
     /// Where loadtest.json, the figures and the process logs go.
     pub out_dir: PathBuf,
+    /// A flood of one input beside the load (the load's latency is then timed under it).
+    pub flood: Option<Flood>,
+}
+
+/// Which input of the recognizer a flood hits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FloodKind {
+    /// One stream over iceoryx2 (`asom ingest --fps RATE`): a capture loop gone wrong.
+    Iceoryx,
+    /// One stream over Zenoh (the recognizer takes `--zenoh-frames`).
+    Zenoh,
+    /// Status queries, never waiting for the answers.
+    Status,
+}
+
+/// A flood at `rate` frames or queries a second.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Flood {
+    pub kind: FloodKind,
+    pub rate: f64,
+}
+
+/// Stream ids of a flood: far from the load's, and not timed.
+pub const FLOOD_STREAM: u64 = 1 << 40;
+
+/// What a flood sent, and what the recognizer made of it.
+#[derive(Serialize, Debug)]
+pub struct FloodReport {
+    pub kind: FloodKind,
+    pub rate: f64,
+    /// Frames or queries sent.
+    pub sent: u64,
+    /// Status queries answered (queries flood only).
+    pub answered: u64,
+    /// Frames the recognizer dropped before its engine (`frames_shed`, flood and load).
+    pub frames_shed: u64,
 }
 
 /// Frames and predictions counted at each hop.
@@ -63,6 +100,8 @@ pub struct Hops {
     pub predictions_published: u64,
     pub predictions_received: u64,
     pub lost_recognizer_to_subscriber: u64,
+    /// Frames dropped before the engine: a worker's queue full, or a flooding stream's share.
+    pub frames_shed_by_recognizer: u64,
 }
 
 /// What the engine alone costs on the load's frames, measured in this process.
@@ -129,6 +168,9 @@ pub struct Report {
     pub latency_over_time: Vec<(f64, f64, f64, f64)>,
     /// The recognizer's resident memory (MiB) sampled about once a second: (seconds, MiB).
     pub recognizer_memory_over_time: Vec<(f64, f64)>,
+    /// The flood beside the load, if any: the counts above (but latency and the predictions
+    /// received) then include its frames.
+    pub flood: Option<FloodReport>,
 }
 
 /// What a load test wrote.
@@ -199,9 +241,15 @@ pub fn run(plan: &Plan) -> Result<Outcome> {
     // Dropped after the run's processes have exited: their shared-memory files go with it.
     let _domain = asom_link::iceoryx::PerRunDomain::new(&prefix).map_err(|e| ExperimentError::Loadtest(e.to_string()))?;
     let recognizer = start_recognizer(plan, &prefix)?;
-    info!(streams = plan.streams, fps = plan.fps, seconds = plan.seconds, "load starts");
+    let flood = plan.flood.map(|f| Flooding::start(plan, f, &prefix, &recognizer)).transpose()?;
+    info!(streams = plan.streams, fps = plan.fps, seconds = plan.seconds, flood = ?plan.flood, "load starts");
     let load = drive(plan, &prefix, recognizer.pid)?;
-    let report = collect(plan, recognizer, load, engine)?;
+    let flood = flood.map(Flooding::stop).transpose()?;
+    let mut report = collect(plan, recognizer, load, engine)?;
+    report.flood = flood.map(|mut f| {
+        f.frames_shed = report.hops.frames_shed_by_recognizer;
+        f
+    });
     let json_path = plan.out_dir.join("loadtest.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&report)?).map_err(ExperimentError::io(&json_path))?;
     let what = if plan.continuous { "continuous streams" } else { "streams" };
@@ -284,6 +332,7 @@ pub fn start_recognizer(plan: &Plan, iceoryx_prefix: &str) -> Result<Recognizer>
             .args(["recognizer", "--model", &plan.model.display().to_string(), "--id", "load", "--listen", &endpoint])
             .args(["--iceoryx-prefix", iceoryx_prefix, "--predict-every", &plan.predict_every.to_string()])
             .args(["--workers", &plan.workers.to_string(), "--shed-partials-after-ms", &plan.shed_partials_after_ms.to_string()])
+            .args(plan.flood.is_some_and(|f| f.kind == FloodKind::Zenoh).then_some("--zenoh-frames"))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(log_file(&plan.out_dir, "recognizer.log")?),
@@ -300,7 +349,8 @@ pub fn start_recognizer(plan: &Plan, iceoryx_prefix: &str) -> Result<Recognizer>
         .callback(move |sample| {
             let received = now_ns();
             let format = WireFormat::from_mime(&sample.encoding().to_string()).unwrap_or_default();
-            if let Ok(p) = decode::<Prediction>(&sample.payload().to_bytes(), format) {
+            // A flood's predictions are not the load's: neither counted nor timed.
+            if let Some(p) = decode::<Prediction>(&sample.payload().to_bytes(), format).ok().filter(|p| p.stream_id < FLOOD_STREAM) {
                 // Latency is about frames: finals that a timer or a stop event triggered (idle
                 // expiry, source stopped) are counted as received but not timed.
                 let frame_triggered =
@@ -465,13 +515,88 @@ pub fn collect(plan: &Plan, recognizer: Recognizer, load: Load, engine: EngineCo
             predictions_published: counters.predictions_published,
             predictions_received: received_total,
             lost_recognizer_to_subscriber: counters.predictions_published.saturating_sub(received_total),
+            frames_shed_by_recognizer: counters.frames_shed,
         },
         recognizer: recognizer_use,
         ingest: load.ingest,
         subscriber: subscriber_use,
         latency_over_time: latency_over_time(&timed),
         recognizer_memory_over_time: load.recognizer_memory,
+        flood: None,
     })
+}
+
+/// A flood running beside the load: an ingest process, or a thread asking for the status.
+enum Flooding {
+    Frames { kind: FloodKind, rate: f64, ingest: Child },
+    Status { rate: f64, stop: std::sync::Arc<std::sync::atomic::AtomicBool>, thread: std::thread::JoinHandle<(u64, u64)> },
+}
+
+impl Flooding {
+    fn start(plan: &Plan, flood: Flood, prefix: &str, recognizer: &Recognizer) -> Result<Flooding> {
+        if !(flood.rate.is_finite() && flood.rate > 0.0 && flood.rate <= 1e6) {
+            return Err(ExperimentError::Invalid(format!("--flood-rate {}: give a rate in (0, 1000000]", flood.rate)));
+        }
+        match flood.kind {
+            FloodKind::Iceoryx | FloodKind::Zenoh => {
+                let transport = if flood.kind == FloodKind::Zenoh { "zenoh" } else { "iceoryx2" };
+                let ingest = Command::new(&plan.exe)
+                    .args(["ingest", "--source", "synthetic", "--streams", "1", "--iceoryx-prefix", prefix, "--transport", transport])
+                    .args(["--connect", &format!("tcp/127.0.0.1:{}", plan.port), "--stream-base", &FLOOD_STREAM.to_string()])
+                    .args(["--fps", &flood.rate.to_string(), "--duration", &(plan.seconds + 600.0).to_string()])
+                    .stdin(Stdio::null())
+                    .stdout(Stdio::piped())
+                    .stderr(log_file(&plan.out_dir, "flood.log")?)
+                    .spawn()
+                    .map_err(|e| ExperimentError::Loadtest(format!("starting the flooding ingest: {e}")))?;
+                Ok(Flooding::Frames { kind: flood.kind, rate: flood.rate, ingest })
+            }
+            FloodKind::Status => {
+                use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+                let stop = std::sync::Arc::new(AtomicBool::new(false));
+                let (session, key, stopping) = (recognizer.session.clone(), recognizer.keys.all_recognizer_status(), stop.clone());
+                let batch = (flood.rate / 100.0).ceil() as u64;
+                let thread = std::thread::spawn(move || {
+                    let (mut sent, answered) = (0u64, std::sync::Arc::new(AtomicU64::new(0)));
+                    let started = Instant::now();
+                    while !stopping.load(Ordering::Relaxed) {
+                        for _ in 0..batch {
+                            let answers = answered.clone();
+                            let asked = session.get(&key).timeout(Duration::from_secs(2)).callback(move |reply| {
+                                if reply.result().is_ok() {
+                                    answers.fetch_add(1, Ordering::Relaxed);
+                                }
+                            });
+                            sent += u64::from(asked.wait().is_ok());
+                        }
+                        // Batches every 10 ms on the schedule from the start: the rate holds.
+                        let due = Duration::from_secs_f64(sent as f64 / flood.rate);
+                        std::thread::sleep(due.saturating_sub(started.elapsed()));
+                    }
+                    std::thread::sleep(Duration::from_secs(2));
+                    (sent, answered.load(Ordering::Relaxed))
+                });
+                Ok(Flooding::Status { rate: flood.rate, stop, thread })
+            }
+        }
+    }
+
+    /// Stops the flood (SIGTERM to its ingest) and says what it sent.
+    fn stop(self) -> Result<FloodReport> {
+        match self {
+            Flooding::Frames { kind, rate, mut ingest } => {
+                crate::processes::terminate(&ingest);
+                let sent = ingest_summary(&mut ingest).unwrap_or(0);
+                let _ = crate::processes::wait_for(&mut ingest, Duration::from_secs(30));
+                Ok(FloodReport { kind, rate, sent, answered: 0, frames_shed: 0 })
+            }
+            Flooding::Status { rate, stop, thread } => {
+                stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                let (sent, answered) = thread.join().map_err(|_| ExperimentError::Loadtest("the status flood panicked".into()))?;
+                Ok(FloodReport { kind: FloodKind::Status, rate, sent, answered, frames_shed: 0 })
+            }
+        }
+    }
 }
 
 /// The latency-over-time and memory figures.
