@@ -554,7 +554,12 @@ impl Flooding {
             FloodKind::Status => {
                 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
                 let stop = std::sync::Arc::new(AtomicBool::new(false));
-                let (session, key, stopping) = (recognizer.session.clone(), recognizer.keys.all_recognizer_status(), stop.clone());
+                // Its own session, as another client's would be: the replies do not share the
+                // link that brings the load's predictions.
+                let zenoh = ZenohArgs { connect: vec![format!("tcp/127.0.0.1:{}", plan.port)], ..Default::default() };
+                let config = zenoh.config(Role::Client).map_err(|e| ExperimentError::Loadtest(format!("the Zenoh config: {e}")))?;
+                let session = recognizer.runtime.block_on(async { zenoh::open(config).await }).map_err(link("opening Zenoh for the flood"))?;
+                let (key, stopping) = (recognizer.keys.all_recognizer_status(), stop.clone());
                 let batch = (flood.rate / 100.0).ceil() as u64;
                 let thread = std::thread::spawn(move || {
                     let (mut sent, answered) = (0u64, std::sync::Arc::new(AtomicU64::new(0)));
@@ -574,6 +579,7 @@ impl Flooding {
                         std::thread::sleep(due.saturating_sub(started.elapsed()));
                     }
                     std::thread::sleep(Duration::from_secs(2));
+                    let _ = session.close().wait();
                     (sent, answered.load(Ordering::Relaxed))
                 });
                 Ok(Flooding::Status { rate: flood.rate, stop, thread })

@@ -38,8 +38,10 @@ pub const HOG_SHARE: f64 = 0.75;
 /// What the worker takes from its queue.
 #[allow(clippy::large_enum_variant)]
 pub enum Input {
-    /// A frame and when it was received (ns since the Unix epoch).
-    Frame(SkeletonFrame, u64),
+    /// A frame, when it was received (ns since the Unix epoch), and whether its stream was
+    /// shed since its queued frames began: they are late, and a flood's partial predictions
+    /// would crowd the other streams' off the Zenoh link, so it gets none until it catches up.
+    Frame(SkeletonFrame, u64, Backlogged),
     Control(Control),
 }
 
@@ -52,6 +54,9 @@ pub enum Control {
     /// No more input: close every stream and stop.
     Shutdown,
 }
+
+/// Whether a frame's stream was shed while this frame waited (see [`Input::Frame`]).
+pub type Backlogged = bool;
 
 /// What became of a frame offered to the queue.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -79,7 +84,12 @@ struct State {
     frames: usize,
     /// Frames queued per stream, over all rounds.
     by_stream: HashMap<u64, usize>,
+    /// Streams shed while they had frames queued, until those are read.
+    shed_streams: std::collections::HashSet<u64>,
     closed: bool,
+    /// The worker is waiting for input: only then is it woken (a wake-up is a system call,
+    /// too dear for every frame of a busy worker).
+    worker_waiting: bool,
 }
 
 impl State {
@@ -122,7 +132,11 @@ impl State {
                         left.remove();
                     }
                 }
-                return Some(Input::Frame(frame, received_ns));
+                let backlogged = self.shed_streams.contains(&stream);
+                if backlogged && !self.by_stream.contains_key(&stream) {
+                    self.shed_streams.remove(&stream);
+                }
+                return Some(Input::Frame(frame, received_ns, backlogged));
             }
             let control = round.then.take();
             // A round without a control is the last one, still open: nothing more to read.
@@ -184,11 +198,17 @@ impl WorkQueue {
         };
         if let Some(dropped) = dropped {
             self.shed.fetch_add(1, Ordering::Relaxed);
+            if state.by_stream.contains_key(&frame.stream_id) {
+                state.shed_streams.insert(frame.stream_id);
+            }
             return dropped;
         }
         state.push(frame, received_ns);
+        let wake = state.worker_waiting;
         drop(state);
-        self.filled.notify_one();
+        if wake {
+            self.filled.notify_one();
+        }
         Offered::Queued
     }
 
@@ -199,8 +219,11 @@ impl WorkQueue {
             return false;
         }
         state.open_round().then = Some(control);
+        let wake = state.worker_waiting;
         drop(state);
-        self.filled.notify_one();
+        if wake {
+            self.filled.notify_one();
+        }
         true
     }
 
@@ -208,7 +231,9 @@ impl WorkQueue {
     pub fn take(&self, timeout: Duration) -> Option<Input> {
         let mut state = self.lock();
         if state.rounds.iter().all(|r| r.turns.is_empty() && r.then.is_none()) {
+            state.worker_waiting = true;
             state = self.filled.wait_timeout(state, timeout).unwrap_or_else(|p| p.into_inner()).0;
+            state.worker_waiting = false;
         }
         state.pop()
     }
@@ -248,7 +273,7 @@ mod tests {
 
     fn next(q: &WorkQueue) -> Option<(u64, u64)> {
         match q.take(Duration::ZERO)? {
-            Input::Frame(f, _) => Some((f.stream_id, f.sequence)),
+            Input::Frame(f, ..) => Some((f.stream_id, f.sequence)),
             Input::Control(Control::SourceStopped(s)) => Some((u64::MAX, s)),
             Input::Control(_) => Some((u64::MAX, u64::MAX)),
         }
@@ -300,6 +325,27 @@ mod tests {
         assert_eq!(q.offer(frame(1, 6), 0), Offered::Queued);
         assert_eq!(q.offer(frame(1, 7), 0), Offered::Shed);
         assert_eq!(next(&q), Some((2, 0)), "the other stream's turn");
+    }
+
+    /// The frames a shed stream had queued come out marked backlogged (no partials for
+    /// them) until its backlog is read; another stream's do not.
+    #[test]
+    fn a_shed_streams_queued_frames_are_backlogged_until_read() {
+        let q = WorkQueue::new(4);
+        q.set_live_streams(2);
+        let offered: Vec<_> = (0..4).map(|s| q.offer(frame(1, s), 0)).collect();
+        assert_eq!(offered, [Offered::Queued, Offered::Queued, Offered::Queued, Offered::Shed]);
+        q.offer(frame(2, 0), 0);
+        let backlogged = |q: &WorkQueue| match q.take(Duration::ZERO) {
+            Some(Input::Frame(f, _, late)) => (f.stream_id, late),
+            _ => panic!("a frame"),
+        };
+        assert_eq!(backlogged(&q), (1, true));
+        assert_eq!(backlogged(&q), (2, false));
+        assert_eq!(backlogged(&q), (1, true));
+        assert_eq!(backlogged(&q), (1, true));
+        q.offer(frame(1, 4), 0);
+        assert_eq!(backlogged(&q), (1, false), "caught up");
     }
 
     /// A stream alone is not shed: it may fill the whole queue, and only then loses frames.

@@ -101,7 +101,8 @@ pub struct RecognizerArgs {
     /// received (the recognizer is behind: a burst of new streams, many actions at once): it
     /// is still read, finals are unchanged, and a consumer gets fresh partials rather than
     /// late ones (counted as `partials_shed`). 0: never skip, every frame answered as
-    /// `asom eval` answers it.
+    /// `asom eval` answers it (but the frames a flooding stream had queued when it was shed:
+    /// they get none either way, docs/deploy.md "Limits that hold").
     #[arg(long, default_value_t = 0.0, value_name = "MS")]
     pub shed_partials_after_ms: f64,
     /// Encoding of predictions and traces: bincode (docs/wire-format.md) or json.
@@ -405,6 +406,10 @@ const STATUS_QUERIES_WAITING: usize = 64;
 /// A status answer is encoded again at most this often (or when a model swap changed it), so
 /// that a flood of queries costs the replies, not a snapshot of every stream each.
 const STATUS_REFRESH: Duration = Duration::from_millis(20);
+/// Status answers a second at most (a dashboard asks once a second): beyond, queries are
+/// dropped unanswered, so that a flood of them cannot take the recognizer's time and its
+/// Zenoh links from the streams.
+const STATUS_ANSWERS_PER_SECOND: f64 = 500.0;
 
 /// The status queryable, answered from the board on the runtime.
 fn declare_status(runtime: &tokio::runtime::Runtime, session: &zenoh::Session, keys: &Keys, id: &str, board: Arc<StatusBoard>) -> Result<()> {
@@ -418,7 +423,19 @@ fn declare_status(runtime: &tokio::runtime::Runtime, session: &zenoh::Session, k
     let status_key = keys.recognizer_status(id);
     runtime.spawn(async move {
         let mut answer: Option<(Instant, u64, zenoh::bytes::ZBytes)> = None;
+        let (mut allowance, mut refilled, mut dropped) = (STATUS_ANSWERS_PER_SECOND, Instant::now(), 0u64);
         while let Ok(query) = queryable.recv_async().await {
+            // A token bucket of one second's answers.
+            allowance = (allowance + refilled.elapsed().as_secs_f64() * STATUS_ANSWERS_PER_SECOND).min(STATUS_ANSWERS_PER_SECOND);
+            refilled = Instant::now();
+            if allowance < 1.0 {
+                dropped += 1;
+                if dropped.is_power_of_two() {
+                    warn!(dropped, "status queries dropped unanswered: more than {STATUS_ANSWERS_PER_SECOND} a second");
+                }
+                continue;
+            }
+            allowance -= 1.0;
             let swaps = board.swaps();
             let body = match &answer {
                 Some((at, seen, body)) if at.elapsed() < STATUS_REFRESH && *seen == swaps => body.clone(),
@@ -738,9 +755,9 @@ fn worker_loop(mut engine: SwappableEngine, index: usize, inputs: Arc<WorkQueue>
     };
     loop {
         match inputs.take(HOUSEKEEPING) {
-            Some(Input::Frame(frame, received)) => {
+            Some(Input::Frame(frame, received, backlogged)) => {
                 let started = Instant::now();
-                let late = late_after_ns.is_some_and(|limit| now_ns().saturating_sub(received) > limit);
+                let late = backlogged || late_after_ns.is_some_and(|limit| now_ns().saturating_sub(received) > limit);
                 if let Err(why) = engine.read(&frame, received, started, late, &mut outputs) {
                     log_rejection(&mut rejections, frame.stream_id, &why);
                 }
