@@ -200,9 +200,9 @@ async fn serve_connection(stream: tokio::net::TcpStream, shared: Arc<Shared>) {
         .header_read_timeout(HEADER_TIMEOUT)
         .max_buf_size(MAX_REQUEST_HEAD)
         .serve_connection(hyper_util::rt::TokioIo::new(stream), service);
-    match tokio::time::timeout(CONNECTION_LIFETIME, connection).await {
-        Ok(Err(e)) => tracing::debug!("HTTP: {e}"),
-        Ok(Ok(())) | Err(_) => {}
+    // Past its lifetime the connection is simply dropped.
+    if let Ok(Err(e)) = tokio::time::timeout(CONNECTION_LIFETIME, connection).await {
+        tracing::debug!("HTTP: {e}");
     }
 }
 

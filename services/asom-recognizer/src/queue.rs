@@ -115,35 +115,33 @@ impl State {
 
     /// The next input in order, the next stream's turn within the first round.
     fn pop(&mut self) -> Option<Input> {
-        loop {
-            let round = self.rounds.front_mut()?;
-            if let Some(stream) = round.turns.pop_front() {
-                let waiting = round.frames.get_mut(&stream).expect("a stream in turn has frames");
-                let (frame, received_ns) = waiting.pop_front().expect("a stream in turn has frames");
-                if waiting.is_empty() {
-                    round.frames.remove(&stream);
-                } else {
-                    round.turns.push_back(stream);
-                }
-                self.frames -= 1;
-                if let std::collections::hash_map::Entry::Occupied(mut left) = self.by_stream.entry(stream) {
-                    *left.get_mut() -= 1;
-                    if *left.get() == 0 {
-                        left.remove();
-                    }
-                }
-                let backlogged = self.shed_streams.contains(&stream);
-                if backlogged && !self.by_stream.contains_key(&stream) {
-                    self.shed_streams.remove(&stream);
-                }
-                return Some(Input::Frame(frame, received_ns, backlogged));
-            }
-            let control = round.then.take();
-            // A round without a control is the last one, still open: nothing more to read.
-            control.as_ref()?;
+        let round = self.rounds.front_mut()?;
+        let Some(stream) = round.turns.pop_front() else {
+            // The first round's frames are read: its control, if a control ends it (a round
+            // without one is the last, still open: nothing more to read).
+            let control = round.then.take()?;
             self.rounds.pop_front();
-            return control.map(Input::Control);
+            return Some(Input::Control(control));
+        };
+        let waiting = round.frames.get_mut(&stream).expect("a stream in turn has frames");
+        let (frame, received_ns) = waiting.pop_front().expect("a stream in turn has frames");
+        if waiting.is_empty() {
+            round.frames.remove(&stream);
+        } else {
+            round.turns.push_back(stream);
         }
+        self.frames -= 1;
+        if let std::collections::hash_map::Entry::Occupied(mut left) = self.by_stream.entry(stream) {
+            *left.get_mut() -= 1;
+            if *left.get() == 0 {
+                left.remove();
+            }
+        }
+        let backlogged = self.shed_streams.contains(&stream);
+        if backlogged && !self.by_stream.contains_key(&stream) {
+            self.shed_streams.remove(&stream);
+        }
+        Some(Input::Frame(frame, received_ns, backlogged))
     }
 }
 
