@@ -171,6 +171,25 @@ impl Net {
         (Proc(child), out)
     }
 
+    /// `asom dashboard` with these flags on a free loopback port, and the URL its first line
+    /// says it serves at.
+    fn dashboard(&self, flags: &[&str]) -> (Proc, String) {
+        let mut dashboard = Proc(
+            asom()
+                .arg("dashboard")
+                .args(flags)
+                .args(["--http", "127.0.0.1:0"])
+                .stdout(Stdio::piped())
+                .stderr(std::fs::File::create(self.dir.join("dashboard.log")).unwrap())
+                .spawn()
+                .unwrap(),
+        );
+        let mut line = String::new();
+        std::io::BufReader::new(dashboard.0.stdout.take().unwrap()).read_line(&mut line).unwrap();
+        let url = line.trim().strip_prefix("dashboard: ").unwrap_or_else(|| panic!("unexpected first line {line:?}")).to_string();
+        (dashboard, url)
+    }
+
     fn ingest(&self, extra: &[&str]) -> Command {
         let mut c = asom();
         c.args(["ingest", "--iceoryx-prefix", &self.prefix]).args(extra).stdout(Stdio::null());
@@ -1007,18 +1026,7 @@ fn the_dashboard_shows_live_streams_predictions_and_trajectories_in_a_browser() 
             .spawn()
             .unwrap(),
     );
-    let mut dashboard = Proc(
-        asom()
-            .args(["dashboard", "--zenoh-mode", "client", "--connect", &hub, "--http", "127.0.0.1:0"])
-            .stdout(Stdio::piped())
-            .stderr(std::fs::File::create(net.dir.join("dashboard.log")).unwrap())
-            .spawn()
-            .unwrap(),
-    );
-    // Its first line says where it serves.
-    let mut line = String::new();
-    std::io::BufReader::new(dashboard.0.stdout.take().unwrap()).read_line(&mut line).unwrap();
-    let url = line.trim().strip_prefix("dashboard: ").unwrap_or_else(|| panic!("unexpected first line {line:?}")).to_string();
+    let (mut dashboard, url) = net.dashboard(&["--zenoh-mode", "client", "--connect", &hub]);
     assert!(url.starts_with("http://127.0.0.1:"), "{url}");
     let _ingest = Proc(
         net.ingest(&["--source", "synthetic", "--streams", "4", "--duration", "60"]).args(DATA).stderr(Stdio::null()).spawn().unwrap(),
@@ -1777,17 +1785,8 @@ fn a_flood_of_http_clients_leaves_the_dashboard_bounded_and_answering() {
     const FLOOD_MEMORY_MIB: f64 = 64.0;
     let net = net("flood-http");
     let _recognizer = net.recognizer(&[]);
-    let mut dashboard = Proc(
-        asom()
-            .args(["dashboard", "--connect", &net.endpoint, "--http", "127.0.0.1:0", "--status-every-ms", "200"])
-            .stdout(Stdio::piped())
-            .stderr(std::fs::File::create(net.dir.join("dashboard.log")).unwrap())
-            .spawn()
-            .unwrap(),
-    );
-    let mut line = String::new();
-    std::io::BufReader::new(dashboard.0.stdout.take().unwrap()).read_line(&mut line).unwrap();
-    let addr = line.trim().strip_prefix("dashboard: http://").and_then(|u| u.strip_suffix('/')).unwrap_or_else(|| panic!("{line:?}")).to_string();
+    let (mut dashboard, url) = net.dashboard(&["--connect", &net.endpoint, "--status-every-ms", "200"]);
+    let addr = url.strip_prefix("http://").and_then(|u| u.strip_suffix('/')).unwrap_or_else(|| panic!("{url}")).to_string();
     let pid = dashboard.0.id();
     std::thread::sleep(Duration::from_millis(500));
     let threads_before = thread_count(pid);

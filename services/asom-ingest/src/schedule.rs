@@ -209,7 +209,7 @@ mod tests {
         assert_eq!(first.frame.source_id, 1);
         assert!(s.next_due().is_some());
         assert!(s.next_due().is_none(), "an empty take sends nothing");
-        for bad in [0.0, -1.0, f64::NAN, 1e6] {
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 2e6] {
             assert!(Schedule::new(Vec::new(), bad, &JointLayout::kinect_v1(), 1).is_err());
         }
     }
