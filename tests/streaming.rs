@@ -1634,8 +1634,17 @@ fn memory_during<T>(pid: u32, during: impl FnOnce() -> T) -> (f64, f64, T) {
             }
             peak
         });
-        let out = during();
-        done.store(true, std::sync::atomic::Ordering::Relaxed);
+        // Set however `during` ends: a panic in it must not leave the sampler running.
+        struct Done<'a>(&'a std::sync::atomic::AtomicBool);
+        impl Drop for Done<'_> {
+            fn drop(&mut self) {
+                self.0.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        }
+        let out = {
+            let _done = Done(&done);
+            during()
+        };
         (before, sampler.join().unwrap(), out)
     })
 }
@@ -1661,6 +1670,8 @@ fn a_replay_beside(net: &Net, recognizer_flags: &[&str], flood: impl FnOnce(&Net
             finals_of_file(&out).iter().filter(replayed).count() == TEST_SEQUENCES
         });
         drop(flooding);
+        // A second for the status answers the flood used up (500 a second) to come back.
+        std::thread::sleep(Duration::from_secs(1));
         net.status()
     });
     eprintln!("{}: resident {before:.1} MiB before the flood, at most {peak:.1} MiB during it; {}", net.prefix, status["counters"]);
@@ -1727,7 +1738,7 @@ fn a_flood_of_status_queries_leaves_the_streams_and_the_memory_alone() {
         }
     }
     let (counted_sent, counted_answers) = (sent.clone(), answered.clone());
-    a_replay_beside(&net, &[], move |net| {
+    let status = a_replay_beside(&net, &[], move |net| {
         let session = zenoh::open(peer_of(&net.endpoint)).wait().unwrap();
         let stop = std::sync::Arc::new(AtomicBool::new(false));
         let stopping = stop.clone();
@@ -1755,6 +1766,9 @@ fn a_flood_of_status_queries_leaves_the_streams_and_the_memory_alone() {
     eprintln!("status queries: {sent} sent, {answered} answered");
     assert!(sent > 10_000, "the flood sent {sent} queries");
     assert!(answered <= sent);
+    // Beyond 500 answers a second the recognizer drops them, and counts them.
+    let dropped = status["counters"]["status_queries_dropped"].as_u64().unwrap();
+    assert!(dropped > 0 && dropped + answered <= sent, "{dropped} dropped, {answered} answered of {sent}");
 }
 
 /// Threads of process `pid` (Linux `/proc`).

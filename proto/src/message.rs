@@ -175,6 +175,11 @@ pub struct Counters {
     /// `frames_missing` too once the stream goes on (absent from older recognizers: 0).
     #[serde(default)]
     pub frames_shed: u64,
+    /// Status queries dropped unanswered: more than the recognizer answers a second (500;
+    /// docs/deploy.md, "Limits that hold"). Queries dropped while waiting in its ring (the
+    /// oldest of more than 64) are not seen and not counted (absent from older recognizers: 0).
+    #[serde(default)]
+    pub status_queries_dropped: u64,
 }
 
 impl Counters {
@@ -198,6 +203,7 @@ impl Counters {
         self.models_swapped += other.models_swapped;
         self.model_swaps_refused += other.model_swaps_refused;
         self.frames_shed += other.frames_shed;
+        self.status_queries_dropped += other.status_queries_dropped;
     }
 }
 

@@ -423,13 +423,13 @@ fn declare_status(runtime: &tokio::runtime::Runtime, session: &zenoh::Session, k
     let status_key = keys.recognizer_status(id);
     runtime.spawn(async move {
         let mut answer: Option<(Instant, u64, zenoh::bytes::ZBytes)> = None;
-        let (mut allowance, mut refilled, mut dropped) = (STATUS_ANSWERS_PER_SECOND, Instant::now(), 0u64);
+        let (mut allowance, mut refilled) = (STATUS_ANSWERS_PER_SECOND, Instant::now());
         while let Ok(query) = queryable.recv_async().await {
             // A token bucket of one second's answers.
             allowance = (allowance + refilled.elapsed().as_secs_f64() * STATUS_ANSWERS_PER_SECOND).min(STATUS_ANSWERS_PER_SECOND);
             refilled = Instant::now();
             if allowance < 1.0 {
-                dropped += 1;
+                let dropped = board.status_queries_dropped.fetch_add(1, Ordering::Relaxed) + 1;
                 if dropped.is_power_of_two() {
                     warn!(dropped, "status queries dropped unanswered: more than {STATUS_ANSWERS_PER_SECOND} a second");
                 }
@@ -600,6 +600,8 @@ pub(crate) struct StatusBoard {
     shards: Vec<Mutex<(asom_proto::Counters, Vec<asom_proto::StreamStatus>)>>,
     /// Zenoh frame payloads that are no frame.
     bad_payloads: std::sync::atomic::AtomicU64,
+    /// Status queries over the answers a second, dropped.
+    status_queries_dropped: std::sync::atomic::AtomicU64,
     /// Traces put on Zenoh (the publishers count them; the engines do not know who listens).
     traces_published: std::sync::atomic::AtomicU64,
     models_swapped: std::sync::atomic::AtomicU64,
@@ -621,6 +623,7 @@ impl StatusBoard {
             started: Instant::now(),
             shards: (0..workers).map(|_| Mutex::new(Default::default())).collect(),
             bad_payloads: Default::default(),
+            status_queries_dropped: Default::default(),
             traces_published: Default::default(),
             models_swapped: Default::default(),
             model_swaps_refused: Default::default(),
@@ -646,6 +649,7 @@ impl StatusBoard {
             status.streams.extend(shard.1.iter().cloned());
         }
         status.counters.payloads_rejected += self.bad_payloads.load(Ordering::Relaxed);
+        status.counters.status_queries_dropped += self.status_queries_dropped.load(Ordering::Relaxed);
         status.counters.traces_published += self.traces_published.load(Ordering::Relaxed);
         status.counters.models_swapped += self.models_swapped.load(Ordering::Relaxed);
         status.counters.model_swaps_refused += self.model_swaps_refused.load(Ordering::Relaxed);
@@ -830,7 +834,7 @@ fn receive_loop(handoff: &Handoff, iceoryx_config: Option<&iceoryx2::config::Con
     let mut receive_errors = 0u64;
     while !stop.load(Ordering::Relaxed) {
         let Some(drained) = hand_frames(&frames, handoff, &mut receive_errors) else { return Ok(()) };
-        hand_events(&events, handoff);
+        hand_events(&events, &frames, handoff, &mut receive_errors);
         if drained {
             // Notifications for what was just read wake the wait below at once; harmless.
             if let Err(e) = wake.timed_wait(|_| {}, UNNOTIFIED_POLL) {
@@ -873,8 +877,14 @@ fn hand_frames(frames: &iceoryx::FrameSubscriber, handoff: &Handoff, receive_err
     Some(false)
 }
 
-/// Logs the capture sources' start and stop; a stop goes to every worker (its streams end).
-fn hand_events(events: &iceoryx::EventSubscriber, handoff: &Handoff) {
+/// Passes of [`hand_frames`] made before a source's stop is handed on (at most 65,536 frames).
+const STOP_DRAIN_PASSES: usize = 64;
+
+/// Logs the capture sources' start and stop; a stop goes to every worker (its streams end),
+/// after the frames waiting in shared memory: iceoryx2 reads another publisher's first, so
+/// the stopped source's last frames may still wait there, and the stop must not overtake
+/// them. Bounded, since a flooding publisher never leaves shared memory empty.
+fn hand_events(events: &iceoryx::EventSubscriber, frames: &iceoryx::FrameSubscriber, handoff: &Handoff, receive_errors: &mut u64) {
     while let Ok(Some(sample)) = events.receive() {
         let event = *sample;
         match event.kind() {
@@ -883,6 +893,11 @@ fn hand_events(events: &iceoryx::EventSubscriber, handoff: &Handoff) {
             }
             Some(IngestEventKind::Stopped) => {
                 info!(source = format!("{:#x}", event.source_id), pid = event.pid, "capture source stopped");
+                for _ in 0..STOP_DRAIN_PASSES {
+                    if hand_frames(frames, handoff, receive_errors) != Some(false) {
+                        break;
+                    }
+                }
                 for w in 0..handoff.workers.len() {
                     handoff.control(w, Control::SourceStopped(event.source_id));
                 }
