@@ -1614,6 +1614,14 @@ fn the_deploy_configs_let_in_only_whom_they_name_and_only_for_what_they_allow() 
 /// The first stream id of a flood, far from a replay's (0 to 23).
 const FLOOD_STREAM: &str = "1000000";
 
+/// Held by each flood test: a flood takes about two cores (the flooder, and an engine thread
+/// reading as fast as it can), so two at once would starve every other test on the machine.
+static ONE_FLOOD_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_flood_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_FLOOD_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner())
+}
+
 /// The recognizer's resident memory in MiB (Linux `/proc`).
 fn resident_mib(pid: u32) -> f64 {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
@@ -1707,6 +1715,7 @@ fn flooding_ingest(net: &Net, transport: &str) -> Box<dyn std::any::Any> {
 /// One stream flooding the shared-memory input is shed; the replay beside it loses nothing.
 #[test]
 fn a_stream_flooding_iceoryx2_is_shed_while_a_replay_beside_it_loses_nothing() {
+    let _flood = one_flood_at_a_time();
     let net = net("flood-iceoryx");
     let status = a_replay_beside(&net, &[], |net| flooding_ingest(net, "iceoryx2"));
     assert!(status["counters"]["frames_shed"].as_u64().unwrap() > 0, "no flood: {}", status["counters"]);
@@ -1716,6 +1725,7 @@ fn a_stream_flooding_iceoryx2_is_shed_while_a_replay_beside_it_loses_nothing() {
 /// memory, to the same workers) loses nothing.
 #[test]
 fn a_stream_flooding_zenoh_is_shed_while_a_replay_beside_it_loses_nothing() {
+    let _flood = one_flood_at_a_time();
     let net = net("flood-zenoh");
     let status = a_replay_beside(&net, &["--zenoh-frames"], |net| flooding_ingest(net, "zenoh"));
     assert!(status["counters"]["frames_shed"].as_u64().unwrap() > 0, "no flood: {}", status["counters"]);
@@ -1728,6 +1738,7 @@ fn a_stream_flooding_zenoh_is_shed_while_a_replay_beside_it_loses_nothing() {
 fn a_flood_of_status_queries_leaves_the_streams_and_the_memory_alone() {
     use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
     use zenoh::Wait;
+    let _flood = one_flood_at_a_time();
     let net = net("flood-status");
     let (sent, answered) = (std::sync::Arc::new(AtomicU64::new(0)), std::sync::Arc::new(AtomicU64::new(0)));
     struct Querier(std::sync::Arc<AtomicBool>, Option<std::thread::JoinHandle<()>>);
@@ -1797,6 +1808,7 @@ fn http_request(addr: &str, path: &str) -> std::io::Result<(String, String)> {
 fn a_flood_of_http_clients_leaves_the_dashboard_bounded_and_answering() {
     use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
     const FLOOD_MEMORY_MIB: f64 = 64.0;
+    let _flood = one_flood_at_a_time();
     let net = net("flood-http");
     let _recognizer = net.recognizer(&[]);
     let (mut dashboard, url) = net.dashboard(&["--connect", &net.endpoint, "--status-every-ms", "200"]);
