@@ -1622,10 +1622,9 @@ fn one_flood_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     ONE_FLOOD_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner())
 }
 
-/// The recognizer's resident memory in MiB (Linux `/proc`).
+/// A process's resident memory in MiB (Linux `/proc`; 0 once it is gone).
 fn resident_mib(pid: u32) -> f64 {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
-    status.lines().find_map(|l| l.strip_prefix("VmRSS:")?.trim().strip_suffix("kB")?.trim().parse::<f64>().ok()).unwrap_or(0.0) / 1024.0
+    asom_experiments::measure::resident_mib(pid).unwrap_or(0.0)
 }
 
 /// Runs `during` while sampling process `pid`'s resident memory every 20 ms: (before, peak)
