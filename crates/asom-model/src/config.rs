@@ -402,6 +402,10 @@ pub struct SegmentConfig {
     pub rest_onset: f32,
     /// ... and ends when it stays closer than `rest_offset` for `offset_frames` frames.
     pub rest_offset: f32,
+    /// `posture` detector: how many joints the distance from rest is the mean over, those
+    /// furthest from rest (a gesture moves a few joints: a mean over all of them grows slowly
+    /// and confirms an onset late). 0 (default): every joint, session 8's measure.
+    pub rest_joints: usize,
     /// How fast the rest posture follows the quiet frames between actions (the weight of a
     /// new frame once the first 1 / rate frames have been averaged).
     pub rest_rate: f32,
@@ -457,6 +461,9 @@ impl SegmentConfig {
             if frames > 300 {
                 return Err(invalid_config(field, format!("{frames} must be at most 300 frames")));
             }
+        }
+        if g.rest_joints > 64 {
+            return Err(invalid_config("segment.rest_joints", format!("{} joints: at most 64 (0 for all of them)", g.rest_joints)));
         }
         if let Some(h) = g.onset_hypotheses.iter().find(|&&h| h > 300 || h == g.pre_roll) {
             return Err(invalid_config("segment.onset_hypotheses", format!("{h}: each must be at most 300 frames and differ from segment.pre_roll (read already)")));
@@ -515,6 +522,7 @@ impl Default for SegmentConfig {
             unknown_confidence: 0.0,
             rest_onset: 0.1,
             rest_offset: 0.06,
+            rest_joints: 0,
             rest_rate: 0.1,
             rest_hold: 30,
             linger: 2,

@@ -263,7 +263,7 @@ impl<'m> ContinuousReader<'m> {
             encoder: model.preprocessor().encoder(),
             meter: MotionMeter::new(config.energy_frames, model.preprocessor().layout()),
             track: WalkTrack::new(config.walking_frames),
-            rest: RestPosture::new(config.rest_rate),
+            rest: RestPosture::new(config.rest_rate, config.rest_joints),
             recent: VecDeque::with_capacity(longest_pre_roll(config) + config.onset_frames + 1),
             run: 0,
             still: 0,
@@ -505,6 +505,8 @@ pub fn margin(scores: &[f32]) -> f32 {
 #[derive(Clone, Debug)]
 pub(crate) struct RestPosture {
     rate: f32,
+    /// The distance is the mean over this many joints furthest from rest (0: all).
+    joints: usize,
     /// Centroid-relative joints of the rest posture; empty until a quiet frame was seen.
     rest: Vec<Vec3>,
     /// Its mean distance from the centroid.
@@ -513,11 +515,13 @@ pub(crate) struct RestPosture {
     seen: u32,
     /// The last frame, centred and turned to the rest's heading.
     aligned: Vec<Vec3>,
+    /// Its joints' distances from rest (kept to spare an allocation a frame).
+    distances: Vec<f32>,
 }
 
 impl RestPosture {
-    pub(crate) fn new(rate: f32) -> Self {
-        RestPosture { rate, rest: Vec::new(), size: 0.0, seen: 0, aligned: Vec::new() }
+    pub(crate) fn new(rate: f32, joints: usize) -> Self {
+        RestPosture { rate, joints, rest: Vec::new(), size: 0.0, seen: 0, aligned: Vec::new(), distances: Vec::new() }
     }
 
     /// How far `frame` is from the rest posture (`None` before one is known).
@@ -529,8 +533,17 @@ impl RestPosture {
             return None;
         }
         turn_to(&mut self.aligned, &self.rest);
-        let distance = self.aligned.iter().zip(&self.rest).map(|(p, r)| (*p - *r).length()).sum::<f32>();
-        Some(distance / frame.len() as f32 / self.size)
+        let apart = |(p, r): (&Vec3, &Vec3)| (*p - *r).length();
+        let joints = self.joints;
+        if joints == 0 || joints >= frame.len() {
+            let distance = self.aligned.iter().zip(&self.rest).map(apart).sum::<f32>();
+            return Some(distance / frame.len() as f32 / self.size);
+        }
+        self.distances.clear();
+        self.distances.extend(self.aligned.iter().zip(&self.rest).map(apart));
+        let (_, _, furthest) = self.distances.select_nth_unstable_by(frame.len() - joints - 1, f32::total_cmp);
+        let distance = furthest.iter().sum::<f32>();
+        Some(distance / joints as f32 / self.size)
     }
 
     /// Folds the last frame given to [`deviation`](Self::deviation) into the rest posture.
@@ -704,7 +717,7 @@ mod tests {
 
     #[test]
     fn the_rest_posture_is_the_same_wherever_the_person_stands_and_whichever_way_they_face() {
-        let mut rest = RestPosture::new(0.1);
+        let mut rest = RestPosture::new(0.1, 0);
         assert_eq!(rest.deviation(&body(1.0)), None, "no rest posture before a quiet frame");
         rest.learn();
         let moved: Vec<Vec3> = body(1.0).iter().map(|p| Quat::from_rotation_y(1.1) * *p + Vec3::new(2.0, 0.0, -1.0)).collect();
@@ -716,7 +729,7 @@ mod tests {
             b
         };
         let adult = rest.deviation(&raised(1.0)).unwrap();
-        let mut child_rest = RestPosture::new(0.1);
+        let mut child_rest = RestPosture::new(0.1, 0);
         child_rest.deviation(&body(0.6));
         child_rest.learn();
         let child = child_rest.deviation(&raised(0.6)).unwrap();
@@ -724,8 +737,37 @@ mod tests {
     }
 
     #[test]
+    fn the_distance_from_rest_can_be_the_mean_over_the_joints_furthest_from_it() {
+        let mut raised = body(1.0);
+        raised[3] = Vec3::new(0.25, 1.8, 0.1);
+        let deviation = |joints: usize| {
+            let mut rest = RestPosture::new(0.1, joints);
+            rest.deviation(&body(1.0));
+            rest.learn();
+            rest.deviation(&raised).unwrap()
+        };
+        // By hand: each joint's distance from rest once both are centred (the raised hand moves
+        // the centroid, so every joint is a little away), the two largest averaged.
+        let centred = |f: &[Vec3]| {
+            let c = f.iter().copied().sum::<Vec3>() / f.len() as f32;
+            f.iter().map(|p| *p - c).collect::<Vec<_>>()
+        };
+        let (rest, now) = (centred(&body(1.0)), centred(&raised));
+        let size = rest.iter().map(|r| r.length()).sum::<f32>() / rest.len() as f32;
+        let mut apart: Vec<f32> = rest.iter().zip(&now).map(|(r, p)| (*p - *r).length()).collect();
+        apart.sort_by(|a, b| b.total_cmp(a));
+        let two = (apart[0] + apart[1]) / 2.0 / size;
+        assert!((deviation(2) - two).abs() < 1e-4, "{} {two}", deviation(2));
+        // All joints (0, or as many as the body has): the mean over every one.
+        let all = apart.iter().sum::<f32>() / apart.len() as f32 / size;
+        assert!((deviation(0) - all).abs() < 1e-4 && deviation(0) == deviation(body(1.0).len()));
+        // One hand raised: over the two joints furthest from rest, twice as far as over all.
+        assert!(deviation(2) > 2.0 * deviation(0), "{} {}", deviation(2), deviation(0));
+    }
+
+    #[test]
     fn the_rest_posture_follows_the_quiet_frames() {
-        let mut rest = RestPosture::new(0.5);
+        let mut rest = RestPosture::new(0.5, 0);
         rest.deviation(&body(1.0));
         rest.learn();
         let mut lowered = body(1.0);

@@ -41,7 +41,9 @@ fn trained_models_are_the_bits_they_always_were() {
     // and `segment.onset_hypotheses`;
     // the weights are the same (a demo model's segmented and continuous decisions, frame by
     // frame, identical to format 8's; format 8 had stored more of the joint layout, issue 16).
-    let expected: [(&str, u32); 4] = [("asom", 1870883055), ("som", 3006911480), ("euclidean", 2493561781), ("posture", 2544917834)];
+    // Session 16 added `segment.rest_joints = 0` to the stored segment settings (older files
+    // read it as 0; the same decisions: run 15's continuous figures reproduced to the digit).
+    let expected: [(&str, u32); 4] = [("asom", 421544839), ("som", 1485263443), ("euclidean", 2406184632), ("posture", 2521225161)];
     let got: Vec<(&str, u32)> = configs()
         .into_iter()
         .map(|(name, config)| (name, crc32fast::hash(&config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes"))))

@@ -28,6 +28,7 @@ fn segment_overrides_change_only_what_they_name_and_refuse_the_rest() {
         ("[segment]\nonset_hypotheses = [6]\n", "segment.onset_hypotheses"),
         ("[segment]\nonset_hypotheses = [301]\n", "at most 300"),
         ("[segment]\nonset_hypotheses = [0, 1, 2, 3, 4, 5, 7, 8, 9]\n", "at most 8"),
+        ("[segment]\nrest_joints = 65\n", "segment.rest_joints"),
         ("[segment]\nunknown_confidence = 0.5\n", "calibrated"),
     ] {
         let err = model.with_segment_overrides(text).unwrap_err().to_string();
