@@ -1062,6 +1062,16 @@ pub(crate) mod tests {
         assert_ne!(answers, simulated, "the prefix readouts answered nothing differently");
     }
 
+    /// The distance from rest over the joints furthest from it (`segment.rest_joints`): the
+    /// engine finds the segments and gives the answers the offline reader does, and the
+    /// setting changes them (else this would test nothing new).
+    #[test]
+    fn with_the_distance_over_the_furthest_joints_a_continuous_stream_gets_the_answers_asom_eval_gives_it() {
+        let (model, _) = model();
+        let furthest = model.with_segment_overrides("[segment]\nrest_joints = 3\nrest_onset = 0.3\nrest_offset = 0.2\n").unwrap();
+        assert_ne!(continuous_online_equals_offline(&furthest), continuous_online_equals_offline(&model), "rest_joints changed no answer");
+    }
+
     /// Onset hypotheses: more readers per segment, the clearest one answering. Every frame's
     /// state, class and confidence are still the offline reader's, the segments are the
     /// same, and inside them the answer is never less clear than the one reader's, sometimes
