@@ -1218,9 +1218,14 @@ fn after_an_overload_the_recognizer_recovers_completely() {
         overloaded = net.status();
         overloaded["streams"].as_array().is_some_and(|s| s.is_empty())
     });
-    let missing = overloaded["counters"]["frames_missing"].as_u64().unwrap();
-    assert!(missing > 0, "the flood should have overflowed the queue: {}", overloaded["counters"]);
-    assert!(overloaded["counters"]["frames_shed"].as_u64().unwrap() > 0, "{}", overloaded["counters"]);
+    let counter = |name: &str| overloaded["counters"][name].as_u64().unwrap();
+    let missing = counter("frames_missing");
+    // Where the burst overflowed depends on when the reader woke: frames it had seen of a
+    // stream leave a gap (missing) or are shed from the queue; when the burst was over before
+    // it read at all (a loaded machine), only the last shared-memory buffer's worth arrived,
+    // each stream's first seen frame leaving no gap to count. Either way not all arrived.
+    assert!(counter("frames_received") < 18_000, "the flood should have overflowed: {}", overloaded["counters"]);
+    assert!(missing > 0 || counter("frames_shed") > 0 || counter("frames_received") <= 8_192, "{}", overloaded["counters"]);
     // Load falls to a normal replay: every sequence decided as offline, nothing more missing.
     let (mut record, out) = net.record("after-overload.jsonl");
     let before = overloaded["counters"]["frames_accepted"].as_u64().unwrap();
