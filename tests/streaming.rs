@@ -1225,7 +1225,8 @@ fn after_an_overload_the_recognizer_recovers_completely() {
     // it read at all (a loaded machine), only the last shared-memory buffer's worth arrived,
     // each stream's first seen frame leaving no gap to count. Either way not all arrived.
     assert!(counter("frames_received") < 18_000, "the flood should have overflowed: {}", overloaded["counters"]);
-    assert!(missing > 0 || counter("frames_shed") > 0 || counter("frames_received") <= 8_192, "{}", overloaded["counters"]);
+    let buffer = asom_link::iceoryx::FRAME_QUEUE as u64;
+    assert!(missing > 0 || counter("frames_shed") > 0 || counter("frames_received") <= buffer, "{}", overloaded["counters"]);
     // Load falls to a normal replay: every sequence decided as offline, nothing more missing.
     let (mut record, out) = net.record("after-overload.jsonl");
     let before = overloaded["counters"]["frames_accepted"].as_u64().unwrap();
