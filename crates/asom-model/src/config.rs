@@ -324,17 +324,37 @@ pub struct OrderedConfig {
     pub embedding: Embedding,
 }
 
+/// What reads the ordered vectors.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Classifier {
+    /// The paper's: the SOM layer (layer 4), then the output layer (layer 5) on its activity.
+    #[default]
+    SomLayer,
+    /// A multinomial logistic regression on the standardised ordered vectors in place of
+    /// layers 4 and 5 (`softmax` module): a prediction's scores are class probabilities.
+    /// The `som.*` map settings are then unused; its readout shares still apply.
+    Softmax,
+}
+
 /// Layer 5: the supervised output layer.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputConfig {
     /// gamma of eq. 10.
     pub gamma: f32,
+    pub classifier: Classifier,
+    /// With `classifier = "softmax"`: gradient-descent epochs (full batch) ...
+    pub softmax_epochs: usize,
+    /// ... their first step size (halved whenever a step would raise the loss) ...
+    pub softmax_rate: f32,
+    /// ... and the L2 penalty on the weights (0 = none).
+    pub softmax_l2: f32,
 }
 
 impl Default for OutputConfig {
     fn default() -> Self {
-        OutputConfig { gamma: 0.35 }
+        OutputConfig { gamma: 0.35, classifier: Classifier::SomLayer, softmax_epochs: 400, softmax_rate: 0.5, softmax_l2: 1e-2 }
     }
 }
 
@@ -678,6 +698,14 @@ impl PipelineConfig {
         readout_shares("som.simulated_readouts", &s.simulated_readouts)?;
         readout_shares("som.prefix_readouts", &s.prefix_readouts)?;
         positive("output.gamma", self.output.gamma)?;
+        let o = &self.output;
+        if !(1..=100_000).contains(&o.softmax_epochs) {
+            return Err(invalid_config("output.softmax_epochs", format!("{} must be within 1..=100000", o.softmax_epochs)));
+        }
+        positive("output.softmax_rate", o.softmax_rate)?;
+        if !(o.softmax_l2.is_finite() && o.softmax_l2 >= 0.0) {
+            return Err(invalid_config("output.softmax_l2", format!("{} must be a finite number, at least 0", o.softmax_l2)));
+        }
         self.segment.validate()
     }
 }
@@ -720,6 +748,12 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("asom.alpha"), "{e}");
+        let e = PipelineConfig::from_toml("[output]\nclassifier = \"svm\"\n").unwrap_err().to_string();
+        assert!(e.contains("svm") && e.contains("softmax"), "{e}");
+        for (setting, field) in [("softmax_epochs = 0", "output.softmax_epochs"), ("softmax_rate = 0.0", "output.softmax_rate"), ("softmax_l2 = -1.0", "output.softmax_l2"), ("softmax_l2 = nan", "output.softmax_l2")] {
+            let e = PipelineConfig::from_toml(&format!("[output]\nclassifier = \"softmax\"\n{setting}\n")).unwrap_err().to_string();
+            assert!(e.contains(field), "{setting}: {e}");
+        }
         let e = PipelineConfig::from_toml("[asom]\nexternal = \"manhattan\"\n").unwrap_err().to_string();
         assert!(e.contains("manhattan"), "{e}");
         let e = PipelineConfig::from_toml("[ordered]\nembedding = \"posture\"\n").unwrap_err().to_string();

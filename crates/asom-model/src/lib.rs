@@ -8,7 +8,8 @@
 //! 2. [`asom`]: the associative self-organizing map (eqs. 1-8) and internal simulation.
 //! 3. [`ordered`]: the ordered vector representation (eqs. 16-20).
 //! 4. [`som`]: the SOM layer (eqs. 2, 3, 6, 7).
-//! 5. [`output`]: the supervised output layer (eqs. 9-10, sign erratum fixed).
+//! 5. [`output`]: the supervised output layer (eqs. 9-10, sign erratum fixed); or, in place
+//!    of layers 4 and 5, a [`softmax`] readout on the ordered vectors (not in the paper).
 //!
 //! [`config::PipelineConfig`] holds the hyperparameters (defaults: Table 1) and fits a
 //! [`pipeline::Pipeline`], which recognises sequences, predicts from prefixes with the rest
@@ -38,6 +39,7 @@ pub mod segment;
 pub mod sequence;
 pub mod simulation_quality;
 pub mod som;
+pub mod softmax;
 pub mod tracking;
 
 pub use config::PipelineConfig;

@@ -27,8 +27,10 @@ pub const MAGIC: &[u8; 8] = b"ASOMMODL";
 /// the pipeline their layers; 8: the joint layout gained its wire id, sides, parents, SDK names,
 /// `stands_for` and averaged anchors (layouts became files), the preprocessor the training
 /// people's mean skeleton (for reading other layouts); 9: the pipeline gained its confidence
-/// calibration (`asom calibrate`).
-pub const FORMAT_VERSION: u32 = 9;
+/// calibration (`asom calibrate`); 10: a readout's layers are tagged as the paper's SOM layer
+/// and output layer or the softmax readout standing in for them (`output.classifier`), and
+/// the config gained `output.classifier` and `output.softmax_*`.
+pub const FORMAT_VERSION: u32 = 10;
 pub const HEADER_LEN: usize = 24;
 /// The largest payload the loader accepts (and the decoder's allocation bound).
 pub const MAX_PAYLOAD: u64 = 1 << 30;

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::asom::{Asom, Trajectory};
 use crate::calibration::{Calibration, Evidence};
-use crate::config::{Architecture, Embedding, Mirror, PipelineConfig, SomDistance};
+use crate::config::{Architecture, Classifier, Embedding, Mirror, PipelineConfig, SomDistance};
 use crate::error::{ModelError, Result};
 use crate::layout::{JointLayout, JointMapping};
 use crate::map::Grid;
@@ -28,6 +28,7 @@ use crate::simulation_quality::Continuation;
 use crate::rng::Rng;
 use crate::schedule::{DecayEvery, Decaying};
 use crate::sequence::{Dataset, LabelledSequence, Sequence};
+use crate::softmax::{Softmax, SoftmaxParams};
 use crate::som::{Som, SomScratch};
 
 /// Independent random streams, so that e.g. changing the SOM layer's size does not change the
@@ -88,8 +89,9 @@ pub struct Pipeline {
     preprocessor: Preprocessor,
     first_layer: FirstLayer,
     k_max: usize,
-    som: Som,
-    output: OutputLayer,
+    /// The paper's readout: layers 4 and 5 (or the softmax standing in for them) trained on
+    /// the observed trajectories.
+    layers: ReadoutLayers,
     /// Extra readouts for partly simulated trajectories (`som.simulated_readouts`), in config
     /// order.
     simulated_readouts: Vec<Readout>,
@@ -116,8 +118,63 @@ pub struct Pipeline {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Readout {
     pub share: f32,
-    som: Som,
-    output: OutputLayer,
+    layers: ReadoutLayers,
+}
+
+/// What reads a readout's ordered vectors (`output.classifier`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+enum ReadoutLayers {
+    /// The paper's: the SOM layer, then the output layer on its unit-length activity.
+    SomLayer { som: Som, output: OutputLayer },
+    /// A softmax regression on the ordered vectors.
+    Softmax(Softmax),
+}
+
+impl ReadoutLayers {
+    /// Every class's score for an ordered vector: output-layer activities (eq. 9) or class
+    /// probabilities.
+    fn scores(&self, vector: &[f32]) -> Vec<f32> {
+        match self {
+            ReadoutLayers::SomLayer { som, output } => {
+                let mut activity = vec![0.0; som.grid().neurons()];
+                som.activity(vector, &mut SomScratch::default(), &mut activity);
+                unit_length(&mut activity);
+                output.activity(&activity)
+            }
+            ReadoutLayers::Softmax(softmax) => softmax.scores(vector),
+        }
+    }
+
+    /// Checks a readout read from a file against the sizes the rest of the model implies,
+    /// refreshing the SOM layer's derived data.
+    fn check_and_refresh(&mut self, share: f32, config: &PipelineConfig, input: usize, classes: usize) -> std::result::Result<(), String> {
+        match (self, config.output.classifier) {
+            (ReadoutLayers::SomLayer { som, output }, Classifier::SomLayer) => {
+                som.check_and_refresh(&format!("SOM layer (share {share})"))?;
+                if som.dim() != input || som.grid() != Grid::new(config.som.rows, config.som.cols) {
+                    return Err(format!("SOM layer (share {share}): {} inputs on a {:?} grid, the config and K_max ask for {input} on {} x {}", som.dim(), som.grid(), config.som.rows, config.som.cols));
+                }
+                output.check()?;
+                if output.classes() != classes || output.dim() != som.grid().neurons() {
+                    return Err(format!(
+                        "output layer (share {share}): {} neurons over {} inputs for {classes} classes and {} SOM neurons",
+                        output.classes(),
+                        output.dim(),
+                        som.grid().neurons()
+                    ));
+                }
+                Ok(())
+            }
+            (ReadoutLayers::Softmax(softmax), Classifier::Softmax) => {
+                softmax.check()?;
+                if softmax.dim() != input || softmax.classes() != classes {
+                    return Err(format!("softmax readout (share {share}): {} classes over {} inputs, the model has {classes} classes and {input}-number ordered vectors", softmax.classes(), softmax.dim()));
+                }
+                Ok(())
+            }
+            (_, kind) => Err(format!("readout (share {share}) is not the {kind:?} readout the config names")),
+        }
+    }
 }
 
 /// What one SOM layer + output layer pair of phase II is trained on.
@@ -228,8 +285,8 @@ impl PipelineConfig {
         jobs.extend(self.som.prefix_readouts.iter().map(|&share| ReadoutJob::Prefix { share, trajectories: &trajectories }));
         let inputs = ReadoutInputs { first_layer: &first_layer, observed_labels: &observed_labels, classes: data.class_names.len(), som_input, k_max, seed };
         let mut fitted = self.fit_readouts(&jobs, &inputs, threads, progress).into_iter();
-        let (som, output) = fitted.next().expect("the paper's readout is the first job");
-        let mut readouts = jobs[1..].iter().zip(fitted).map(|(job, (som, output))| Readout { share: job.share(), som, output });
+        let layers = fitted.next().expect("the paper's readout is the first job");
+        let mut readouts = jobs[1..].iter().zip(fitted).map(|(job, layers)| Readout { share: job.share(), layers });
         let simulated_count = jobs.iter().filter(|j| matches!(j, ReadoutJob::Simulated { .. })).count();
         let simulated_readouts: Vec<Readout> = readouts.by_ref().take(simulated_count).collect();
         let prefix_readouts: Vec<Readout> = readouts.collect();
@@ -245,8 +302,7 @@ impl PipelineConfig {
             preprocessor,
             first_layer,
             k_max,
-            som,
-            output,
+            layers,
             simulated_readouts,
             prefix_readouts,
             mean_training_frames,
@@ -257,8 +313,12 @@ impl PipelineConfig {
     /// Fits every readout job, each from the same seeded weights and order, on up to
     /// `threads` threads (the jobs share nothing, so the models are the same bits on any
     /// number); results in job order. `progress` hears of every finished epoch, on this thread.
-    fn fit_readouts(&self, jobs: &[ReadoutJob], inputs: &ReadoutInputs, threads: usize, progress: &mut dyn FnMut(Progress)) -> Vec<(Som, OutputLayer)> {
-        let epochs = self.som.epochs * jobs.len();
+    fn fit_readouts(&self, jobs: &[ReadoutJob], inputs: &ReadoutInputs, threads: usize, progress: &mut dyn FnMut(Progress)) -> Vec<ReadoutLayers> {
+        let per_job = match self.output.classifier {
+            Classifier::SomLayer => self.som.epochs,
+            Classifier::Softmax => self.output.softmax_epochs,
+        };
+        let epochs = per_job * jobs.len();
         let mut done = 0;
         let mut tick = move |progress: &mut dyn FnMut(Progress)| {
             done += 1;
@@ -268,7 +328,7 @@ impl PipelineConfig {
             return jobs.iter().map(|job| self.fit_readout_job(job, inputs, &mut |_| tick(progress))).collect();
         }
         let next = AtomicUsize::new(0);
-        let fitted: Vec<Mutex<Option<(Som, OutputLayer)>>> = jobs.iter().map(|_| Mutex::new(None)).collect();
+        let fitted: Vec<Mutex<Option<ReadoutLayers>>> = jobs.iter().map(|_| Mutex::new(None)).collect();
         let (epoch_done, epochs_done) = mpsc::channel::<()>();
         std::thread::scope(|scope| {
             for _ in 0..threads.min(jobs.len()) {
@@ -290,7 +350,7 @@ impl PipelineConfig {
     }
 
     /// One readout job: its ordered vectors, then layers 4 and 5 on them.
-    fn fit_readout_job(&self, job: &ReadoutJob, inputs: &ReadoutInputs, progress: &mut dyn FnMut(usize)) -> (Som, OutputLayer) {
+    fn fit_readout_job(&self, job: &ReadoutJob, inputs: &ReadoutInputs, progress: &mut dyn FnMut(usize)) -> ReadoutLayers {
         let ReadoutInputs { first_layer, observed_labels, classes, som_input, k_max, seed } = *inputs;
         match *job {
             ReadoutJob::Paper { vectors, labels } => self.fit_readout(vectors, labels, classes, som_input, seed, progress),
@@ -329,9 +389,32 @@ impl PipelineConfig {
             .collect()
     }
 
+    /// One readout on ordered vectors: layers 4 and 5, or the softmax standing in for them.
+    fn fit_readout(
+        &self,
+        vectors: &[Vec<f32>],
+        labels: &[usize],
+        classes: usize,
+        som_input: usize,
+        seed: u64,
+        progress: &mut dyn FnMut(usize),
+    ) -> ReadoutLayers {
+        match self.output.classifier {
+            Classifier::SomLayer => {
+                let (som, output) = self.fit_som_and_output(vectors, labels, classes, som_input, seed, progress);
+                ReadoutLayers::SomLayer { som, output }
+            }
+            Classifier::Softmax => {
+                let o = &self.output;
+                let params = SoftmaxParams { epochs: o.softmax_epochs, rate: o.softmax_rate, l2: o.softmax_l2 };
+                ReadoutLayers::Softmax(Softmax::fit(vectors, labels, classes, params, progress))
+            }
+        }
+    }
+
     /// Layers 4 and 5 trained together in one epoch loop on ordered vectors, as the author's
     /// code does. Every readout starts from the same seeded weights and order.
-    fn fit_readout(
+    fn fit_som_and_output(
         &self,
         vectors: &[Vec<f32>],
         labels: &[usize],
@@ -687,12 +770,12 @@ impl Pipeline {
 
     /// The readout trained on the largest share not above `simulated_share` (the observed one
     /// when none is): a readout reads trajectories at least as imagined as those it learned.
-    fn readout_for(&self, simulated_share: f32) -> (&Som, &OutputLayer) {
-        let mut best = (&self.som, &self.output);
+    fn readout_for(&self, simulated_share: f32) -> &ReadoutLayers {
+        let mut best = &self.layers;
         let mut best_share = 0.0;
         for r in &self.simulated_readouts {
             if r.share <= simulated_share && r.share > best_share {
-                best = (&r.som, &r.output);
+                best = &r.layers;
                 best_share = r.share;
             }
         }
@@ -707,13 +790,13 @@ impl Pipeline {
 
     /// The prefix readout trained on the cut share nearest `cut_share` (the paper's layers
     /// count as share 0; on a tie the smaller share).
-    fn prefix_readout_for(&self, cut_share: f32) -> (&Som, &OutputLayer) {
-        let mut best = (&self.som, &self.output);
+    fn prefix_readout_for(&self, cut_share: f32) -> &ReadoutLayers {
+        let mut best = &self.layers;
         let mut best_gap = cut_share.abs();
         for r in &self.prefix_readouts {
             let gap = (r.share - cut_share).abs();
             if gap < best_gap {
-                best = (&r.som, &r.output);
+                best = &r.layers;
                 best_gap = gap;
             }
         }
@@ -734,13 +817,10 @@ impl Pipeline {
         self.read_out(winners, self.prefix_readout_for(cut_share))
     }
 
-    /// Layer 3's ordered vector of `winners`, read by one SOM layer and its output layer.
-    fn read_out(&self, winners: &[usize], (som, output): (&Som, &OutputLayer)) -> Recognition {
+    /// Layer 3's ordered vector of `winners`, read by one readout.
+    fn read_out(&self, winners: &[usize], layers: &ReadoutLayers) -> Recognition {
         let vector = ordered_vector(self.config.ordered.embedding, &self.first_layer, winners, self.k_max);
-        let mut activity = vec![0.0; som.grid().neurons()];
-        som.activity(&vector, &mut SomScratch::default(), &mut activity);
-        unit_length(&mut activity);
-        let scores = output.activity(&activity);
+        let scores = layers.scores(&vector);
         let class = crate::map::argmax(&scores);
         Recognition { class, scores }
     }
@@ -872,8 +952,8 @@ impl Pipeline {
             }
         }
         let expected_input = ordered_dim(self.config.ordered.embedding, &self.first_layer, self.k_max);
-        if self.k_max < 2 || self.som.dim() != expected_input {
-            return Err(format!("SOM layer input {} does not match K_max {} and the embedding", self.som.dim(), self.k_max));
+        if self.k_max < 2 {
+            return Err(format!("K_max {} is below 2", self.k_max));
         }
         let expected_shares: &[f32] = match self.first_layer {
             FirstLayer::Asom(_) => &self.config.som.simulated_readouts,
@@ -887,24 +967,11 @@ impl Pipeline {
         if prefix_shares != self.config.som.prefix_readouts {
             return Err(format!("prefix readouts for shares {prefix_shares:?}, the config asks for {:?}", self.config.som.prefix_readouts));
         }
-        let first_readout = self.som.grid();
-        let readouts = std::iter::once((0.0, &mut self.som, &self.output))
-            .chain(self.simulated_readouts.iter_mut().chain(&mut self.prefix_readouts).map(|r| (r.share, &mut r.som, &r.output)));
-        for (share, som, output) in readouts {
-            som.check_and_refresh(&format!("SOM layer (share {share})"))?;
-            if som.dim() != expected_input || som.grid() != first_readout {
-                return Err(format!("SOM layer (share {share}) is not the size of the first one"));
-            }
-            output.check()?;
-            if output.classes() != self.class_names.len() || output.dim() != som.grid().neurons() {
-                return Err(format!(
-                    "output layer (share {share}): {} neurons over {} inputs for {} classes and {} SOM neurons",
-                    output.classes(),
-                    output.dim(),
-                    self.class_names.len(),
-                    som.grid().neurons()
-                ));
-            }
+        let classes = self.class_names.len();
+        let readouts = std::iter::once((0.0, &mut self.layers))
+            .chain(self.simulated_readouts.iter_mut().chain(&mut self.prefix_readouts).map(|r| (r.share, &mut r.layers)));
+        for (share, layers) in readouts {
+            layers.check_and_refresh(share, &self.config, expected_input, classes)?;
         }
         if !(self.mean_training_frames.is_finite() && self.mean_training_frames > 0.0) {
             return Err("mean training length is not a positive number".into());

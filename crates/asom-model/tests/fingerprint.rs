@@ -4,7 +4,7 @@
 //! says why in its commit. The hashes hold on this project's machines (x86-64 with AVX2 and
 //! glibc's `expf`); another libm may round an exponential differently and fail them all.
 
-use asom_model::config::{Architecture, Attention, Embedding, ExternalActivity};
+use asom_model::config::{Architecture, Attention, Classifier, Embedding, ExternalActivity};
 use asom_model::PipelineConfig;
 use asom_synth::{dataset, SynthConfig};
 
@@ -31,7 +31,11 @@ fn configs() -> Vec<(&'static str, PipelineConfig)> {
     posture.ordered.embedding = Embedding::Posture;
     posture.ordered.k_max = Some(6);
     posture.som.sigma = 1e6;
-    vec![("asom", asom), ("som", som), ("euclidean", euclidean), ("posture", posture)]
+    let mut softmax = posture.clone();
+    softmax.output.classifier = Classifier::Softmax;
+    softmax.output.softmax_epochs = 50;
+    softmax.som.prefix_readouts = vec![0.2];
+    vec![("asom", asom), ("som", som), ("euclidean", euclidean), ("posture", posture), ("softmax", softmax)]
 }
 
 #[test]
@@ -43,7 +47,11 @@ fn trained_models_are_the_bits_they_always_were() {
     // frame, identical to format 8's; format 8 had stored more of the joint layout, issue 16).
     // Session 16 added `segment.rest_joints = 0` to the stored segment settings (older files
     // read it as 0; the same decisions: run 15's continuous figures reproduced to the digit).
-    let expected: [(&str, u32); 4] = [("asom", 421544839), ("som", 1485263443), ("euclidean", 2406184632), ("posture", 2521225161)];
+    // Format 10 (session 17) tags each readout's layers as the SOM layer and output layer or
+    // the softmax readout (`output.classifier`, new) and stores the `output.softmax_*`
+    // settings: every byte after the config moved, the weights did not (the demo model's
+    // evaluations from the binaries before and after, decision for decision, identical).
+    let expected: [(&str, u32); 5] = [("asom", 4078758574), ("som", 2681689093), ("euclidean", 95619484), ("posture", 1635246926), ("softmax", 2031424005)];
     let got: Vec<(&str, u32)> = configs()
         .into_iter()
         .map(|(name, config)| (name, crc32fast::hash(&config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes"))))

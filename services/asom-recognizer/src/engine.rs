@@ -958,6 +958,38 @@ pub(crate) mod tests {
         assert!(shares.iter().any(|&f| f > 0.25) && shares.iter().any(|&f| f < 0.25), "{shares:?}");
     }
 
+    /// `output.classifier = "softmax"`: every partial (each read by the readout for its
+    /// simulated share), every final and a continuous stream's every answer are the offline
+    /// pipeline's, and the readout is not the SOM layer's.
+    #[test]
+    fn with_the_softmax_readout_streams_get_the_answers_the_offline_pipeline_gives() {
+        let softmax = "simulated_readouts = [0.5]\n[output]\nclassifier = \"softmax\"\nsoftmax_epochs = 100\n";
+        let (model, data) = small_model("", softmax);
+        let (paper, _) = small_model("", "simulated_readouts = [0.5]\n");
+        let mut engine = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(20), ..Default::default() }).unwrap();
+        let mut scores_differ = false;
+        for (stream, s) in data.sequences.iter().enumerate().take(4) {
+            let mut out = Vec::new();
+            for f in &frames_of(&s.sequence, stream as u64 + 1, 7) {
+                engine.on_frame(f, 0, Instant::now(), &mut out).unwrap();
+            }
+            for o in &out {
+                let p = &o.prediction;
+                let offline = model.predict_from_prefix(&s.sequence, p.frames_observed as usize, p.frames_simulated as usize).unwrap();
+                assert_eq!(p.scores, offline.recognition.scores, "{} observed + {} simulated", p.frames_observed, p.frames_simulated);
+                let sum: f32 = p.scores.iter().sum();
+                assert!((sum - 1.0).abs() < 1e-4, "softmax scores are probabilities: {:?}", p.scores);
+                let other = paper.predict_from_prefix(&s.sequence, p.frames_observed as usize, p.frames_simulated as usize).unwrap();
+                scores_differ |= other.recognition.scores != p.scores;
+            }
+            let last = out.last().unwrap();
+            assert_eq!(last.prediction.kind, PredictionKind::FinalEnd);
+            assert_eq!(last.prediction.action as usize, model.recognise(&s.sequence).unwrap().class);
+        }
+        assert!(scores_differ, "the softmax readout answered as the SOM layer does");
+        continuous_online_equals_offline(&model.with_segment_overrides("[segment]\nunknown_below = 0.05\n").unwrap());
+    }
+
     #[test]
     fn a_canonical_model_reads_each_stream_on_the_side_its_movement_so_far_picks() {
         let (model, data) = small_model("mirror = \"canonical\"\n", "");

@@ -1,0 +1,250 @@
+//! Layers 4-5 replaced (not in the paper, `output.classifier = "softmax"`): a multinomial
+//! logistic regression on the standardised ordered vectors.
+//!
+//! The paper's readout (a 40 x 40 SOM layer, then the output layer on its activity) holds
+//! more neurons than there are training sequences, so it learns each training vector by
+//! itself and decides, in effect, by the nearest training sequence (on MSR(2) held-out
+//! training subjects it made the same decisions as a 1-nearest-neighbour rule on the ordered
+//! vectors). A person the maps never saw moves like nobody in the training set; a linear
+//! rule over every component of the ordered vector weighs the components that separate the
+//! actions and ignores those that only separate the people (docs/results.md, run 17).
+//!
+//! Fitting is full-batch gradient descent on the mean cross-entropy plus `l2 / 2 ||W||^2`
+//! (the biases are not penalised), from zero weights, with backtracking: a step that would
+//! raise the loss is not taken and the rate halves. No randomness, so a fit depends on its
+//! vectors only, and a sum's order is fixed, so the same vectors give the same bits.
+
+use serde::{Deserialize, Serialize};
+
+use crate::map::{argmax, dot};
+
+/// How a softmax readout is fitted (`output.softmax_*` in the config).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SoftmaxParams {
+    pub epochs: usize,
+    pub rate: f32,
+    pub l2: f32,
+}
+
+/// A fitted softmax readout: the standardisation of its inputs and one weight row (plus
+/// bias) per class.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Softmax {
+    classes: usize,
+    dim: usize,
+    /// Per input component: the training mean.
+    mean: Vec<f32>,
+    /// Per input component: 1 / the training standard deviation (1 where it is ~0).
+    inverse_sd: Vec<f32>,
+    /// Class-major rows of `dim` weights.
+    weights: Vec<f32>,
+    biases: Vec<f32>,
+}
+
+/// Below this the component is constant over the training set and is left unscaled.
+const CONSTANT_SD: f32 = 1e-6;
+
+impl Softmax {
+    /// Fits the readout on `vectors` (all `dim` long) with their class `labels`;
+    /// `progress` hears of every finished epoch.
+    pub fn fit(vectors: &[Vec<f32>], labels: &[usize], classes: usize, params: SoftmaxParams, progress: &mut dyn FnMut(usize)) -> Softmax {
+        assert!(!vectors.is_empty() && vectors.len() == labels.len() && classes > 0, "a softmax readout needs labelled vectors");
+        let dim = vectors[0].len();
+        let (mean, inverse_sd) = standardisation(vectors, dim);
+        let mut readout = Softmax { classes, dim, mean, inverse_sd, weights: vec![0.0; classes * dim], biases: vec![0.0; classes] };
+        let inputs: Vec<Vec<f32>> = vectors.iter().map(|v| readout.standardise(v)).collect();
+        let mut rate = params.rate;
+        let mut current = readout.loss_and_gradient(&inputs, labels, params.l2);
+        for epoch in 0..params.epochs {
+            let mut trial = readout.clone();
+            trial.step(&current, rate);
+            let next = trial.loss_and_gradient(&inputs, labels, params.l2);
+            if next.loss <= current.loss {
+                readout = trial;
+                current = next;
+            } else {
+                rate *= 0.5;
+            }
+            progress(epoch + 1);
+        }
+        readout
+    }
+
+    pub fn classes(&self) -> usize {
+        self.classes
+    }
+
+    /// Inputs per vector (the ordered vector's length).
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// The probability of every class for an ordered vector.
+    pub fn scores(&self, vector: &[f32]) -> Vec<f32> {
+        let x = self.standardise(vector);
+        let mut scores = self.logits(&x);
+        softmax_in_place(&mut scores);
+        scores
+    }
+
+    pub(crate) fn check(&self) -> Result<(), String> {
+        let sizes = [self.mean.len(), self.inverse_sd.len(), self.weights.len(), self.biases.len()];
+        if self.classes == 0 || self.dim == 0 || sizes != [self.dim, self.dim, self.classes * self.dim, self.classes] {
+            return Err(format!("softmax readout: {sizes:?} numbers for {} classes over {} inputs", self.classes, self.dim));
+        }
+        let numbers = self.mean.iter().chain(&self.inverse_sd).chain(&self.weights).chain(&self.biases);
+        if numbers.copied().any(|w| !w.is_finite()) {
+            return Err("softmax readout: weights contain NaN or infinity".into());
+        }
+        Ok(())
+    }
+
+    fn standardise(&self, vector: &[f32]) -> Vec<f32> {
+        vector.iter().zip(&self.mean).zip(&self.inverse_sd).map(|((v, m), s)| (v - m) * s).collect()
+    }
+
+    fn logits(&self, x: &[f32]) -> Vec<f32> {
+        self.weights.chunks_exact(self.dim).zip(&self.biases).map(|(w, b)| b + dot(w, x)).collect()
+    }
+
+    /// The mean cross-entropy (plus the L2 penalty) over standardised inputs, and its
+    /// gradient with respect to the weights and biases.
+    fn loss_and_gradient(&self, inputs: &[Vec<f32>], labels: &[usize], l2: f32) -> Gradient {
+        let n = inputs.len() as f32;
+        let mut gradient = Gradient { loss: 0.0, weights: vec![0.0; self.weights.len()], biases: vec![0.0; self.classes] };
+        let mut loss = 0.0f64;
+        for (x, &label) in inputs.iter().zip(labels) {
+            let mut p = self.logits(x);
+            softmax_in_place(&mut p);
+            loss -= f64::from(p[label].max(f32::MIN_POSITIVE).ln());
+            for (class, (row, bias)) in gradient.weights.chunks_exact_mut(self.dim).zip(&mut gradient.biases).enumerate() {
+                let error = p[class] - if class == label { 1.0 } else { 0.0 };
+                *bias += error / n;
+                let scaled = error / n;
+                for (g, xi) in row.iter_mut().zip(x) {
+                    *g += scaled * xi;
+                }
+            }
+        }
+        let penalty: f64 = self.weights.iter().map(|&w| f64::from(w) * f64::from(w)).sum();
+        gradient.loss = loss / f64::from(n) + 0.5 * f64::from(l2) * penalty;
+        for (g, w) in gradient.weights.iter_mut().zip(&self.weights) {
+            *g += l2 * w;
+        }
+        gradient
+    }
+
+    fn step(&mut self, gradient: &Gradient, rate: f32) {
+        for (w, g) in self.weights.iter_mut().zip(&gradient.weights) {
+            *w -= rate * g;
+        }
+        for (b, g) in self.biases.iter_mut().zip(&gradient.biases) {
+            *b -= rate * g;
+        }
+    }
+
+    /// The most probable class.
+    pub fn classify(&self, vector: &[f32]) -> usize {
+        argmax(&self.scores(vector))
+    }
+}
+
+struct Gradient {
+    loss: f64,
+    weights: Vec<f32>,
+    biases: Vec<f32>,
+}
+
+/// Per component: the mean and the inverse standard deviation over the training vectors.
+fn standardisation(vectors: &[Vec<f32>], dim: usize) -> (Vec<f32>, Vec<f32>) {
+    let n = vectors.len() as f64;
+    let mut sum = vec![0.0f64; dim];
+    for v in vectors {
+        for (s, &x) in sum.iter_mut().zip(v) {
+            *s += f64::from(x);
+        }
+    }
+    let mean: Vec<f64> = sum.iter().map(|s| s / n).collect();
+    let mut squares = vec![0.0f64; dim];
+    for v in vectors {
+        for ((s, &x), m) in squares.iter_mut().zip(v).zip(&mean) {
+            *s += (f64::from(x) - m).powi(2);
+        }
+    }
+    let inverse_sd = squares.iter().map(|s| (s / n).sqrt() as f32).map(|sd| if sd > CONSTANT_SD { 1.0 / sd } else { 1.0 }).collect();
+    (mean.iter().map(|&m| m as f32).collect(), inverse_sd)
+}
+
+fn softmax_in_place(logits: &mut [f32]) {
+    let top = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let mut total = 0.0;
+    for v in logits.iter_mut() {
+        *v = (*v - top).exp();
+        total += *v;
+    }
+    for v in logits.iter_mut() {
+        *v /= total;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PARAMS: SoftmaxParams = SoftmaxParams { epochs: 200, rate: 0.5, l2: 1e-3 };
+
+    /// Three classes, each a cloud around its own point in 4-d, offset by a nuisance
+    /// component shared by all of them (like a performer's height).
+    fn clouds() -> (Vec<Vec<f32>>, Vec<usize>) {
+        let mut rng = crate::rng::Rng::new(3);
+        let centres = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        let (mut vectors, mut labels) = (Vec::new(), Vec::new());
+        for i in 0..60 {
+            let class = i % 3;
+            let nuisance = 10.0 * rng.next_f32();
+            let mut v: Vec<f32> = centres[class].iter().map(|c| c + 0.3 * (rng.next_f32() - 0.5)).collect();
+            v.push(nuisance);
+            vectors.push(v);
+            labels.push(class);
+        }
+        (vectors, labels)
+    }
+
+    #[test]
+    fn it_separates_classes_a_nuisance_component_does_not_tell_apart() {
+        let (vectors, labels) = clouds();
+        let readout = Softmax::fit(&vectors[..45], &labels[..45], 3, PARAMS, &mut |_| {});
+        readout.check().unwrap();
+        let right = vectors[45..].iter().zip(&labels[45..]).filter(|(v, &l)| readout.classify(v) == l).count();
+        assert_eq!(right, 15);
+        let scores = readout.scores(&vectors[50]);
+        assert!((scores.iter().sum::<f32>() - 1.0).abs() < 1e-5 && scores.iter().all(|&p| p > 0.0), "{scores:?}");
+    }
+
+    #[test]
+    fn a_fit_is_the_same_bits_every_time_and_too_large_a_rate_only_slows_it() {
+        let (vectors, labels) = clouds();
+        let a = Softmax::fit(&vectors, &labels, 3, PARAMS, &mut |_| {});
+        assert_eq!(a, Softmax::fit(&vectors, &labels, 3, PARAMS, &mut |_| {}));
+        // A rate that overshoots at first is halved until the loss falls: still a good fit.
+        let wild = Softmax::fit(&vectors, &labels, 3, SoftmaxParams { rate: 1e4, ..PARAMS }, &mut |_| {});
+        wild.check().unwrap();
+        let right = vectors.iter().zip(&labels).filter(|(v, &l)| wild.classify(v) == l).count();
+        assert_eq!(right, 60);
+        let mut epochs = 0;
+        Softmax::fit(&vectors, &labels, 3, PARAMS, &mut |e| epochs = e);
+        assert_eq!(epochs, PARAMS.epochs);
+    }
+
+    #[test]
+    fn a_readout_with_a_nan_weight_or_the_wrong_sizes_is_refused() {
+        let (vectors, labels) = clouds();
+        let good = Softmax::fit(&vectors, &labels, 3, SoftmaxParams { epochs: 5, ..PARAMS }, &mut |_| {});
+        let mut bad = good.clone();
+        bad.weights[2] = f32::NAN;
+        assert!(bad.check().unwrap_err().contains("NaN"));
+        let mut bad = good;
+        bad.biases.pop();
+        assert!(bad.check().unwrap_err().contains("3 classes"));
+    }
+}
