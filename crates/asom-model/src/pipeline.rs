@@ -389,7 +389,9 @@ impl PipelineConfig {
             .collect()
     }
 
-    /// One readout on ordered vectors: layers 4 and 5, or the softmax standing in for them.
+    /// One readout on ordered vectors: layers 4 and 5 trained together in one epoch loop, as
+    /// the author's code does, every readout from the same seeded weights and order; or the
+    /// softmax standing in for them (`output.classifier`).
     fn fit_readout(
         &self,
         vectors: &[Vec<f32>],
@@ -399,30 +401,11 @@ impl PipelineConfig {
         seed: u64,
         progress: &mut dyn FnMut(usize),
     ) -> ReadoutLayers {
-        match self.output.classifier {
-            Classifier::SomLayer => {
-                let (som, output) = self.fit_som_and_output(vectors, labels, classes, som_input, seed, progress);
-                ReadoutLayers::SomLayer { som, output }
-            }
-            Classifier::Softmax => {
-                let o = &self.output;
-                let params = SoftmaxParams { epochs: o.softmax_epochs, rate: o.softmax_rate, l2: o.softmax_l2 };
-                ReadoutLayers::Softmax(Softmax::fit(vectors, labels, classes, params, progress))
-            }
+        if self.output.classifier == Classifier::Softmax {
+            let o = &self.output;
+            let params = SoftmaxParams { epochs: o.softmax_epochs, rate: o.softmax_rate, l2: o.softmax_l2 };
+            return ReadoutLayers::Softmax(Softmax::fit(vectors, labels, classes, params, progress));
         }
-    }
-
-    /// Layers 4 and 5 trained together in one epoch loop on ordered vectors, as the author's
-    /// code does. Every readout starts from the same seeded weights and order.
-    fn fit_som_and_output(
-        &self,
-        vectors: &[Vec<f32>],
-        labels: &[usize],
-        classes: usize,
-        som_input: usize,
-        seed: u64,
-        progress: &mut dyn FnMut(usize),
-    ) -> (Som, OutputLayer) {
         let s = &self.som;
         let som_grid = Grid::new(s.rows, s.cols);
         let mut som = Som::new(som_grid, som_input, s.sigma, s.s_exp, s.distance, &mut Rng::derive(seed, STREAM_SOM_INIT));
@@ -448,7 +431,7 @@ impl PipelineConfig {
             rates.tick(DecayEvery::Epoch);
             progress(epoch + 1);
         }
-        (som, output)
+        ReadoutLayers::SomLayer { som, output }
     }
 
     fn fit_first_layer(&self, encoded: &[Vec<Vec<f32>>], dim: usize, seed: u64, progress: &mut dyn FnMut(Progress)) -> FirstLayer {
