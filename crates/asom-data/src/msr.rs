@@ -34,6 +34,12 @@ pub enum Subset {
     Msr2,
     /// All twenty actions, only the 557 sequences of `files_used_in_cvpr12_paper.txt`.
     Cvpr12,
+    /// The literature's action sets (Li, Zhang and Liu, "Action recognition based on a bag of
+    /// 3D points", CVPR workshops 2010), eight actions each, tested cross-subject: AS1 and AS2
+    /// group similar movements, AS3 complex ones. Every sequence of those actions is read.
+    As1,
+    As2,
+    As3,
 }
 
 impl Subset {
@@ -41,15 +47,19 @@ impl Subset {
         match self {
             Subset::Msr1 => vec![10, 11, 12, 13, 14, 15, 16, 18, 19, 20],
             Subset::Msr2 | Subset::Cvpr12 => (1..=20).collect(),
+            Subset::As1 => vec![2, 3, 5, 6, 10, 13, 18, 20],
+            Subset::As2 => vec![1, 4, 7, 8, 9, 11, 12, 14],
+            Subset::As3 => vec![6, 14, 15, 16, 17, 18, 19, 20],
         }
     }
 
-    /// The sequence count the paper (or the literature's list) reports.
-    pub fn published_count(self) -> usize {
+    /// The sequence count the paper (or the literature's list) reports, where one does.
+    pub fn published_count(self) -> Option<usize> {
         match self {
-            Subset::Msr1 => 287,
-            Subset::Msr2 => 563,
-            Subset::Cvpr12 => 557,
+            Subset::Msr1 => Some(287),
+            Subset::Msr2 => Some(563),
+            Subset::Cvpr12 => Some(557),
+            Subset::As1 | Subset::As2 | Subset::As3 => None,
         }
     }
 
@@ -58,6 +68,9 @@ impl Subset {
             Subset::Msr1 => "msr1",
             Subset::Msr2 => "msr2",
             Subset::Cvpr12 => "msr-cvpr12",
+            Subset::As1 => "msr-as1",
+            Subset::As2 => "msr-as2",
+            Subset::As3 => "msr-as3",
         }
     }
 }

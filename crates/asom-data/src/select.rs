@@ -17,7 +17,7 @@ use tracing::{info, warn};
 pub enum SelectError {
     #[error("dataset {dataset} needs --data-dir or ASOM_DATA_DIR (the folder holding msr-action3d/ and florence3d/)")]
     NoDataDir { dataset: String },
-    #[error("unknown dataset {0:?}: use synthetic, msr1, msr2, msr-cvpr12, florence, or a .csv / .jsonl file")]
+    #[error("unknown dataset {0:?}: use synthetic, msr1, msr2, msr-cvpr12, msr-as1, msr-as2, msr-as3, florence, or a .csv / .jsonl file")]
     UnknownDataset(String),
     /// Not `source`: thiserror would make the load error the cause too, and a context chain
     /// would print it twice.
@@ -65,7 +65,7 @@ pub enum SplitArg {
 /// Which sequences to use.
 #[derive(Args, Clone, Debug)]
 pub struct DataArgs {
-    /// synthetic, msr1, msr2, msr-cvpr12, florence, or a .csv / .jsonl file of your own
+    /// synthetic, msr1, msr2, msr-cvpr12, msr-as1, msr-as2, msr-as3, florence, or a .csv / .jsonl file of your own
     /// recordings (docs/data-formats.md).
     #[arg(long, default_value = "synthetic")]
     pub dataset: String,
@@ -131,6 +131,9 @@ fn subset_of(name: &str) -> Option<Subset> {
         "msr1" => Some(Subset::Msr1),
         "msr2" => Some(Subset::Msr2),
         "msr-cvpr12" => Some(Subset::Cvpr12),
+        "msr-as1" => Some(Subset::As1),
+        "msr-as2" => Some(Subset::As2),
+        "msr-as3" => Some(Subset::As3),
         _ => None,
     }
 }
@@ -154,7 +157,7 @@ impl DataArgs {
                 };
                 let root = self.data_dir()?.join("msr-action3d");
                 let (data, report) = msr::load(&root, subset, coordinates).map_err(failed)?;
-                (data, Some(report), Some(subset.published_count()))
+                (data, Some(report), subset.published_count())
             }
             "florence" => {
                 let root = self.data_dir()?.join("florence3d");

@@ -10,7 +10,7 @@ use asom_data::florence;
 fn msr1_real3d_counts_and_anomalies() {
     let root = require_data!().join("msr-action3d");
     let (data, report) = msr::load(&root, Subset::Msr1, Coordinates::Real3d).unwrap();
-    eprintln!("msr1: {} sequences (paper: {})", data.sequences.len(), Subset::Msr1.published_count());
+    eprintln!("msr1: {} sequences (paper: {:?})", data.sequences.len(), Subset::Msr1.published_count());
     // 290 files of the ten actions; a13_s09_e02 has no tracked frame.
     assert_eq!(report.files_read, 290);
     assert_eq!(data.sequences.len(), 289);
@@ -57,6 +57,22 @@ fn the_cvpr12_list_gives_557_sequences() {
     let (data, report) = msr::load(&root, Subset::Cvpr12, Coordinates::Real3d).unwrap();
     assert_eq!(data.sequences.len(), 557);
     assert_eq!(report.sequences_not_in_subset, 10);
+}
+
+#[test]
+fn the_literature_action_sets_hold_eight_actions_each() {
+    let root = require_data!().join("msr-action3d");
+    let mut counts = Vec::new();
+    for (subset, first, last) in [(Subset::As1, "horizontal arm wave", "pick up and throw"), (Subset::As2, "high arm wave", "forward kick"), (Subset::As3, "high throw", "pick up and throw")] {
+        let (data, _) = msr::load(&root, subset, Coordinates::Real3d).unwrap();
+        assert_eq!(data.class_names.len(), 8, "{}", subset.name());
+        assert_eq!((data.class_names[0].as_str(), data.class_names[7].as_str()), (first, last), "{}", subset.name());
+        assert_eq!(data.name, subset.name());
+        counts.push(data.sequences.len());
+    }
+    eprintln!("AS1 / AS2 / AS3: {counts:?} sequences");
+    // Every file of the eight actions but AS1's empty bend a13_s09_e02.
+    assert_eq!(counts, vec![225, 231, 226]);
 }
 
 #[test]

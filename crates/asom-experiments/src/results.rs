@@ -13,6 +13,19 @@ pub const PAPER_TABLE_3: [(&str, [f64; 11]); 3] = [
     ("msr2", [72.22, 63.81, 63.35, 61.34, 61.50, 62.11, 61.96, 60.57, 59.57, 57.95, 54.32]),
     ("florence", [74.10, 72.22, 70.74, 70.74, 68.89, 69.63, 64.26, 62.59, 54.81, 49.63, 45.37]),
 ];
+/// Cross-subject figures of skeleton-only methods in the literature, for scale beside ours
+/// (issue 17): dataset, accuracy in %, source. Quoted from the sources' tables as the
+/// literature cites them; MSR Action3D's 20-action figure is on the 557 sequences of
+/// `files_used_in_cvpr12_paper.txt` (`msr-cvpr12`), odd subjects train, so it stands beside
+/// `msr2` (566 sequences) only roughly.
+pub const LITERATURE_CROSS_SUBJECT: [(&str, f64, &str); 6] = [
+    ("msr2", 89.48, "Lie group (Vemulapalli, Arrate and Chellappa, CVPR 2014), 20 actions, 557 sequences"),
+    ("msr-cvpr12", 89.48, "Lie group (Vemulapalli et al., CVPR 2014)"),
+    ("msr-as1", 95.29, "Lie group (Vemulapalli et al., CVPR 2014)"),
+    ("msr-as2", 83.87, "Lie group (Vemulapalli et al., CVPR 2014)"),
+    ("msr-as3", 98.22, "Lie group (Vemulapalli et al., CVPR 2014)"),
+    ("florence", 90.88, "Lie group (Vemulapalli et al., CVPR 2014), leave one actor out"),
+];
 pub const SIMULATED_PERCENT: [u32; 11] = [0, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50];
 
 /// How a dataset is split into training and test sequences.
@@ -128,17 +141,31 @@ pub fn markdown(report: &Report) -> String {
             Protocol::CrossSubject => "the paper's figures (from its own protocol: for scale only) beside",
         };
         let _ = writeln!(out, "## Table 2, {name}\n\nTest accuracy in %, mean ± standard deviation over seeds {seeds:?}; {beside}.\n");
-        let _ = writeln!(out, "| dataset | SOM (ours) | SOM (paper) | A-SOM (ours) | A-SOM (paper) |\n|---|---|---|---|---|");
+        let cross_subject = protocol == Protocol::CrossSubject;
+        let literature_header = if cross_subject { " best skeleton-only, cross-subject (literature) |" } else { "" };
+        let _ = writeln!(out, "| dataset | SOM (ours) | SOM (paper) | A-SOM (ours) | A-SOM (paper) |{literature_header}\n|---|---|---|---|---|{}", if cross_subject { "---|" } else { "" });
+        let mut sources = Vec::new();
         for d in &datasets {
             let paper = PAPER_TABLE_2.iter().find(|(n, ..)| n == d);
+            let literature = match LITERATURE_CROSS_SUBJECT.iter().find(|(n, ..)| n == d) {
+                _ if !cross_subject => String::new(),
+                Some((_, figure, source)) => {
+                    sources.push(format!("{d}: {source}"));
+                    format!(" {figure:.2} |")
+                }
+                None => " - |".into(),
+            };
             let _ = writeln!(
                 out,
-                "| {d} | {} | {} | {} | {} |",
+                "| {d} | {} | {} | {} | {} |{literature}",
                 show(cell(d, protocol, "som", 0)),
                 paper.map_or("-".into(), |p| format!("{:.2}", p.1)),
                 show(cell(d, protocol, "asom", 0)),
                 paper.map_or("-".into(), |p| format!("{:.2}", p.2)),
             );
+        }
+        if !sources.is_empty() {
+            let _ = writeln!(out, "\nLiterature: {}.", sources.join("; "));
         }
         if report.runs.iter().any(|r| r.protocol == protocol && (r.architecture == "asom" || !r.prefix_only.is_empty())) {
             let _ = writeln!(
@@ -169,4 +196,40 @@ pub fn markdown(report: &Report) -> String {
     }
     let _ = writeln!(out, "Wall time {:.0} s. Command: `{}`", report.wall_seconds, report.command);
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(dataset: &str, protocol: Protocol, right: usize) -> Run {
+        let names = vec!["a".to_string(), "b".to_string()];
+        let decisions: Vec<(usize, usize)> = (0..4).map(|i| (i % 2, if i < right { i % 2 } else { 1 - i % 2 })).collect();
+        Run {
+            dataset: dataset.into(),
+            protocol,
+            architecture: "asom".into(),
+            seed: 1,
+            training_sequences: 8,
+            test_sequences: 4,
+            validation_accuracy: Vec::new(),
+            chosen_fold: None,
+            test: vec![Evaluation::from_decisions(&names, &decisions, 0.0)],
+            prefix_only: Vec::new(),
+            fit_seconds: 1.0,
+        }
+    }
+
+    #[test]
+    fn cross_subject_tables_cite_the_literature_and_paper_tables_do_not() {
+        let runs = vec![run("msr-as1", Protocol::Paper, 4), run("msr-as1", Protocol::CrossSubject, 3), run("synthetic", Protocol::CrossSubject, 2)];
+        let report = Report { command: "asom reproduce".into(), folds: 2, wall_seconds: 1.0, configs: Default::default(), runs };
+        let text = markdown(&report);
+        let (paper, cross) = text.split_at(text.find("## Table 2, cross-subject").expect("a cross-subject table"));
+        assert!(paper.contains("| msr-as1 | - | - | 100.00 ± 0.00 | - |\n"), "{paper}");
+        assert!(!paper.contains("literature"), "{paper}");
+        assert!(cross.contains("| msr-as1 | - | - | 75.00 ± 0.00 | - | 95.29 |\n"), "{cross}");
+        assert!(cross.contains("| synthetic | - | - | 50.00 ± 0.00 | - | - |\n"), "{cross}");
+        assert!(cross.contains("Literature: msr-as1: Lie group (Vemulapalli et al., CVPR 2014)."), "{cross}");
+    }
 }
