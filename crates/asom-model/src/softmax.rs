@@ -3,9 +3,9 @@
 //!
 //! The paper's readout (a 40 x 40 SOM layer, then the output layer on its activity) holds
 //! more neurons than there are training sequences, so it learns each training vector by
-//! itself and decides, in effect, by the nearest training sequence (on MSR(2) held-out
-//! training subjects it made the same decisions as a 1-nearest-neighbour rule on the ordered
-//! vectors). A person the maps never saw moves like nobody in the training set; a linear
+//! itself and decides much as the nearest training sequence would (on held-out training
+//! subjects its accuracy was within 3.4 points of a 1-nearest-neighbour rule's on the same
+//! ordered vectors in all nine folds measured). A person the maps never saw moves like nobody in the training set; a linear
 //! rule over every component of the ordered vector weighs the components that separate the
 //! actions and ignores those that only separate the people (docs/results.md, run 17).
 //!
