@@ -170,7 +170,7 @@ pub fn markdown(report: &Report) -> String {
         if report.runs.iter().any(|r| r.protocol == protocol && (r.architecture == "asom" || !r.prefix_only.is_empty())) {
             let _ = writeln!(
                 out,
-                "\n## Table 3, {name}\n\nA-SOM test accuracy in % with the last p % of each test sequence internally simulated; each dataset's second row is the paper's. \
+                "\n## Table 3, {name}\n\nA-SOM test accuracy in % with the last p % of each test sequence internally simulated; a \"(paper)\" row below a dataset is the paper's own (MSR(1), MSR(2), Florence). \
                  \"Prefix only\" rows: the same share cut off instead, the observed part classified alone by readouts trained on training prefixes cut alike \
                  (`som.prefix_readouts`; the whole-sequence readout where the config has none): the fair twin of internal simulation, and the SOM baseline on the same prefix.\n"
             );
