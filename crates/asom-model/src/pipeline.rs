@@ -113,7 +113,8 @@ pub struct Pipeline {
     reading_mirror: Option<FrameMirror>,
 }
 
-/// A SOM layer and output layer trained on trajectories with `share` of their end simulated
+/// A readout (a SOM layer and output layer, or the softmax standing in for them) trained on
+/// trajectories with `share` of their end simulated
 /// (`som.simulated_readouts`) or cut off (`som.prefix_readouts`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Readout {
@@ -177,7 +178,7 @@ impl ReadoutLayers {
     }
 }
 
-/// What one SOM layer + output layer pair of phase II is trained on.
+/// What one readout of phase II is trained on.
 enum ReadoutJob<'a> {
     /// The paper's: the observed trajectories (and any `simulated_training` ones).
     Paper { vectors: &'a [Vec<f32>], labels: &'a [usize] },
@@ -349,7 +350,7 @@ impl PipelineConfig {
         fitted.into_iter().map(|slot| slot.into_inner().expect("a worker panicked").expect("every job ran")).collect()
     }
 
-    /// One readout job: its ordered vectors, then layers 4 and 5 on them.
+    /// One readout job: its ordered vectors, then the readout on them.
     fn fit_readout_job(&self, job: &ReadoutJob, inputs: &ReadoutInputs, progress: &mut dyn FnMut(usize)) -> ReadoutLayers {
         let ReadoutInputs { first_layer, observed_labels, classes, som_input, k_max, seed } = *inputs;
         match *job {

@@ -119,8 +119,8 @@ impl Softmax {
             loss -= f64::from(p[label].max(f32::MIN_POSITIVE).ln());
             for (class, (row, bias)) in gradient.weights.chunks_exact_mut(self.dim).zip(&mut gradient.biases).enumerate() {
                 let error = p[class] - if class == label { 1.0 } else { 0.0 };
-                *bias += error / n;
                 let scaled = error / n;
+                *bias += scaled;
                 for (g, xi) in row.iter_mut().zip(x) {
                     *g += scaled * xi;
                 }
