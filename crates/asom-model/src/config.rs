@@ -408,8 +408,9 @@ pub struct SegmentConfig {
     /// ground within `walking_frames` frames is a walk: what it interrupts was no action.
     pub walking_frames: usize,
     pub walking_distance: f32,
-    /// Below this confidence (the margin between the two best output activities, eq. 9) the
-    /// action of a segment is "unknown": chosen on validation subjects.
+    /// Below this confidence (the margin between the two best scores of the readout: eq. 9's
+    /// output activities, or the softmax readout's probabilities) the action of a segment is
+    /// "unknown": chosen on validation subjects, for the readout it is used with.
     pub unknown_below: f32,
     /// Below this confidence, for a calibrated model the probability that the named action is
     /// right (`asom calibrate`), the action of a segment is "unknown" too. 0: off; a model
@@ -513,7 +514,7 @@ impl SegmentConfig {
             return Err(invalid_config("segment.rest_rate", format!("{} must be within (0, 1]", g.rest_rate)));
         }
         if !(g.unknown_below.is_finite() && (0.0..=2.0).contains(&g.unknown_below)) {
-            return Err(invalid_config("segment.unknown_below", format!("{} must be within [0, 2] (a margin of cosine activities)", g.unknown_below)));
+            return Err(invalid_config("segment.unknown_below", format!("{} must be within [0, 2] (a margin of cosine activities or of probabilities)", g.unknown_below)));
         }
         if !(g.unknown_confidence.is_finite() && (0.0..1.0).contains(&g.unknown_confidence)) {
             return Err(invalid_config("segment.unknown_confidence", format!("{} must be within [0, 1) (a probability)", g.unknown_confidence)));

@@ -13,7 +13,7 @@
 //! frames, or the segment grows past `max_length`, the segment ends with its final
 //! recognition; a walk (the pelvis covering ground) makes it no action. Between segments the
 //! answer is "no action" (after an action's final lingers `linger` frames); inside one whose
-//! best class leads the next by less than `unknown_below` (the margin of eq. 9's activities),
+//! best class leads the next by less than `unknown_below` (the margin of the readout's scores: eq. 9's activities or probabilities),
 //! or, for a calibrated model ([`crate::calibration`]), whose probability of being right is
 //! below `unknown_confidence`, it is "unknown", not a forced choice. `onset_hypotheses` reads
 //! a segment from other onsets too and answers with the clearest prediction. `detector =
