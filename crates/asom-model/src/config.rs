@@ -101,6 +101,23 @@ pub struct PreprocessConfig {
     /// Where the body frame's z axis points (issue 16): the paper's `centre` (from the hip line
     /// to the body centre) or `neck` (from the hip line up to the neck, square to it).
     pub up: BodyUp,
+    /// The performer's proportions (issue 17, not in the paper): `as-captured` (the paper) or
+    /// `canonical`, every bone rescaled along its own direction to its mean length over the
+    /// training frames.
+    pub bones: Bones,
+}
+
+/// Bone lengths of the frames the preprocessing reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Bones {
+    /// As the sensor measured them.
+    #[default]
+    AsCaptured,
+    /// Each bone (a joint and its parent in the layout) rescaled to the mean length it had in
+    /// the training frames, from the layout's roots outwards: a posture keeps its joint angles
+    /// and loses its performer's limb and trunk lengths.
+    Canonical,
 }
 
 /// The body frame's up direction.
@@ -130,6 +147,7 @@ impl Default for PreprocessConfig {
             smoothing_frames: 1,
             mirror: Mirror::Off,
             up: BodyUp::Centre,
+            bones: Bones::AsCaptured,
         }
     }
 }

@@ -29,8 +29,9 @@ pub const MAGIC: &[u8; 8] = b"ASOMMODL";
 /// people's mean skeleton (for reading other layouts); 9: the pipeline gained its confidence
 /// calibration (`asom calibrate`); 10: a readout's layers are tagged as the paper's SOM layer
 /// and output layer or the softmax readout standing in for them (`output.classifier`), and
-/// the config gained `output.classifier` and `output.softmax_*`.
-pub const FORMAT_VERSION: u32 = 10;
+/// the config gained `output.classifier` and `output.softmax_*`; 11: the config gained
+/// `preprocess.bones` and the preprocessor the training frames' mean bone lengths.
+pub const FORMAT_VERSION: u32 = 11;
 pub const HEADER_LEN: usize = 24;
 /// The largest payload the loader accepts (and the decoder's allocation bound).
 pub const MAX_PAYLOAD: u64 = 1 << 30;

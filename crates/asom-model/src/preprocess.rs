@@ -2,12 +2,14 @@
 //!
 //! Per frame: the ego-centred transform (origin at the body centre p3, axes from the hips),
 //! scaling to a standard body length, attention (keep the joints that move most, ranked
-//! label-free on the training set), and optional velocity and acceleration.
+//! label-free on the training set), and optional velocity and acceleration. Optionally
+//! (`bones = "canonical"`, not in the paper) every bone is first rescaled to its mean training
+//! length, so that the performer's proportions do not reach the map.
 
 use glam::{Mat3, Vec3};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Attention, BodyUp, DegenerateFrame, Dynamics, Mirror, PreprocessConfig, Scaling};
+use crate::config::{Attention, BodyUp, Bones, DegenerateFrame, Dynamics, Mirror, PreprocessConfig, Scaling};
 use crate::error::{ModelError, Result};
 use crate::layout::{HipFrame, JointLayout, Side};
 use crate::sequence::Sequence;
@@ -111,6 +113,71 @@ pub struct Preprocessor {
     /// Each joint's mean position in the training frames' [`HipFrame`]: where a joint that
     /// another sensor lacks is placed when the model reads that sensor's frames.
     canonical: Vec<Vec3>,
+    /// With `bones = "canonical"`: the training frames' mean bone lengths, applied to every
+    /// frame before the body frame is taken.
+    bone_lengths: Option<BoneLengths>,
+}
+
+/// Each bone's mean length over training frames, and the order to rebuild a skeleton in.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BoneLengths {
+    /// Joints with their parents before them (roots first).
+    order: Vec<usize>,
+    /// Joint j's distance from its parent, in input units (0 for a root).
+    lengths: Vec<f32>,
+}
+
+impl BoneLengths {
+    /// Mean bone lengths over every well-formed training frame, summed in frame order.
+    fn fit(layout: &JointLayout, training: &[&Sequence]) -> Result<Self> {
+        let order = root_first_order(layout);
+        let mut sums = vec![0.0f64; layout.joint_count()];
+        let mut frames = 0u64;
+        for frame in training.iter().flat_map(|s| &s.frames) {
+            if check_frame(frame, layout).is_err() {
+                continue;
+            }
+            for (j, parent) in layout.parents.iter().enumerate() {
+                if let Some(p) = *parent {
+                    sums[j] += (frame[j] - frame[p]).length() as f64;
+                }
+            }
+            frames += 1;
+        }
+        if frames == 0 {
+            return Err(ModelError::InvalidTrainingData("no well-formed training frame to measure bone lengths on".into()));
+        }
+        Ok(BoneLengths { order, lengths: sums.iter().map(|s| (s / frames as f64) as f32).collect() })
+    }
+
+    /// The frame with every bone at its mean length and along its own direction: each joint
+    /// is placed from its (already placed) parent; roots stay where they are. A bone of no
+    /// length keeps none (its direction is unknown).
+    pub fn apply(&self, layout: &JointLayout, frame: &[Vec3]) -> Vec<Vec3> {
+        let mut out = frame.to_vec();
+        for &j in &self.order {
+            if let Some(p) = layout.parents[j] {
+                out[j] = out[p] + (frame[j] - frame[p]).normalize_or_zero() * self.lengths[j];
+            }
+        }
+        out
+    }
+}
+
+/// The layout's joints ordered so that every parent comes before its children (the parent
+/// tree is validated acyclic by [`JointLayout::validate`]).
+fn root_first_order(layout: &JointLayout) -> Vec<usize> {
+    let depth = |mut j: usize| {
+        let mut d = 0;
+        while let Some(p) = layout.parents[j] {
+            j = p;
+            d += 1;
+        }
+        d
+    };
+    let mut order: Vec<usize> = (0..layout.joint_count()).collect();
+    order.sort_by_key(|&j| (depth(j), j));
+    order
 }
 
 impl Preprocessor {
@@ -138,7 +205,11 @@ impl Preprocessor {
             }
         };
         let canonical = canonical_skeleton(layout, training);
-        let pre = Preprocessor { config: config.clone(), layout: layout.clone(), selected_joints, canonical };
+        let bone_lengths = match config.bones {
+            Bones::AsCaptured => None,
+            Bones::Canonical => Some(BoneLengths::fit(layout, training)?),
+        };
+        let pre = Preprocessor { config: config.clone(), layout: layout.clone(), selected_joints, canonical, bone_lengths };
         pre.frame_mirror()?;
         Ok(pre)
     }
@@ -330,6 +401,14 @@ impl FrameEncoder<'_> {
     pub fn push(&mut self, frame: &[Vec3]) -> std::result::Result<Vec<f32>, FrameRejection> {
         let pre = self.pre;
         check_frame(frame, &pre.layout)?;
+        let reboned;
+        let frame = match &pre.bone_lengths {
+            Some(bones) => {
+                reboned = bones.apply(&pre.layout, frame);
+                &reboned[..]
+            }
+            None => frame,
+        };
         let body = match BodyFrame::of(frame, &pre.layout, &pre.config) {
             Some(body) => body,
             None => match (pre.config.degenerate, self.last_body) {
@@ -658,5 +737,60 @@ mod tests {
         for (x, y) in a[0].iter().zip(&b[0]) {
             assert!((x - y).abs() < 0.5, "{x} vs {y}");
         }
+    }
+
+    /// The same joint angles on a body with other limb and trunk lengths.
+    fn proportioned(layout: &JointLayout, frame: &[Vec3], factor: impl Fn(usize) -> f32) -> Vec<Vec3> {
+        let mut out = frame.to_vec();
+        for &j in &root_first_order(layout) {
+            if let Some(p) = layout.parents[j] {
+                out[j] = out[p] + (frame[j] - frame[p]) * factor(j);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn canonical_bones_take_the_performers_proportions_out() {
+        let l = JointLayout::kinect_v1();
+        let f = posture();
+        // Arms a fifth longer, legs shorter, the trunk as it was: a body frame scaled by the
+        // trunk alone cannot make up for that.
+        let g = proportioned(&l, &f, |j| match l.joints[j].as_str() {
+            n if n.contains("elbow") || n.contains("wrist") || n.contains("hand") => 1.2,
+            n if n.contains("knee") || n.contains("ankle") || n.contains("foot") => 0.85,
+            _ => 1.0,
+        });
+        let training = Sequence { id: "t".into(), frames: vec![f.clone()] };
+        let encode = |bones: Bones| {
+            let config = PreprocessConfig { attention: Attention::All, bones, ..Default::default() };
+            let pre = Preprocessor::fit(&config, &l, &[&training]).unwrap();
+            let a = pre.encode(&Sequence { id: "a".into(), frames: vec![f.clone()] }).unwrap().remove(0);
+            let b = pre.encode(&Sequence { id: "b".into(), frames: vec![g.clone()] }).unwrap().remove(0);
+            a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max)
+        };
+        assert!(encode(Bones::AsCaptured) > 20.0, "the proportions show without it");
+        assert!(encode(Bones::Canonical) < 1e-2, "and are gone with it: {}", encode(Bones::Canonical));
+    }
+
+    #[test]
+    fn canonical_bones_keep_directions_and_give_each_bone_its_mean_length() {
+        let l = JointLayout::kinect_v1();
+        let f = posture();
+        let long = proportioned(&l, &f, |_| 1.5);
+        let bones = BoneLengths::fit(&l, &[&Sequence { id: "t".into(), frames: vec![f.clone(), long.clone()] }]).unwrap();
+        let rebuilt = bones.apply(&l, &long);
+        for (j, parent) in l.parents.iter().enumerate() {
+            let Some(p) = *parent else {
+                assert_eq!(rebuilt[j], long[j], "a root stays where it was");
+                continue;
+            };
+            let (before, after) = (long[j] - long[p], rebuilt[j] - rebuilt[p]);
+            let mean = 1.25 * (f[j] - f[p]).length();
+            assert!((after.length() - mean).abs() < 1e-4, "joint {j}: {} against {mean}", after.length());
+            assert!(before.normalize().dot(after.normalize()) > 0.9999, "joint {j} turned");
+        }
+        let none = BoneLengths::fit(&l, &[&Sequence { id: "t".into(), frames: vec![vec![Vec3::NAN; l.joint_count()]] }]);
+        assert!(none.is_err(), "no well-formed frame, no lengths");
     }
 }

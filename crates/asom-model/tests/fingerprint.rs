@@ -4,7 +4,7 @@
 //! says why in its commit. The hashes hold on this project's machines (x86-64 with AVX2 and
 //! glibc's `expf`); another libm may round an exponential differently and fail them all.
 
-use asom_model::config::{Architecture, Attention, Classifier, Embedding, ExternalActivity};
+use asom_model::config::{Architecture, Attention, Bones, Classifier, Embedding, ExternalActivity};
 use asom_model::PipelineConfig;
 use asom_synth::{dataset, SynthConfig};
 
@@ -12,7 +12,8 @@ mod common;
 use common::small_config;
 
 /// The configs fingerprinted: both architectures, both external activities, both
-/// embeddings, every kind of readout, Table 1's four attention joints and all joints.
+/// embeddings, every kind of readout, Table 1's four attention joints and all joints, both
+/// bone modes.
 fn configs() -> Vec<(&'static str, PipelineConfig)> {
     let mut asom = small_config();
     asom.asom.rows = 12;
@@ -35,7 +36,9 @@ fn configs() -> Vec<(&'static str, PipelineConfig)> {
     softmax.output.classifier = Classifier::Softmax;
     softmax.output.softmax_epochs = 50;
     softmax.som.prefix_readouts = vec![0.2];
-    vec![("asom", asom), ("som", som), ("euclidean", euclidean), ("posture", posture), ("softmax", softmax)]
+    let mut bones = softmax.clone();
+    bones.preprocess.bones = Bones::Canonical;
+    vec![("asom", asom), ("som", som), ("euclidean", euclidean), ("posture", posture), ("softmax", softmax), ("bones", bones)]
 }
 
 #[test]
@@ -51,7 +54,12 @@ fn trained_models_are_the_bits_they_always_were() {
     // the softmax readout (`output.classifier`, new) and stores the `output.softmax_*`
     // settings: every byte after the config moved, the weights did not (the demo model's
     // evaluations from the binaries before and after, decision for decision, identical).
-    let expected: [(&str, u32); 5] = [("asom", 4078758574), ("som", 2681689093), ("euclidean", 95619484), ("posture", 1635246926), ("softmax", 2031424005)];
+    // Format 11 (session 18) stores `preprocess.bones` and, with `bones = "canonical"`, the
+    // training frames' mean bone lengths: three bytes more in a file whose bones are as
+    // captured, the weights the same (the demo model's and a reproduce.toml model's
+    // evaluations, segmented and continuous frame by frame, identical between the binaries).
+    let expected: [(&str, u32); 6] =
+        [("asom", 2026171314), ("som", 3138818480), ("euclidean", 2506003748), ("posture", 2999137661), ("softmax", 4014313596), ("bones", 1102379954)];
     let got: Vec<(&str, u32)> = configs()
         .into_iter()
         .map(|(name, config)| (name, crc32fast::hash(&config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes"))))

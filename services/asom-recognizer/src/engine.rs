@@ -991,6 +991,32 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn with_canonical_bones_streams_get_the_answers_the_offline_pipeline_gives() {
+        let (model, data) = small_model("bones = \"canonical\"\n", "");
+        let (captured, _) = small_model("", "");
+        let mut engine = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(20), ..Default::default() }).unwrap();
+        let mut scores_differ = false;
+        for (stream, s) in data.sequences.iter().enumerate().take(4) {
+            let mut out = Vec::new();
+            for f in &frames_of(&s.sequence, stream as u64 + 1, 7) {
+                engine.on_frame(f, 0, Instant::now(), &mut out).unwrap();
+            }
+            for o in &out {
+                let p = &o.prediction;
+                let offline = model.predict_from_prefix(&s.sequence, p.frames_observed as usize, p.frames_simulated as usize).unwrap();
+                assert_eq!(p.scores, offline.recognition.scores, "{} observed + {} simulated", p.frames_observed, p.frames_simulated);
+                let other = captured.predict_from_prefix(&s.sequence, p.frames_observed as usize, p.frames_simulated as usize).unwrap();
+                scores_differ |= other.recognition.scores != p.scores;
+            }
+            let last = out.last().unwrap();
+            assert_eq!(last.prediction.kind, PredictionKind::FinalEnd);
+            assert_eq!(last.prediction.action as usize, model.recognise(&s.sequence).unwrap().class);
+        }
+        assert!(scores_differ, "canonical bones answered as the bones as captured do");
+        continuous_online_equals_offline(&model);
+    }
+
+    #[test]
     fn a_canonical_model_reads_each_stream_on_the_side_its_movement_so_far_picks() {
         let (model, data) = small_model("mirror = \"canonical\"\n", "");
         let wave = &data.sequences.iter().find(|s| data.class_names[s.label] == "high wave").unwrap().sequence;
