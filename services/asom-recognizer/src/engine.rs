@@ -966,27 +966,12 @@ pub(crate) mod tests {
         let softmax = "simulated_readouts = [0.5]\n[output]\nclassifier = \"softmax\"\nsoftmax_epochs = 100\n";
         let (model, data) = small_model("", softmax);
         let (paper, _) = small_model("", "simulated_readouts = [0.5]\n");
-        let mut engine = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(20), ..Default::default() }).unwrap();
-        let mut scores_differ = false;
-        for (stream, s) in data.sequences.iter().enumerate().take(4) {
-            let mut out = Vec::new();
-            for f in &frames_of(&s.sequence, stream as u64 + 1, 7) {
-                engine.on_frame(f, 0, Instant::now(), &mut out).unwrap();
-            }
-            for o in &out {
-                let p = &o.prediction;
-                let offline = model.predict_from_prefix(&s.sequence, p.frames_observed as usize, p.frames_simulated as usize).unwrap();
-                assert_eq!(p.scores, offline.recognition.scores, "{} observed + {} simulated", p.frames_observed, p.frames_simulated);
-                let sum: f32 = p.scores.iter().sum();
-                assert!((sum - 1.0).abs() < 1e-4, "softmax scores are probabilities: {:?}", p.scores);
-                let other = paper.predict_from_prefix(&s.sequence, p.frames_observed as usize, p.frames_simulated as usize).unwrap();
-                scores_differ |= other.recognition.scores != p.scores;
-            }
-            let last = out.last().unwrap();
-            assert_eq!(last.prediction.kind, PredictionKind::FinalEnd);
-            assert_eq!(last.prediction.action as usize, model.recognise(&s.sequence).unwrap().class);
+        let predictions = marked_streams_answer_as_offline(&model, &data);
+        for (_, p) in &predictions {
+            let sum: f32 = p.scores.iter().sum();
+            assert!((sum - 1.0).abs() < 1e-4, "softmax scores are probabilities: {:?}", p.scores);
         }
-        assert!(scores_differ, "the softmax readout answered as the SOM layer does");
+        assert!(answers_differ(&predictions, &paper, &data), "the softmax readout answered as the SOM layer does");
         continuous_online_equals_offline(&model.with_segment_overrides("[segment]\nunknown_below = 0.05\n").unwrap());
     }
 
@@ -994,8 +979,17 @@ pub(crate) mod tests {
     fn with_canonical_bones_streams_get_the_answers_the_offline_pipeline_gives() {
         let (model, data) = small_model("bones = \"canonical\"\n", "");
         let (captured, _) = small_model("", "");
-        let mut engine = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(20), ..Default::default() }).unwrap();
-        let mut scores_differ = false;
+        let predictions = marked_streams_answer_as_offline(&model, &data);
+        assert!(answers_differ(&predictions, &captured, &data), "canonical bones answered as the bones as captured do");
+        continuous_online_equals_offline(&model);
+    }
+
+    /// Streams the first four sequences of `data` marked (START ... END), one stream each,
+    /// and checks every partial against the offline pipeline on the same prefix and every
+    /// final against its offline recognition; returns the predictions with their sequence.
+    fn marked_streams_answer_as_offline(model: &Pipeline, data: &asom_model::Dataset) -> Vec<(usize, Prediction)> {
+        let mut engine = Engine::new(model, 42, EngineConfig { horizon_frames: Some(20), ..Default::default() }).unwrap();
+        let mut predictions = Vec::new();
         for (stream, s) in data.sequences.iter().enumerate().take(4) {
             let mut out = Vec::new();
             for f in &frames_of(&s.sequence, stream as u64 + 1, 7) {
@@ -1005,15 +999,21 @@ pub(crate) mod tests {
                 let p = &o.prediction;
                 let offline = model.predict_from_prefix(&s.sequence, p.frames_observed as usize, p.frames_simulated as usize).unwrap();
                 assert_eq!(p.scores, offline.recognition.scores, "{} observed + {} simulated", p.frames_observed, p.frames_simulated);
-                let other = captured.predict_from_prefix(&s.sequence, p.frames_observed as usize, p.frames_simulated as usize).unwrap();
-                scores_differ |= other.recognition.scores != p.scores;
             }
             let last = out.last().unwrap();
             assert_eq!(last.prediction.kind, PredictionKind::FinalEnd);
             assert_eq!(last.prediction.action as usize, model.recognise(&s.sequence).unwrap().class);
+            predictions.extend(out.into_iter().map(|o| (stream, o.prediction)));
         }
-        assert!(scores_differ, "canonical bones answered as the bones as captured do");
-        continuous_online_equals_offline(&model);
+        predictions
+    }
+
+    /// Whether `other` scores any of the predictions' prefixes differently.
+    fn answers_differ(predictions: &[(usize, Prediction)], other: &Pipeline, data: &asom_model::Dataset) -> bool {
+        predictions.iter().any(|(stream, p)| {
+            let sequence = &data.sequences[*stream].sequence;
+            other.predict_from_prefix(sequence, p.frames_observed as usize, p.frames_simulated as usize).unwrap().recognition.scores != p.scores
+        })
     }
 
     #[test]
