@@ -773,6 +773,9 @@ mod tests {
             let e = PipelineConfig::from_toml(&format!("[output]\nclassifier = \"softmax\"\n{setting}\n")).unwrap_err().to_string();
             assert!(e.contains(field), "{setting}: {e}");
         }
+        let e = PipelineConfig::from_toml("[preprocess]\nbones = \"normalised\"\n").unwrap_err().to_string();
+        assert!(e.contains("normalised") && e.contains("canonical"), "{e}");
+        assert_eq!(PipelineConfig::from_toml("[preprocess]\nbones = \"canonical\"\n").unwrap().preprocess.bones, Bones::Canonical);
         let e = PipelineConfig::from_toml("[asom]\nexternal = \"manhattan\"\n").unwrap_err().to_string();
         assert!(e.contains("manhattan"), "{e}");
         let e = PipelineConfig::from_toml("[ordered]\nembedding = \"posture\"\n").unwrap_err().to_string();
