@@ -915,6 +915,7 @@ impl Pipeline {
         if self.preprocessor.canonical_skeleton().len() != self.preprocessor.layout().joint_count() {
             return Err("the canonical skeleton does not match the layout's joints".into());
         }
+        self.preprocessor.check_bones()?;
         let dim = self.preprocessor.dim();
         if dim == 0 || self.preprocessor.selected_joints().iter().any(|&j| j >= self.preprocessor.layout().joint_count()) {
             return Err("preprocessor selects joints outside its layout".into());

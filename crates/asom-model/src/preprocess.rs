@@ -150,6 +150,18 @@ impl BoneLengths {
         Ok(BoneLengths { order, lengths: sums.iter().map(|s| (s / frames as f64) as f32).collect() })
     }
 
+    /// Whether decoded lengths can be applied to `layout`'s frames: one finite, non-negative
+    /// length per joint and the layout's own root-first order (a model file is outside input).
+    fn check(&self, layout: &JointLayout) -> std::result::Result<(), String> {
+        if self.lengths.len() != layout.joint_count() || !self.lengths.iter().all(|l| l.is_finite() && *l >= 0.0) {
+            return Err(format!("{} bone lengths, not {} finite ones, for the layout's joints", self.lengths.len(), layout.joint_count()));
+        }
+        if self.order != root_first_order(layout) {
+            return Err("the bone order is not the layout's parent tree".into());
+        }
+        Ok(())
+    }
+
     /// The frame with every bone at its mean length and along its own direction: each joint
     /// is placed from its (already placed) parent; roots stay where they are. A bone of no
     /// length keeps none (its direction is unknown).
@@ -256,6 +268,16 @@ impl Preprocessor {
 
     pub fn config(&self) -> &PreprocessConfig {
         &self.config
+    }
+
+    /// Checks a decoded preprocessor's bone lengths against its config and layout (the
+    /// layout itself validated first).
+    pub(crate) fn check_bones(&self) -> std::result::Result<(), String> {
+        match (&self.bone_lengths, self.config.bones) {
+            (None, Bones::AsCaptured) => Ok(()),
+            (Some(bones), Bones::Canonical) => bones.check(&self.layout),
+            _ => Err("the stored bone lengths do not match preprocess.bones".into()),
+        }
     }
 
     pub fn layout(&self) -> &JointLayout {
@@ -792,5 +814,12 @@ mod tests {
         }
         let none = BoneLengths::fit(&l, &[&Sequence { id: "t".into(), frames: vec![vec![Vec3::NAN; l.joint_count()]] }]);
         assert!(none.is_err(), "no well-formed frame, no lengths");
+        assert_eq!(bones.check(&l), Ok(()));
+        let short = BoneLengths { lengths: bones.lengths[1..].to_vec(), ..bones.clone() };
+        let nan = BoneLengths { lengths: vec![f32::NAN; l.joint_count()], ..bones.clone() };
+        let unordered = BoneLengths { order: bones.order.iter().rev().copied().collect(), ..bones.clone() };
+        for bad in [short, nan, unordered] {
+            assert!(bad.check(&l).is_err(), "a decoded model's bones must fit its layout");
+        }
     }
 }
