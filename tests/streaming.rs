@@ -832,6 +832,21 @@ fn wait_until(limit: Duration, what: &str, mut done: impl FnMut() -> bool) {
     }
 }
 
+/// Waits until `count()` reaches `target`, failing only when it stands still for `stall`: a
+/// liveness check that a loaded machine slows down but does not fail (a starved consumer
+/// stands still however long one waits).
+fn wait_while_progressing(stall: Duration, what: &str, target: usize, mut count: impl FnMut() -> usize) {
+    let (mut seen, mut since) = (count(), Instant::now());
+    while seen < target {
+        assert!(since.elapsed() < stall, "{what}: stood still at {seen} of {target} for {stall:?}");
+        std::thread::sleep(Duration::from_millis(100));
+        let now = count();
+        if now > seen {
+            (seen, since) = (now, Instant::now());
+        }
+    }
+}
+
 /// Frames of test sequence `index` as a capture process publishes them on `stream`.
 fn sequence_frames(index: usize, stream: u64) -> Vec<asom_proto::SkeletonFrame> {
     let split = test_split();
@@ -1679,8 +1694,11 @@ fn a_replay_beside(net: &Net, recognizer_flags: &[&str], flood: impl FnOnce(&Net
         std::thread::sleep(Duration::from_millis(500));
         net.replay();
         let replayed = |p: &&serde_json::Value| p["stream_id"].as_u64().is_some_and(|s| s < TEST_SEQUENCES as u64);
-        wait_until(Duration::from_secs(60), "every replayed sequence decided while the flood goes on", || {
-            finals_of_file(&out).iter().filter(replayed).count() == TEST_SEQUENCES
+        // Liveness, not speed: each replayed sequence decided within a minute of the one
+        // before (under CI load on two cores a whole replay beside a flood took longer than
+        // one minute once), while the flood goes on.
+        wait_while_progressing(Duration::from_secs(60), "the replayed sequences decided while the flood goes on", TEST_SEQUENCES, || {
+            finals_of_file(&out).iter().filter(replayed).count()
         });
         drop(flooding);
         // A second for the status answers the flood used up (500 a second) to come back.
@@ -1712,7 +1730,7 @@ fn flooding_ingest(net: &Net, transport: &str) -> Box<dyn std::any::Any> {
             assert!(self.0.wait_exit(Duration::from_secs(20)).success(), "the flooding ingest exits cleanly");
         }
     }
-    let mut ingest = net.ingest(&["--source", "synthetic", "--streams", "1", "--fps", "100000", "--duration", "120", "--stream-base", FLOOD_STREAM]);
+    let mut ingest = net.ingest(&["--source", "synthetic", "--streams", "1", "--fps", "100000", "--duration", "600", "--stream-base", FLOOD_STREAM]);
     ingest.args(["--transport", transport, "--connect", &net.endpoint]).stderr(Stdio::null());
     Box::new(Stopped(Proc(ingest.spawn().unwrap())))
 }

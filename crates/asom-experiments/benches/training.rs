@@ -7,7 +7,9 @@
 //! benchmark: a 30 x 30 first-layer map on 12-value postures (Table 1's four joints), the
 //! paper's A-SOM at the same size, a 35 x 35 phase II map on 278-value ordered vectors
 //! (K_max 139 on MSR(1)), an output layer of 8 classes; radius at its floor of 1 and
-//! alpha at 0.01, where training spends nearly all its steps. Figures go to
+//! alpha at 0.01, where training spends nearly all its steps; the last two rows are a whole
+//! phase II step on one thread and split between two (its ratio is still against one core's
+//! rate). Figures go to
 //! docs/performance.md; rerun with `cargo bench -p asom-experiments --bench training`.
 
 use std::hint::black_box;
@@ -17,7 +19,7 @@ use asom_model::config::{PipelineConfig, SomDistance};
 use asom_model::map::{pull_towards_each, squared_distances, Grid};
 use asom_model::output::OutputLayer;
 use asom_model::rng::Rng;
-use asom_model::som::{Som, SomScratch};
+use asom_model::som::{Som, SomScratch, TrainingStep};
 use asom_synth::{dataset, SynthConfig};
 
 /// Mean seconds per call of `step`, the best of five runs of about 0.3 s each.
@@ -57,6 +59,15 @@ fn moved_neurons(grid: Grid, dim: usize, alpha: f32, rho: f32) -> usize {
     let mut moved = 0;
     pull_towards_each(&mut weights, &vec![1.0; dim], alpha, &rows, &cols, |_, _| moved += 1);
     moved
+}
+
+/// Phase II's loop as `asom train` runs it, on `threads` threads.
+fn layer_and_output(layer: &mut Som, output: &mut OutputLayer, vectors: &[Vec<f32>], labels: &[usize], steps: &[TrainingStep], threads: usize) {
+    layer.train_with_activity(vectors, steps, threads, |t, activity| {
+        let norm = activity.iter().map(|a| a * a).sum::<f32>().sqrt();
+        activity.iter_mut().for_each(|a| *a /= norm);
+        output.train_step(activity, labels[steps[t].input], 0.35);
+    });
 }
 
 struct Row {
@@ -148,6 +159,22 @@ fn main() {
     let activities: Vec<Vec<f32>> = (0..64).map(|_| random(1225, &mut rng)).collect();
     let seconds = seconds_per_step(|i| output.train_step(&activities[i % activities.len()], i % 8, 0.35));
     rows.push(Row { layer: "output layer, 8 classes x 1,225 inputs (phase II)", multiply_adds: (5 * 8 * 1225 + 1225) as f64, seconds });
+
+    // A whole phase II step (the SOM layer, then the output layer on its activity) on one
+    // thread, and with the map split between two (`Som::train_with_activity`).
+    let multiply_adds = rows[rows.len() - 2].multiply_adds + rows[rows.len() - 1].multiply_adds;
+    let labels: Vec<usize> = (0..vectors.len()).map(|i| i % 8).collect();
+    let steps: Vec<TrainingStep> = (0..4 * vectors.len()).map(|i| TrainingStep { input: (i * 37) % vectors.len(), alpha, rho }).collect();
+    for (threads, name) in [(1, "phase II step, SOM layer + output layer, one thread"), (2, "phase II step, the map split between two threads")] {
+        let seconds = (0..5)
+            .map(|_| {
+                let start = Instant::now();
+                layer_and_output(&mut layer, &mut output, &vectors, &labels, &steps, threads);
+                start.elapsed().as_secs_f64() / steps.len() as f64
+            })
+            .fold(f64::INFINITY, f64::min);
+        rows.push(Row { layer: name, multiply_adds, seconds });
+    }
 
     println!("| layer, one training step | multiply-adds | us per step | us at the machine rate | ratio |");
     println!("|---|---|---|---|---|");

@@ -81,7 +81,17 @@ impl Grid {
 /// the raw exponentials when z is large against sigma. Exponents past f32's range are written
 /// as exact zeros without calling `exp`, which keeps a peaked activity cheap.
 pub fn contrast_activity(net_input: &[f32], sigma: f32, s_exp: f32, out: &mut [f32]) {
-    let z_min = net_input.iter().copied().fold(f32::INFINITY, f32::min);
+    contrast_activity_from(smallest(net_input), net_input, sigma, s_exp, out);
+}
+
+/// The smallest value (infinity for none; NaNs ignored). Minimum is exact and does not depend
+/// on order, so the minimum of two parts' minima is the whole's, bit for bit.
+pub fn smallest(values: &[f32]) -> f32 {
+    values.iter().copied().fold(f32::INFINITY, f32::min)
+}
+
+/// [`contrast_activity`] given the smallest net input of the whole map, for part of it.
+pub fn contrast_activity_from(z_min: f32, net_input: &[f32], sigma: f32, s_exp: f32, out: &mut [f32]) {
     let scale = s_exp / sigma;
     for (y, &z) in out.iter_mut().zip(net_input) {
         let exponent = (z - z_min) * scale;
@@ -104,6 +114,13 @@ pub fn argmax(values: &[f32]) -> usize {
 
 /// The index of the smallest value (the first one on ties): the nearest neuron.
 pub fn argmin(values: &[f32]) -> usize {
+    argmin_with_value(values).0
+}
+
+/// [`argmin`] and the value it found (infinity when no value is below infinity). A later
+/// part's winner replaces an earlier part's only if its value is smaller: the argmin of the
+/// whole, whichever thread scanned which part.
+pub fn argmin_with_value(values: &[f32]) -> (usize, f32) {
     let mut best = 0;
     let mut best_value = f32::INFINITY;
     for (i, &v) in values.iter().enumerate() {
@@ -112,7 +129,7 @@ pub fn argmin(values: &[f32]) -> usize {
             best_value = v;
         }
     }
-    best
+    (best, best_value)
 }
 
 /// Squared Euclidean distance of `x` to every row of a row-major weight matrix (eq. 2).

@@ -29,7 +29,7 @@ use crate::rng::Rng;
 use crate::schedule::{DecayEvery, Decaying};
 use crate::sequence::{Dataset, LabelledSequence, Sequence};
 use crate::softmax::{Softmax, SoftmaxParams};
-use crate::som::{Som, SomScratch};
+use crate::som::{Som, SomScratch, TrainingStep};
 
 /// Independent random streams, so that e.g. changing the SOM layer's size does not change the
 /// A-SOM's initial weights. A new random draw gets a stream of its own (the next number),
@@ -235,7 +235,8 @@ impl PipelineConfig {
     }
 
     /// [`PipelineConfig::fit`] with phase II's readouts (the paper's, the simulated and the
-    /// prefix ones) trained side by side on up to `threads` threads: the same model, bit for
+    /// prefix ones) trained side by side on up to `threads` threads, or, for a lone SOM-layer
+    /// readout, its map split between two threads within every step: the same model, bit for
     /// bit, on any number of threads.
     pub fn fit_on_threads(&self, data: &Dataset, seed: u64, threads: usize, progress: &mut dyn FnMut(Progress)) -> Result<Pipeline> {
         self.validate()?;
@@ -326,7 +327,8 @@ impl PipelineConfig {
             progress(Progress { phase: Phase::SomAndOutput, epoch: done, epochs });
         };
         if threads <= 1 || jobs.len() == 1 {
-            return jobs.iter().map(|job| self.fit_readout_job(job, inputs, &mut |_| tick(progress))).collect();
+            // One readout alone gets the threads within each of its steps.
+            return jobs.iter().map(|job| self.fit_readout_job(job, inputs, threads, &mut |_| tick(progress))).collect();
         }
         let next = AtomicUsize::new(0);
         let fitted: Vec<Mutex<Option<ReadoutLayers>>> = jobs.iter().map(|_| Mutex::new(None)).collect();
@@ -338,7 +340,7 @@ impl PipelineConfig {
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     let Some(job) = jobs.get(i) else { break };
                     // The receiver lives until every worker is done, so a send cannot fail.
-                    let readout = self.fit_readout_job(job, inputs, &mut |_| epoch_done.send(()).unwrap_or(()));
+                    let readout = self.fit_readout_job(job, inputs, 1, &mut |_| epoch_done.send(()).unwrap_or(()));
                     *fitted[i].lock().expect("a worker panicked") = Some(readout);
                 });
             }
@@ -351,17 +353,17 @@ impl PipelineConfig {
     }
 
     /// One readout job: its ordered vectors, then the readout on them.
-    fn fit_readout_job(&self, job: &ReadoutJob, inputs: &ReadoutInputs, progress: &mut dyn FnMut(usize)) -> ReadoutLayers {
-        let ReadoutInputs { first_layer, observed_labels, classes, som_input, k_max, seed } = *inputs;
+    fn fit_readout_job(&self, job: &ReadoutJob, inputs: &ReadoutInputs, threads: usize, progress: &mut dyn FnMut(usize)) -> ReadoutLayers {
+        let ReadoutInputs { first_layer, observed_labels, k_max, .. } = *inputs;
         match *job {
-            ReadoutJob::Paper { vectors, labels } => self.fit_readout(vectors, labels, classes, som_input, seed, progress),
+            ReadoutJob::Paper { vectors, labels } => self.fit_readout(vectors, labels, inputs, threads, progress),
             ReadoutJob::Simulated { share, asom, encoded } => {
                 let vectors = self.simulated_vectors(asom, first_layer, encoded, share, k_max);
-                self.fit_readout(&vectors, observed_labels, classes, som_input, seed, progress)
+                self.fit_readout(&vectors, observed_labels, inputs, threads, progress)
             }
             ReadoutJob::Prefix { share, trajectories } => {
                 let vectors = self.prefix_vectors(first_layer, trajectories, share, k_max);
-                self.fit_readout(&vectors, observed_labels, classes, som_input, seed, progress)
+                self.fit_readout(&vectors, observed_labels, inputs, threads, progress)
             }
         }
     }
@@ -397,11 +399,11 @@ impl PipelineConfig {
         &self,
         vectors: &[Vec<f32>],
         labels: &[usize],
-        classes: usize,
-        som_input: usize,
-        seed: u64,
+        inputs: &ReadoutInputs,
+        threads: usize,
         progress: &mut dyn FnMut(usize),
     ) -> ReadoutLayers {
+        let ReadoutInputs { classes, som_input, seed, .. } = *inputs;
         if self.output.classifier == Classifier::Softmax {
             let o = &self.output;
             let params = SoftmaxParams { epochs: o.softmax_epochs, rate: o.softmax_rate, l2: o.softmax_l2 };
@@ -411,28 +413,39 @@ impl PipelineConfig {
         let som_grid = Grid::new(s.rows, s.cols);
         let mut som = Som::new(som_grid, som_input, s.sigma, s.s_exp, s.distance, &mut Rng::derive(seed, STREAM_SOM_INIT));
         let mut output = OutputLayer::new(classes, som_grid.neurons(), &mut Rng::derive(seed, STREAM_OUTPUT_INIT));
+        let steps = self.phase_two_steps(vectors.len(), seed);
+        som.train_with_activity(vectors, &steps, threads, |t, activity| {
+            unit_length(activity);
+            output.train_step(activity, labels[steps[t].input], self.output.gamma);
+            if (t + 1) % vectors.len() == 0 {
+                progress((t + 1) / vectors.len());
+            }
+        });
+        ReadoutLayers::SomLayer { som, output }
+    }
+
+    /// Phase II's steps: every epoch the inputs in a new seeded order, each at the rates the
+    /// decay schedule has reached.
+    fn phase_two_steps(&self, inputs: usize, seed: u64) -> Vec<TrainingStep> {
+        let s = &self.som;
         let mut rates = Rates {
             alpha: Decaying::new(s.alpha, self.decay.rule),
             rho: Decaying::new(s.rho, self.decay.rule),
             beta: None,
             every: self.decay.every,
         };
-        let mut order: Vec<usize> = (0..vectors.len()).collect();
+        let mut order: Vec<usize> = (0..inputs).collect();
         let mut rng = Rng::derive(seed, STREAM_SOM_ORDER);
-        let mut scratch = SomScratch::default();
-        let mut activity = vec![0.0; som_grid.neurons()];
-        for epoch in 0..s.epochs {
+        let mut steps = Vec::with_capacity(s.epochs * inputs);
+        for _ in 0..s.epochs {
             rng.shuffle(&mut order);
-            for &i in &order {
-                som.train_step_with_activity(&vectors[i], rates.alpha.value(), rates.rho.value(), &mut scratch, &mut activity);
-                unit_length(&mut activity);
-                output.train_step(&activity, labels[i], self.output.gamma);
+            for &input in &order {
+                steps.push(TrainingStep { input, alpha: rates.alpha.value(), rho: rates.rho.value() });
                 rates.tick(DecayEvery::Step);
             }
             rates.tick(DecayEvery::Epoch);
-            progress(epoch + 1);
         }
-        ReadoutLayers::SomLayer { som, output }
+        steps
     }
 
     fn fit_first_layer(&self, encoded: &[Vec<Vec<f32>>], dim: usize, seed: u64, progress: &mut dyn FnMut(Progress)) -> FirstLayer {

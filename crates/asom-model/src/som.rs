@@ -5,6 +5,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::SomDistance;
 use crate::map::{argmin, contrast_activity, pull_towards_each, squared_distance, ByDimension, Grid, Neighbourhood};
+
+mod split;
 use crate::rng::Rng;
 
 /// A SOM's weights and the settings its activity depends on.
@@ -19,6 +21,14 @@ pub struct Som {
     weights: Vec<f32>,
     #[serde(skip)]
     by_dim: ByDimension,
+}
+
+/// One step of a training loop: which input, at which rates of eq. 7.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrainingStep {
+    pub input: usize,
+    pub alpha: f32,
+    pub rho: f32,
 }
 
 /// Reusable buffers for a SOM's steps.
@@ -113,6 +123,23 @@ impl Som {
         });
         contrast_activity(net_input, self.sigma, self.s_exp, out);
         winner
+    }
+
+    /// Phase II's loop: for every step, [`Som::train_step_with_activity`] on
+    /// `inputs[step.input]`, then `after(step number, the activity)` on this thread (where the
+    /// output layer learns from it). With `threads` >= 2 the map's grid rows are split between
+    /// this thread and a second one within every step ([`split`]); the same bits either way.
+    pub fn train_with_activity(&mut self, inputs: &[Vec<f32>], steps: &[TrainingStep], threads: usize, after: impl FnMut(usize, &mut [f32])) {
+        if threads >= 2 && self.grid.rows >= 2 && !self.by_dim.is_kept() {
+            return split::train_with_activity(self, inputs, steps, after);
+        }
+        let mut after = after;
+        let mut scratch = SomScratch::default();
+        let mut activity = vec![0.0; self.grid.neurons()];
+        for (t, step) in steps.iter().enumerate() {
+            self.train_step_with_activity(&inputs[step.input], step.alpha, step.rho, &mut scratch, &mut activity);
+            after(t, &mut activity);
+        }
     }
 
     /// This map, ready for a loop of training steps ([`SomTraining`]).

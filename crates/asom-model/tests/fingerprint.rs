@@ -5,6 +5,7 @@
 //! glibc's `expf`); another libm may round an exponential differently and fail them all.
 
 use asom_model::config::{Architecture, Attention, Bones, Classifier, Embedding, ExternalActivity};
+use asom_model::pipeline::Phase;
 use asom_model::PipelineConfig;
 use asom_synth::{dataset, SynthConfig};
 
@@ -77,6 +78,21 @@ fn readouts_trained_side_by_side_are_the_same_model() {
     assert_eq!(together.to_bytes().expect("encodes"), alone);
     let phase_two: Vec<(usize, usize)> = epochs_heard.into_iter().filter(|&(_, total)| total == 3 * config.som.epochs).collect();
     assert_eq!(phase_two, (1..=3 * config.som.epochs).map(|e| (e, 3 * config.som.epochs)).collect::<Vec<_>>(), "every epoch of every readout, counted once, in order");
+}
+
+#[test]
+fn a_lone_readout_split_between_two_threads_is_the_same_model() {
+    let data = dataset(&SynthConfig { subjects: 3, repetitions: 1, ..Default::default() });
+    for (name, config) in configs().into_iter().filter(|(name, _)| ["som", "euclidean", "posture"].contains(name)) {
+        assert!(config.som.simulated_readouts.is_empty() && config.som.prefix_readouts.is_empty(), "{name}: one readout");
+        let alone = config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes");
+        let mut epochs_heard = Vec::new();
+        let split = config
+            .fit_on_threads(&data, 3, 2, &mut |p| if p.phase == Phase::SomAndOutput { epochs_heard.push(p.epoch) })
+            .expect("fits");
+        assert_eq!(split.to_bytes().expect("encodes"), alone, "{name}");
+        assert_eq!(epochs_heard, (1..=config.som.epochs).collect::<Vec<_>>(), "{name}: every phase II epoch heard once, in order");
+    }
 }
 
 #[test]
