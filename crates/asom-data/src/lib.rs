@@ -3,7 +3,8 @@
 //! Skeleton sequences for the model: loaders for MSR Action3D, Florence 3D and a generic
 //! CSV / JSON Lines format, each counting what it dropped or repaired, the evaluation protocols,
 //! and (re-exported from `asom-synth`) the seeded synthetic action generator. No model code
-//! here: loaders produce `asom_model::Dataset`s.
+//! here: loaders produce `asom_model::Dataset`s. With the `cli` feature (which the binaries
+//! enable) the selection settings of [`select`] derive their command-line flags with clap.
 
 pub mod continuous;
 pub mod dropout;

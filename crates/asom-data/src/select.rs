@@ -9,7 +9,6 @@ use crate::protocol::{self, Split};
 use crate::synth::{self, SynthConfig};
 use crate::{florence, generic, LoadError};
 use asom_model::{ContinuousDataset, Dataset};
-use clap::{Args, ValueEnum};
 use tracing::{info, warn};
 
 /// Why a selection could not be loaded.
@@ -43,7 +42,8 @@ fn load_message(dataset: &str, problem: &LoadError) -> String {
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum CoordinatesArg {
     /// MSRAction3DSkeletonReal3D: metres (preferred).
     Real3d,
@@ -51,7 +51,8 @@ pub enum CoordinatesArg {
     Screen,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum SplitArg {
     /// Test on subjects never seen in training (MSR: even subjects; otherwise --test-subjects,
     /// by default the highest 30 % of subject ids).
@@ -63,59 +64,59 @@ pub enum SplitArg {
 }
 
 /// Which sequences to use.
-#[derive(Args, Clone, Debug)]
+#[derive(Clone, Debug)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct DataArgs {
     /// synthetic, msr1, msr2, msr-cvpr12, msr-as1, msr-as2, msr-as3, florence, or a .csv / .jsonl file of your own
     /// recordings (docs/data-formats.md).
-    #[arg(long, default_value = "synthetic")]
+    #[cfg_attr(feature = "cli", arg(long, default_value = "synthetic"))]
     pub dataset: String,
     /// Folder holding msr-action3d/ and florence3d/.
-    #[arg(long, env = "ASOM_DATA_DIR")]
+    #[cfg_attr(feature = "cli", arg(long, env = "ASOM_DATA_DIR"))]
     pub data_dir: Option<PathBuf>,
     /// Which MSR Action3D coordinate files to read.
-    #[arg(long, value_enum, default_value = "real3d")]
+    #[cfg_attr(feature = "cli", arg(long, value_enum, default_value = "real3d"))]
     pub coordinates: CoordinatesArg,
     /// How to split the sequences into training and test sets.
-    #[arg(long, value_enum, default_value = "cross-subject")]
+    #[cfg_attr(feature = "cli", arg(long, value_enum, default_value = "cross-subject"))]
     pub split: SplitArg,
     /// Seed of the paper split's random test set.
-    #[arg(long, default_value_t = 1)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 1))]
     pub split_seed: u64,
     /// Subjects to test on with --split cross-subject (comma separated).
-    #[arg(long, value_delimiter = ',')]
+    #[cfg_attr(feature = "cli", arg(long, value_delimiter = ','))]
     pub test_subjects: Vec<u32>,
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub synthetic: SyntheticArgs,
 }
 
 /// The built-in synthetic actions (seeded, no files needed).
-#[derive(Args, Clone, Debug)]
+#[derive(Clone, Debug)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct SyntheticArgs {
     /// Seed of the synthetic subjects and performances.
-    #[arg(long, default_value_t = 7)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = SyntheticArgs::default().data_seed))]
     pub data_seed: u64,
     /// Number of simulated subjects.
-    #[arg(long, default_value_t = 10)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = SyntheticArgs::default().subjects))]
     pub subjects: u32,
     /// Repetitions of each action per subject.
-    #[arg(long, default_value_t = 3)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = SyntheticArgs::default().repetitions))]
     pub repetitions: u32,
     /// Continuous streams per test subject (`--continuous` on the synthetic actions).
-    #[arg(long, default_value_t = 2)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = SyntheticArgs::default().continuous_streams))]
     pub continuous_streams: u32,
     /// How many of the ten built-in synthetic actions are performed (the first N: high wave,
     /// two hand wave, clap, punch, forward kick, side kick, bend, jog, arm circle, squat).
     /// Streams with more actions than a model was trained on test it open-set.
-    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u8).range(1..=10))]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = SyntheticArgs::default().synthetic_actions, value_parser = clap::value_parser!(u8).range(1..=10)))]
     pub synthetic_actions: u8,
 }
 
 impl Default for SyntheticArgs {
-    /// The flags' defaults, read from the flags themselves so that the two cannot differ.
+    /// The flags' defaults (the flags read theirs from here).
     fn default() -> Self {
-        let command = <Self as clap::Args>::augment_args(clap::Command::new("defaults"));
-        let matches = command.try_get_matches_from(["defaults"]).expect("every synthetic flag has a default");
-        <Self as clap::FromArgMatches>::from_arg_matches(&matches).expect("the defaults parse")
+        SyntheticArgs { data_seed: 7, subjects: 10, repetitions: 3, continuous_streams: 2, synthetic_actions: 8 }
     }
 }
 

@@ -8,7 +8,6 @@
 use std::path::PathBuf;
 
 use asom_proto::{IngestEvent, Keys, SkeletonFrame};
-use clap::Args;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -174,13 +173,14 @@ impl Drop for PerRunDomain {
 }
 
 /// iceoryx2 settings.
-#[derive(Args, Clone, Debug, Default)]
+#[derive(Clone, Debug, Default)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct IceoryxArgs {
     /// iceoryx2 config file (TOML, iceoryx2's own format).
-    #[arg(long, env = "ASOM_ICEORYX_CONFIG")]
+    #[cfg_attr(feature = "cli", arg(long, env = "ASOM_ICEORYX_CONFIG"))]
     pub iceoryx_config: Option<PathBuf>,
     /// Prefix of iceoryx2's shared-memory files: processes only meet under the same prefix.
-    #[arg(long, env = "ASOM_ICEORYX_PREFIX")]
+    #[cfg_attr(feature = "cli", arg(long, env = "ASOM_ICEORYX_PREFIX"))]
     pub iceoryx_prefix: Option<String>,
 }
 

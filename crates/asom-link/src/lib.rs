@@ -10,6 +10,9 @@
 //! [`iceoryx`] (iceoryx2 settings and the two services), [`peers`] (liveliness and status
 //! between processes), [`settings`] (`--settings FILE`), [`process`] (a process's `main`,
 //! logging, runtime and signals).
+//!
+//! The settings are plain structs; with the `cli` feature (which the binaries enable) they
+//! derive their command-line flags with clap, and `process::service_main` parses them.
 
 pub mod iceoryx;
 pub mod peers;
@@ -18,11 +21,12 @@ pub mod settings;
 pub mod zenoh_config;
 
 use asom_proto::Keys;
-use clap::Args;
 
 pub use iceoryx::IceoryxArgs;
 pub use peers::{decode_sample, follow_recognizers, query_status, recognizer_token, StatusReplies, TokenSubscriber};
-pub use process::{init_logging, runtime, service_main, wait_for_signal};
+#[cfg(feature = "cli")]
+pub use process::service_main;
+pub use process::{init_logging, runtime, wait_for_signal};
 pub use settings::{expand_settings, SettingsError};
 pub use zenoh_config::{Role, ZenohArgs, ZenohMode, DEFAULT_ENDPOINT};
 
@@ -43,10 +47,11 @@ pub enum LinkError {
 }
 
 /// The namespace of every key and service name.
-#[derive(Args, Clone, Debug)]
+#[derive(Clone, Debug)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct KeyArgs {
     /// Prefix of every Zenoh key and iceoryx2 service name.
-    #[arg(long, env = "ASOM_KEY_PREFIX", default_value = "asom")]
+    #[cfg_attr(feature = "cli", arg(long, env = "ASOM_KEY_PREFIX", default_value = "asom"))]
     pub key_prefix: String,
 }
 

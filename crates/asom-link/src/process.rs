@@ -1,12 +1,11 @@
 //! What every asom process does the same way: its `main` (settings, flags, logging, one error
 //! line), its logging, its async runtime, and how it is told to stop.
 
-use crate::settings::expand_settings;
-
 /// The `main` of a standalone service binary: `--settings` expansion, flag parsing, logging
 /// (info unless ASOM_LOG says otherwise), and one error line naming the binary on failure.
+#[cfg(feature = "cli")]
 pub fn service_main<C: clap::Parser, E: std::fmt::Display>(name: &str, run: impl FnOnce(C) -> Result<(), E>) -> std::process::ExitCode {
-    let args = match expand_settings(std::env::args_os().collect()) {
+    let args = match crate::settings::expand_settings(std::env::args_os().collect()) {
         Ok(a) => a,
         Err(e) => {
             eprintln!("{name}: {e}");

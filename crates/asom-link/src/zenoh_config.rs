@@ -3,7 +3,6 @@
 
 use std::path::PathBuf;
 
-use clap::{Args, ValueEnum};
 
 use crate::LinkError;
 
@@ -25,7 +24,8 @@ pub enum Role {
     Client,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum ZenohMode {
     Peer,
     Client,
@@ -33,19 +33,20 @@ pub enum ZenohMode {
 }
 
 /// Zenoh settings. A config file (JSON5, Zenoh's own format) is read first; flags override it.
-#[derive(Args, Clone, Debug, Default)]
+#[derive(Clone, Debug, Default)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct ZenohArgs {
     /// Zenoh config file (JSON5). Without one: a peer on loopback, multicast scouting off.
-    #[arg(long, env = "ASOM_ZENOH_CONFIG")]
+    #[cfg_attr(feature = "cli", arg(long, env = "ASOM_ZENOH_CONFIG"))]
     pub zenoh_config: Option<PathBuf>,
     /// Zenoh endpoints to listen on (repeatable), e.g. tcp/127.0.0.1:7447.
-    #[arg(long = "listen")]
+    #[cfg_attr(feature = "cli", arg(long = "listen"))]
     pub listen: Vec<String>,
     /// Zenoh endpoints to connect to (repeatable), e.g. tcp/127.0.0.1:7447.
-    #[arg(long = "connect")]
+    #[cfg_attr(feature = "cli", arg(long = "connect"))]
     pub connect: Vec<String>,
     /// Zenoh mode (peer, or client of a router).
-    #[arg(long, value_enum)]
+    #[cfg_attr(feature = "cli", arg(long, value_enum))]
     pub zenoh_mode: Option<ZenohMode>,
 }
 
