@@ -8,8 +8,8 @@
 //! paper's A-SOM at the same size, a 35 x 35 phase II map on 278-value ordered vectors
 //! (K_max 139 on MSR(1)), an output layer of 8 classes; radius at its floor of 1 and
 //! alpha at 0.01, where training spends nearly all its steps; the last two rows are a whole
-//! phase II step on one thread and split between two (its ratio is still against one core's
-//! rate). Figures go to
+//! phase II step on one thread and on two, the map split where that is faster (its ratio is
+//! still against one core's rate). Figures go to
 //! docs/performance.md; rerun with `cargo bench -p asom-experiments --bench training`.
 
 use std::hint::black_box;
@@ -161,11 +161,13 @@ fn main() {
     rows.push(Row { layer: "output layer, 8 classes x 1,225 inputs (phase II)", multiply_adds: (5 * 8 * 1225 + 1225) as f64, seconds });
 
     // A whole phase II step (the SOM layer, then the output layer on its activity) on one
-    // thread, and with the map split between two (`Som::train_with_activity`).
+    // thread, and on two as `asom train` runs it (`Som::train_with_activity`: chunks of 256
+    // steps, split unless one thread was faster; 8,192 steps = 32 chunks, one of them timed
+    // on one thread).
     let multiply_adds = rows[rows.len() - 2].multiply_adds + rows[rows.len() - 1].multiply_adds;
     let labels: Vec<usize> = (0..vectors.len()).map(|i| i % 8).collect();
-    let steps: Vec<TrainingStep> = (0..4 * vectors.len()).map(|i| TrainingStep { input: (i * 37) % vectors.len(), alpha, rho }).collect();
-    for (threads, name) in [(1, "phase II step, SOM layer + output layer, one thread"), (2, "phase II step, the map split between two threads")] {
+    let steps: Vec<TrainingStep> = (0..8192).map(|i| TrainingStep { input: (i * 37) % vectors.len(), alpha, rho }).collect();
+    for (threads, name) in [(1, "phase II step, SOM layer + output layer, one thread"), (2, "phase II step, two threads (the map split where faster)")] {
         let seconds = (0..5)
             .map(|_| {
                 let start = Instant::now();

@@ -127,18 +127,35 @@ impl Som {
 
     /// Phase II's loop: for every step, [`Som::train_step_with_activity`] on
     /// `inputs[step.input]`, then `after(step number, the activity)` on this thread (where the
-    /// output layer learns from it). With `threads` >= 2 the map's grid rows are split between
-    /// this thread and a second one within every step ([`split`]); the same bits either way.
+    /// output layer learns from it). With `threads` >= 2 the map's grid rows may be split
+    /// between this thread and a second one within each step ([`split`]), chunk by chunk,
+    /// whenever that is faster on the machine as it is loaded now ([`split::Chooser`]); the
+    /// same bits whichever runs.
     pub fn train_with_activity(&mut self, inputs: &[Vec<f32>], steps: &[TrainingStep], threads: usize, after: impl FnMut(usize, &mut [f32])) {
-        if threads >= 2 && self.grid.rows >= 2 && !self.by_dim.is_kept() {
-            return split::train_with_activity(self, inputs, steps, after);
-        }
-        let mut after = after;
+        let splittable = threads >= 2 && self.grid.rows >= 2 && !self.by_dim.is_kept();
+        self.train_in_chunks(inputs, steps, splittable.then_some(split::CHUNK), after);
+    }
+
+    /// [`Som::train_with_activity`] in chunks of `chunk` steps, each on one thread or split
+    /// between two as the chooser says; without a chunk size, on one thread throughout.
+    fn train_in_chunks(&mut self, inputs: &[Vec<f32>], steps: &[TrainingStep], chunk: Option<usize>, mut after: impl FnMut(usize, &mut [f32])) {
+        let size = chunk.unwrap_or(steps.len()).max(1);
         let mut scratch = SomScratch::default();
         let mut activity = vec![0.0; self.grid.neurons()];
-        for (t, step) in steps.iter().enumerate() {
-            self.train_step_with_activity(&inputs[step.input], step.alpha, step.rho, &mut scratch, &mut activity);
-            after(t, &mut activity);
+        let mut chooser = split::Chooser::default();
+        for (k, part) in steps.chunks(size).enumerate() {
+            let first = k * size;
+            let split = chunk.is_some() && chooser.next_is_split();
+            let started = std::time::Instant::now();
+            if split {
+                split::train_with_activity(self, inputs, part, |t, a| after(first + t, a));
+            } else {
+                for (t, step) in part.iter().enumerate() {
+                    self.train_step_with_activity(&inputs[step.input], step.alpha, step.rho, &mut scratch, &mut activity);
+                    after(first + t, &mut activity);
+                }
+            }
+            chooser.record(split, started.elapsed().as_secs_f64() / part.len() as f64);
         }
     }
 

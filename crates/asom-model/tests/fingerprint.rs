@@ -83,7 +83,10 @@ fn readouts_trained_side_by_side_are_the_same_model() {
 #[test]
 fn a_lone_readout_split_between_two_threads_is_the_same_model() {
     let data = dataset(&SynthConfig { subjects: 3, repetitions: 1, ..Default::default() });
-    for (name, config) in configs().into_iter().filter(|(name, _)| ["som", "euclidean", "posture"].contains(name)) {
+    for (name, mut config) in configs().into_iter().filter(|(name, _)| ["som", "euclidean", "posture"].contains(name)) {
+        // 600 phase II steps: training chooses between one thread and the split every 256
+        // (timing one chunk each way first), so the split runs at least one chunk.
+        config.som.epochs = 25;
         assert!(config.som.simulated_readouts.is_empty() && config.som.prefix_readouts.is_empty(), "{name}: one readout");
         let alone = config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes");
         let mut epochs_heard = Vec::new();

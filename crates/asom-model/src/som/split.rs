@@ -19,6 +19,44 @@ use super::{Som, TrainingStep};
 use crate::config::SomDistance;
 use crate::map::{argmin_with_value, contrast_activity_from, pull_towards_each, smallest, squared_distance, squared_distances, Grid, Neighbourhood};
 
+/// Steps per chunk between two choices of one thread or two (about 10-15 ms of phase II).
+pub(super) const CHUNK: usize = 256;
+
+/// Every this many chunks both ways are timed again: the machine's load changes.
+const TRY_AGAIN_EVERY: usize = 32;
+
+/// Chooses, chunk by chunk, between one thread and the split. Every [`TRY_AGAIN_EVERY`]
+/// chunks it times one chunk on one thread and the next one split, and keeps the faster until
+/// the next such pair. One thread goes first: a step costs less as training's radius shrinks,
+/// so the later chunk of a pair looks cheaper, and it is the split's that must prove itself
+/// (two chunks of 2,048 steps at the start of the benchmark fold: 125 and 101 us a step).
+/// With the second core busy elsewhere the split waits on a thread the scheduler has not run
+/// (the benchmark fold beside a CPU hog: 37 s split, 19 s on one thread); idle, it is
+/// 1.3-1.5x faster. Only speed depends on the choice, never a bit of the result.
+#[derive(Default)]
+pub(super) struct Chooser {
+    /// Seconds per step of the last pair, [one thread, split].
+    per_step: [f64; 2],
+    chunks: usize,
+}
+
+impl Chooser {
+    pub(super) fn next_is_split(&self) -> bool {
+        match self.chunks % TRY_AGAIN_EVERY {
+            0 => false,
+            1 => true,
+            _ => self.per_step[1] < self.per_step[0],
+        }
+    }
+
+    pub(super) fn record(&mut self, split: bool, seconds_per_step: f64) {
+        if self.chunks % TRY_AGAIN_EVERY < 2 {
+            self.per_step[usize::from(split)] = seconds_per_step;
+        }
+        self.chunks += 1;
+    }
+}
+
 const NEAR: usize = 0;
 const FAR: usize = 1;
 
@@ -278,16 +316,63 @@ mod tests {
             let inputs: Vec<Vec<f32>> = (0..11).map(|_| (0..dim).map(|_| rng.next_f32() * 1.5).collect()).collect();
             let steps = steps(inputs.len(), 150, rows, &mut rng);
             let mut runs = Vec::new();
-            for threads in [1, 2] {
+            for split in [false, true] {
                 let mut som = start.clone();
                 let mut heard = Vec::new();
-                som.train_with_activity(&inputs, &steps, threads, |t, activity| heard.push((t, activity.iter().map(|a| a.to_bits()).collect::<Vec<_>>())));
+                let listen = |t, activity: &mut [f32]| heard.push((t, activity.iter().map(|a| a.to_bits()).collect::<Vec<_>>()));
+                if split {
+                    train_with_activity(&mut som, &inputs, &steps, listen);
+                } else {
+                    som.train_with_activity(&inputs, &steps, 1, listen);
+                }
                 runs.push((som, heard));
             }
             assert_eq!(runs[0].1.len(), steps.len());
             assert!(runs[0].1 == runs[1].1, "{rows} x {cols}: the activities after every step");
             assert_eq!(runs[0].0, runs[1].0, "{rows} x {cols}: the trained map");
             assert_ne!(runs[0].0, start, "the map learned");
+        }
+    }
+
+    #[test]
+    fn switching_between_one_thread_and_two_chunk_by_chunk_keeps_the_bits() {
+        let mut rng = Rng::new(3);
+        let start = Som::new(Grid::new(8, 6), 20, 2.0, 10.0, SomDistance::Euclidean, &mut rng);
+        let inputs: Vec<Vec<f32>> = (0..9).map(|_| (0..20).map(|_| rng.next_f32()).collect()).collect();
+        let steps = steps(inputs.len(), 400, 8, &mut rng);
+        let mut runs = Vec::new();
+        // One chunk on one thread; chunks of 7 and 64 steps, so the chooser tries both ways
+        // and switches.
+        for chunk in [None, Some(7), Some(64)] {
+            let mut som = start.clone();
+            let mut heard = Vec::new();
+            som.train_in_chunks(&inputs, &steps, chunk, |t, a| heard.push((t, a.iter().map(|x| x.to_bits()).collect::<Vec<_>>())));
+            runs.push((som, heard));
+        }
+        for run in &runs[1..] {
+            assert!(run.1 == runs[0].1, "the activities after every step, in order");
+            assert_eq!(run.0, runs[0].0);
+        }
+    }
+
+    #[test]
+    fn the_chooser_times_both_ways_side_by_side_and_keeps_the_faster() {
+        for (split_cost, kept) in [(2.0, false), (0.5, true)] {
+            let mut chooser = Chooser::default();
+            let mut ways = Vec::new();
+            for _ in 0..2 * TRY_AGAIN_EVERY {
+                let split = chooser.next_is_split();
+                chooser.record(split, if split { split_cost } else { 1.0 });
+                ways.push(split);
+            }
+            for (k, &split) in ways.iter().enumerate() {
+                let expected = match k % TRY_AGAIN_EVERY {
+                    0 => false,
+                    1 => true,
+                    _ => kept,
+                };
+                assert_eq!(split, expected, "chunk {k}, the split costing {split_cost}");
+            }
         }
     }
 
@@ -301,7 +386,7 @@ mod tests {
         let steps = steps(2, 3, 2, &mut rng);
         for _ in 0..2_000 {
             let mut heard = 0;
-            start.clone().train_with_activity(&inputs, &steps, 2, |_, _| heard += 1);
+            train_with_activity(&mut start.clone(), &inputs, &steps, |_, _| heard += 1);
             assert_eq!(heard, steps.len());
         }
     }
@@ -313,7 +398,7 @@ mod tests {
         let inputs = vec![vec![0.5; 20]];
         let steps = steps(1, 50, 6, &mut rng);
         let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            som.train_with_activity(&inputs, &steps, 2, |t, _| assert!(t < 10, "the output layer failed"));
+            train_with_activity(&mut som, &inputs, &steps, |t, _| assert!(t < 10, "the output layer failed"));
         }));
         assert!(outcome.is_err(), "the panic is passed on, and the helper did not keep the scope waiting");
     }
