@@ -29,7 +29,8 @@ const TRY_AGAIN_EVERY: usize = 32;
 /// chunks it times one chunk on one thread and the next one split, and keeps the faster until
 /// the next such pair. One thread goes first: a step costs less as training's radius shrinks,
 /// so the later chunk of a pair looks cheaper, and it is the split's that must prove itself
-/// (two chunks of 2,048 steps at the start of the benchmark fold: 125 and 101 us a step).
+/// (at the start of the benchmark fold, a first chunk of 2,048 steps split took 125 us a
+/// step, the next on one thread 101).
 /// With the second core busy elsewhere the split waits on a thread the scheduler has not run
 /// (the benchmark fold beside a CPU hog: 37 s split, 19 s on one thread); idle, it is
 /// 1.3-1.5x faster. Only speed depends on the choice, never a bit of the result.
