@@ -5,9 +5,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::SomDistance;
 use crate::map::{argmin, contrast_activity, pull_towards_each, squared_distance, ByDimension, Grid, Neighbourhood};
+use crate::rng::Rng;
 
 mod split;
-use crate::rng::Rng;
 
 /// A SOM's weights and the settings its activity depends on.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
