@@ -269,6 +269,25 @@ pub enum SomDistance {
     SquaredEuclidean,
 }
 
+impl SomDistance {
+    /// A neuron's net input z from its squared distance `||x - w||^2`.
+    pub fn net_input(self, squared: f32) -> f32 {
+        match self {
+            SomDistance::Euclidean => squared.sqrt(),
+            SomDistance::SquaredEuclidean => squared,
+        }
+    }
+
+    /// [`SomDistance::net_input`] in place over a whole map's squared distances.
+    pub fn to_net_inputs(self, squared: &mut [f32]) {
+        if self == SomDistance::Euclidean {
+            for z in squared.iter_mut() {
+                *z = z.sqrt();
+            }
+        }
+    }
+}
+
 /// Layer 4: the SOM layer.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

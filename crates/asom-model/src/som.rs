@@ -78,11 +78,7 @@ impl Som {
     fn net_input(&self, x: &[f32], out: &mut Vec<f32>) {
         out.resize(self.grid.neurons(), 0.0);
         self.by_dim.squared_distances(&self.weights, x, out);
-        if self.distance == SomDistance::Euclidean {
-            for z in out.iter_mut() {
-                *z = z.sqrt();
-            }
-        }
+        self.distance.to_net_inputs(out);
     }
 
     /// Eq. 3: the activity of every neuron.
@@ -113,13 +109,12 @@ impl Som {
     pub fn train_step_with_activity(&mut self, x: &[f32], alpha: f32, rho: f32, scratch: &mut SomScratch, out: &mut [f32]) -> usize {
         self.net_input(x, &mut scratch.net_input);
         let winner = argmin(&scratch.net_input);
-        let (net_input, euclidean) = (&mut scratch.net_input, self.distance == SomDistance::Euclidean);
+        let (net_input, distance) = (&mut scratch.net_input, self.distance);
         self.grid.neighbourhood_into(winner, rho, &mut scratch.neighbourhood);
         let (by_dim, g) = (&mut self.by_dim, &scratch.neighbourhood);
         pull_towards_each(&mut self.weights, x, alpha, &g.rows, &g.cols, |n, w| {
             by_dim.moved(n, w);
-            let z = squared_distance(w, x);
-            net_input[n] = if euclidean { z.sqrt() } else { z };
+            net_input[n] = distance.net_input(squared_distance(w, x));
         });
         contrast_activity(net_input, self.sigma, self.s_exp, out);
         winner

@@ -68,7 +68,7 @@ const SPINS_BEFORE_YIELDING: u32 = 1 << 14;
 /// [`Som::train_with_activity`] on two threads; the caller checked that the map has two grid
 /// rows or more and keeps no dimension-major copy.
 pub(super) fn train_with_activity(som: &mut Som, inputs: &[Vec<f32>], steps: &[TrainingStep], mut after: impl FnMut(usize, &mut [f32])) {
-    let shape = Shape { grid: som.grid, sigma: som.sigma, s_exp: som.s_exp, euclidean: som.distance == SomDistance::Euclidean };
+    let shape = Shape { grid: som.grid, sigma: som.sigma, s_exp: som.s_exp, distance: som.distance };
     let (cols, dim) = (som.grid.cols, som.dim);
     let (mut near, mut far) = (Part::default(), Part::default());
     for (row, weights) in som.weights.chunks_exact_mut(cols * dim).enumerate() {
@@ -112,7 +112,7 @@ struct Shape {
     grid: Grid,
     sigma: f32,
     s_exp: f32,
-    euclidean: bool,
+    distance: SomDistance,
 }
 
 /// One thread's grid rows of the map (in increasing order), their weights and net inputs
@@ -121,30 +121,25 @@ struct Shape {
 struct Part<'a> {
     rows: Vec<usize>,
     weights: Vec<&'a mut [f32]>,
-    cols: usize,
     net_input: Vec<f32>,
     neighbourhood: Neighbourhood,
 }
 
 impl Part<'_> {
     fn ready(&mut self, cols: usize) {
-        self.cols = cols;
         self.net_input = vec![0.0; self.rows.len() * cols];
     }
 
     /// Eq. 2 for this part's neurons; its nearest neuron (numbered in the whole map) and its
     /// net input.
     fn measure(&mut self, shape: &Shape, x: &[f32]) -> (usize, f32) {
-        for (weights, z) in self.weights.iter().zip(self.net_input.chunks_exact_mut(self.cols)) {
+        let cols = shape.grid.cols;
+        for (weights, z) in self.weights.iter().zip(self.net_input.chunks_exact_mut(cols)) {
             squared_distances(weights, x, z);
         }
-        if shape.euclidean {
-            for z in self.net_input.iter_mut() {
-                *z = z.sqrt();
-            }
-        }
+        shape.distance.to_net_inputs(&mut self.net_input);
         let (nearest, z) = argmin_with_value(&self.net_input);
-        (self.rows[nearest / self.cols] * self.cols + nearest % self.cols, z)
+        (self.rows[nearest / cols] * cols + nearest % cols, z)
     }
 
     /// Eq. 7 on this part around the map's winner, each moved neuron measured again; returns
@@ -152,11 +147,8 @@ impl Part<'_> {
     fn pull(&mut self, shape: &Shape, x: &[f32], step: &TrainingStep, winner: usize) -> f32 {
         shape.grid.neighbourhood_into(winner, step.rho, &mut self.neighbourhood);
         let g = &self.neighbourhood;
-        for ((&row, weights), net_input) in self.rows.iter().zip(self.weights.iter_mut()).zip(self.net_input.chunks_exact_mut(self.cols)) {
-            pull_towards_each(weights, x, step.alpha, &g.rows[row..=row], &g.cols, |n, w| {
-                let z = squared_distance(w, x);
-                net_input[n] = if shape.euclidean { z.sqrt() } else { z };
-            });
+        for ((&row, weights), net_input) in self.rows.iter().zip(self.weights.iter_mut()).zip(self.net_input.chunks_exact_mut(shape.grid.cols)) {
+            pull_towards_each(weights, x, step.alpha, &g.rows[row..=row], &g.cols, |n, w| net_input[n] = shape.distance.net_input(squared_distance(w, x)));
         }
         smallest(&self.net_input)
     }
