@@ -595,13 +595,16 @@ impl<'m> Engine<'m> {
         self.close(ids, PredictionKind::FinalSourceStopped, out);
     }
 
-    /// Streams idle for longer than the timeout: final recognitions, then forgotten.
-    pub fn expire_idle(&mut self, now: Instant, out: &mut Vec<Output>) {
+    /// Streams silent for the timeout: final recognitions, then forgotten. Silence is counted
+    /// up to `read_until`, the instant up to which the input has been read (now, unless frames
+    /// may still wait unread), and a stream with a frame `waiting` (handed over, not yet read
+    /// here) is not silent.
+    pub fn expire_idle(&mut self, read_until: Instant, waiting: impl Fn(u64) -> bool, out: &mut Vec<Output>) {
         let timeout = self.config.idle_timeout;
         let ids: Vec<u64> = self
             .streams
             .iter()
-            .filter(|(_, s)| now.saturating_duration_since(s.last_seen) >= timeout)
+            .filter(|&(&id, s)| read_until.saturating_duration_since(s.last_seen) >= timeout && !waiting(id))
             .map(|(&id, _)| id)
             .collect();
         self.counters.streams_expired += ids.len() as u64;
@@ -1080,9 +1083,14 @@ pub(crate) mod tests {
         assert_eq!(per_stream.iter().find(|s| s.stream_id == 5).unwrap().frames_missing, 4, "counted on the stream too");
         assert_eq!(c.frames_rejected["too_many_streams"], 1);
         assert_eq!(c.frames_rejected.values().sum::<u64>(), 5);
-        // Idle streams expire with their final recognition.
+        // Idle streams expire with their final recognition; silence counts only up to when
+        // the input was read, and not while a frame of the stream waits to be read.
         let mut finals = Vec::new();
-        engine.expire_idle(now + Duration::from_secs(60), &mut finals);
+        let timeout = EngineConfig::default().idle_timeout;
+        engine.expire_idle(now + timeout - Duration::from_millis(1), |_| false, &mut finals);
+        engine.expire_idle(now + Duration::from_secs(60), |stream| stream != 6, &mut finals);
+        assert_eq!(finals.iter().map(|o| o.prediction.stream_id).collect::<Vec<_>>(), [6], "stream 5 has a frame waiting");
+        engine.expire_idle(now + timeout, |_| false, &mut finals);
         assert_eq!(finals.len(), 2);
         assert!(finals.iter().all(|o| o.prediction.kind == PredictionKind::FinalExpired));
         assert_eq!(engine.live_streams(), 0);

@@ -6,10 +6,12 @@
 //! traces, a liveliness token and a status queryable out) and the process's signals;
 //! [`share`] decides which streams this recognizer serves when several share a namespace;
 //! [`swap`] lets a new model take over without stopping; [`queue`] is a worker's input,
-//! fair among streams so that one flooding stream cannot hold the others back.
+//! fair among streams so that one flooding stream cannot hold the others back; [`receive`]
+//! fills the queues and says how far the input has been read.
 
 pub mod engine;
 pub mod queue;
+pub mod receive;
 pub mod service;
 pub mod share;
 pub mod swap;

@@ -251,6 +251,11 @@ impl WorkQueue {
         self.shed.load(Ordering::Relaxed)
     }
 
+    /// Whether a frame of `stream` is queued (handed over, not yet read).
+    pub fn holds(&self, stream: u64) -> bool {
+        self.lock().by_stream.contains_key(&stream)
+    }
+
     /// Frames queued now.
     pub fn len(&self) -> usize {
         self.lock().frames

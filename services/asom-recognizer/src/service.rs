@@ -4,8 +4,9 @@
 //! publisher notifies the wake-up service (or a few milliseconds pass, for publishers that do
 //! not), drains shared memory and hands each frame to the worker that owns its stream
 //! (stream id modulo the worker count) through the worker's [`WorkQueue`], where streams take
-//! turns and a flooding stream is shed. Frames that come over Zenoh go to their worker from
-//! the subscriber's callback. Each worker runs an [`Engine`] and publishes its outputs at once
+//! turns and a flooding stream is shed ([`crate::receive`]: also how far the input has been
+//! read, which idle expiry and a source's stop wait for). Frames that come over Zenoh go to
+//! their worker from the subscriber's callback. Each worker runs an [`Engine`] and publishes its outputs at once
 //! with Zenoh's `put` (congestion control: drop, so a slow consumer cannot hold the recognizer
 //! back); traces only while someone subscribes to them. A small tokio runtime serves the
 //! status and swap-model queryables, receives Zenoh frames and waits for SIGINT / SIGTERM
@@ -18,10 +19,10 @@ use std::sync::{Arc, Mutex, RwLock};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context, Result};
-use asom_link::{iceoryx, IceoryxArgs, KeyArgs, Role, ZenohArgs};
+use asom_link::{IceoryxArgs, KeyArgs, Role, ZenohArgs};
 use asom_model::Pipeline;
 use asom_proto::{
-    encode, now_ns, IngestEventKind, Keys, ModelInfo, ModelSwap, PredictionKind, RecognizerStatus, SkeletonFrame, WireFormat,
+    encode, now_ns, Keys, ModelInfo, ModelSwap, PredictionKind, RecognizerStatus, SkeletonFrame, WireFormat,
 };
 use clap::Args;
 use tracing::{debug, info, warn};
@@ -30,7 +31,8 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::Wait;
 
 use crate::engine::{Engine, EngineConfig, Output};
-use crate::queue::{Control, Input, Offered, WorkQueue};
+use crate::queue::{Control, Input, WorkQueue};
+use crate::receive::{receive_loop, Handoff, ReadClock};
 use crate::swap::SwappableEngine;
 
 /// Everything `asom recognizer` / `asom-recognizer` can be told.
@@ -49,7 +51,9 @@ pub struct RecognizerArgs {
     /// training sequence length.
     #[arg(long)]
     pub horizon: Option<u32>,
-    /// Seconds without a frame after which a stream is recognised and forgotten.
+    /// Seconds without a frame after which a stream is recognised and forgotten. Counted
+    /// only while none of its frames waits unread (behind a flood in shared memory, up to
+    /// 10 s more).
     #[arg(long, default_value_t = 2.0)]
     pub idle_timeout: f64,
     /// Include the A-SOM activity map in every trace.
@@ -147,17 +151,8 @@ impl RecognizerArgs {
     }
 }
 
-/// Frames a worker's queue holds: as many as a recognizer used to hold in shared memory and
-/// its queues together, so that a replay sent all at once loses no more than before.
-const WORKER_QUEUE: usize = 2 * iceoryx::FRAME_QUEUE;
 /// How often idle streams are expired and the status snapshot refreshed.
 const HOUSEKEEPING: Duration = Duration::from_millis(100);
-/// With nothing to read, the receive thread sleeps until a publisher notifies the wake-up
-/// service, or this long: a publisher that does not notify is read this late at most, and
-/// an idle daemon wakes 200 times a second instead of thousands.
-const UNNOTIFIED_POLL: Duration = Duration::from_millis(5);
-/// How often the receive thread looks at the stop flag when it has no iceoryx2 to wait on.
-const STOP_CHECK: Duration = Duration::from_millis(20);
 
 pub fn run(args: RecognizerArgs) -> Result<()> {
     let (model, model_id) = load_model(&ModelSource::File(args.model.clone()), args.segment_config.as_deref())?;
@@ -177,7 +172,7 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
     declare_status(&runtime, &session, &keys, &id, board.clone())?;
     let membership = Arc::new(RwLock::new(crate::share::Membership::new(&id)));
     let _peers = if args.share_with_peers { Some(follow_peers(&session, &keys, membership.clone())?) } else { None };
-    let (handoff, worker_inputs) = Handoff::new(engines.len(), args.share_with_peers.then(|| membership.clone()));
+    let (handoff, worker_inputs) = Handoff::new(engines.len(), args.share_with_peers.then(|| membership.clone()), iceoryx_config.is_some());
     let _frame_subscribers = subscribe_zenoh_frames(&args, &session, &keys, &board, &handoff)?;
     let stop_on_signal = stop.clone();
     runtime.spawn(async move {
@@ -504,43 +499,6 @@ fn follow_peers(session: &zenoh::Session, keys: &Keys, membership: Arc<RwLock<cr
         .map_err(|e| anyhow!("following the other recognizers: {e}"))
 }
 
-/// How frames reach the workers: one bounded queue per worker ([`WorkQueue`], fair among
-/// its streams), a stream always to the same one, and (when recognizers share the namespace)
-/// only the streams this one serves.
-#[derive(Clone)]
-struct Handoff {
-    workers: Vec<Arc<WorkQueue>>,
-    share: Option<Arc<RwLock<crate::share::Membership>>>,
-}
-
-impl Handoff {
-    /// The hand-off; each worker takes from its queue.
-    fn new(workers: usize, share: Option<Arc<RwLock<crate::share::Membership>>>) -> (Self, Vec<Arc<WorkQueue>>) {
-        let queues: Vec<_> = (0..workers).map(|_| Arc::new(WorkQueue::new(WORKER_QUEUE))).collect();
-        (Handoff { workers: queues.clone(), share }, queues)
-    }
-
-    fn worker_of(&self, stream: u64) -> usize {
-        (stream % self.workers.len() as u64) as usize
-    }
-
-    /// Frames of streams another live recognizer serves are not ours: skipped, not counted.
-    fn mine(&self, stream: u64) -> bool {
-        self.share.as_ref().is_none_or(|m| m.read().unwrap_or_else(|p| p.into_inner()).owns(stream))
-    }
-
-    /// Offers a frame received now to its stream's worker, never waiting.
-    fn offer(&self, frame: SkeletonFrame) -> Offered {
-        self.workers[self.worker_of(frame.stream_id)].offer(frame, now_ns())
-    }
-
-    /// Queues a control for a worker after its frames; false when the worker has gone.
-    fn control(&self, worker: usize, control: Control) -> bool {
-        self.workers[worker].control(control)
-    }
-
-}
-
 /// Where the receive thread takes frames from.
 struct Inputs<'a> {
     iceoryx: Option<&'a iceoryx2::config::Config>,
@@ -561,11 +519,13 @@ fn serve(
 ) -> Result<()> {
     std::thread::scope(|scope| {
         let mut handles = Vec::new();
+        let clock = inputs.handoff.clock.clone();
         for (index, (engine, rx)) in engines.into_iter().zip(worker_inputs).enumerate() {
+            let clock = clock.clone();
             handles.push(
                 std::thread::Builder::new()
                     .name(format!("engine-{index}"))
-                    .spawn_scoped(scope, move || worker_loop(engine, index, rx, publisher, board, late_after_ns))
+                    .spawn_scoped(scope, move || worker_loop(engine, index, rx, &clock, publisher, board, late_after_ns))
                     .expect("spawning an engine thread"),
             );
         }
@@ -742,8 +702,9 @@ fn log_rejection(seen: &mut std::collections::HashMap<&'static str, u64>, stream
 }
 
 /// One worker: an engine for the streams `stream_id % workers == index`; a frame received
-/// more than `late_after_ns` ago gets no partial prediction.
-fn worker_loop(mut engine: SwappableEngine, index: usize, inputs: Arc<WorkQueue>, publisher: &Publisher<'_>, board: &StatusBoard, late_after_ns: Option<u64>) {
+/// more than `late_after_ns` ago gets no partial prediction. A stream's silence is counted up
+/// to when the input has been read (`clock`), not while its frames may still wait unread.
+fn worker_loop(mut engine: SwappableEngine, index: usize, inputs: Arc<WorkQueue>, clock: &ReadClock, publisher: &Publisher<'_>, board: &StatusBoard, late_after_ns: Option<u64>) {
     let mut outputs = Vec::new();
     let mut last_housekeeping = Instant::now();
     let mut rejections = std::collections::HashMap::new();
@@ -784,7 +745,7 @@ fn worker_loop(mut engine: SwappableEngine, index: usize, inputs: Arc<WorkQueue>
         let now = Instant::now();
         if now.duration_since(last_housekeeping) >= HOUSEKEEPING {
             last_housekeeping = now;
-            engine.expire_idle(now, &mut outputs);
+            engine.expire_idle(clock.read_until(now), |stream| inputs.holds(stream), &mut outputs);
             publisher.publish(&mut outputs);
             report(&engine, &busy, now);
         }
@@ -810,100 +771,6 @@ impl Busy {
         publisher.publish(outputs);
         self.engine_ns += engine_done.duration_since(started).as_nanos() as u64;
         self.publish_ns += engine_done.elapsed().as_nanos() as u64;
-    }
-}
-
-/// The receiving thread: owns the iceoryx2 ports (not `Send`), takes frames from shared
-/// memory and hands each to its stream's worker, then sleeps until a publisher notifies the
-/// wake-up service (or [`UNNOTIFIED_POLL`] passes). It never waits for a worker: a frame
-/// that finds its worker's queue full, or its stream holding most of it, is shed
-/// ([`crate::queue`]); iceoryx2 reads the first publisher with frames waiting first, so a
-/// reader that waited on a flooding publisher would never reach the others.
-fn receive_loop(handoff: &Handoff, iceoryx_config: Option<&iceoryx2::config::Config>, keys: &Keys, node_name: &str, stop: &AtomicBool) -> Result<()> {
-    let Some(config) = iceoryx_config else {
-        // Zenoh frames only: their callbacks hand them over; wait for the signal.
-        while !stop.load(Ordering::Relaxed) {
-            std::thread::sleep(STOP_CHECK);
-        }
-        return Ok(());
-    };
-    let ports = iceoryx::open(config, keys, node_name).map_err(|e| anyhow!(e))?;
-    let frames = ports.frames.subscriber_builder().create().map_err(|e| anyhow!("creating the frame subscriber: {e:?}"))?;
-    let events = ports.events.subscriber_builder().create().map_err(|e| anyhow!("creating the event subscriber: {e:?}"))?;
-    let wake = ports.wake.listener_builder().create().map_err(|e| anyhow!("creating the wake-up listener: {e:?}"))?;
-    let mut receive_errors = 0u64;
-    while !stop.load(Ordering::Relaxed) {
-        let Some(drained) = hand_frames(&frames, handoff, &mut receive_errors) else { return Ok(()) };
-        hand_events(&events, &frames, handoff, &mut receive_errors);
-        if drained {
-            // Notifications for what was just read wake the wait below at once; harmless.
-            if let Err(e) = wake.timed_wait(|_| {}, UNNOTIFIED_POLL) {
-                receive_errors += 1;
-                if receive_errors.is_power_of_two() {
-                    warn!("waiting on the iceoryx2 wake-up service failed ({receive_errors} times): {e:?}");
-                }
-                std::thread::sleep(UNNOTIFIED_POLL);
-            }
-        }
-    }
-    Ok(())
-}
-
-/// Frames taken from shared memory in one pass at most, so that events are not starved.
-const FRAMES_PER_PASS: usize = 1024;
-
-/// Hands the frames waiting in shared memory to their workers: `Some(true)` when the queue
-/// was drained, `Some(false)` when more may be waiting, `None` when the workers have gone.
-fn hand_frames(frames: &iceoryx::FrameSubscriber, handoff: &Handoff, receive_errors: &mut u64) -> Option<bool> {
-    for _ in 0..FRAMES_PER_PASS {
-        match frames.receive() {
-            Ok(Some(sample)) => {
-                let frame: SkeletonFrame = *sample;
-                drop(sample);
-                if handoff.mine(frame.stream_id) && handoff.offer(frame) == Offered::Closed {
-                    return None;
-                }
-            }
-            Ok(None) => return Some(true),
-            Err(e) => {
-                *receive_errors += 1;
-                if receive_errors.is_power_of_two() {
-                    warn!("iceoryx2 receive failed ({receive_errors} times): {e:?}");
-                }
-                return Some(true);
-            }
-        }
-    }
-    Some(false)
-}
-
-/// Passes of [`hand_frames`] made before a source's stop is handed on (at most 65,536 frames).
-const STOP_DRAIN_PASSES: usize = 64;
-
-/// Logs the capture sources' start and stop; a stop goes to every worker (its streams end),
-/// after the frames waiting in shared memory: iceoryx2 reads another publisher's first, so
-/// the stopped source's last frames may still wait there, and the stop must not overtake
-/// them. Bounded, since a flooding publisher never leaves shared memory empty.
-fn hand_events(events: &iceoryx::EventSubscriber, frames: &iceoryx::FrameSubscriber, handoff: &Handoff, receive_errors: &mut u64) {
-    while let Ok(Some(sample)) = events.receive() {
-        let event = *sample;
-        match event.kind() {
-            Some(IngestEventKind::Started) => {
-                info!(source = format!("{:#x}", event.source_id), pid = event.pid, "capture source started")
-            }
-            Some(IngestEventKind::Stopped) => {
-                info!(source = format!("{:#x}", event.source_id), pid = event.pid, "capture source stopped");
-                for _ in 0..STOP_DRAIN_PASSES {
-                    if hand_frames(frames, handoff, receive_errors) != Some(false) {
-                        break;
-                    }
-                }
-                for w in 0..handoff.workers.len() {
-                    handoff.control(w, Control::SourceStopped(event.source_id));
-                }
-            }
-            None => warn!(kind = event.kind, "unknown ingest event ignored"),
-        }
     }
 }
 

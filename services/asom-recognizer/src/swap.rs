@@ -124,8 +124,8 @@ impl SwappableEngine {
         self.each(|e| e.on_source_stopped(source_id, out));
     }
 
-    pub fn expire_idle(&mut self, now: Instant, out: &mut Vec<Output>) {
-        self.each(|e| e.expire_idle(now, out));
+    pub fn expire_idle(&mut self, read_until: Instant, waiting: impl Fn(u64) -> bool, out: &mut Vec<Output>) {
+        self.each(|e| e.expire_idle(read_until, &waiting, out));
     }
 
     pub fn close_all(&mut self, kind: PredictionKind, out: &mut Vec<Output>) {
@@ -252,7 +252,7 @@ mod tests {
         assert!(out[1..].iter().all(|o| o.prediction.model_id == 2 && o.prediction.kind == asom_proto::PredictionKind::Partial));
         assert_eq!(engine.retiring_models(), 1, "stream 3 is still open on the old model");
         let mut expired = Vec::new();
-        engine.expire_idle(Instant::now() + std::time::Duration::from_secs(60), &mut expired);
+        engine.expire_idle(Instant::now() + std::time::Duration::from_secs(60), |_| false, &mut expired);
         assert_eq!(expired.iter().map(|o| (o.prediction.stream_id, o.prediction.model_id)).collect::<Vec<_>>(), [(3, 1), (1, 2)], "the older model's first");
         assert_eq!(engine.retiring_models(), 0);
         assert_eq!(engine.live_streams(), 0);

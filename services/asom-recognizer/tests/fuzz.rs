@@ -85,7 +85,7 @@ proptest! {
                 prop_assert!(o.trace.is_some());
             }
         }
-        engine.expire_idle(start + Duration::from_secs(3600), &mut out);
+        engine.expire_idle(start + Duration::from_secs(3600), |_| false, &mut out);
         prop_assert_eq!(engine.live_streams(), 0);
     }
 }
