@@ -127,6 +127,16 @@ impl Keys {
         format!("{}/alive/model/{id}/*", self.prefix)
     }
 
+    /// The postures a model's neurons picture ([`crate::ModelPostures`]): a queryable every
+    /// recognizer holding that model answers (16 hex digits, as the model token).
+    pub fn model_postures(&self, model_id: u64) -> String {
+        format!("{}/postures/model/{model_id:016x}", self.prefix)
+    }
+
+    pub fn all_model_postures(&self) -> String {
+        format!("{}/postures/model/*", self.prefix)
+    }
+
     /// The last chunk of a key, parsed as a stream id (`asom/prediction/17` -> 17).
     pub fn stream_of(key: &str) -> Option<u64> {
         key.rsplit('/').next()?.parse().ok()

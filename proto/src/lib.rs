@@ -26,7 +26,7 @@ pub use keys::{KeyError, Keys};
 pub use layout::LayoutId;
 pub use message::{
     ActivityState,
-    Counters, ModelInfo, ModelSwap, Prediction, PredictionKind, RecognizerStatus, SimulatedTrace, StreamStatus,
+    Counters, ModelInfo, ModelPostures, ModelSwap, Prediction, PredictionKind, RecognizerStatus, SimulatedTrace, StreamStatus,
 };
 
 /// Nanoseconds since the Unix epoch, the clock every timestamp on the wire uses.

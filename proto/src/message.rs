@@ -107,6 +107,48 @@ pub struct SimulatedTrace {
     pub activity: Option<Vec<f32>>,
 }
 
+/// The posture each first-layer neuron of a model pictures (`asom.ModelPostures.v1`): with it
+/// a consumer draws what a trace's winners imagine, as a moving stick figure. Fetched once per
+/// model ([`crate::Keys::model_postures`]); a trace's `model_id` says which.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelPostures {
+    #[serde(with = "crate::wide_id")]
+    pub model_id: u64,
+    /// The layout the model reads (its joint names below).
+    pub layout: String,
+    pub map_rows: u32,
+    pub map_cols: u32,
+    /// The joints drawn, in the layout's order: those the model attends to, and the body
+    /// centre when it is one joint (always at the origin).
+    pub joints: Vec<String>,
+    /// Bones as (child, parent) indices into `joints`.
+    pub bones: Vec<[u32; 2]>,
+    /// `map_rows * map_cols * joints.len()` points, neuron-major (the row-major neuron index a
+    /// trace's winner is), then `joints`' order: x, y, z in the body frame (origin the body
+    /// centre, x forward, y towards the left hip, z up), in the model's preprocessing units
+    /// (the body centre to the neck is `scale_units`, 1000 by default).
+    pub positions: Vec<[f32; 3]>,
+}
+
+impl ModelPostures {
+    /// Whether the parts agree (sizes, bone indices, finite points): what a consumer checks
+    /// before it draws from a payload it did not make.
+    pub fn check(&self) -> Result<(), String> {
+        let neurons = self.map_rows as usize * self.map_cols as usize;
+        let expected = neurons.checked_mul(self.joints.len()).ok_or("map size overflows")?;
+        if self.positions.len() != expected {
+            return Err(format!("{} points for a {}x{} map of {} joints ({expected} expected)", self.positions.len(), self.map_rows, self.map_cols, self.joints.len()));
+        }
+        if let Some(b) = self.bones.iter().find(|b| b.iter().any(|&j| j as usize >= self.joints.len())) {
+            return Err(format!("bone {b:?} names a joint beyond the {} drawn", self.joints.len()));
+        }
+        if self.positions.iter().flatten().any(|v| !v.is_finite()) {
+            return Err("a point is not finite".into());
+        }
+        Ok(())
+    }
+}
+
 /// The model a recognizer holds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ModelInfo {
@@ -305,6 +347,59 @@ mod tests {
         }
         assert_eq!(bytes, expected);
         assert_eq!(decode::<Prediction>(&bytes, WireFormat::Bincode).unwrap(), prediction());
+    }
+
+    fn postures() -> ModelPostures {
+        ModelPostures {
+            model_id: 0x0102030405060708,
+            layout: "kinect-v1".into(),
+            map_rows: 1,
+            map_cols: 2,
+            joints: vec!["hip".into(), "knee".into()],
+            bones: vec![[1, 0]],
+            positions: vec![[0.0, 0.0, 0.0], [1.0, 2.0, 3.0], [0.0, 0.0, 0.0], [4.0, 5.0, 6.0]],
+        }
+    }
+
+    /// Fixed-size arrays have no length: a bone is two u32s, a point three f32s.
+    #[test]
+    fn postures_bytes_are_the_documented_layout_and_are_checked() {
+        let bytes = encode(&postures(), WireFormat::Bincode);
+        let mut expected = Vec::new();
+        expected.extend(0x0102030405060708u64.to_le_bytes());
+        expected.extend(9u64.to_le_bytes());
+        expected.extend(b"kinect-v1");
+        expected.extend(1u32.to_le_bytes());
+        expected.extend(2u32.to_le_bytes());
+        expected.extend(2u64.to_le_bytes());
+        for name in ["hip", "knee"] {
+            expected.extend((name.len() as u64).to_le_bytes());
+            expected.extend(name.as_bytes());
+        }
+        expected.extend(1u64.to_le_bytes());
+        expected.extend(1u32.to_le_bytes());
+        expected.extend(0u32.to_le_bytes());
+        expected.extend(4u64.to_le_bytes());
+        for v in [0.0f32, 0.0, 0.0, 1.0, 2.0, 3.0, 0.0, 0.0, 0.0, 4.0, 5.0, 6.0] {
+            expected.extend(v.to_le_bytes());
+        }
+        assert_eq!(bytes, expected);
+        let back = decode::<ModelPostures>(&bytes, WireFormat::Bincode).unwrap();
+        assert_eq!(back, postures());
+        assert!(back.check().is_ok());
+        let json = String::from_utf8(encode(&postures(), WireFormat::Json)).unwrap();
+        assert!(json.contains("\"model_id\":\"72623859790382856\"") && json.contains("\"bones\":[[1,0]]"), "{json}");
+
+        let mut short = postures();
+        short.positions.pop();
+        assert!(short.check().unwrap_err().contains("3 points"));
+        let mut bad_bone = postures();
+        bad_bone.bones.push([2, 0]);
+        assert!(bad_bone.check().unwrap_err().contains("bone [2, 0]"));
+        let mut huge = postures();
+        huge.map_rows = u32::MAX;
+        huge.map_cols = u32::MAX;
+        assert!(huge.check().is_err());
     }
 
     #[test]

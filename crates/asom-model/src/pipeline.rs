@@ -555,6 +555,20 @@ fn check_fraction(fraction: f32) -> Result<()> {
     }
 }
 
+/// What each first-layer neuron pictures ([`Pipeline::neuron_postures`]): a skeleton in the
+/// body frame of the preprocessing (origin the body centre, x forward, y towards the left
+/// hip, z up; in its units, the standard body length), as smoothed and mirrored as the map
+/// was trained. Joints the model does not attend to are absent.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NeuronPostures {
+    /// The layout's indices of the joints drawn, in layout order.
+    pub joints: Vec<usize>,
+    /// (child, parent) as indices into `joints`: the layout's bones between drawn joints.
+    pub bones: Vec<(usize, usize)>,
+    /// Neuron-major (row-major neuron index, then `joints`' order).
+    pub positions: Vec<[f32; 3]>,
+}
+
 /// Table 3's cut: the last `fraction` of `frames` steps simulated, at least one observed.
 fn simulated_steps(frames: usize, fraction: f32) -> usize {
     ((fraction * frames as f32).round() as usize).min(frames.saturating_sub(1))
@@ -630,6 +644,36 @@ impl Pipeline {
     /// Numbers per preprocessed frame: the first layer's (native) input dimension.
     pub fn first_layer_dim(&self) -> usize {
         first_layer_map(&self.first_layer).2
+    }
+
+    /// The posture each first-layer neuron pictures (issue 18: what the map imagines is a
+    /// posture): the position part of its native weights as a skeleton in the body frame.
+    pub fn neuron_postures(&self) -> NeuronPostures {
+        let pre = &self.preprocessor;
+        let layout = pre.layout();
+        let (_, weights, dim) = first_layer_map(&self.first_layer);
+        // The attended joints, in layout order, and a centre that is one joint (the body
+        // frame's origin, never a weight of its own).
+        let centre = layout.centre.single().filter(|c| !pre.selected_joints().contains(c));
+        let mut joints: Vec<usize> = pre.selected_joints().iter().copied().chain(centre).collect();
+        joints.sort_unstable();
+        let slot = |joint: usize| joints.iter().position(|&j| j == joint);
+        let bones = joints
+            .iter()
+            .enumerate()
+            .filter_map(|(child, &joint)| Some((child, slot(layout.parents[joint]?)?)))
+            .collect();
+        let neurons = if dim == 0 { 0 } else { weights.len() / dim };
+        let mut positions = Vec::with_capacity(neurons * joints.len());
+        for neuron in weights.chunks_exact(dim.max(1)).take(neurons) {
+            for &joint in &joints {
+                positions.push(match pre.selected_joints().iter().position(|&j| j == joint) {
+                    Some(s) => [neuron[3 * s], neuron[3 * s + 1], neuron[3 * s + 2]],
+                    None => [0.0; 3],
+                });
+            }
+        }
+        NeuronPostures { joints, bones, positions }
     }
 
     pub(crate) fn reading_mirror(&self) -> Option<&FrameMirror> {

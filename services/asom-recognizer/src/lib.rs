@@ -7,9 +7,11 @@
 //! [`share`] decides which streams this recognizer serves when several share a namespace;
 //! [`swap`] lets a new model take over without stopping; [`queue`] is a worker's input,
 //! fair among streams so that one flooding stream cannot hold the others back; [`receive`]
-//! fills the queues and says how far the input has been read.
+//! fills the queues and says how far the input has been read; [`postures`] answers what a
+//! model's neurons picture, for drawing what a trace imagines.
 
 pub mod engine;
+pub mod postures;
 pub mod queue;
 pub mod receive;
 pub mod service;

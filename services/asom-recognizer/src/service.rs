@@ -32,6 +32,7 @@ use zenoh::Wait;
 
 use crate::engine::{Engine, EngineConfig, Output};
 use crate::queue::{Control, Input, WorkQueue};
+use crate::postures::PostureShelf;
 use crate::receive::{receive_loop, Handoff, ReadClock};
 use crate::swap::SwappableEngine;
 
@@ -170,6 +171,9 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
     let board = Arc::new(StatusBoard::new(&id, info.clone(), engines.len()));
     let stop = Arc::new(AtomicBool::new(false));
     declare_status(&runtime, &session, &keys, &id, board.clone())?;
+    let postures = Arc::new(PostureShelf::new(&keys, args.encoding));
+    postures.add(&model, model_id);
+    crate::postures::declare(&runtime, &session, &keys, postures.clone())?;
     let membership = Arc::new(RwLock::new(crate::share::Membership::new(&id)));
     let _peers = if args.share_with_peers { Some(follow_peers(&session, &keys, membership.clone())?) } else { None };
     let (handoff, worker_inputs) = Handoff::new(engines.len(), args.share_with_peers.then(|| membership.clone()), iceoryx_config.is_some());
@@ -180,7 +184,7 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
         info!("signal received, shutting down");
         stop_on_signal.store(true, Ordering::SeqCst);
     });
-    let swapper = Arc::new(Swapper::new(&args, engine_config, handoff.clone(), board.clone(), &session, &keys, &id, info.clone())?);
+    let swapper = Arc::new(Swapper::new(&args, engine_config, handoff.clone(), board.clone(), postures, &session, &keys, &id, info.clone())?);
     declare_swap(&runtime, &session, &keys, &id, swapper.clone())?;
     reload_on_hangup(&runtime, swapper)?;
     let token = session
@@ -271,6 +275,7 @@ struct Swapper {
     config: EngineConfig,
     handoff: Handoff,
     board: Arc<StatusBoard>,
+    postures: Arc<PostureShelf>,
     session: zenoh::Session,
     keys: Keys,
     id: String,
@@ -280,7 +285,7 @@ struct Swapper {
 
 impl Swapper {
     #[allow(clippy::too_many_arguments)]
-    fn new(args: &RecognizerArgs, config: EngineConfig, handoff: Handoff, board: Arc<StatusBoard>, session: &zenoh::Session, keys: &Keys, id: &str, info: ModelInfo) -> Result<Self> {
+    fn new(args: &RecognizerArgs, config: EngineConfig, handoff: Handoff, board: Arc<StatusBoard>, postures: Arc<PostureShelf>, session: &zenoh::Session, keys: &Keys, id: &str, info: ModelInfo) -> Result<Self> {
         let token = declare_model_token(session, keys, id, info.model_id)?;
         Ok(Swapper {
             model_path: args.model.clone(),
@@ -288,6 +293,7 @@ impl Swapper {
             config,
             handoff,
             board,
+            postures,
             session: session.clone(),
             keys: keys.clone(),
             id: id.to_string(),
@@ -324,6 +330,7 @@ impl Swapper {
         for worker in 0..self.handoff.workers.len() {
             anyhow::ensure!(self.handoff.control(worker, Control::Swap(model.clone(), model_id)), "the recognizer is shutting down");
         }
+        self.postures.add(&model, model_id);
         self.board.set_model(info.clone());
         let token = declare_model_token(&self.session, &self.keys, &self.id, model_id)?;
         let previous = std::mem::replace(&mut *serving, (info.clone(), token));
