@@ -1150,6 +1150,35 @@ fn the_dashboard_shows_live_streams_predictions_and_trajectories_in_a_browser() 
         drawn = pixels();
         drawn["observed"].as_u64().unwrap_or(0) > 100 && drawn["simulated"].as_u64().unwrap_or(0) > 20
     });
+    // What the map imagines: the model's postures fetched once, two stick figures drawn in
+    // the observed and simulated colours, and the imagined one moving.
+    let imagined = || {
+        browser.eval(
+            r##"const c = document.getElementById("imagined");
+               const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+               let observed = 0, simulated = 0;
+               const near = (i, r, g, b) => Math.abs(d[i] - r) + Math.abs(d[i + 1] - g) + Math.abs(d[i + 2] - b) < 30;
+               for (let i = 0; i < d.length; i += 4) {
+                 if (near(i, 31, 119, 180)) observed++;
+                 else if (near(i, 255, 127, 14)) simulated++;
+               }
+               return { postures: c.dataset.postures, steps: Number(c.dataset.steps), step: Number(c.dataset.step), observed, simulated };"##,
+        )
+    };
+    let mut figure = serde_json::Value::Null;
+    wait_until(Duration::from_secs(30), "the imagined continuation to be drawn as stick figures", || {
+        figure = imagined();
+        figure["postures"] == "drawn" && figure["steps"].as_u64().unwrap_or(0) >= 2 && figure["observed"].as_u64().unwrap_or(0) > 50 && figure["simulated"].as_u64().unwrap_or(0) > 50
+    });
+    let (first_step, mut steps_seen) = (figure["step"].clone(), std::collections::BTreeSet::new());
+    wait_until(Duration::from_secs(20), "the imagined figure to move", || {
+        let now = imagined();
+        steps_seen.insert(now["step"].to_string());
+        now["postures"] == "drawn" && now["step"] != first_step && steps_seen.len() >= 3
+    });
+    let received = browser.eval("return window.asomDashboard.snapshot.received;");
+    assert_eq!(received["postures_refused"], 0, "{received}");
+    assert!(received["postures"].as_u64().unwrap() >= 1, "{received}");
     let now = page();
     assert_eq!(now["recognizer"], "dash", "{now}");
     assert_eq!(now["alive"], true);

@@ -663,7 +663,7 @@ impl Pipeline {
             .enumerate()
             .filter_map(|(child, &joint)| Some((child, slot(layout.parents[joint]?)?)))
             .collect();
-        let neurons = if dim == 0 { 0 } else { weights.len() / dim };
+        let neurons = weights.len().checked_div(dim).unwrap_or(0);
         let mut positions = Vec::with_capacity(neurons * joints.len());
         for neuron in weights.chunks_exact(dim.max(1)).take(neurons) {
             for &joint in &joints {

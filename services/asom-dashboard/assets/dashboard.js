@@ -21,6 +21,8 @@ const view = {
   drawn: { observed: 0, simulated: 0, history: 0 },
   pending: false,
   errors: [],            // script errors, kept for whoever inspects the page (and its test)
+  postures: {},          // model key -> { data } once fetched, { retryAt } while not there
+  imagined: { trace: null, startedAt: 0, frames: 0 },
   renderMs: [],          // how long the last redraws took (the page's own cost per update)
 };
 window.asomDashboard = view;
@@ -204,6 +206,7 @@ function renderSelected(d) {
     $("action").textContent = "–";
     $("prediction-meta").textContent = "";
     drawMap(null);
+    showImagined(null);
     drawHistory(null);
     drawTimeline(null);
     $("bars").replaceChildren();
@@ -225,8 +228,110 @@ function renderSelected(d) {
   $("fraction-simulated").style.width = `${100 - observedShare}%`;
   renderBars(p, d.classes);
   drawMap(d.trace);
+  showImagined(d.trace);
   drawHistory(d);
   drawTimeline(d);
+}
+
+// The imagined continuation as a moving stick figure. A model's postures (what each neuron
+// pictures) are fetched once; the animation runs on its own frames, restarting when a new
+// trace comes.
+const IMAGINED_FPS = 30;
+
+function showImagined(trace) {
+  const im = view.imagined;
+  if (!trace || im.trace === null || trace.frame_sequence !== im.trace.frame_sequence || trace.model_key !== im.trace.model_key) {
+    im.startedAt = performance.now();
+  }
+  const wasIdle = im.trace === null;
+  im.trace = trace || null;
+  if (trace) postures(trace.model_key);
+  if (wasIdle && im.trace) requestAnimationFrame(animateImagined);
+  if (!im.trace) drawImagined(null, 0);
+}
+
+function postures(modelKey) {
+  const known = view.postures[modelKey];
+  if (known && (known.data || known.loading || performance.now() < known.retryAt)) return known.data;
+  view.postures[modelKey] = { loading: true };
+  fetch(`/api/postures?model=${encodeURIComponent(modelKey)}`, { cache: "no-store" })
+    .then((r) => (r.ok ? r.json() : Promise.reject(new Error(String(r.status)))))
+    .then((data) => { view.postures[modelKey] = { data }; })
+    .catch(() => { view.postures[modelKey] = { retryAt: performance.now() + 2000 }; });
+  return undefined;
+}
+
+function animateImagined(now) {
+  const im = view.imagined;
+  if (!im.trace) return;
+  drawImagined(im.trace, Math.floor((now - im.startedAt) * IMAGINED_FPS / 1000));
+  requestAnimationFrame(animateImagined);
+}
+
+function drawImagined(trace, tick) {
+  const canvas = $("imagined");
+  const ctx = canvas.getContext("2d");
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  ctx.fillStyle = "#6b7280";
+  ctx.font = "13px sans-serif";
+  const known = trace && view.postures[trace.model_key];
+  const p = known && known.data;
+  const neurons = p ? p.map_rows * p.map_cols : 0;
+  const usable = p && trace.observed.length && neurons === trace.map_rows * trace.map_cols &&
+    p.positions.length === neurons * p.joints.length;
+  canvas.dataset.postures = usable ? "drawn" : (trace ? "waiting" : "none");
+  if (!usable) {
+    canvas.dataset.steps = "0";
+    ctx.fillText(trace ? "fetching the model's postures…" : "no trace yet", 16, 24);
+    return;
+  }
+  const scale = figureScale(p, canvas.height * 0.42);
+  const last = trace.observed[trace.observed.length - 1];
+  const steps = trace.simulated.length;
+  const css = getComputedStyle(document.documentElement);
+  stickFigure(ctx, p, last, canvas.width * 0.25, canvas.height * 0.5, scale, css.getPropertyValue("--observed").trim() || "#1f77b4");
+  ctx.fillStyle = "#374151";
+  ctx.fillText("now", canvas.width * 0.25 - 12, canvas.height - 8);
+  // One frame of the continuation per tick, a short pause at its end, then again.
+  const step = steps ? tick % (steps + 10) : 0;
+  const shown = Math.min(step, steps - 1);
+  if (steps) {
+    stickFigure(ctx, p, trace.simulated[shown], canvas.width * 0.72, canvas.height * 0.5, scale, css.getPropertyValue("--simulated").trim() || "#ff7f0e");
+    ctx.fillStyle = "#374151";
+    ctx.fillText(`imagined: ${shown + 1} of ${steps} frames ahead`, canvas.width * 0.5, canvas.height - 8);
+  } else {
+    ctx.fillText("nothing simulated (the action is complete)", canvas.width * 0.5, canvas.height - 8);
+  }
+  canvas.dataset.steps = String(steps);
+  canvas.dataset.step = String(shown);
+}
+
+// Pixels per posture unit so that the model's tallest posture fits half the canvas height.
+function figureScale(p, half) {
+  if (p.scale === undefined) {
+    let extent = 1e-6;
+    for (const [, y, z] of p.positions) extent = Math.max(extent, Math.abs(y), Math.abs(z));
+    p.scale = 1 / extent;
+  }
+  return half * p.scale;
+}
+
+// The body frame seen from the front: the person's left (+y) on the viewer's right, up (+z) up.
+function stickFigure(ctx, p, neuron, cx, cy, scale, colour) {
+  const base = neuron * p.joints.length;
+  const at = (j) => { const [, y, z] = p.positions[base + j]; return [cx + y * scale, cy - z * scale]; };
+  ctx.strokeStyle = colour;
+  ctx.lineWidth = 3;
+  ctx.lineCap = "round";
+  for (const [child, parent] of p.bones) {
+    const [x1, y1] = at(child), [x2, y2] = at(parent);
+    ctx.beginPath(); ctx.moveTo(x1, y1); ctx.lineTo(x2, y2); ctx.stroke();
+  }
+  ctx.fillStyle = colour;
+  for (let j = 0; j < p.joints.length; j++) {
+    const [x, y] = at(j);
+    ctx.beginPath(); ctx.arc(x, y, 3, 0, 2 * Math.PI); ctx.fill();
+  }
 }
 
 // The last minute as two lanes: what the recognizer said (an action's colour, grey for no

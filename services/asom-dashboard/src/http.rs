@@ -77,8 +77,30 @@ pub fn route(method: &str, url: &str, shared: &Shared) -> Reply {
                 Err(e) => Reply::text(500, format!("encoding the snapshot: {e}")),
             }
         }
+        "/api/postures" => {
+            let model = match parse_model(query) {
+                Ok(m) => m,
+                Err(e) => return Reply::text(400, e),
+            };
+            let json = shared.dashboard.lock().unwrap_or_else(|p| p.into_inner()).postures_json(model);
+            match json {
+                Some(json) => Reply { status: 200, content_type: "application/json", body: json.as_bytes().to_vec() },
+                None => Reply::text(404, format!("no postures of model {model} (yet): the dashboard asks its recognizer when a trace of it comes")),
+            }
+        }
         _ => Reply::text(404, format!("{path}: not here (the dashboard is at /)")),
     }
+}
+
+/// `model=N` (decimal) from a query string; other parameters are ignored.
+fn parse_model(query: &str) -> Result<u64, String> {
+    let value = query
+        .split('&')
+        .filter_map(|pair| pair.split_once('='))
+        .find(|(name, _)| *name == "model")
+        .map(|(_, value)| value)
+        .ok_or("give model=ID (decimal, as a trace's model_key)")?;
+    value.parse().map_err(|_| format!("model={value:.40}: not a model id (decimal)"))
 }
 
 /// `stream=N` from a query string; other parameters are ignored.
@@ -255,6 +277,9 @@ mod tests {
         assert_eq!(route("GET", "/api/state?stream=-1", &s).status, 400);
         assert_eq!(route("GET", "/api/state?stream=99999999999999999999999", &s).status, 400);
         assert_eq!(route("POST", "/api/state", &s).status, 405);
+        assert_eq!(route("GET", "/api/postures?model=7", &s).status, 404, "not held");
+        assert_eq!(route("GET", "/api/postures?model=x", &s).status, 400);
+        assert_eq!(route("GET", "/api/postures", &s).status, 400);
         assert_eq!(route("GET", "/../etc/passwd", &s).status, 404);
         assert_eq!(route("GET", &format!("/{}", "a".repeat(5000)), &s).status, 414);
     }

@@ -1,12 +1,12 @@
-//! The dashboard process: Zenoh in (predictions, traces, liveliness tokens, status replies),
-//! [`Dashboard`] in the middle, HTTP out.
+//! The dashboard process: Zenoh in (predictions, traces, liveliness tokens, status replies,
+//! each model's postures once), [`Dashboard`] in the middle, HTTP out.
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, ensure, Context, Result};
 use asom_link::{decode_sample, KeyArgs, Role, ZenohArgs};
-use asom_proto::{Prediction, SimulatedTrace};
+use asom_proto::{ModelPostures, Prediction, SimulatedTrace};
 use clap::Args;
 use tracing::{debug, info, warn};
 use zenoh::handlers::RingChannel;
@@ -77,7 +77,7 @@ pub fn run(args: DashboardArgs) -> Result<()> {
         let inputs = Inputs::open(&session, &keys).await?;
         let status_task = tokio::spawn(poll_status(session.clone(), keys.clone(), shared.clone(), Duration::from_millis(args.status_every_ms)));
         let deadline = (args.duration > 0.0).then(|| Instant::now() + Duration::from_secs_f64(args.duration));
-        serve(&inputs, &shared, deadline).await;
+        serve(&inputs, &shared, &session, &keys, deadline).await;
         status_task.abort();
         session.close().await.map_err(|e| anyhow!("closing Zenoh: {e}"))?;
         Ok::<(), anyhow::Error>(())
@@ -138,9 +138,33 @@ async fn poll_status(session: zenoh::Session, keys: asom_proto::Keys, shared: Ar
     }
 }
 
+/// How long a postures query waits for a recognizer's answer.
+const POSTURES_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// Asks the recognizers for a model's postures (the first good answer is kept) so that the
+/// page can draw what the model's traces imagine.
+async fn fetch_postures(session: zenoh::Session, keys: asom_proto::Keys, shared: Arc<Shared>, model_id: u64) {
+    let replies = match session.get(keys.model_postures(model_id)).timeout(POSTURES_TIMEOUT).await {
+        Ok(replies) => replies,
+        Err(e) => return debug!(model_id, "asking for postures: {e}"),
+    };
+    while let Ok(reply) = replies.recv_async().await {
+        let Ok(sample) = reply.result() else { continue };
+        match decode_sample::<ModelPostures>(sample) {
+            Ok(p) if p.model_id == model_id => match lock(&shared).take_postures(p) {
+                Ok(()) => return info!(model = format!("{model_id:#x}"), "postures of the model taken"),
+                Err(r) => warn!(model_id, "postures refused: {r:?}"),
+            },
+            Ok(p) => warn!(model_id, answered = p.model_id, "postures of another model"),
+            Err(e) => warn!("postures: {e}"),
+        }
+    }
+}
+
 /// Feeds every sample into the dashboard's state until a signal, the deadline, or an input
-/// closes; expires old streams once a second.
-async fn serve(inputs: &Inputs, shared: &Shared, deadline: Option<Instant>) {
+/// closes; expires old streams once a second. The first trace of a model asks for its
+/// postures.
+async fn serve(inputs: &Inputs, shared: &Arc<Shared>, session: &zenoh::Session, keys: &asom_proto::Keys, deadline: Option<Instant>) {
     let until = async {
         match deadline {
             Some(d) => tokio::time::sleep_until(d.into()).await,
@@ -168,9 +192,14 @@ async fn serve(inputs: &Inputs, shared: &Shared, deadline: Option<Instant>) {
                 let Ok(sample) = s else { break };
                 match decode_sample::<SimulatedTrace>(&sample) {
                     Ok(t) => {
-                        let stream = t.stream_id;
-                        if let Err(r) = lock(shared).take_trace(t) {
-                            warn!(stream, "trace refused: {r:?}");
+                        let (stream, model_id) = (t.stream_id, t.model_id);
+                        let mut d = lock(shared);
+                        match d.take_trace(t) {
+                            Err(r) => warn!(stream, "trace refused: {r:?}"),
+                            Ok(()) if d.wants_postures(model_id, shared.now_ms()) => {
+                                tokio::spawn(fetch_postures(session.clone(), keys.clone(), shared.clone(), model_id));
+                            }
+                            Ok(()) => {}
                         }
                     }
                     Err(e) => {

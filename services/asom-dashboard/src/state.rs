@@ -9,7 +9,7 @@
 
 use std::collections::{BTreeMap, VecDeque};
 
-use asom_proto::{Counters, ModelInfo, Prediction, PredictionKind, RecognizerStatus, SimulatedTrace};
+use asom_proto::{Counters, ModelInfo, ModelPostures, Prediction, PredictionKind, RecognizerStatus, SimulatedTrace};
 use serde::Serialize;
 
 /// Bounds of what is kept.
@@ -49,7 +49,17 @@ pub enum Refusal {
     TraceOutsideMap,
     /// A trace whose map is empty or larger than `max_map_neurons`.
     TraceMapSize,
+    /// Postures whose parts disagree ([`ModelPostures::check`]), of a map larger than
+    /// `max_map_neurons` or with more joints than a frame carries.
+    Postures,
 }
+
+/// Models whose postures are kept at once (streams of an older model may still be shown).
+const POSTURE_MODELS: usize = 4;
+/// Models remembered as asked for: a hostile publisher's traces may name any model id.
+const POSTURE_ASKS: usize = 64;
+/// A model whose postures did not come is asked for again after this long.
+const POSTURES_ASK_AGAIN_MS: u64 = 5_000;
 
 #[derive(Clone, Debug, Serialize)]
 pub struct HistoryPoint {
@@ -132,6 +142,9 @@ pub struct Received {
     pub undecodable: u64,
     /// Traces refused by [`Refusal`].
     pub traces_refused: u64,
+    /// Models' postures taken, and refused by [`Refusal::Postures`].
+    pub postures: u64,
+    pub postures_refused: u64,
     /// Status replies that did not decode.
     pub bad_status_replies: u64,
     pub streams_forgotten: u64,
@@ -147,6 +160,10 @@ pub struct Dashboard {
     models: BTreeMap<u64, ModelInfo>,
     recent_finals: VecDeque<FinalView>,
     received: Received,
+    /// Each model's postures as the page reads them (JSON), the newest last.
+    postures: VecDeque<(u64, std::sync::Arc<String>)>,
+    /// When each model's postures were last asked for, the newest last.
+    postures_asked: VecDeque<(u64, u64)>,
 }
 
 /// A stream in the list.
@@ -175,6 +192,8 @@ pub struct StreamRow {
 #[derive(Debug, Serialize)]
 pub struct TraceView {
     pub frame_sequence: u64,
+    /// The model's id in decimal, for `/api/postures?model=` (see [`StreamRow::stream_key`]).
+    pub model_key: String,
     pub map_rows: u32,
     pub map_cols: u32,
     pub observed: Vec<u32>,
@@ -239,7 +258,49 @@ impl Dashboard {
             models: BTreeMap::new(),
             recent_finals: VecDeque::new(),
             received: Received::default(),
+            postures: VecDeque::new(),
+            postures_asked: VecDeque::new(),
         }
+    }
+
+    /// Whether to ask for `model_id`'s postures now: not held, and not asked for in the last
+    /// [`POSTURES_ASK_AGAIN_MS`]. Saying yes records the ask.
+    pub fn wants_postures(&mut self, model_id: u64, now_ms: u64) -> bool {
+        if self.postures.iter().any(|(id, _)| *id == model_id) {
+            return false;
+        }
+        if self.postures_asked.iter().any(|&(id, at)| id == model_id && now_ms.saturating_sub(at) < POSTURES_ASK_AGAIN_MS) {
+            return false;
+        }
+        self.postures_asked.retain(|(id, _)| *id != model_id);
+        self.postures_asked.push_back((model_id, now_ms));
+        while self.postures_asked.len() > POSTURE_ASKS {
+            self.postures_asked.pop_front();
+        }
+        true
+    }
+
+    /// Keeps a model's postures for the page if they are consistent and within bounds.
+    pub fn take_postures(&mut self, postures: ModelPostures) -> Result<(), Refusal> {
+        let neurons = (postures.map_rows as usize).saturating_mul(postures.map_cols as usize);
+        let fits = neurons > 0 && neurons <= self.config.max_map_neurons && postures.joints.len() <= asom_proto::MAX_JOINTS;
+        let json = if fits && postures.check().is_ok() { serde_json::to_string(&postures).ok() } else { None };
+        let Some(json) = json else {
+            self.received.postures_refused += 1;
+            return Err(Refusal::Postures);
+        };
+        self.received.postures += 1;
+        self.postures.retain(|(id, _)| *id != postures.model_id);
+        self.postures.push_back((postures.model_id, std::sync::Arc::new(json)));
+        while self.postures.len() > POSTURE_MODELS {
+            self.postures.pop_front();
+        }
+        Ok(())
+    }
+
+    /// A model's postures as JSON (`ModelPostures`), when held.
+    pub fn postures_json(&self, model_id: u64) -> Option<std::sync::Arc<String>> {
+        self.postures.iter().find(|(id, _)| *id == model_id).map(|(_, json)| json.clone())
     }
 
     /// Counts a payload that did not decode; returns the count so far.
@@ -427,6 +488,7 @@ impl Dashboard {
                 timeline: s.timeline.iter().cloned().collect(),
                 trace: s.trace.as_ref().map(|t| TraceView {
                     frame_sequence: t.frame_sequence,
+                    model_key: t.model_id.to_string(),
                     map_rows: t.map_rows,
                     map_cols: t.map_cols,
                     observed: t.observed.clone(),
@@ -617,6 +679,53 @@ mod tests {
         let s = d.snapshot(None, 100, 1600);
         assert_eq!(s.streams.iter().map(|r| r.stream_id).collect::<Vec<_>>(), vec![2]);
         assert_eq!(s.received.streams_forgotten, 4);
+    }
+
+    fn postures(model_id: u64) -> ModelPostures {
+        ModelPostures {
+            model_id,
+            layout: "kinect-v1".into(),
+            map_rows: 2,
+            map_cols: 2,
+            joints: vec!["hip centre".into(), "hand right".into()],
+            bones: vec![[1, 0]],
+            positions: vec![[0.0, 0.0, 0.0], [1.0, 2.0, 3.0]].repeat(4),
+        }
+    }
+
+    /// A model's postures are asked for once (again after a while if they do not come), kept
+    /// for the last four models, and refused when inconsistent or too large.
+    #[test]
+    fn postures_are_asked_for_once_kept_bounded_and_checked() {
+        let mut d = Dashboard::new(DashboardConfig::default());
+        assert!(d.wants_postures(7, 0));
+        assert!(!d.wants_postures(7, 1000), "asked already");
+        assert!(d.wants_postures(7, POSTURES_ASK_AGAIN_MS), "they did not come: ask again");
+        d.take_postures(postures(7)).unwrap();
+        assert!(!d.wants_postures(7, 100_000), "held");
+        let json: serde_json::Value = serde_json::from_str(&d.postures_json(7).unwrap()).unwrap();
+        assert_eq!(json["model_id"], "7");
+        assert_eq!(json["positions"][1], serde_json::json!([1.0, 2.0, 3.0]));
+        for id in 8..12 {
+            d.take_postures(postures(id)).unwrap();
+        }
+        assert!(d.postures_json(7).is_none() && d.postures_json(11).is_some(), "the last four models");
+        for id in 0..1000 {
+            d.wants_postures(1000 + id, 0);
+        }
+        assert!(d.postures_asked.len() <= POSTURE_ASKS);
+
+        let mut short = postures(20);
+        short.positions.pop();
+        let mut huge = postures(21);
+        (huge.map_rows, huge.map_cols) = (1 << 11, 1 << 10);
+        huge.positions = vec![[0.0; 3]; (1 << 21) * 2];
+        let mut many_joints = postures(22);
+        many_joints.joints = vec!["j".into(); asom_proto::MAX_JOINTS + 1];
+        for bad in [short, huge, many_joints] {
+            assert_eq!(d.take_postures(bad), Err(Refusal::Postures));
+        }
+        assert_eq!((d.received.postures, d.received.postures_refused), (5, 3));
     }
 
     #[test]
