@@ -192,6 +192,7 @@ fn reproduce_writes_results_for_every_run() {
         "confusion-synthetic-som-cross-subject.png",
         "fig2-simulated-vs-original-synthetic.png",
         "fig2-simulation-error-synthetic.png",
+        "fig2-imagined-postures-synthetic.png",
         "asom-umatrix-synthetic.png",
     ];
     if std::path::Path::new("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf").exists() {

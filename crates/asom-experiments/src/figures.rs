@@ -1,6 +1,6 @@
 //! The figures `asom reproduce` draws: the paper's Fig. 2 (simulated against original A-SOM
-//! activation patterns) and its companion (the imagined postures' error against steps
-//! ahead), Fig. 3 (prediction error against the simulated share), confusion
+//! activation patterns) and its companions (the imagined postures' error against steps
+//! ahead; the imagined postures drawn above the real ones), Fig. 3 (prediction error against the simulated share), confusion
 //! matrices, and the trained A-SOM's U-matrix.
 
 use std::path::{Path, PathBuf};
@@ -147,6 +147,41 @@ pub fn confusion(dataset: &str, architecture: &str, protocol_name: &str, class_n
     Ok(Some(path))
 }
 
+/// Steps ahead drawn at most per strip of [`imagined_postures`].
+const POSTURE_COLUMNS: usize = 8;
+
+/// Fig. 2's sequences with their last half simulated, as postures: the simulated winners'
+/// (what the map imagines) above the frames that really followed, a few steps ahead apart.
+fn imagined_postures(model: &Pipeline, test: &Dataset, picked: &[usize], out: &Path) -> Result<Option<PathBuf>> {
+    const SHARE: f32 = 0.5;
+    let mut strips = Vec::new();
+    for &i in picked {
+        let s = &test.sequences[i];
+        let c = model.continuation(s, SHARE).map_err(ExperimentError::model(format!("imagining {} for the posture figure", s.sequence.id)))?;
+        let steps = c.simulated_winners.len();
+        if steps == 0 {
+            continue;
+        }
+        let weights = model.asom().map(|a| (a.native_weights(), a.native_dim())).expect("continuation needs an A-SOM");
+        let columns = (0..POSTURE_COLUMNS.min(steps))
+            .map(|k| k * (steps - 1) / POSTURE_COLUMNS.min(steps).saturating_sub(1).max(1))
+            .map(|step| {
+                let neuron = c.simulated_winners[step];
+                let imagined = model.posture_of(&weights.0[neuron * weights.1..(neuron + 1) * weights.1]);
+                (step + 1, imagined, model.posture_of(&c.frames[c.observed + step]))
+            })
+            .collect();
+        strips.push(plot::PostureStrip { title: format!("{}: the last {} frames imagined from the first {}", test.class_names[s.label], steps, c.observed), columns });
+    }
+    if strips.is_empty() {
+        return Ok(None);
+    }
+    let path = out.join(format!("fig2-imagined-postures-{}.png", test.name));
+    let bones = model.neuron_postures().bones;
+    plot::posture_strips(&path, &format!("{}: what the A-SOM imagines (its winners' postures, front view) and what followed", test.name), &bones, &strips, SIMULATED, ORIGINAL)?;
+    Ok(Some(path))
+}
+
 /// Fig. 2 and the U-matrix, from one trained A-SOM and its test set: three test sequences of
 /// different actions, each with its original winner trajectory (all frames observed) and the
 /// trajectory with the last p % internally simulated.
@@ -193,6 +228,9 @@ pub fn map_figures(model: &Pipeline, test: &Dataset, out: &Path) -> Result<Vec<P
         written.push(path);
     }
     written.push(simulation_error(model, test, out)?);
+    if let Some(path) = imagined_postures(model, test, &picked, out)? {
+        written.push(path);
+    }
     let u = asom_model::map::u_matrix(grid, asom.native_weights(), asom.native_dim());
     let values: Vec<Vec<f64>> = u.chunks(grid.cols).map(|row| row.iter().map(|&v| v as f64).collect()).collect();
     let path = out.join(format!("asom-umatrix-{}.png", test.name));

@@ -201,3 +201,62 @@ pub fn map_panels(path: &Path, title: &str, rows: usize, cols: usize, panels: &[
     };
     draw().map_err(|e| ExperimentError::Plot { path: path.to_path_buf(), reason: format!("plot {title:?}: {e}") })
 }
+
+/// A skeleton as points and (child, parent) bones between them.
+pub type Skeleton = Vec<[f32; 3]>;
+
+/// One sequence's strip: the postures imagined step by step above those really performed.
+pub struct PostureStrip {
+    pub title: String,
+    /// Per column: (steps ahead, imagined posture, real posture).
+    pub columns: Vec<(usize, Skeleton, Skeleton)>,
+}
+
+/// Strips of stick figures seen from the front (y to the right, z up), one strip per sequence:
+/// the imagined postures in `imagined` above the real ones in `real`, all on one scale.
+pub fn posture_strips(path: &Path, title: &str, bones: &[(usize, usize)], strips: &[PostureStrip], imagined: RGBColor, real: RGBColor) -> Result<()> {
+    register_font(path)?;
+    let columns = strips.iter().map(|s| s.columns.len()).max().unwrap_or(0);
+    if columns == 0 {
+        return Err(ExperimentError::Plot { path: path.to_path_buf(), reason: format!("posture figure {title:?}: nothing to draw") });
+    }
+    let extent = strips
+        .iter()
+        .flat_map(|s| &s.columns)
+        .flat_map(|(_, a, b)| a.iter().chain(b))
+        .map(|p| p[1].abs().max(p[2].abs()))
+        .fold(1e-6f32, f32::max);
+    let (cw, ch) = (110i32, 120i32);
+    let sh = 2 * ch + 40;
+    let (width, height) = (cw * columns as i32 + 120, sh * strips.len() as i32 + 60);
+    let scale = 0.45 * ch as f32 / extent;
+    let draw = || -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let root = BitMapBackend::new(path, (width as u32, height as u32)).into_drawing_area();
+        root.fill(&WHITE)?;
+        root.draw(&Text::new(title.to_string(), (16, 14), ("sans-serif", 20).into_font()))?;
+        for (s, strip) in strips.iter().enumerate() {
+            let top = 50 + s as i32 * sh;
+            root.draw(&Text::new(strip.title.clone(), (16, top), ("sans-serif", 15).into_font()))?;
+            for (row, (name, colour)) in [("imagined", imagined), ("real", real)].into_iter().enumerate() {
+                let cy = top + 24 + row as i32 * ch + ch / 2;
+                root.draw(&Text::new(name.to_string(), (16, cy - 8), ("sans-serif", 14).into_font().color(&colour)))?;
+                for (c, (ahead, imagined_posture, real_posture)) in strip.columns.iter().enumerate() {
+                    let cx = 110 + c as i32 * cw + cw / 2;
+                    let posture = if row == 0 { imagined_posture } else { real_posture };
+                    let at = |p: &[f32; 3]| (cx + (p[1] * scale) as i32, cy - (p[2] * scale) as i32);
+                    for &(child, parent) in bones {
+                        if let (Some(a), Some(b)) = (posture.get(child), posture.get(parent)) {
+                            root.draw(&PathElement::new(vec![at(a), at(b)], colour.stroke_width(2)))?;
+                        }
+                    }
+                    if row == 1 {
+                        root.draw(&Text::new(format!("+{ahead}"), (cx - 10, cy + ch / 2 - 6), ("sans-serif", 12).into_font()))?;
+                    }
+                }
+            }
+        }
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| ExperimentError::Plot { path: path.to_path_buf(), reason: format!("plot {title:?}: {e}") })
+}

@@ -649,31 +649,41 @@ impl Pipeline {
     /// The posture each first-layer neuron pictures (issue 18: what the map imagines is a
     /// posture): the position part of its native weights as a skeleton in the body frame.
     pub fn neuron_postures(&self) -> NeuronPostures {
-        let pre = &self.preprocessor;
-        let layout = pre.layout();
+        let layout = self.preprocessor.layout();
         let (_, weights, dim) = first_layer_map(&self.first_layer);
-        // The attended joints, in layout order, and a centre that is one joint (the body
-        // frame's origin, never a weight of its own).
-        let centre = layout.centre.single().filter(|c| !pre.selected_joints().contains(c));
-        let mut joints: Vec<usize> = pre.selected_joints().iter().copied().chain(centre).collect();
-        joints.sort_unstable();
+        let joints = self.drawn_joints();
         let slot = |joint: usize| joints.iter().position(|&j| j == joint);
         let bones = joints
             .iter()
             .enumerate()
             .filter_map(|(child, &joint)| Some((child, slot(layout.parents[joint]?)?)))
             .collect();
-        let neurons = weights.len().checked_div(dim).unwrap_or(0);
-        let mut positions = Vec::with_capacity(neurons * joints.len());
-        for neuron in weights.chunks_exact(dim.max(1)).take(neurons) {
-            for &joint in &joints {
-                positions.push(match pre.selected_joints().iter().position(|&j| j == joint) {
-                    Some(s) => [neuron[3 * s], neuron[3 * s + 1], neuron[3 * s + 2]],
-                    None => [0.0; 3],
-                });
-            }
-        }
+        let positions = weights.chunks_exact(dim.max(1)).flat_map(|neuron| self.posture_of(neuron)).collect();
         NeuronPostures { joints, bones, positions }
+    }
+
+    /// An encoded frame, or a neuron's native weights, as the skeleton
+    /// [`Pipeline::neuron_postures`] draws (its joints, in its order).
+    pub fn posture_of(&self, native: &[f32]) -> Vec<[f32; 3]> {
+        let selected = self.preprocessor.selected_joints();
+        self.drawn_joints()
+            .iter()
+            .map(|joint| match selected.iter().position(|j| j == joint) {
+                Some(s) if native.len() >= 3 * s + 3 => [native[3 * s], native[3 * s + 1], native[3 * s + 2]],
+                // The one-joint body centre: the body frame's origin.
+                _ => [0.0; 3],
+            })
+            .collect()
+    }
+
+    /// The attended joints, in layout order, and a centre that is one joint (the body
+    /// frame's origin, never a weight of its own).
+    fn drawn_joints(&self) -> Vec<usize> {
+        let pre = &self.preprocessor;
+        let centre = pre.layout().centre.single().filter(|c| !pre.selected_joints().contains(c));
+        let mut joints: Vec<usize> = pre.selected_joints().iter().copied().chain(centre).collect();
+        joints.sort_unstable();
+        joints
     }
 
     pub(crate) fn reading_mirror(&self) -> Option<&FrameMirror> {
