@@ -603,7 +603,7 @@ fn python_examples_publish_frames_and_decode_predictions() {
     let (_record, _) = net.record("ready.jsonl"); // returns once the recognizer is up
     let subscriber = Command::new("python3")
         .arg(examples.join("subscriber.py"))
-        .args(["--connect", &net.endpoint, "--finals", "1", "--timeout", "60"])
+        .args(["--connect", &net.endpoint, "--finals", "1", "--timeout", "60", "--postures"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -622,7 +622,15 @@ fn python_examples_publish_frames_and_decode_predictions() {
     assert!(subscriber.wait_exit(Duration::from_secs(30)).success(), "subscriber.py saw no final recognition");
     let mut text = String::new();
     std::io::Read::read_to_string(subscriber.0.stdout.as_mut().unwrap(), &mut text).unwrap();
-    let predictions: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let mut predictions: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    // Last, the model's postures as asom_wire.decode_postures read them.
+    let postures = predictions.pop().unwrap();
+    let model = asom_model::Pipeline::load(Path::new(&trained().model)).unwrap();
+    let grid = model.first_layer_grid();
+    assert_eq!(postures["postures"]["map_rows"], grid.rows, "{postures}");
+    assert_eq!(postures["postures"]["map_cols"], grid.cols, "{postures}");
+    assert_eq!(postures["postures"]["layout"], "kinect-v1", "{postures}");
+    assert_eq!(postures["postures"]["joints"].as_array().unwrap().len(), model.neuron_postures().joints.len(), "{postures}");
     let last = predictions.last().unwrap();
     assert_eq!(last["stream_id"], 77);
     assert_eq!(last["kind"], "final_end");

@@ -129,3 +129,22 @@ def decode_trace(data: bytes) -> dict:
         raise ValueError(f"bad option tag {tag}")
     r.end()
     return t
+
+
+def decode_postures(data: bytes) -> dict:
+    """`asom.ModelPostures.v1`: the posture each neuron of a model's first map pictures
+    (docs/wire-format.md). `positions[n][j]` is neuron n's joint `joints[j]`, (x, y, z) in the
+    body frame: x forward, y towards the left hip, z up."""
+    r = Reader(data)
+    p = {"model_id": r.u64(), "layout": r.string(), "map_rows": r.u32(), "map_cols": r.u32()}
+    p["joints"] = r.vec(r.string, 8)
+    p["bones"] = r.vec(lambda: (r.u32(), r.u32()), 8)
+    points = r.vec(lambda: (r.f32(), r.f32(), r.f32()), 12)
+    r.end()
+    joints, neurons = len(p["joints"]), p["map_rows"] * p["map_cols"]
+    if len(points) != neurons * joints:
+        raise ValueError(f"{len(points)} points for {neurons} neurons of {joints} joints")
+    if any(c >= joints or q >= joints for c, q in p["bones"]):
+        raise ValueError("a bone names a joint beyond those drawn")
+    p["positions"] = [points[n * joints:(n + 1) * joints] for n in range(neurons)]
+    return p
