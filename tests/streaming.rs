@@ -1138,40 +1138,34 @@ fn the_dashboard_shows_live_streams_predictions_and_trajectories_in_a_browser() 
         let now = page();
         now["stream"] != after_junk["stream"] || now["sequence"] != after_junk["sequence"]
     });
-    // The trajectory, read from the canvas: pixels of the observed colour (--observed,
-    // #1f77b4) and of the simulated colour (--simulated, #ff7f0e).
-    let pixels = || {
-        browser.eval(
-            r##"const c = document.getElementById("map");
+    // A canvas read back: its pixels of the observed colour (--observed, #1f77b4) and of the
+    // simulated colour (--simulated, #ff7f0e), and its data attributes.
+    let pixels = |canvas: &str| {
+        browser.eval(&format!(
+            r##"const c = document.getElementById("{canvas}");
                const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
                let observed = 0, simulated = 0;
                const near = (i, r, g, b) => Math.abs(d[i] - r) + Math.abs(d[i + 1] - g) + Math.abs(d[i + 2] - b) < 30;
-               for (let i = 0; i < d.length; i += 4) {
+               for (let i = 0; i < d.length; i += 4) {{
                  if (near(i, 31, 119, 180)) observed++;
                  else if (near(i, 255, 127, 14)) simulated++;
-               }
-               return { observed, simulated };"##,
-        )
+               }}
+               return {{ ...c.dataset, observed, simulated }};"##
+        ))
     };
     let mut drawn = serde_json::Value::Null;
     wait_until(Duration::from_secs(20), "the observed and simulated trajectory to be drawn", || {
-        drawn = pixels();
+        drawn = pixels("map");
         drawn["observed"].as_u64().unwrap_or(0) > 100 && drawn["simulated"].as_u64().unwrap_or(0) > 20
     });
     // What the map imagines: the model's postures fetched once, two stick figures drawn in
     // the observed and simulated colours, and the imagined one moving.
     let imagined = || {
-        browser.eval(
-            r##"const c = document.getElementById("imagined");
-               const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
-               let observed = 0, simulated = 0;
-               const near = (i, r, g, b) => Math.abs(d[i] - r) + Math.abs(d[i + 1] - g) + Math.abs(d[i + 2] - b) < 30;
-               for (let i = 0; i < d.length; i += 4) {
-                 if (near(i, 31, 119, 180)) observed++;
-                 else if (near(i, 255, 127, 14)) simulated++;
-               }
-               return { postures: c.dataset.postures, steps: Number(c.dataset.steps), step: Number(c.dataset.step), observed, simulated };"##,
-        )
+        let mut p = pixels("imagined");
+        for key in ["steps", "step"] {
+            p[key] = p[key].as_str().and_then(|v| v.parse::<u64>().ok()).into();
+        }
+        p
     };
     let mut figure = serde_json::Value::Null;
     wait_until(Duration::from_secs(30), "the imagined continuation to be drawn as stick figures", || {
