@@ -139,12 +139,13 @@ def decode_postures(data: bytes) -> dict:
     p = {"model_id": r.u64(), "layout": r.string(), "map_rows": r.u32(), "map_cols": r.u32()}
     p["joints"] = r.vec(r.string, 8)
     p["bones"] = r.vec(lambda: (r.u32(), r.u32()), 8)
+    p["neck"] = r.vec(r.u32, 4)
     points = r.vec(lambda: (r.f32(), r.f32(), r.f32()), 12)
     r.end()
     joints, neurons = len(p["joints"]), p["map_rows"] * p["map_cols"]
     if len(points) != neurons * joints:
         raise ValueError(f"{len(points)} points for {neurons} neurons of {joints} joints")
-    if any(c >= joints or q >= joints for c, q in p["bones"]):
-        raise ValueError("a bone names a joint beyond those drawn")
+    if any(c >= joints or q >= joints for c, q in p["bones"]) or any(j >= joints for j in p["neck"]):
+        raise ValueError("a bone or the neck names a joint beyond those drawn")
     p["positions"] = [points[n * joints:(n + 1) * joints] for n in range(neurons)]
     return p

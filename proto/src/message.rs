@@ -123,6 +123,10 @@ pub struct ModelPostures {
     pub joints: Vec<String>,
     /// Bones as (child, parent) indices into `joints`.
     pub bones: Vec<[u32; 2]>,
+    /// The joints (indices into `joints`) whose mean is the neck: to draw a posture upright,
+    /// turn it about the y axis until that point is straight above the origin (the body
+    /// frame's "up" is unsteady for trackers whose body centre lies between the hips).
+    pub neck: Vec<u32>,
     /// `map_rows * map_cols * joints.len()` points, neuron-major (the row-major neuron index a
     /// trace's winner is), then `joints`' order: x, y, z in the body frame (origin the body
     /// centre, x forward, y towards the left hip, z up), in the model's preprocessing units
@@ -141,6 +145,9 @@ impl ModelPostures {
         }
         if let Some(b) = self.bones.iter().find(|b| b.iter().any(|&j| j as usize >= self.joints.len())) {
             return Err(format!("bone {b:?} names a joint beyond the {} drawn", self.joints.len()));
+        }
+        if let Some(j) = self.neck.iter().find(|&&j| j as usize >= self.joints.len()) {
+            return Err(format!("neck joint {j} is beyond the {} drawn", self.joints.len()));
         }
         if self.positions.iter().flatten().any(|v| !v.is_finite()) {
             return Err("a point is not finite".into());
@@ -357,6 +364,7 @@ mod tests {
             map_cols: 2,
             joints: vec!["hip".into(), "knee".into()],
             bones: vec![[1, 0]],
+            neck: vec![1],
             positions: vec![[0.0, 0.0, 0.0], [1.0, 2.0, 3.0], [0.0, 0.0, 0.0], [4.0, 5.0, 6.0]],
         }
     }
@@ -379,6 +387,8 @@ mod tests {
         expected.extend(1u64.to_le_bytes());
         expected.extend(1u32.to_le_bytes());
         expected.extend(0u32.to_le_bytes());
+        expected.extend(1u64.to_le_bytes()); // neck: one joint, the knee here
+        expected.extend(1u32.to_le_bytes());
         expected.extend(4u64.to_le_bytes());
         for v in [0.0f32, 0.0, 0.0, 1.0, 2.0, 3.0, 0.0, 0.0, 0.0, 4.0, 5.0, 6.0] {
             expected.extend(v.to_le_bytes());
@@ -396,6 +406,9 @@ mod tests {
         let mut bad_bone = postures();
         bad_bone.bones.push([2, 0]);
         assert!(bad_bone.check().unwrap_err().contains("bone [2, 0]"));
+        let mut bad_neck = postures();
+        bad_neck.neck = vec![5];
+        assert!(bad_neck.check().unwrap_err().contains("neck joint 5"));
         let mut huge = postures();
         huge.map_rows = u32::MAX;
         huge.map_cols = u32::MAX;

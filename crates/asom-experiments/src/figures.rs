@@ -177,8 +177,9 @@ fn imagined_postures(model: &Pipeline, test: &Dataset, picked: &[usize], out: &P
         return Ok(None);
     }
     let path = out.join(format!("fig2-imagined-postures-{}.png", test.name));
-    let bones = model.neuron_postures().bones;
-    plot::posture_strips(&path, &format!("{}: what the A-SOM imagines (its winners' postures, front view) and what followed", test.name), &bones, &strips, SIMULATED, ORIGINAL)?;
+    let postures = model.neuron_postures();
+    let title = format!("{}: what the A-SOM imagines (its winners' postures, front view, turned upright) and what followed", test.name);
+    plot::posture_strips(&path, &title, &postures.bones, &postures.neck, &strips, SIMULATED, ORIGINAL)?;
     Ok(Some(path))
 }
 

@@ -212,9 +212,20 @@ pub struct PostureStrip {
     pub columns: Vec<(usize, Skeleton, Skeleton)>,
 }
 
-/// Strips of stick figures seen from the front (y to the right, z up), one strip per sequence:
-/// the imagined postures in `imagined` above the real ones in `real`, all on one scale.
-pub fn posture_strips(path: &Path, title: &str, bones: &[(usize, usize)], strips: &[PostureStrip], imagined: RGBColor, real: RGBColor) -> Result<()> {
+/// A posture turned about y until the mean of its `neck` joints is straight above the origin
+/// (the body frame's own "up" wanders for trackers whose centre lies between the hips), seen
+/// from the front: (y, height).
+fn upright(posture: &[[f32; 3]], neck: &[usize]) -> Vec<(f32, f32)> {
+    let (nx, nz) = neck.iter().filter_map(|&j| posture.get(j)).fold((0.0, 0.0), |(x, z), p| (x + p[0], z + p[2]));
+    let angle = if neck.is_empty() { 0.0 } else { nx.atan2(nz) };
+    let (s, c) = angle.sin_cos();
+    posture.iter().map(|p| (p[1], p[0] * s + p[2] * c)).collect()
+}
+
+/// Strips of stick figures seen from the front (y to the right, up up, each turned upright by
+/// its `neck` joints), one strip per sequence: the imagined postures in `imagined` above the
+/// real ones in `real`, all on one scale.
+pub fn posture_strips(path: &Path, title: &str, bones: &[(usize, usize)], neck: &[usize], strips: &[PostureStrip], imagined: RGBColor, real: RGBColor) -> Result<()> {
     register_font(path)?;
     let columns = strips.iter().map(|s| s.columns.len()).max().unwrap_or(0);
     if columns == 0 {
@@ -224,7 +235,7 @@ pub fn posture_strips(path: &Path, title: &str, bones: &[(usize, usize)], strips
         .iter()
         .flat_map(|s| &s.columns)
         .flat_map(|(_, a, b)| a.iter().chain(b))
-        .map(|p| p[1].abs().max(p[2].abs()))
+        .map(|p| p[1].abs().max(p[0].hypot(p[2])))
         .fold(1e-6f32, f32::max);
     let (cw, ch) = (110i32, 120i32);
     let sh = 2 * ch + 40;
@@ -242,8 +253,8 @@ pub fn posture_strips(path: &Path, title: &str, bones: &[(usize, usize)], strips
                 root.draw(&Text::new(name.to_string(), (16, cy - 8), ("sans-serif", 14).into_font().color(&colour)))?;
                 for (c, (ahead, imagined_posture, real_posture)) in strip.columns.iter().enumerate() {
                     let cx = 110 + c as i32 * cw + cw / 2;
-                    let posture = if row == 0 { imagined_posture } else { real_posture };
-                    let at = |p: &[f32; 3]| (cx + (p[1] * scale) as i32, cy - (p[2] * scale) as i32);
+                    let posture = upright(if row == 0 { imagined_posture } else { real_posture }, neck);
+                    let at = |&(y, up): &(f32, f32)| (cx + (y * scale) as i32, cy - (up * scale) as i32);
                     for &(child, parent) in bones {
                         if let (Some(a), Some(b)) = (posture.get(child), posture.get(parent)) {
                             root.draw(&PathElement::new(vec![at(a), at(b)], colour.stroke_width(2)))?;

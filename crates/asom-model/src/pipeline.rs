@@ -565,6 +565,12 @@ pub struct NeuronPostures {
     pub joints: Vec<usize>,
     /// (child, parent) as indices into `joints`: the layout's bones between drawn joints.
     pub bones: Vec<(usize, usize)>,
+    /// The drawn joints whose mean is the layout's neck (indices into `joints`; empty when
+    /// none is drawn). The paper's body frame takes "up" from the body centre's offset from
+    /// the hip line, which is small and unsteady for trackers whose centre sits between the
+    /// hips: turned about the hip line (y) until the neck is straight above the origin, a
+    /// posture is drawn upright.
+    pub neck: Vec<usize>,
     /// Neuron-major (row-major neuron index, then `joints`' order).
     pub positions: Vec<[f32; 3]>,
 }
@@ -658,8 +664,9 @@ impl Pipeline {
             .enumerate()
             .filter_map(|(child, &joint)| Some((child, slot(layout.parents[joint]?)?)))
             .collect();
+        let neck = layout.neck.joints().iter().filter_map(|&j| slot(j)).collect();
         let positions = weights.chunks_exact(dim.max(1)).flat_map(|neuron| self.posture_of(neuron)).collect();
-        NeuronPostures { joints, bones, positions }
+        NeuronPostures { joints, bones, neck, positions }
     }
 
     /// An encoded frame, or a neuron's native weights, as the skeleton

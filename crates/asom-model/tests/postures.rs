@@ -45,6 +45,11 @@ fn each_neuron_pictures_the_posture_its_weights_hold() {
             let drawn = postures.joints.iter().position(|&j| j == centre).expect("a one-joint centre is drawn");
             assert!(postures.positions.iter().skip(drawn).step_by(postures.joints.len()).all(|p| *p == [0.0; 3]), "at the origin");
         }
+        let neck: Vec<usize> = layout.neck.joints().iter().filter_map(|j| postures.joints.iter().position(|d| d == j)).collect();
+        assert_eq!(postures.neck, neck, "the drawn joints of the neck");
+        if attention == Attention::All {
+            assert!(!postures.neck.is_empty(), "the neck is drawn");
+        }
         for &(child, parent) in &postures.bones {
             assert_eq!(layout.parents[postures.joints[child]], Some(postures.joints[parent]));
         }

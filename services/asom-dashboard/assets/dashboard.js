@@ -310,16 +310,28 @@ function drawImagined(trace, tick) {
 function figureScale(p, half) {
   if (p.scale === undefined) {
     let extent = 1e-6;
-    for (const [, y, z] of p.positions) extent = Math.max(extent, Math.abs(y), Math.abs(z));
+    for (const [x, y, z] of p.positions) extent = Math.max(extent, Math.abs(y), Math.hypot(x, z));
     p.scale = 1 / extent;
   }
   return half * p.scale;
 }
 
-// The body frame seen from the front: the person's left (+y) on the viewer's right, up (+z) up.
+// The body frame seen from the front: the person's left (+y) on the viewer's right, up (+z)
+// up, each posture first turned about y until its neck is straight above the origin (the
+// frame's own "up" wanders for trackers whose body centre lies between the hips).
+function uprightHeight(p, base) {
+  if (!p.neck.length) return (q) => q[2];
+  let nx = 0, nz = 0;
+  for (const j of p.neck) { nx += p.positions[base + j][0]; nz += p.positions[base + j][2]; }
+  const angle = Math.atan2(nx, nz);
+  const s = Math.sin(angle), c = Math.cos(angle);
+  return (q) => q[0] * s + q[2] * c;
+}
+
 function stickFigure(ctx, p, neuron, cx, cy, scale, colour) {
   const base = neuron * p.joints.length;
-  const at = (j) => { const [, y, z] = p.positions[base + j]; return [cx + y * scale, cy - z * scale]; };
+  const height = uprightHeight(p, base);
+  const at = (j) => { const q = p.positions[base + j]; return [cx + q[1] * scale, cy - height(q) * scale]; };
   ctx.strokeStyle = colour;
   ctx.lineWidth = 3;
   ctx.lineCap = "round";

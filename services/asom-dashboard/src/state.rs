@@ -689,6 +689,7 @@ mod tests {
             map_cols: 2,
             joints: vec!["hip centre".into(), "hand right".into()],
             bones: vec![[1, 0]],
+            neck: vec![1],
             positions: [[0.0, 0.0, 0.0], [1.0, 2.0, 3.0]].repeat(4),
         }
     }

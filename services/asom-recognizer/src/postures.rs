@@ -37,6 +37,7 @@ pub fn model_postures(model: &Pipeline, model_id: u64) -> ModelPostures {
         map_cols: grid.cols as u32,
         joints: postures.joints.iter().map(|&j| layout.joints[j].clone()).collect(),
         bones: postures.bones.iter().map(|&(child, parent)| [child as u32, parent as u32]).collect(),
+        neck: postures.neck.iter().map(|&j| j as u32).collect(),
         positions: postures.positions,
     }
 }
