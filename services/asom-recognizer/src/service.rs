@@ -6,12 +6,12 @@
 //! (stream id modulo the worker count) through the worker's [`WorkQueue`], where streams take
 //! turns and a flooding stream is shed ([`crate::receive`]: also how far the input has been
 //! read, which idle expiry and a source's stop wait for). Frames that come over Zenoh go to
-//! their worker from the subscriber's callback. Each worker runs an [`Engine`] and publishes its outputs at once
-//! with Zenoh's `put` (congestion control: drop, so a slow consumer cannot hold the recognizer
-//! back); traces only while someone subscribes to them. A small tokio runtime serves the
-//! status and swap-model queryables, receives Zenoh frames and waits for SIGINT / SIGTERM
-//! (stop) and SIGHUP (reload the model file). A new model goes to every worker in its queue,
-//! in order with the frames ([`crate::swap`]).
+//! their worker from the subscriber's callback. Each worker runs an [`Engine`] and publishes
+//! its outputs at once with Zenoh's `put` (congestion control: drop, so a slow consumer cannot
+//! hold the recognizer back); traces only while someone subscribes to them. A small tokio
+//! runtime serves the status, postures and swap-model queryables, receives Zenoh frames and
+//! waits for SIGINT / SIGTERM (stop) and SIGHUP (reload the model file). A new model goes to
+//! every worker in its queue, in order with the frames ([`crate::swap`]).
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -327,10 +327,11 @@ impl Swapper {
         let (model, model_id) = load_model(&source, self.segment_config.as_deref())?;
         let info = crate::swap::check_successor(&model, model_id, &self.config, &serving.0.layout)?;
         let model = Arc::new(model);
+        // Before the first trace of the new model can go out.
+        self.postures.add(&model, model_id);
         for worker in 0..self.handoff.workers.len() {
             anyhow::ensure!(self.handoff.control(worker, Control::Swap(model.clone(), model_id)), "the recognizer is shutting down");
         }
-        self.postures.add(&model, model_id);
         self.board.set_model(info.clone());
         let token = declare_model_token(&self.session, &self.keys, &self.id, model_id)?;
         let previous = std::mem::replace(&mut *serving, (info.clone(), token));
