@@ -22,7 +22,7 @@ const view = {
   pending: false,
   errors: [],            // script errors, kept for whoever inspects the page (and its test)
   postures: {},          // model key -> { data } once fetched, { retryAt } while not there
-  imagined: { trace: null, startedAt: 0, frames: 0 },
+  imagined: { trace: null, startedAt: 0 }, // the trace animated, and when it began
   renderMs: [],          // how long the last redraws took (the page's own cost per update)
 };
 window.asomDashboard = view;
