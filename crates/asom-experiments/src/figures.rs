@@ -1,7 +1,7 @@
 //! The figures `asom reproduce` draws: the paper's Fig. 2 (simulated against original A-SOM
 //! activation patterns) and its companions (the imagined postures' error against steps
-//! ahead; the imagined postures drawn above the real ones), Fig. 3 (prediction error against the simulated share), confusion
-//! matrices, and the trained A-SOM's U-matrix.
+//! ahead; the imagined postures drawn above the real ones), Fig. 3 (prediction error
+//! against the simulated share), confusion matrices, and the trained A-SOM's U-matrix.
 
 use std::path::{Path, PathBuf};
 
@@ -154,6 +154,8 @@ const POSTURE_COLUMNS: usize = 8;
 /// (what the map imagines) above the frames that really followed, a few steps ahead apart.
 fn imagined_postures(model: &Pipeline, test: &Dataset, picked: &[usize], out: &Path) -> Result<Option<PathBuf>> {
     const SHARE: f32 = 0.5;
+    let postures = model.neuron_postures();
+    let joints = postures.joints.len();
     let mut strips = Vec::new();
     for &i in picked {
         let s = &test.sequences[i];
@@ -162,12 +164,11 @@ fn imagined_postures(model: &Pipeline, test: &Dataset, picked: &[usize], out: &P
         if steps == 0 {
             continue;
         }
-        let weights = model.asom().map(|a| (a.native_weights(), a.native_dim())).expect("continuation needs an A-SOM");
         let columns = (0..POSTURE_COLUMNS.min(steps))
             .map(|k| k * (steps - 1) / POSTURE_COLUMNS.min(steps).saturating_sub(1).max(1))
             .map(|step| {
                 let neuron = c.simulated_winners[step];
-                let imagined = model.posture_of(&weights.0[neuron * weights.1..(neuron + 1) * weights.1]);
+                let imagined = postures.positions[neuron * joints..(neuron + 1) * joints].to_vec();
                 (step + 1, imagined, model.posture_of(&c.frames[c.observed + step]))
             })
             .collect();
@@ -177,7 +178,6 @@ fn imagined_postures(model: &Pipeline, test: &Dataset, picked: &[usize], out: &P
         return Ok(None);
     }
     let path = out.join(format!("fig2-imagined-postures-{}.png", test.name));
-    let postures = model.neuron_postures();
     let title = format!("{}: what the A-SOM imagines (its winners' postures, front view, turned upright) and what followed", test.name);
     plot::posture_strips(&path, &title, &postures.bones, &postures.neck, &strips, SIMULATED, ORIGINAL)?;
     Ok(Some(path))

@@ -665,15 +665,20 @@ impl Pipeline {
             .filter_map(|(child, &joint)| Some((child, slot(layout.parents[joint]?)?)))
             .collect();
         let neck = layout.neck.joints().iter().filter_map(|&j| slot(j)).collect();
-        let positions = weights.chunks_exact(dim.max(1)).flat_map(|neuron| self.posture_of(neuron)).collect();
+        let positions = weights.chunks_exact(dim.max(1)).flat_map(|neuron| self.posture_with(&joints, neuron)).collect();
         NeuronPostures { joints, bones, neck, positions }
     }
 
     /// An encoded frame, or a neuron's native weights, as the skeleton
     /// [`Pipeline::neuron_postures`] draws (its joints, in its order).
     pub fn posture_of(&self, native: &[f32]) -> Vec<[f32; 3]> {
+        self.posture_with(&self.drawn_joints(), native)
+    }
+
+    /// [`Pipeline::posture_of`] for the drawn joints `joints`.
+    fn posture_with(&self, joints: &[usize], native: &[f32]) -> Vec<[f32; 3]> {
         let selected = self.preprocessor.selected_joints();
-        self.drawn_joints()
+        joints
             .iter()
             .map(|joint| match selected.iter().position(|j| j == joint) {
                 Some(s) if native.len() >= 3 * s + 3 => [native[3 * s], native[3 * s + 1], native[3 * s + 2]],

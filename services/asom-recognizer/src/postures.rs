@@ -8,15 +8,15 @@
 
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
 
 use anyhow::{anyhow, Result};
 use asom_model::Pipeline;
 use asom_proto::{encode, Keys, ModelPostures, WireFormat};
 use tracing::{debug, warn};
-use zenoh::bytes::Encoding;
 use zenoh::key_expr::KeyExpr;
 use zenoh::Wait;
+
+use crate::service::{zenoh_encoding, AnswerBudget};
 
 /// Models whose postures are kept: the one served and those before it.
 const MODELS_KEPT: usize = 4;
@@ -85,24 +85,17 @@ pub fn declare(runtime: &tokio::runtime::Runtime, session: &zenoh::Session, keys
         .with(zenoh::handlers::RingChannel::new(QUERIES_WAITING))
         .wait()
         .map_err(|e| anyhow!("declaring the postures queryable: {e}"))?;
-    let encoding = match shelf.format {
-        WireFormat::Bincode => Encoding::APPLICATION_OCTET_STREAM,
-        WireFormat::Json => Encoding::APPLICATION_JSON,
-    }
-    .with_schema("asom.ModelPostures.v1");
+    let encoding = zenoh_encoding(shelf.format).with_schema("asom.ModelPostures.v1");
     runtime.spawn(async move {
-        let (mut allowance, mut refilled, mut dropped) = (ANSWERS_PER_SECOND, Instant::now(), 0u64);
+        let (mut budget, mut dropped) = (AnswerBudget::new(ANSWERS_PER_SECOND), 0u64);
         while let Ok(query) = queryable.recv_async().await {
-            allowance = (allowance + refilled.elapsed().as_secs_f64() * ANSWERS_PER_SECOND).min(ANSWERS_PER_SECOND);
-            refilled = Instant::now();
-            if allowance < 1.0 {
+            if !budget.take() {
                 dropped += 1;
                 if dropped.is_power_of_two() {
                     warn!(dropped, "posture queries dropped unanswered: more than {ANSWERS_PER_SECOND} a second");
                 }
                 continue;
             }
-            allowance -= 1.0;
             for (key, body) in shelf.answers(query.key_expr()) {
                 if let Err(e) = query.reply(key, body).encoding(encoding.clone()).await {
                     debug!("posture reply failed: {e}");

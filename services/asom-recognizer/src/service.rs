@@ -414,6 +414,39 @@ const STATUS_REFRESH: Duration = Duration::from_millis(20);
 /// Zenoh links from the streams.
 const STATUS_ANSWERS_PER_SECOND: f64 = 500.0;
 
+/// A token bucket of one second's answers to a queryable: a flood of queries cannot take the
+/// recognizer's time and its Zenoh links from the streams.
+pub(crate) struct AnswerBudget {
+    per_second: f64,
+    allowance: f64,
+    refilled: Instant,
+}
+
+impl AnswerBudget {
+    pub(crate) fn new(per_second: f64) -> Self {
+        AnswerBudget { per_second, allowance: per_second, refilled: Instant::now() }
+    }
+
+    /// Whether one more answer may go out now (and counts it).
+    pub(crate) fn take(&mut self) -> bool {
+        self.allowance = (self.allowance + self.refilled.elapsed().as_secs_f64() * self.per_second).min(self.per_second);
+        self.refilled = Instant::now();
+        if self.allowance < 1.0 {
+            return false;
+        }
+        self.allowance -= 1.0;
+        true
+    }
+}
+
+/// The Zenoh encoding of payloads in `format` (the schema goes on with `with_schema`).
+pub(crate) fn zenoh_encoding(format: WireFormat) -> Encoding {
+    match format {
+        WireFormat::Bincode => Encoding::APPLICATION_OCTET_STREAM,
+        WireFormat::Json => Encoding::APPLICATION_JSON,
+    }
+}
+
 /// The status queryable, answered from the board on the runtime.
 fn declare_status(runtime: &tokio::runtime::Runtime, session: &zenoh::Session, keys: &Keys, id: &str, board: Arc<StatusBoard>) -> Result<()> {
     let queryable = session
@@ -426,19 +459,15 @@ fn declare_status(runtime: &tokio::runtime::Runtime, session: &zenoh::Session, k
     let status_key = keys.recognizer_status(id);
     runtime.spawn(async move {
         let mut answer: Option<(Instant, u64, zenoh::bytes::ZBytes)> = None;
-        let (mut allowance, mut refilled) = (STATUS_ANSWERS_PER_SECOND, Instant::now());
+        let mut budget = AnswerBudget::new(STATUS_ANSWERS_PER_SECOND);
         while let Ok(query) = queryable.recv_async().await {
-            // A token bucket of one second's answers.
-            allowance = (allowance + refilled.elapsed().as_secs_f64() * STATUS_ANSWERS_PER_SECOND).min(STATUS_ANSWERS_PER_SECOND);
-            refilled = Instant::now();
-            if allowance < 1.0 {
+            if !budget.take() {
                 let dropped = board.status_queries_dropped.fetch_add(1, Ordering::Relaxed) + 1;
                 if dropped.is_power_of_two() {
                     warn!(dropped, "status queries dropped unanswered: more than {STATUS_ANSWERS_PER_SECOND} a second");
                 }
                 continue;
             }
-            allowance -= 1.0;
             let swaps = board.swaps();
             let body = match &answer {
                 Some((at, seen, body)) if at.elapsed() < STATUS_REFRESH && *seen == swaps => body.clone(),
@@ -669,17 +698,13 @@ impl<'a> Publisher<'a> {
             o.prediction.published_time_ns = now_ns();
             let prediction = encode(&o.prediction, self.encoding);
             let trace = o.trace.as_ref().filter(|_| self.traces_wanted.load(Ordering::Relaxed)).map(|t| encode(t, self.encoding));
-            let encoding = || match self.encoding {
-                WireFormat::Bincode => Encoding::APPLICATION_OCTET_STREAM,
-                WireFormat::Json => Encoding::APPLICATION_JSON,
-            };
             // Finals go first in the queues; everything drops rather than blocks.
             let priority = if is_final { Priority::InteractiveHigh } else { Priority::DataHigh };
             let put = |key: String, bytes: Vec<u8>, schema: &str| {
                 if let Err(e) = self
                     .session
                     .put(&key, bytes)
-                    .encoding(encoding().with_schema(schema))
+                    .encoding(zenoh_encoding(self.encoding).with_schema(schema))
                     .congestion_control(CongestionControl::Drop)
                     .priority(priority)
                     .wait()
