@@ -262,7 +262,7 @@ fn the_wire_format_page_holds_every_builtin_layouts_joint_order() {
     let page = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/wire-format.md")).unwrap();
     assert!(page.contains(&stdout(&o)), "docs/wire-format.md lacks the output of `asom layouts --markdown`: paste it in");
     let list = stdout(&asom(&["layouts"]));
-    for name in ["kinect-v1 ", "kinect-v1-sdk", "kinect-v2", "azure-kinect", "mediapipe-pose", "florence"] {
+    for name in ["kinect-v1 ", "kinect-v1-sdk", "kinect-v2", "azure-kinect", "mediapipe-pose", "florence", "zed-34", "zed-38"] {
         assert!(list.contains(name), "{list}");
     }
 }
@@ -283,6 +283,16 @@ fn python_derives_a_layout_files_id_as_asom_does() {
     let script = format!("import sys; sys.path.insert(0, 'examples/python'); import asom_wire; print(asom_wire.user_layout_id('person', {names}))");
     let o = Command::new("python3").args(["-c", &script]).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
     assert_eq!(String::from_utf8_lossy(&o.stdout).trim(), layout.id.to_string(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The Python module's built-in layouts, capacity and frame size are the Rust ones.
+    let script = "import sys, ctypes; sys.path.insert(0, 'examples/python'); import asom_wire; \
+                  print(asom_wire.MAX_JOINTS, ctypes.sizeof(asom_wire.SkeletonFrame), asom_wire.SkeletonFrame.type_name()); \
+                  [print(name, i, n) for name, (i, n) in sorted(asom_wire.LAYOUTS.items(), key=lambda kv: kv[1][0])]";
+    let o = Command::new("python3").args(["-c", script]).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
+    let mut expected = format!("{} {} asom.SkeletonFrame.v2\n", asom_proto::MAX_JOINTS, asom_proto::FRAME_BYTES);
+    for l in asom_model::layout::builtin_layouts() {
+        expected += &format!("{} {} {}\n", l.name, l.id, l.joint_count());
+    }
+    assert_eq!(String::from_utf8_lossy(&o.stdout), expected, "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 #[test]

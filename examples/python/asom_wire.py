@@ -5,7 +5,7 @@ import ctypes
 import struct
 import zlib
 
-MAX_JOINTS = 33
+MAX_JOINTS = 70  # version 2 of the frame; version 1 had 33
 START, END = 1, 2
 # Built-in layouts: name -> (layout_id, joint_count). Joint orders: docs/wire-format.md.
 LAYOUTS = {
@@ -15,6 +15,8 @@ LAYOUTS = {
     "mediapipe-pose": (4, 33),
     "florence": (5, 15),
     "kinect-v1-sdk": (6, 20),  # the Kinect SDK 1.x order
+    "zed-34": (7, 34),  # ZED BODY_34
+    "zed-38": (8, 38),  # ZED BODY_38
 }
 USER_ID_BIT = 0x80000000
 
@@ -31,7 +33,7 @@ MAX_PAYLOAD = 4 << 20
 
 
 class SkeletonFrame(ctypes.Structure):
-    """584 bytes, the same layout as the Rust #[repr(C)] struct."""
+    """1,176 bytes, the same layout as the Rust #[repr(C)] struct (asom.SkeletonFrame.v2)."""
 
     _fields_ = [
         ("stream_id", ctypes.c_uint64),
@@ -50,10 +52,10 @@ class SkeletonFrame(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "asom.SkeletonFrame.v1"
+        return "asom.SkeletonFrame.v2"
 
 
-assert ctypes.sizeof(SkeletonFrame) == 584
+assert ctypes.sizeof(SkeletonFrame) == 1176
 
 
 class Reader:

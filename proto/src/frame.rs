@@ -1,19 +1,30 @@
 //! The skeleton frame and the ingest event: fixed-size `#[repr(C)]` records that travel as they
-//! are through iceoryx2 shared memory, and as the same 584 little-endian bytes over Zenoh.
+//! are through iceoryx2 shared memory, and as the same 1,176 little-endian bytes over Zenoh
+//! (where the 584-byte records of version 1, 33 joint slots, are still read).
 
 use iceoryx2::prelude::*;
 
 use crate::layout::LayoutId;
 
-/// Joint capacity of a frame: enough for MediaPipe Pose (33), Azure Kinect (32), Kinect v2 (25)
-/// and Kinect v1 (20). Slots past `joint_count` are ignored.
-pub const MAX_JOINTS: usize = 33;
+/// Joint capacity of a frame: enough for ZED body tracking's largest format (BODY_70, as a
+/// layout file), ZED 38 and 34, MediaPipe Pose (33), Azure Kinect (32), Kinect v2 (25) and
+/// Kinect v1 (20). Slots past `joint_count` are ignored. Version 1 of the frame had 33.
+pub const MAX_JOINTS: usize = 70;
+
+/// Joint slots of a version 1 frame (`asom.SkeletonFrame.v1`).
+pub const V1_MAX_JOINTS: usize = 33;
 
 /// The bit a layout file's derived layout id has set (built-in ids are small numbers).
 pub const USER_LAYOUT_BIT: u32 = 0x8000_0000;
 
 /// Size of a [`SkeletonFrame`] in bytes, in memory and on the wire.
-pub const FRAME_BYTES: usize = 584;
+pub const FRAME_BYTES: usize = HEADER_BYTES + 16 * MAX_JOINTS;
+
+/// Size of a version 1 frame on the wire; [`SkeletonFrame::from_bytes`] still reads it.
+pub const FRAME_V1_BYTES: usize = HEADER_BYTES + 16 * V1_MAX_JOINTS;
+
+/// The fields before `positions`.
+const HEADER_BYTES: usize = 56;
 
 /// Size of an [`IngestEvent`] in bytes.
 pub const INGEST_EVENT_BYTES: usize = 24;
@@ -23,7 +34,7 @@ pub const INGEST_EVENT_BYTES: usize = 24;
 /// Field order, sizes and offsets are the wire format (`docs/wire-format.md`); the layout has
 /// no padding, so a C struct or a Python `ctypes.Structure` with the same fields matches it.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("asom.SkeletonFrame.v1")]
+#[type_name("asom.SkeletonFrame.v2")]
 #[repr(C)]
 pub struct SkeletonFrame {
     /// Which stream (camera x body, chosen by the capture side) this frame belongs to.
@@ -56,7 +67,7 @@ pub struct SkeletonFrame {
 /// Why a frame was rejected. [`FrameError::code`] is the counter name the recognizer reports.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FrameError {
-    #[error("frame is {got} bytes, expected {expected}")]
+    #[error("frame is {got} bytes, expected {expected} (or {FRAME_V1_BYTES}, version 1)")]
     Length { expected: usize, got: usize },
     #[error("layout id {0} is neither a built-in layout's nor a layout file's (top bit set)")]
     UnknownLayout(u32),
@@ -198,11 +209,15 @@ impl SkeletonFrame {
         out
     }
 
-    /// Parses wire bytes. Only the length is checked here; call [`SkeletonFrame::validate`].
+    /// Parses wire bytes: a version 2 record, or a version 1 one (33 joint slots, the rest
+    /// read as unused). Only the length, and a version 1 record's joint count against its
+    /// slots, are checked here; call [`SkeletonFrame::validate`].
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, FrameError> {
-        if bytes.len() != FRAME_BYTES {
-            return Err(FrameError::Length { expected: FRAME_BYTES, got: bytes.len() });
-        }
+        let slots = match bytes.len() {
+            FRAME_BYTES => MAX_JOINTS,
+            FRAME_V1_BYTES => V1_MAX_JOINTS,
+            got => return Err(FrameError::Length { expected: FRAME_BYTES, got }),
+        };
         let mut r = Reader { bytes, at: 0 };
         let mut frame = SkeletonFrame {
             stream_id: r.u64(),
@@ -218,12 +233,16 @@ impl SkeletonFrame {
             positions: [[0.0; 3]; MAX_JOINTS],
             confidence: [0.0; MAX_JOINTS],
         };
-        for p in frame.positions.iter_mut() {
+        if slots == V1_MAX_JOINTS && frame.joint_count as usize > slots {
+            // A version 1 record has no room for more joints than its slots.
+            return Err(FrameError::JointCapacity(frame.joint_count));
+        }
+        for p in frame.positions[..slots].iter_mut() {
             for v in p.iter_mut() {
                 *v = f32::from_bits(r.u32());
             }
         }
-        for v in frame.confidence.iter_mut() {
+        for v in frame.confidence[..slots].iter_mut() {
             *v = f32::from_bits(r.u32());
         }
         Ok(frame)
@@ -330,7 +349,9 @@ mod tests {
             offset_of!(SkeletonFrame, positions),
             offset_of!(SkeletonFrame, confidence),
         ];
-        assert_eq!(offsets, [0, 8, 16, 24, 32, 36, 40, 44, 48, 52, 56, 452]);
+        assert_eq!(offsets, [0, 8, 16, 24, 32, 36, 40, 44, 48, 52, 56, 896]);
+        assert_eq!(FRAME_BYTES, 1176);
+        assert_eq!(FRAME_V1_BYTES, 584);
         assert_eq!(size_of::<IngestEvent>(), INGEST_EVENT_BYTES);
         assert_eq!(
             [offset_of!(IngestEvent, source_id), offset_of!(IngestEvent, time_ns), offset_of!(IngestEvent, pid), offset_of!(IngestEvent, kind)],
@@ -365,7 +386,7 @@ mod tests {
         assert_eq!(&bytes[48..52], &4i32.to_le_bytes());
         let joint1_y = 56 + 12 + 4;
         assert_eq!(&bytes[joint1_y..joint1_y + 4], &(-1.0f32).to_le_bytes());
-        assert_eq!(&bytes[452 + 20..452 + 24], &0.25f32.to_le_bytes());
+        assert_eq!(&bytes[896 + 20..896 + 24], &0.25f32.to_le_bytes());
         #[cfg(target_endian = "little")]
         {
             // SAFETY: SkeletonFrame is repr(C) plain data without padding (checked above).
@@ -375,9 +396,40 @@ mod tests {
     }
 
     #[test]
+    fn the_worked_example_of_docs_wire_format_is_these_bytes() {
+        let hex = |text: &str| -> Vec<u8> { text.split_whitespace().map(|b| u8::from_str_radix(b, 16).unwrap()).collect() };
+        let bytes = sample().to_bytes();
+        let header = hex(
+            "07 00 00 00 00 00 00 00 2a 00 00 00 00 00 00 00 15 cd 85 3d fe 9c 97 17 ef be ad de 00 00 00 00 \
+             03 00 00 00 01 00 00 00 14 00 00 00 01 00 00 00 04 00 00 00 00 00 00 00",
+        );
+        assert_eq!(&bytes[..56], &header[..]);
+        assert_eq!(&bytes[68..80], &hex("cd cc cc 3d 00 00 80 bf 00 00 20 40")[..]);
+    }
+
+    #[test]
+    fn a_version_1_record_reads_as_the_same_frame() {
+        // A v1 record: the same header, then positions and confidences of 33 slots.
+        let f = sample();
+        let v2 = f.to_bytes();
+        let mut v1 = v2[..HEADER_BYTES].to_vec();
+        v1.extend_from_slice(&v2[HEADER_BYTES..HEADER_BYTES + 12 * V1_MAX_JOINTS]);
+        v1.extend_from_slice(&v2[896..896 + 4 * V1_MAX_JOINTS]);
+        assert_eq!(v1.len(), FRAME_V1_BYTES);
+        let read = SkeletonFrame::from_bytes(&v1).unwrap();
+        assert_eq!(read.joints(), f.joints());
+        assert_eq!(read.confidence[..20], f.confidence[..20]);
+        assert_eq!((read.stream_id, read.sequence, read.layout_id, read.flags, read.true_label), (7, 42, 1, SkeletonFrame::START, 4));
+        assert_eq!(read.validate(), Ok(LayoutId::KinectV1 as u32));
+        // More joints than a v1 record has slots for.
+        v1[40..44].copy_from_slice(&34u32.to_le_bytes());
+        assert_eq!(SkeletonFrame::from_bytes(&v1), Err(FrameError::JointCapacity(34)));
+    }
+
+    #[test]
     fn wrong_lengths_are_rejected() {
         let bytes = sample().to_bytes();
-        for len in [0, 1, FRAME_BYTES - 1, FRAME_BYTES + 1] {
+        for len in [0, 1, FRAME_V1_BYTES - 1, FRAME_V1_BYTES + 1, FRAME_BYTES - 1, FRAME_BYTES + 1] {
             let mut v = bytes.to_vec();
             v.resize(len, 0);
             assert_eq!(SkeletonFrame::from_bytes(&v), Err(FrameError::Length { expected: FRAME_BYTES, got: len }));
@@ -397,8 +449,10 @@ mod tests {
         f.layout_id = 0x8000_1234;
         f.joint_count = 17;
         assert_eq!(f.validate(), Ok(0x8000_1234));
-        f.joint_count = 34;
-        assert_eq!(f.validate(), Err(FrameError::JointCapacity(34)));
+        f.joint_count = 70;
+        assert_eq!(f.validate(), Ok(0x8000_1234));
+        f.joint_count = 71;
+        assert_eq!(f.validate(), Err(FrameError::JointCapacity(71)));
         // A lost body: every joint at the origin.
         let mut f = sample();
         f.positions = [[0.0; 3]; MAX_JOINTS];

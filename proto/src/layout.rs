@@ -22,16 +22,22 @@ pub enum LayoutId {
     Florence = 5,
     /// Microsoft Kinect v1, 20 joints in the Kinect SDK 1.x's order.
     KinectV1Sdk = 6,
+    /// Stereolabs ZED body tracking, BODY_34.
+    Zed34 = 7,
+    /// Stereolabs ZED body tracking, BODY_38.
+    Zed38 = 8,
 }
 
 impl LayoutId {
-    pub const ALL: [LayoutId; 6] = [
+    pub const ALL: [LayoutId; 8] = [
         LayoutId::KinectV1,
         LayoutId::KinectV2,
         LayoutId::AzureKinect,
         LayoutId::MediaPipePose,
         LayoutId::Florence,
         LayoutId::KinectV1Sdk,
+        LayoutId::Zed34,
+        LayoutId::Zed38,
     ];
 
     pub fn from_u32(value: u32) -> Option<Self> {
@@ -47,6 +53,8 @@ impl LayoutId {
             LayoutId::MediaPipePose => "mediapipe-pose",
             LayoutId::Florence => "florence",
             LayoutId::KinectV1Sdk => "kinect-v1-sdk",
+            LayoutId::Zed34 => "zed-34",
+            LayoutId::Zed38 => "zed-38",
         }
     }
 
@@ -62,6 +70,8 @@ impl LayoutId {
             LayoutId::MediaPipePose => 33,
             LayoutId::Florence => 15,
             LayoutId::KinectV1Sdk => 20,
+            LayoutId::Zed34 => 34,
+            LayoutId::Zed38 => 38,
         }
     }
 }
@@ -78,6 +88,6 @@ mod tests {
             assert!(l.joint_count() <= crate::MAX_JOINTS);
         }
         assert_eq!(LayoutId::from_u32(0), None);
-        assert_eq!(LayoutId::from_u32(7), None);
+        assert_eq!(LayoutId::from_u32(9), None);
     }
 }

@@ -1,9 +1,10 @@
 //! Fuzzing of everything a peer can send us, bounded so it runs in CI: frame bytes (both
-//! transports carry the same 584-byte record) and the Zenoh payloads of every message type.
+//! transports carry the same 1,176-byte record; Zenoh may also bring version 1's 584 bytes) and
+//! the Zenoh payloads of every message type.
 //! The property: hostile bytes give an error or a value, never a panic, and the frame codec is
 //! lossless.
 
-use asom_proto::frame::FRAME_BYTES;
+use asom_proto::{FRAME_BYTES, FRAME_V1_BYTES, V1_MAX_JOINTS};
 use asom_proto::{decode, encode, Prediction, PredictionKind, RecognizerStatus, SimulatedTrace, SkeletonFrame, WireFormat};
 use proptest::prelude::*;
 
@@ -36,14 +37,22 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(2000))]
 
     #[test]
-    fn any_bytes_parse_or_fail_as_a_frame_and_round_trip_bit_exactly(bytes in prop::collection::vec(any::<u8>(), 0..700)) {
+    fn any_bytes_parse_or_fail_as_a_frame_and_round_trip_bit_exactly(bytes in prop::collection::vec(any::<u8>(), 0..1300)) {
         match SkeletonFrame::from_bytes(&bytes) {
-            Ok(frame) => {
-                prop_assert_eq!(bytes.len(), FRAME_BYTES);
+            Ok(frame) if bytes.len() == FRAME_BYTES => {
                 prop_assert_eq!(&frame.to_bytes()[..], &bytes[..]);
                 let _ = frame.validate(); // any outcome, no panic
             }
-            Err(_) => prop_assert_ne!(bytes.len(), FRAME_BYTES),
+            Ok(frame) => {
+                // Version 1: the same header and the same values in its 33 slots.
+                prop_assert_eq!(bytes.len(), FRAME_V1_BYTES);
+                let v2 = frame.to_bytes();
+                prop_assert_eq!(&v2[..56 + 12 * V1_MAX_JOINTS], &bytes[..56 + 12 * V1_MAX_JOINTS]);
+                prop_assert_eq!(&v2[FRAME_BYTES - 4 * asom_proto::MAX_JOINTS..][..4 * V1_MAX_JOINTS], &bytes[56 + 12 * V1_MAX_JOINTS..]);
+                prop_assert!(frame.joint_count as usize <= V1_MAX_JOINTS);
+                let _ = frame.validate();
+            }
+            Err(_) => prop_assert!(bytes.len() != FRAME_BYTES),
         }
     }
 
@@ -56,6 +65,19 @@ proptest! {
             if let Some(builtin) = asom_proto::LayoutId::from_u32(layout) {
                 prop_assert_eq!(frame.joint_count as usize, builtin.joint_count());
             }
+        }
+    }
+
+    #[test]
+    fn version_1_records_read_or_fail_by_their_joint_count(bytes in prop::collection::vec(any::<u8>(), FRAME_V1_BYTES..=FRAME_V1_BYTES)) {
+        let joint_count = u32::from_le_bytes([bytes[40], bytes[41], bytes[42], bytes[43]]);
+        match SkeletonFrame::from_bytes(&bytes) {
+            Ok(frame) => {
+                prop_assert!(joint_count as usize <= V1_MAX_JOINTS);
+                prop_assert_eq!(&frame.to_bytes()[..56 + 12 * V1_MAX_JOINTS], &bytes[..56 + 12 * V1_MAX_JOINTS]);
+                let _ = frame.validate();
+            }
+            Err(e) => prop_assert_eq!(e, asom_proto::FrameError::JointCapacity(joint_count)),
         }
     }
 

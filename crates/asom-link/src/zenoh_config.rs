@@ -97,7 +97,7 @@ impl ZenohArgs {
             set(&mut config, "connect/exit_on_failure", "false".into())?;
         }
         // Zenoh reassembles a message of up to 1 GiB from any peer by default: one bad or
-        // hostile sender could make a process hold that much. Ours are frames (584 bytes),
+        // hostile sender could make a process hold that much. Ours are frames (1,176 bytes),
         // predictions, statuses and model files (a Table 1 model is 4 MB), so 64 MiB bounds
         // it; a config file that sets another value keeps it.
         if config.get_json(MAX_MESSAGE_KEY).ok().as_deref() == Some(ZENOH_DEFAULT_MAX_MESSAGE) {

@@ -30,13 +30,15 @@ use serde::{Deserialize, Serialize};
 use crate::error::{ModelError, Result};
 
 /// The built-in layout files, compiled in.
-const BUILTIN_FILES: [(&str, &str); 6] = [
+const BUILTIN_FILES: [(&str, &str); 8] = [
     ("kinect-v1.toml", include_str!("../layouts/kinect-v1.toml")),
     ("kinect-v2.toml", include_str!("../layouts/kinect-v2.toml")),
     ("azure-kinect.toml", include_str!("../layouts/azure-kinect.toml")),
     ("mediapipe-pose.toml", include_str!("../layouts/mediapipe-pose.toml")),
     ("florence.toml", include_str!("../layouts/florence.toml")),
     ("kinect-v1-sdk.toml", include_str!("../layouts/kinect-v1-sdk.toml")),
+    ("zed-34.toml", include_str!("../layouts/zed-34.toml")),
+    ("zed-38.toml", include_str!("../layouts/zed-38.toml")),
 ];
 
 /// User layouts' wire ids have this bit set; built-in ids are small numbers below it.
@@ -679,7 +681,7 @@ mod tests {
     fn builtin_layouts_are_valid_with_their_ids() {
         let layouts = builtin_layouts();
         let ids: Vec<(u32, &str, usize)> = layouts.iter().map(|l| (l.id, l.name.as_str(), l.joint_count())).collect();
-        assert_eq!(ids, [(1, "kinect-v1", 20), (2, "kinect-v2", 25), (3, "azure-kinect", 32), (4, "mediapipe-pose", 33), (5, "florence", 15), (6, "kinect-v1-sdk", 20)]);
+        assert_eq!(ids, [(1, "kinect-v1", 20), (2, "kinect-v2", 25), (3, "azure-kinect", 32), (4, "mediapipe-pose", 33), (5, "florence", 15), (6, "kinect-v1-sdk", 20), (7, "zed-34", 34), (8, "zed-38", 38)]);
         for layout in &layouts {
             layout.validate().unwrap();
             assert_eq!(layout.joints[layout.right_hip], "right hip");
@@ -777,6 +779,36 @@ mod tests {
         for (j, name) in msr.joints.iter().enumerate() {
             assert_eq!(mapped[j], frame[same_sides.index_of(name).unwrap()], "{name}");
         }
+    }
+
+    #[test]
+    fn zed_frames_read_as_kinect_and_azure_frames_joint_for_joint() {
+        // Every Kinect v1 and Azure joint has a ZED joint of its name or one standing for it,
+        // so a recognizer of those models reads ZED frames without stand-ins; BODY_34 is
+        // Azure's order with the heels appended.
+        let (msr, azure) = (JointLayout::kinect_v1(), JointLayout::builtin("azure-kinect").unwrap());
+        let (zed34, zed38) = (JointLayout::builtin("zed-34").unwrap(), JointLayout::builtin("zed-38").unwrap());
+        assert_eq!(zed34.joints[..32], azure.joints[..]);
+        assert_eq!(zed34.joints[32..], ["left heel", "right heel"]);
+        for zed in [&zed34, &zed38] {
+            let m = JointMapping::between(zed, &msr).unwrap();
+            assert!(m.mirror && m.stand_ins(&msr).next().is_none(), "{}", zed.name);
+            let frame = numbered_frame(zed);
+            let mapped = m.apply(&frame);
+            // The person's right wrist is MSR's "left wrist", reflected (MSR's sides are mirrored).
+            let right_wrist = frame[zed.index_of("right wrist").unwrap()];
+            assert_eq!(mapped[msr.index_of("left wrist").unwrap()], Vec3::new(-right_wrist.x, right_wrist.y, right_wrist.z));
+        }
+        let m = JointMapping::between(&zed38, &msr).unwrap();
+        let source = |name: &str| m.sources[msr.index_of(name).unwrap()].clone();
+        assert_eq!(source("head"), JointSource::Joint(zed38.index_of("nose").unwrap()));
+        assert_eq!(source("shoulder center"), JointSource::Joint(zed38.index_of("neck").unwrap()));
+        assert_eq!(source("left hand"), JointSource::Joint(zed38.index_of("right index knuckle").unwrap()));
+        assert_eq!(source("right foot"), JointSource::Joint(zed38.index_of("left big toe").unwrap()));
+        // BODY_38 has no head joint: Azure's head is read from the nose too (which stands for it).
+        let to_azure = JointMapping::between(&zed38, &azure).unwrap();
+        assert!(to_azure.stand_ins(&azure).next().is_none());
+        assert_eq!(to_azure.sources[azure.index_of("head").unwrap()], JointSource::Joint(zed38.index_of("nose").unwrap()));
     }
 
     #[test]

@@ -193,7 +193,7 @@ mod tests {
             (format!(r#"{{"stream": 1, "layout": "kinect-v1", "joints": {}}}"#, joints(19)), "19 joints, layout kinect-v1 has 20"),
             (format!(r#"{{"stream": 1, "layout": "kinect-v1", "joints": {}, "label": "wave"}}"#, joints(20)), "--classes-from"),
             (r#"{"stream": 1, "layout": "kinect-v1", "joints": [[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0]]}"#.to_string(), "lost the body"),
-            (format!(r#"{{"stream": 1, "layout": "kinect-v1", "joints": {}}}"#, joints(40)), "at most 33"),
+            (format!(r#"{{"stream": 1, "layout": "kinect-v1", "joints": {}}}"#, joints(71)), "at most 70"),
             (format!(r#"{{"stream": 1, "layout": "kinect-v1", "joints": {}, "colour": 1}}"#, joints(20)), "unknown field"),
             (format!(r#"{{"stream": 1, "layout": "kinect-v1", "joints": {}, "confidence": [1.0]}}"#, joints(20)), "confidences"),
             (r#"{"stream": -1, "layout": "kinect-v1", "joints": []}"#.to_string(), "line 7"),

@@ -857,7 +857,11 @@ pub(crate) mod tests {
         assert!(to_sdk.mirror, "MSR's files are mirrored, the SDK's sides are the person's");
         let mut native = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(20), ..Default::default() }).unwrap();
         let mut mapped = Engine::new(&model, 42, EngineConfig { horizon_frames: Some(20), ..Default::default() }).unwrap();
-        assert_eq!(mapped.readable_layouts(), ["kinect-v1", "azure-kinect", "kinect-v1-sdk", "kinect-v2"], "the built-ins with every joint by name (Azure's neck stands for the shoulder centre)");
+        assert_eq!(
+            mapped.readable_layouts(),
+            ["kinect-v1", "azure-kinect", "kinect-v1-sdk", "kinect-v2", "zed-34", "zed-38"],
+            "the built-ins with every joint by name (Azure's and ZED's necks stand for the shoulder centre)"
+        );
         let now = Instant::now();
         for s in &data.sequences[..3] {
             let (mut a, mut b) = (Vec::new(), Vec::new());
