@@ -80,9 +80,10 @@ mod tests {
         std::fs::write(&file, "model = \"m.asom\"\npredict-every = 5\nidle-timeout = 1.5\nlisten = [\"tcp/127.0.0.1:1\", \"tcp/127.0.0.1:2\"]\ntrace-activity = true\nzenoh-frames = false\n").unwrap();
         let args: Vec<std::ffi::OsString> = ["asom", "recognizer", "--settings", file.to_str().unwrap(), "--predict-every", "2"].iter().map(Into::into).collect();
         let got: Vec<String> = expand_settings(args).unwrap().into_iter().map(|a| a.into_string().unwrap()).collect();
+        // In the file's order, where `--settings` stood; later flags override.
         let want = [
-            "asom", "recognizer", "--idle-timeout", "1.5", "--listen", "tcp/127.0.0.1:1", "--listen", "tcp/127.0.0.1:2", "--model", "m.asom",
-            "--predict-every", "5", "--trace-activity", "--predict-every", "2",
+            "asom", "recognizer", "--model", "m.asom", "--predict-every", "5", "--idle-timeout", "1.5", "--listen", "tcp/127.0.0.1:1", "--listen",
+            "tcp/127.0.0.1:2", "--trace-activity", "--predict-every", "2",
         ];
         assert_eq!(got, want);
         for (text, expected) in [("[asom]\nx = 1\n", "not a flag value"), ("Model = 1\n", "not a flag name"), ("model = \n", "settings file")] {

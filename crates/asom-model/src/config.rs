@@ -646,6 +646,20 @@ fn readout_shares(field: &str, shares: &[f32]) -> Result<()> {
     Ok(())
 }
 
+/// Rewrites every float of `value` as the shortest decimal of its `f32` (see `to_toml`).
+fn shortest_f32_floats(value: &mut toml::Value) {
+    match value {
+        toml::Value::Float(f) => {
+            if let Ok(shortest) = (*f as f32).to_string().parse::<f64>() {
+                *f = shortest;
+            }
+        }
+        toml::Value::Array(items) => items.iter_mut().for_each(shortest_f32_floats),
+        toml::Value::Table(table) => table.iter_mut().for_each(|(_, v)| shortest_f32_floats(v)),
+        _ => {}
+    }
+}
+
 fn positive(field: &str, value: f32) -> Result<()> {
     if value.is_finite() && value > 0.0 {
         Ok(())
@@ -672,8 +686,13 @@ impl PipelineConfig {
         Ok(config)
     }
 
+    /// The config as TOML, in the order the fields are declared. Every number is written as
+    /// the shortest decimal that reads back as the same `f32` (`0.2`, not the `f64` widening
+    /// `0.20000000298023224`); the config has no `f64` field, so nothing is rounded away.
     pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).expect("a PipelineConfig always serialises to TOML")
+        let mut value = toml::Value::try_from(self).expect("a PipelineConfig always serialises to TOML");
+        shortest_f32_floats(&mut value);
+        toml::to_string_pretty(&value).expect("a TOML value always serialises")
     }
 
     /// Checks every value's range; `fit` calls this before it touches data.
@@ -769,7 +788,16 @@ mod tests {
     #[test]
     fn toml_round_trips_and_partial_files_take_defaults() {
         let c = PipelineConfig::default();
-        assert_eq!(PipelineConfig::from_toml(&c.to_toml()).unwrap(), c);
+        let text = c.to_toml();
+        assert_eq!(PipelineConfig::from_toml(&text).unwrap(), c);
+        // Written as people write them, and in the declared order (architecture first, the
+        // layers in the paper's order).
+        assert!(text.contains("feedback_threshold = 0.2\n") && text.contains("decay = 0.99\n"), "{text}");
+        let sections: Vec<&str> = text.lines().filter(|l| l.starts_with('[') && !l.starts_with("[[")).collect();
+        assert_eq!(sections.first(), Some(&"[preprocess]"), "{sections:?}");
+        let mut odd = PipelineConfig::default();
+        odd.output.gamma = 0.1 + 1e-7;
+        assert_eq!(PipelineConfig::from_toml(&odd.to_toml()).unwrap(), odd, "every f32 reads back bit for bit");
         let partial = PipelineConfig::from_toml("architecture = \"som\"\n[asom]\nepochs = 5\n").unwrap();
         assert_eq!(partial.architecture, Architecture::Som);
         assert_eq!(partial.asom.epochs, 5);
