@@ -264,7 +264,9 @@ function postures(modelKey) {
 function animateImagined(now) {
   const im = view.imagined;
   if (!im.trace) return;
-  drawImagined(im.trace, Math.floor((now - im.startedAt) * IMAGINED_FPS / 1000));
+  // A frame's timestamp is when the frame began, which can be before a trace that came
+  // during it set startedAt: never a negative tick (it would index before the first step).
+  drawImagined(im.trace, Math.max(0, Math.floor((now - im.startedAt) * IMAGINED_FPS / 1000)));
   requestAnimationFrame(animateImagined);
 }
 
