@@ -1715,7 +1715,8 @@ fn memory_during<T>(pid: u32, during: impl FnOnce() -> T) -> (f64, f64, T) {
 /// flood lasts. Returns the status after.
 fn a_replay_beside(net: &Net, recognizer_flags: &[&str], flood: impl FnOnce(&Net) -> Box<dyn std::any::Any>) -> serde_json::Value {
     /// What the queues, the flooding stream's state and Zenoh's buffers may add: a worker
-    /// queue holds 8,192 frames of 592 bytes (5 MB), the rest is the allocator's slack.
+    /// queue holds 8,192 frames of 1,184 bytes (10 MB: v2 frames of 70 joints), the rest is the
+    /// allocator's slack.
     const FLOOD_MEMORY_MIB: f64 = 64.0;
     let mut recognizer = net.recognizer(recognizer_flags);
     let (mut record, out) = net.record("finals.jsonl");
