@@ -266,7 +266,8 @@ fn assert_matches_offline(finals: &[serde_json::Value], base: u64) {
         .iter()
         .filter(|p| (base..base + TEST_SEQUENCES as u64).contains(&p["stream_id"].as_u64().unwrap()))
         .collect();
-    assert_eq!(mine.len(), TEST_SEQUENCES, "one final recognition per replayed sequence");
+    let told = |p: &&serde_json::Value| format!("{}:{}:{}", p["stream_id"], p["kind"], p["frames_observed"]);
+    assert_eq!(mine.len(), TEST_SEQUENCES, "one final recognition per replayed sequence (stream:kind:frames) {:?}", mine.iter().map(told).collect::<Vec<_>>());
     for p in mine {
         let index = (p["stream_id"].as_u64().unwrap() - base) as usize;
         assert_eq!(p["kind"], "final_end", "{p}");
@@ -1565,9 +1566,6 @@ fn the_deploy_configs_let_in_only_whom_they_name_and_only_for_what_they_allow() 
     std::fs::write(dir.join("credentials.txt"), "recognizer-robot1:change-me\ndashboard:change-me-too\noperator:op-pass\nstranger:str-pass\n").unwrap();
     let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let endpoint = format!("tls/127.0.0.1:{port}");
-    let router_config = deploy_config("router.json5", dir, &endpoint);
-    let _router = Proc(asom().args(["router", "--zenoh-config", router_config.to_str().unwrap()]).stdout(Stdio::null()).stderr(std::fs::File::create(dir.join("router.log")).unwrap()).spawn().unwrap());
-    wait_until(Duration::from_secs(20), "the router to listen", || std::net::TcpStream::connect(("127.0.0.1", port)).is_ok());
     let recognizer_config = deploy_config("recognizer-client.json5", dir, &endpoint);
     let dashboard_config = deploy_config("dashboard-client.json5", dir, &endpoint);
     let log = std::fs::File::create(dir.join("recognizer.log")).unwrap();
@@ -1580,12 +1578,20 @@ fn the_deploy_configs_let_in_only_whom_they_name_and_only_for_what_they_allow() 
             .spawn()
             .unwrap(),
     );
+    // The recognizer and a status query were started first: their configs make them wait for
+    // the router (the recognizer for ever, the query 10 s).
+    let mut early_status = Proc(asom().args(["status", "--zenoh-config", dashboard_config.to_str().unwrap()]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap());
+    std::thread::sleep(Duration::from_secs(1));
+    let router_config = deploy_config("router.json5", dir, &endpoint);
+    let _router = Proc(asom().args(["router", "--zenoh-config", router_config.to_str().unwrap()]).stdout(Stdio::null()).stderr(std::fs::File::create(dir.join("router.log")).unwrap()).spawn().unwrap());
+    wait_until(Duration::from_secs(20), "the router to listen", || std::net::TcpStream::connect(("127.0.0.1", port)).is_ok());
     let operator = client_of(&endpoint, dir, Some(("operator", "op-pass")), Some("ca.pem")).expect("the operator connects");
     let status_of = |session: &zenoh::Session| -> Vec<serde_json::Value> {
         let replies = session.get("asom/status/recognizer/*").timeout(Duration::from_secs(3)).wait().unwrap();
         replies.iter().filter_map(|r| r.into_result().ok()).map(|s| serde_json::from_slice(&s.payload().to_bytes()).unwrap()).collect()
     };
     wait_until(Duration::from_secs(30), "the recognizer behind the router", || !status_of(&operator).is_empty());
+    assert!(early_status.wait_exit(Duration::from_secs(20)).success(), "a status query started before the router");
 
     // Refused at the door.
     assert!(client_of(&endpoint.replace("tls/", "tcp/"), dir, Some(("dashboard", "change-me-too")), None).is_err(), "plain TCP to a TLS router");

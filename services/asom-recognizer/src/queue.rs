@@ -9,12 +9,14 @@
 //! - **Shedding**: a stream holding [`HOG_SHARE`] of the queue while the worker has other
 //!   streams has its further frames dropped until it falls below, so the rest of the queue
 //!   stays free for the others. A stream alone (a replay sent as fast as possible) may fill
-//!   the whole queue.
+//!   the whole queue; a frame of another stream that then finds it full takes the place of
+//!   the hog's newest queued frame (as if that one had been shed), so a stream that begins
+//!   beside a flood loses nothing, its first frame (START) included.
 //!
-//! Offers never wait: a full queue drops the frame. The receiving side must never stall on
-//! one stream: iceoryx2 reads the first publisher with frames waiting first, so a reader
-//! waiting on a flooding publisher would never reach the others, and Zenoh's callbacks must
-//! not block. Both kinds of drop are counted as shed.
+//! Offers never wait: a full queue drops a frame. The receiving side must never stall on
+//! one stream: a reader waiting for a flooding stream's worker would fall behind every other
+//! publisher in shared memory, and Zenoh's callbacks must not block. Every kind of drop is
+//! counted as shed.
 //!
 //! Controls (a capture source stopped, a new model, shutdown) keep their place among the
 //! frames: every frame queued before one is read before it, every frame queued after, after.
@@ -113,6 +115,34 @@ impl State {
         *self.by_stream.entry(stream).or_default() += 1;
     }
 
+    /// Drops the newest queued frame of `stream` (it holds more than its share and a frame
+    /// of another stream needs the room); false when it has none queued.
+    fn drop_newest(&mut self, stream: u64) -> bool {
+        let Some(round) = self.rounds.iter_mut().rev().find(|r| r.frames.contains_key(&stream)) else { return false };
+        let waiting = round.frames.get_mut(&stream).expect("found above");
+        waiting.pop_back();
+        if waiting.is_empty() {
+            round.frames.remove(&stream);
+            round.turns.retain(|&s| s != stream);
+        }
+        self.frames -= 1;
+        if let std::collections::hash_map::Entry::Occupied(mut left) = self.by_stream.entry(stream) {
+            *left.get_mut() -= 1;
+            if *left.get() == 0 {
+                left.remove();
+            }
+        }
+        if self.by_stream.contains_key(&stream) {
+            self.shed_streams.insert(stream);
+        }
+        true
+    }
+
+    /// The stream holding the most queued frames, if it holds at least `limit`.
+    fn hog(&self, limit: usize) -> Option<u64> {
+        self.by_stream.iter().filter(|&(_, &n)| n >= limit).max_by_key(|&(_, &n)| n).map(|(&s, _)| s)
+    }
+
     /// The next input in order, the next stream's turn within the first round.
     fn pop(&mut self) -> Option<Input> {
         let round = self.rounds.front_mut()?;
@@ -190,7 +220,14 @@ impl WorkQueue {
         } else if self.sheds(&state, frame.stream_id) {
             Some(Offered::Shed)
         } else if state.frames >= self.capacity {
-            Some(Offered::Full)
+            // A hog that filled the queue alone gives up its newest frame to another stream.
+            match state.hog(self.hog_limit).filter(|&h| h != frame.stream_id) {
+                Some(hog) if state.drop_newest(hog) => {
+                    self.shed.fetch_add(1, Ordering::Relaxed);
+                    None
+                }
+                _ => Some(Offered::Full),
+            }
         } else {
             None
         };
@@ -311,7 +348,8 @@ mod tests {
     }
 
     /// A stream holding three quarters of the queue is shed while another is served, and
-    /// queued again once it falls below; the other stream finds room until the queue is full.
+    /// queued again once it falls below; the other streams find room: in the free quarter,
+    /// then in the hog's place while it holds its share, and only then is the queue full.
     #[test]
     fn a_hog_is_shed_while_others_are_served() {
         let q = WorkQueue::new(8);
@@ -321,12 +359,12 @@ mod tests {
         assert_eq!(offered[6..], [Offered::Shed; 4]);
         assert_eq!(q.offer(frame(2, 0), 0), Offered::Queued);
         assert_eq!(q.offer(frame(2, 1), 0), Offered::Queued);
-        assert_eq!(q.offer(frame(3, 0), 0), Offered::Full);
-        assert_eq!(q.shed(), 5, "shed and full both counted");
-        // Below its share again after one frame read, then at it once more.
+        assert_eq!(q.offer(frame(3, 0), 0), Offered::Queued, "in the place of the hog's newest");
+        assert_eq!(q.offer(frame(4, 0), 0), Offered::Full, "the hog below its share gives way no more");
+        assert_eq!(q.shed(), 6, "shed, given way and full all counted");
+        // Below its share after one frame read: queued again.
         assert_eq!(next(&q), Some((1, 0)));
-        assert_eq!(q.offer(frame(1, 6), 0), Offered::Queued);
-        assert_eq!(q.offer(frame(1, 7), 0), Offered::Shed);
+        assert_eq!(q.offer(frame(1, 10), 0), Offered::Queued);
         assert_eq!(next(&q), Some((2, 0)), "the other stream's turn");
     }
 
@@ -361,6 +399,48 @@ mod tests {
         assert_eq!(offered[8], Offered::Full);
         let read: Vec<_> = std::iter::from_fn(|| next(&q)).map(|(_, s)| s).collect();
         assert_eq!(read, (0..8).collect::<Vec<_>>());
+    }
+
+    /// A stream that filled the queue alone makes room for another stream's frames: each
+    /// takes the place of the hog's newest queued frame, which is counted as shed; the hog's
+    /// remaining frames come out in order and backlogged, and it cannot grow back past its
+    /// share while the other stream is served.
+    #[test]
+    fn a_stream_beside_a_lone_hog_takes_its_newest_frames_places() {
+        let q = WorkQueue::new(8);
+        q.set_live_streams(1);
+        for s in 0..8 {
+            assert_eq!(q.offer(frame(1, s), 0), Offered::Queued);
+        }
+        assert_eq!(q.offer(frame(2, 0), 0), Offered::Queued, "the newcomer's first frame");
+        assert_eq!(q.offer(frame(2, 1), 0), Offered::Queued);
+        assert_eq!(q.shed(), 2, "two of the hog's frames gave way");
+        assert_eq!(q.offer(frame(1, 8), 0), Offered::Shed, "the hog holds its share beside another stream");
+        q.set_live_streams(2);
+        let order: Vec<_> = std::iter::from_fn(|| next(&q)).collect();
+        assert_eq!(order, [(1, 0), (2, 0), (1, 1), (2, 1), (1, 2), (1, 3), (1, 4), (1, 5)]);
+        // A control between the hog's frames: its newest frame, after the control, goes first.
+        let q = WorkQueue::new(4);
+        q.offer(frame(1, 0), 0);
+        q.offer(frame(1, 1), 0);
+        q.control(Control::SourceStopped(9));
+        q.offer(frame(1, 2), 0);
+        q.offer(frame(1, 3), 0);
+        assert_eq!(q.offer(frame(2, 0), 0), Offered::Queued);
+        let order: Vec<_> = std::iter::from_fn(|| next(&q)).collect();
+        assert_eq!(order, [(1, 0), (1, 1), (u64::MAX, 9), (1, 2), (2, 0)]);
+    }
+
+    /// A full queue of streams within their shares refuses a frame: nobody's is taken.
+    #[test]
+    fn a_full_queue_without_a_hog_drops_the_newcomer() {
+        let q = WorkQueue::new(4);
+        for s in 0..2 {
+            q.offer(frame(1, s), 0);
+            q.offer(frame(2, s), 0);
+        }
+        assert_eq!(q.offer(frame(3, 0), 0), Offered::Full);
+        assert_eq!(q.len(), 4);
     }
 
     /// Once the worker has gone, frames and controls are refused.

@@ -2,10 +2,11 @@
 //! worker that owns their stream, the capture sources' start and stop, and how far the input
 //! has been read.
 //!
-//! iceoryx2 hands a subscriber the samples of the first publisher that has any, so behind a
-//! flooding publisher another's frames can wait in shared memory (up to the subscriber buffer
-//! each) for as long as the flood outruns this thread, seconds under load. Two things must not
-//! be decided while they wait: that their stream went silent (idle expiry would end it in the
+//! A subscriber takes from its publishers in turn (iceoryx2 0.10 alternates between those
+//! with samples waiting; `a_stop_waits_for_its_sources_frames_behind_a_busy_publisher` pins
+//! it), so a flood does not hold another publisher's frames back for long. But frames wait in
+//! shared memory (up to the subscriber buffer per publisher) for as long as the publishers
+//! outrun this thread, and two things must not be decided while they wait: that their stream went silent (idle expiry would end it in the
 //! middle, and its later frames would begin a second sequence), and that their source stopped
 //! (its stop would overtake its last frames). [`ReadClock`] says up to when everything
 //! published has been read: the start of the last pass that found shared memory empty. The
@@ -114,8 +115,8 @@ impl Handoff {
 /// memory and hands each to its stream's worker, then sleeps until a publisher notifies the
 /// wake-up service (or [`UNNOTIFIED_POLL`] passes). It never waits for a worker: a frame
 /// that finds its worker's queue full, or its stream holding most of it, is shed
-/// ([`crate::queue`]); iceoryx2 reads the first publisher with frames waiting first, so a
-/// reader that waited on a flooding publisher would never reach the others.
+/// ([`crate::queue`]): a reader that waited on a flooding stream's worker would fall behind
+/// every other publisher.
 pub(crate) fn receive_loop(handoff: &Handoff, iceoryx_config: Option<&iceoryx2::config::Config>, keys: &Keys, node_name: &str, stop: &AtomicBool) -> Result<()> {
     let Some(config) = iceoryx_config else {
         // Zenoh frames only: their callbacks hand them over; wait for the signal.
@@ -279,8 +280,9 @@ mod tests {
     }
 
     /// Behind a publisher with more frames waiting than one pass reads, another source's last
-    /// frame and its stop: the stop is handed on only after the pass that reads that frame,
-    /// and the worker reads it after the frame.
+    /// frames and its stop: those frames are read in turn with the busy publisher's (not after
+    /// its 2,560), the stop is handed on only once shared memory was found empty, and the
+    /// worker reads it after every frame.
     #[test]
     fn a_stop_waits_for_its_sources_frames_behind_a_busy_publisher() {
         let prefix = format!("asomt_{}_receive_stop", std::process::id());
@@ -292,13 +294,14 @@ mod tests {
         let busy = ports.frames.publisher_builder().create().unwrap();
         let other = ports.frames.publisher_builder().create().unwrap();
         let events = ports.events.publisher_builder().create().unwrap();
-        // The busy publisher first: iceoryx2 reads it first while it has frames. Two passes
-        // and a half of them.
+        // The busy publisher first. Two passes and a half of its frames.
         let busy_frames = 5 * FRAMES_PER_PASS as u64 / 2;
         for s in 0..busy_frames {
             busy.send_copy(frame(1, 10, s)).unwrap();
         }
-        other.send_copy(frame(2, 20, 0)).unwrap();
+        for s in 0..6 {
+            other.send_copy(frame(2, 20, s)).unwrap();
+        }
         events.send_copy(IngestEvent::new(2, IngestEventKind::Stopped)).unwrap();
 
         let (handoff, queues) = Handoff::new(1, None, true);
@@ -317,8 +320,13 @@ mod tests {
                 Input::Control(_) => panic!("no other control"),
             });
         }
-        assert_eq!(order.len() as u64, busy_frames + 2);
+        assert_eq!(order.len() as u64, busy_frames + 7);
         assert_eq!(order.last(), Some(&(u64::MAX, 2)), "the stop after every frame: {:?}", &order[order.len() - 3..]);
-        assert!(order.contains(&(20, 0)));
+        let last_other = order.iter().position(|&f| f == (20, 5)).expect("the other publisher's last frame");
+        assert!(last_other < 16, "the other publisher's frames waited behind the busy one's: {:?}", &order[..16]);
+        for stream in [10, 20] {
+            let frames: Vec<u64> = order.iter().filter(|f| f.0 == stream).map(|f| f.1).collect();
+            assert!(frames.windows(2).all(|w| w[0] + 1 == w[1]), "stream {stream}'s frames in its publisher's order");
+        }
     }
 }
