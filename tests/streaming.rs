@@ -369,12 +369,17 @@ fn bad_frames_and_payloads_are_counted_while_other_streams_carry_on() {
             session.put(keys.frames(904), f.to_bytes().to_vec()).wait().unwrap();
             std::thread::sleep(Duration::from_millis(20));
         }
+        // A whole sequence from a publisher still on version 1 of the frame (584 bytes).
+        for f in sequence_frames(0, 907) {
+            session.put(keys.frames(907), v1_bytes(&f)).wait().unwrap();
+        }
         std::thread::sleep(Duration::from_millis(300));
         session.close().wait().unwrap();
     });
     net.replay();
     junk.join().unwrap();
-    let status = net.wait_accepted(total_frames() + 2);
+    let v1_frames = sequence_frames(0, 907).len() as u64;
+    let status = net.wait_accepted(total_frames() + 2 + v1_frames);
     let c = &status["counters"];
     assert_eq!(c["payloads_rejected"], 20, "{c}");
     assert_eq!(c["frames_rejected"]["non_finite"], 20, "{c}");
@@ -383,13 +388,17 @@ fn bad_frames_and_payloads_are_counted_while_other_streams_carry_on() {
     assert_eq!(c["frames_rejected"]["not_tracked"], 20, "{c}");
     assert_eq!(c["frames_rejected"]["duplicate"], 1, "{c}");
     assert_eq!(c["frames_rejected"]["out_of_order"], 1, "{c}");
-    assert_eq!(c["frames_accepted"].as_u64().unwrap(), total_frames() + 2, "{c}");
+    assert_eq!(c["frames_accepted"].as_u64().unwrap(), total_frames() + 2 + v1_frames, "{c}");
     let mut recognizer = recognizer;
     recognizer.signal(libc::SIGTERM);
     assert!(recognizer.wait_exit(Duration::from_secs(10)).success());
     assert!(record.wait_exit(Duration::from_secs(10)).success());
     let all = finals(&out);
     assert_matches_offline(&all, 0);
+    let v1: Vec<_> = all.iter().filter(|p| p["stream_id"] == 907).collect();
+    assert_eq!(v1.len(), 1, "one final for the version 1 sequence: {v1:?}");
+    assert_eq!((v1[0]["kind"].as_str(), v1[0]["frames_observed"].as_u64()), (Some("final_end"), Some(v1_frames)));
+    assert_eq!(v1[0]["action"].as_u64().unwrap(), trained().offline[0], "version 1 frames decided as asom eval decides their sequence");
     // Stream 904 has no START / END: a continuous stream, whose two accepted frames never
     // moved. No action began in it, so shutdown has no final to give it (before continuous
     // streams, it got one for the "sequence" of its two frames).
@@ -857,6 +866,18 @@ fn wait_while_progressing(stall: Duration, what: &str, target: usize, mut count:
 }
 
 /// Frames of test sequence `index` as a capture process publishes them on `stream`.
+/// A frame as a version 1 publisher sends it (docs/wire-format.md): the same header, then
+/// the positions and confidences of 33 joint slots.
+fn v1_bytes(frame: &asom_proto::SkeletonFrame) -> Vec<u8> {
+    use asom_proto::{HEADER_BYTES, MAX_JOINTS, V1_MAX_JOINTS};
+    let v2 = frame.to_bytes();
+    let confidence = HEADER_BYTES + 12 * MAX_JOINTS;
+    let mut v1 = v2[..HEADER_BYTES + 12 * V1_MAX_JOINTS].to_vec();
+    v1.extend_from_slice(&v2[confidence..confidence + 4 * V1_MAX_JOINTS]);
+    assert_eq!(v1.len(), asom_proto::FRAME_V1_BYTES);
+    v1
+}
+
 fn sequence_frames(index: usize, stream: u64) -> Vec<asom_proto::SkeletonFrame> {
     let split = test_split();
     let frames = &split.sequences[index].sequence.frames;

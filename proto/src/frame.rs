@@ -24,7 +24,7 @@ pub const FRAME_BYTES: usize = HEADER_BYTES + 16 * MAX_JOINTS;
 pub const FRAME_V1_BYTES: usize = HEADER_BYTES + 16 * V1_MAX_JOINTS;
 
 /// The fields before `positions`.
-const HEADER_BYTES: usize = 56;
+pub const HEADER_BYTES: usize = 56;
 
 /// Size of an [`IngestEvent`] in bytes.
 pub const INGEST_EVENT_BYTES: usize = 24;

@@ -21,7 +21,7 @@ pub mod message;
 pub mod wide_id;
 
 pub use codec::{decode, encode, DecodeError, WireFormat};
-pub use frame::{FrameError, IngestEvent, IngestEventKind, SkeletonFrame, FRAME_BYTES, FRAME_V1_BYTES, MAX_JOINTS, V1_MAX_JOINTS};
+pub use frame::{FrameError, IngestEvent, IngestEventKind, SkeletonFrame, FRAME_BYTES, FRAME_V1_BYTES, HEADER_BYTES, MAX_JOINTS, V1_MAX_JOINTS};
 pub use keys::{KeyError, Keys};
 pub use layout::LayoutId;
 pub use message::{
