@@ -753,6 +753,20 @@ pub(crate) mod tests {
         small_model("", "")
     }
 
+    /// The wire's built-in layout ids (proto, which checks a frame's joint count against
+    /// them) and the layout files (the model library) name the same layouts with the same
+    /// joint counts, every one of them.
+    #[test]
+    fn the_wires_layout_ids_are_the_layout_files() {
+        let files: Vec<(u32, String, usize)> = builtin_layouts().iter().map(|l| (l.id, l.name.clone(), l.joint_count())).collect();
+        let wire: Vec<(u32, String, usize)> = LayoutId::ALL.iter().map(|&l| (l as u32, l.name().to_string(), l.joint_count())).collect();
+        assert_eq!(wire, files);
+        for (id, name, _) in &files {
+            assert_eq!(LayoutId::from_u32(*id).map(LayoutId::name), Some(name.as_str()));
+            assert_eq!(LayoutId::from_name(name).map(|l| l as u32), Some(*id));
+        }
+    }
+
     /// A 10 x 10 A-SOM and SOM layer fitted briefly on two synthetic subjects, with extra
     /// `[preprocess]` and `[som]` lines.
     fn small_model(preprocess: &str, som: &str) -> (Pipeline, asom_model::Dataset) {
