@@ -11,6 +11,10 @@
 //! tests need neither a socket nor a timer), [`http`] routes requests without a socket, and
 //! [`service`] is the thin part that wires Zenoh and a listening socket to both. A new input
 //! or panel lands in one room.
+//!
+//! The `cli` feature (on by default) derives [`DashboardArgs`]'s command-line flags with clap and
+//! builds the `asom-dashboard` binary; a program embedding the service without it fills the settings
+//! itself.
 
 pub mod http;
 pub mod service;

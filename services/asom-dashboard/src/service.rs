@@ -7,37 +7,37 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, ensure, Context, Result};
 use asom_link::{decode_sample, KeyArgs, Role, ZenohArgs};
 use asom_proto::{ModelPostures, Prediction, SimulatedTrace};
-use clap::Args;
 use tracing::{debug, info, warn};
 use zenoh::handlers::RingChannel;
 
 use crate::http::{HttpServer, Shared};
 use crate::state::{Dashboard, DashboardConfig};
 
-#[derive(Args, Clone, Debug)]
+#[derive(Clone, Debug)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct DashboardArgs {
     /// Address to serve the page on. Loopback by default: to look from another machine, run
     /// the dashboard there, connected to the router (docs/deploy.md), rather than opening this.
-    #[arg(long, default_value = "127.0.0.1:7480")]
+    #[cfg_attr(feature = "cli", arg(long, default_value = "127.0.0.1:7480"))]
     pub http: String,
     /// Milliseconds between two status queries to the recognizers (health and counters).
-    #[arg(long, default_value_t = 1000)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 1000))]
     pub status_every_ms: u64,
     /// Seconds without a prediction after which a stream leaves the page.
-    #[arg(long, default_value_t = 60.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 60.0))]
     pub forget_after: f64,
     /// Streams listed on the page at once (the most recently updated).
-    #[arg(long, default_value_t = 200)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 200))]
     pub list_rows: usize,
     /// Most streams remembered at once.
-    #[arg(long, default_value_t = 5000)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 5000))]
     pub max_streams: usize,
     /// Seconds to run (0: until interrupted).
-    #[arg(long, default_value_t = 0.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 0.0))]
     pub duration: f64,
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub keys: KeyArgs,
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub zenoh: ZenohArgs,
 }
 

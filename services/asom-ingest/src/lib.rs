@@ -4,6 +4,10 @@
 //! [`jsonl`] parses frames written as JSON Lines by another program; [`service`] publishes
 //! them over iceoryx2 (or Zenoh, for capture on another machine) and announces the start and
 //! stop of the source.
+//!
+//! The `cli` feature (on by default) derives [`IngestArgs`]'s command-line flags with clap and
+//! builds the `asom-ingest` binary; a program embedding the service without it fills the settings
+//! itself.
 
 pub mod jsonl;
 pub mod schedule;

@@ -13,7 +13,6 @@ use asom_data::select::DataArgs;
 use asom_data::synth::{self, Action, Subject};
 use asom_link::{iceoryx, IceoryxArgs, KeyArgs, Role, ZenohArgs};
 use asom_proto::{now_ns, IngestEvent, IngestEventKind, Keys, SkeletonFrame, MAX_JOINTS};
-use clap::{Args, ValueEnum};
 use iceoryx2::prelude::PortFactory as _;
 use tracing::{info, warn};
 use zenoh::Wait;
@@ -21,7 +20,8 @@ use zenoh::Wait;
 use crate::jsonl::LineParser;
 use crate::schedule::{Feed, ListFeed, Schedule, Take};
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum SourceKind {
     /// N synthetic streams, each performing random actions back to back (held-out subjects).
     Synthetic,
@@ -32,7 +32,8 @@ pub enum SourceKind {
     Stdin,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Transport {
     /// Shared memory, to a recognizer on this machine.
     Iceoryx2,
@@ -43,63 +44,64 @@ pub enum Transport {
 /// `--stream-seed` unless told.
 pub const DEFAULT_STREAM_SEED: u64 = 1000;
 
-#[derive(Args, Clone, Debug)]
+#[derive(Clone, Debug)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct IngestArgs {
     /// Where frames come from.
-    #[arg(long, value_enum, default_value = "synthetic")]
+    #[cfg_attr(feature = "cli", arg(long, value_enum, default_value = "synthetic"))]
     pub source: SourceKind,
     /// Synthetic: number of concurrent streams.
-    #[arg(long, default_value_t = 4)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 4))]
     pub streams: usize,
     /// Synthetic: seconds to run (0: until interrupted).
-    #[arg(long, default_value_t = 10.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 10.0))]
     pub duration: f64,
     /// Synthetic: seed of the streams' subjects and actions.
-    #[arg(long, default_value_t = DEFAULT_STREAM_SEED)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = DEFAULT_STREAM_SEED))]
     pub stream_seed: u64,
     /// Synthetic: continuous performers (walking in, idle, actions in a row, pauses,
     /// turning) with no START / END marks, instead of one marked performance after another.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub continuous: bool,
     /// Replay: sequences sent at the same time, one stream each.
-    #[arg(long, default_value_t = 8)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 8))]
     pub concurrency: usize,
     /// Frames per second per stream (the recorded rate: 30 for the synthetic actions and
     /// Kinect recordings). Up to 1,000,000: one stream far faster than a camera is a flood,
     /// to see the recognizer's limits hold (docs/performance.md).
-    #[arg(long, default_value_t = 30.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 30.0))]
     pub fps: f64,
     /// Send as fast as possible instead of in real time.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub fast: bool,
     /// Added to every stream id (run several ingest processes side by side).
-    #[arg(long, default_value_t = 0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 0))]
     pub stream_base: u64,
     /// Seconds to wait for a recognizer to subscribe before sending (iceoryx2 keeps no
     /// history: frames sent before it subscribes would be lost).
-    #[arg(long, default_value_t = 30.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 30.0))]
     pub wait_for_recognizer: f64,
     /// Stdin: a layout file whose name (or id) lines may give as their `layout` (repeatable;
     /// the built-in layouts are always known).
-    #[arg(long = "layout", value_name = "FILE")]
+    #[cfg_attr(feature = "cli", arg(long = "layout", value_name = "FILE"))]
     pub layouts: Vec<PathBuf>,
     /// Stdin: the model whose class names lines may give as their `label` (else a label is
     /// the class index).
-    #[arg(long, value_name = "MODEL")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "MODEL"))]
     pub classes_from: Option<PathBuf>,
     /// Stdin: send each line at its `time_ns` (the recorded pace, the first line at once)
     /// instead of as soon as it is read; frames are stamped with the time they are sent.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub paced: bool,
-    #[arg(long, value_enum, default_value = "iceoryx2")]
+    #[cfg_attr(feature = "cli", arg(long, value_enum, default_value = "iceoryx2"))]
     pub transport: Transport,
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub data: DataArgs,
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub keys: KeyArgs,
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub zenoh: ZenohArgs,
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub iceoryx: IceoryxArgs,
 }
 

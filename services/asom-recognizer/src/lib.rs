@@ -9,6 +9,10 @@
 //! fair among streams so that one flooding stream cannot hold the others back; [`receive`]
 //! fills the queues and says how far the input has been read; [`postures`] answers what a
 //! model's neurons picture, for drawing what a trace imagines.
+//!
+//! The `cli` feature (on by default) derives [`RecognizerArgs`]'s command-line flags with clap and
+//! builds the `asom-recognizer` binary; a program embedding the service without it fills the settings
+//! itself.
 
 pub mod engine;
 pub mod postures;

@@ -24,7 +24,6 @@ use asom_model::Pipeline;
 use asom_proto::{
     encode, now_ns, Keys, ModelInfo, ModelSwap, PredictionKind, RecognizerStatus, SkeletonFrame, WireFormat,
 };
-use clap::Args;
 use tracing::{debug, info, warn};
 use zenoh::bytes::Encoding;
 use zenoh::qos::{CongestionControl, Priority};
@@ -37,70 +36,71 @@ use crate::receive::{receive_loop, Handoff, ReadClock};
 use crate::swap::SwappableEngine;
 
 /// Everything `asom recognizer` / `asom-recognizer` can be told.
-#[derive(Args, Clone, Debug)]
+#[derive(Clone, Debug)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct RecognizerArgs {
     /// The model file to serve (from `asom train`).
-    #[arg(long, short)]
+    #[cfg_attr(feature = "cli", arg(long, short))]
     pub model: PathBuf,
     /// This recognizer's name in keys (one key chunk). Default: r<pid>.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub id: Option<String>,
     /// Publish a prediction every k frames of a stream (final recognitions always).
-    #[arg(long, default_value_t = 1)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 1))]
     pub predict_every: u32,
     /// Frames an action lasts: predictions simulate up to here. Default: the model's mean
     /// training sequence length.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub horizon: Option<u32>,
     /// Seconds without a frame after which a stream is recognised and forgotten. Counted
     /// only while none of its frames waits unread (behind a flood in shared memory, up to
     /// 10 s more).
-    #[arg(long, default_value_t = 2.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 2.0))]
     pub idle_timeout: f64,
     /// Include the A-SOM activity map in every trace.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub trace_activity: bool,
     /// At most this many live streams.
-    #[arg(long, default_value_t = 4096)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 4096))]
     pub max_streams: usize,
     /// A sequence without an END is recognised after this many frames and restarted.
-    #[arg(long, default_value_t = 3000)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 3000))]
     pub max_sequence_frames: u32,
     /// A TOML file with a [segment] table changing the model's continuous-stream settings
     /// (e.g. `onset = 0.7`, chosen with `asom eval --continuous --segment-config`).
-    #[arg(long, value_name = "FILE")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     pub segment_config: Option<PathBuf>,
     /// Also read frames of this layout (a built-in name or a layout file), mapping its joints
     /// onto the model's by name; joints it lacks are stood in for (docs/wire-format.md).
     /// Repeatable. Without it: the model's layout, and the built-in layouts that have all of
     /// its joints (e.g. kinect-v1-sdk for a model of MSR Action3D's kinect-v1).
-    #[arg(long = "accept-layout", value_name = "NAME|FILE")]
+    #[cfg_attr(feature = "cli", arg(long = "accept-layout", value_name = "NAME|FILE"))]
     pub accept_layouts: Vec<String>,
     /// Joints sent with a confidence below this are not read as measured: each takes its last
     /// confident position, moved with the body since (docs/wire-format.md). 0: all are read.
-    #[arg(long, default_value_t = 0.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 0.0))]
     pub min_confidence: f32,
     /// Read a stream without START / END marks as one growing sequence (cut by
     /// --max-sequence-frames) instead of finding the actions in it (continuous streams:
     /// segments, "no action" between them, "unknown" for an action the model cannot tell).
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub no_segmentation: bool,
     /// Also take frames from Zenoh (`<prefix>/frames/<stream>`), for capture on other machines.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub zenoh_frames: bool,
     /// Key expressions of the Zenoh frames to take (repeatable; default `<prefix>/frames/*`):
     /// a static share of the streams, e.g. one capture site's.
-    #[arg(long = "frames-key")]
+    #[cfg_attr(feature = "cli", arg(long = "frames-key"))]
     pub frames_keys: Vec<String>,
     /// Share the streams with the other recognizers under this prefix: each stream is served
     /// by exactly one live recognizer, and moves to a survivor when its recognizer goes.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub share_with_peers: bool,
     /// Do not open iceoryx2 (Zenoh frames only).
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub no_iceoryx: bool,
     /// Engine threads; streams are shared among them by id (0: one per core).
-    #[arg(long, default_value_t = 0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 0))]
     pub workers: usize,
     /// Skip the partial prediction of a frame that waited longer than this since it was
     /// received (the recognizer is behind: a burst of new streams, many actions at once): it
@@ -108,16 +108,16 @@ pub struct RecognizerArgs {
     /// late ones (counted as `partials_shed`). 0: never skip, every frame answered as
     /// `asom eval` answers it (but the frames a flooding stream had queued when it was shed:
     /// they get none either way, docs/deploy.md "Limits that hold").
-    #[arg(long, default_value_t = 0.0, value_name = "MS")]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 0.0, value_name = "MS"))]
     pub shed_partials_after_ms: f64,
     /// Encoding of predictions and traces: bincode (docs/wire-format.md) or json.
-    #[arg(long, default_value = "bincode")]
+    #[cfg_attr(feature = "cli", arg(long, default_value = "bincode"))]
     pub encoding: WireFormat,
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub keys: KeyArgs,
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub zenoh: ZenohArgs,
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub iceoryx: IceoryxArgs,
 }
 
@@ -807,7 +807,7 @@ impl Busy {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "cli"))]
 mod tests {
     use super::*;
     use clap::Parser;
