@@ -865,7 +865,6 @@ fn wait_while_progressing(stall: Duration, what: &str, target: usize, mut count:
     }
 }
 
-/// Frames of test sequence `index` as a capture process publishes them on `stream`.
 /// A frame as a version 1 publisher sends it (docs/wire-format.md): the same header, then
 /// the positions and confidences of 33 joint slots.
 fn v1_bytes(frame: &asom_proto::SkeletonFrame) -> Vec<u8> {
@@ -878,6 +877,7 @@ fn v1_bytes(frame: &asom_proto::SkeletonFrame) -> Vec<u8> {
     v1
 }
 
+/// Frames of test sequence `index` as a capture process publishes them on `stream`.
 fn sequence_frames(index: usize, stream: u64) -> Vec<asom_proto::SkeletonFrame> {
     let split = test_split();
     let frames = &split.sequences[index].sequence.frames;

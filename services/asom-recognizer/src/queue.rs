@@ -125,6 +125,13 @@ impl State {
             round.frames.remove(&stream);
             round.turns.retain(|&s| s != stream);
         }
+        self.forget_one(stream);
+        self.mark_shed(stream);
+        true
+    }
+
+    /// One frame of `stream` left the queue (read or dropped): the counts follow.
+    fn forget_one(&mut self, stream: u64) {
         self.frames -= 1;
         if let std::collections::hash_map::Entry::Occupied(mut left) = self.by_stream.entry(stream) {
             *left.get_mut() -= 1;
@@ -132,10 +139,13 @@ impl State {
                 left.remove();
             }
         }
+    }
+
+    /// A frame of `stream` was dropped: the frames it still has queued are late (backlogged).
+    fn mark_shed(&mut self, stream: u64) {
         if self.by_stream.contains_key(&stream) {
             self.shed_streams.insert(stream);
         }
-        true
     }
 
     /// The stream holding the most queued frames, if it holds at least `limit`.
@@ -160,13 +170,7 @@ impl State {
         } else {
             round.turns.push_back(stream);
         }
-        self.frames -= 1;
-        if let std::collections::hash_map::Entry::Occupied(mut left) = self.by_stream.entry(stream) {
-            *left.get_mut() -= 1;
-            if *left.get() == 0 {
-                left.remove();
-            }
-        }
+        self.forget_one(stream);
         let backlogged = self.shed_streams.contains(&stream);
         if backlogged && !self.by_stream.contains_key(&stream) {
             self.shed_streams.remove(&stream);
@@ -233,9 +237,7 @@ impl WorkQueue {
         };
         if let Some(dropped) = dropped {
             self.shed.fetch_add(1, Ordering::Relaxed);
-            if state.by_stream.contains_key(&frame.stream_id) {
-                state.shed_streams.insert(frame.stream_id);
-            }
+            state.mark_shed(frame.stream_id);
             return dropped;
         }
         state.push(frame, received_ns);

@@ -2,17 +2,17 @@
 //! worker that owns their stream, the capture sources' start and stop, and how far the input
 //! has been read.
 //!
-//! A subscriber takes from its publishers in turn (iceoryx2 0.10 alternates between those
-//! with samples waiting; `a_stop_waits_for_its_sources_frames_behind_a_busy_publisher` pins
-//! it), so a flood does not hold another publisher's frames back for long. But frames wait in
-//! shared memory (up to the subscriber buffer per publisher) for as long as the publishers
-//! outrun this thread, and two things must not be decided while they wait: that their stream went silent (idle expiry would end it in the
-//! middle, and its later frames would begin a second sequence), and that their source stopped
-//! (its stop would overtake its last frames). [`ReadClock`] says up to when everything
-//! published has been read: the start of the last pass that found shared memory empty. The
-//! workers measure silence up to it; a source's stop is handed on once the clock passes the
-//! moment the stop came in. Neither waits longer than [`READ_LAG_LIMIT`], so a reader that
-//! never catches up still ends streams.
+//! A subscriber takes from its publishers in turn (iceoryx2 0.10 alternates between those with
+//! samples waiting; `a_stop_waits_for_its_sources_frames_behind_a_busy_publisher` pins it), so
+//! a flood does not hold another publisher's frames back for long. But frames wait in shared
+//! memory (up to the subscriber buffer per publisher) for as long as the publishers outrun
+//! this thread, and two things must not be decided while they wait: that their stream went
+//! silent (idle expiry would end it in the middle, and its later frames would begin a second
+//! sequence), and that their source stopped (its stop would overtake its last frames).
+//! [`ReadClock`] says up to when everything published has been read: the start of the last
+//! pass that found shared memory empty. The workers measure silence up to it; a source's stop
+//! is handed on once the clock passes the moment the stop came in. Neither waits longer than
+//! [`READ_LAG_LIMIT`], so a reader that never catches up still ends streams.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, RwLock};
