@@ -289,6 +289,7 @@ fn test_split() -> asom_model::Dataset {
         split: asom_data::select::SplitArg::CrossSubject,
         split_seed: 1,
         test_subjects: vec![4],
+        joining: Default::default(),
         synthetic: asom_data::select::SyntheticArgs { data_seed: 7, subjects: 4, repetitions: 3, continuous_streams: 2, synthetic_actions: 8 },
     };
     args.train_test().unwrap().1

@@ -106,6 +106,7 @@ fn load(args: &ReproduceArgs, name: &str) -> Result<Dataset> {
         split: SplitArg::All,
         split_seed: 1,
         test_subjects: Vec::new(),
+        joining: Default::default(),
         synthetic: args.synthetic.clone(),
     };
     Ok(data.load()?)

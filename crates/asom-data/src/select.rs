@@ -86,6 +86,12 @@ pub struct DataArgs {
     /// Subjects to test on with --split cross-subject (comma separated).
     #[cfg_attr(feature = "cli", arg(long, value_delimiter = ','))]
     pub test_subjects: Vec<u32>,
+    /// How --continuous joins recordings into streams (a real dataset's test subjects, a file
+    /// of recordings cut by hand): keep-posture lets a recording that starts seated follow the
+    /// one that sat down; through-rest reaches every recording from rest (the streams of
+    /// docs/results.md runs 11-21).
+    #[cfg_attr(feature = "cli", arg(long, value_enum, default_value = "keep-posture"))]
+    pub joining: crate::continuous::Joining,
     #[cfg_attr(feature = "cli", command(flatten))]
     pub synthetic: SyntheticArgs,
 }
@@ -251,7 +257,7 @@ impl DataArgs {
                     let continuous = synth::continuous::ContinuousConfig::default();
                     synth::continuous::dataset(&self.synthetic.config(), &continuous, &subjects, self.synthetic.continuous_streams)
                 } else {
-                    crate::continuous::join_by_subject(&test, self.split_seed)
+                    crate::continuous::join_by_subject(&test, self.split_seed, self.joining)
                 }
             }
         };

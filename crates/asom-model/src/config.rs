@@ -470,6 +470,11 @@ pub struct SegmentConfig {
     /// Quiet frames away from rest become the new rest only after this many in a row (a pose
     /// held still, e.g. sitting); quiet frames near rest refine it at once.
     pub rest_hold: usize,
+    /// `posture` detector: a segment also ends when nothing moves (the energy below `offset`)
+    /// for this many frames, wherever the posture is: a pose reached and held (sitting down,
+    /// then sitting) ends the action, as a return to rest does. 0 (default): only a return to
+    /// rest ends one, and an action that holds a pose stays one action however long it holds.
+    pub still_frames: usize,
     /// After a segment ends, its action is still the answer for this many frames (unless the
     /// next begins or the person walks): the settling frames at an action's end look like
     /// rest, yet belong to it. 0: "no action" from the frame after the end.
@@ -515,7 +520,7 @@ impl SegmentConfig {
                 return Err(invalid_config(field, format!("{frames} must be between 1 and 300 frames")));
             }
         }
-        for (field, frames) in [("segment.pre_roll", g.pre_roll), ("segment.linger", g.linger), ("segment.rest_hold", g.rest_hold)] {
+        for (field, frames) in [("segment.pre_roll", g.pre_roll), ("segment.linger", g.linger), ("segment.rest_hold", g.rest_hold), ("segment.still_frames", g.still_frames)] {
             if frames > 300 {
                 return Err(invalid_config(field, format!("{frames} must be at most 300 frames")));
             }
@@ -583,6 +588,7 @@ impl Default for SegmentConfig {
             rest_joints: 0,
             rest_rate: 0.1,
             rest_hold: 30,
+            still_frames: 0,
             linger: 2,
             in_progress: InProgress::Simulate,
         }

@@ -10,7 +10,8 @@
 //! [`SequenceReader`] is started on the buffered frames from a little before that run (the
 //! look-ahead is `onset_frames`), so that predictions of the action in progress simulate
 //! *that* action's continuation. When the posture stays back near rest for `offset_frames`
-//! frames, or the segment grows past `max_length`, the segment ends with its final
+//! frames, or (with `still_frames`) nothing moves for that many frames wherever the posture
+//! is (a seat reached), or the segment grows past `max_length`, the segment ends with its final
 //! recognition; a walk (the pelvis covering ground) makes it no action. Between segments the
 //! answer is "no action" (after an action's final lingers `linger` frames); inside one whose
 //! best class leads the next by less than `unknown_below` (the margin of the readout's scores: eq. 9's activities or probabilities),
@@ -241,6 +242,8 @@ pub struct ContinuousReader<'m> {
     still: usize,
     /// Consecutive frames above the onset threshold (idle) or below the offset one (in a segment).
     run: usize,
+    /// Consecutive frames of a segment in which nothing moved (`segment.still_frames`).
+    held: usize,
     open: Option<Open<'m>>,
     /// The last segment's final answer, held for `segment.linger` frames after it ended.
     linger: Option<Linger>,
@@ -266,6 +269,7 @@ impl<'m> ContinuousReader<'m> {
             rest: RestPosture::new(config.rest_rate, config.rest_joints),
             recent: VecDeque::with_capacity(longest_pre_roll(config) + config.onset_frames + 1),
             run: 0,
+            held: 0,
             still: 0,
             open: None,
             linger: None,
@@ -332,6 +336,8 @@ impl<'m> ContinuousReader<'m> {
                 open.info.frames += 1;
                 let long = open.info.frames >= self.max_frames;
                 self.run = if quiet { self.run + 1 } else { 0 };
+                self.held = if motion.energy < self.offset_energy { self.held + 1 } else { 0 };
+                let held_still = self.config.detector == Detector::Posture && self.config.still_frames > 0 && self.held >= self.config.still_frames;
                 // A stride passes through the rest posture too: a segment that ends while the
                 // pelvis still travels was steps, not an action (one followed by a walk ends at
                 // rest first).
@@ -340,6 +346,10 @@ impl<'m> ContinuousReader<'m> {
                     step.ended = self.end(Ending::Walked);
                 } else if self.run >= self.config.offset_frames || long {
                     step.ended = self.end(if stepped { Ending::Walked } else { Ending::Stopped });
+                } else if held_still {
+                    // The still frames are not counted in the action, as quiet ones are not.
+                    self.run = self.held;
+                    step.ended = self.end(Ending::Stopped);
                 }
             }
         }
@@ -436,6 +446,7 @@ impl<'m> ContinuousReader<'m> {
         self.open = Some(Open { info, reader, alternatives });
         self.linger = None;
         self.run = 0;
+        self.held = 0;
     }
 
     fn end(&mut self, ending: Ending) -> Option<EndedSegment> {

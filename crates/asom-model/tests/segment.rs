@@ -29,6 +29,7 @@ fn segment_overrides_change_only_what_they_name_and_refuse_the_rest() {
         ("[segment]\nonset_hypotheses = [301]\n", "at most 300"),
         ("[segment]\nonset_hypotheses = [0, 1, 2, 3, 4, 5, 7, 8, 9]\n", "at most 8"),
         ("[segment]\nrest_joints = 65\n", "segment.rest_joints"),
+        ("[segment]\nstill_frames = 301\n", "segment.still_frames"),
         ("[segment]\nunknown_confidence = 0.5\n", "calibrated"),
     ] {
         let err = model.with_segment_overrides(text).unwrap_err().to_string();
@@ -102,6 +103,34 @@ fn a_pose_held_after_an_action_is_one_segment_then_the_new_rest() {
     let (segments, asserted) = segments_of(&model, &frames);
     assert_eq!(segments.len(), 1, "holding the arm up begins nothing new: {segments:?}");
     assert!(asserted[frames.len() - 100..].iter().all(Option::is_none), "the held pose became the rest");
+}
+
+#[test]
+fn with_still_frames_a_pose_reached_and_held_ends_the_action_and_leaving_it_begins_the_next() {
+    let model = model();
+    let config = SynthConfig { subjects: 10, ..Default::default() };
+    let subject = Subject::new(config.seed, 9);
+    let raise = performance(&config, &subject, Action::HighWave, 1).frames;
+    let half = raise.len() / 2;
+    let raised = raise[half].clone();
+    let mut frames = standing(&subject, 30, 1);
+    frames.extend(raise[..half].iter().cloned());
+    let held_from = frames.len();
+    frames.extend((0..40).map(|k| raised.iter().map(|p| *p + Vec3::splat(0.002 * ((k % 3) as f32 - 1.0))).collect::<Vec<_>>()));
+    let held_to = frames.len();
+    frames.extend(raise[half..].iter().cloned());
+    frames.extend(standing(&subject, 30, 2));
+    // As fitted (still_frames 0), the hold is inside the one action.
+    let (one, _) = segments_of(&model, &frames);
+    assert!(!one.is_empty() && one[0].1 > held_to, "{one:?}: the hold ({held_from}..{held_to}) ended the action");
+    let still = model.with_segment_overrides("[segment]\nstill_frames = 3\n").unwrap();
+    let (two, _) = segments_of(&still, &frames);
+    assert!(two.len() >= 2, "{two:?}");
+    // The first ends once the energy window has seen the hold for three frames; the second
+    // begins when the arm moves on.
+    let energy_frames = model.config().segment.energy_frames;
+    assert!(two[0].1 > held_from - 10 && two[0].1 <= held_from + energy_frames + 3, "{two:?}: held from {held_from}");
+    assert!(two[1].0 >= held_from && two[1].0 <= held_to + energy_frames, "{two:?}: held until {held_to}");
 }
 
 #[test]

@@ -1156,6 +1156,15 @@ pub(crate) mod tests {
         assert_ne!(continuous_online_equals_offline(&furthest), continuous_online_equals_offline(&model), "rest_joints changed no answer");
     }
 
+    /// A segment ended by a pose held still (`segment.still_frames`): the engine finds the
+    /// segments and gives the answers the offline reader does, and the setting changes them.
+    #[test]
+    fn with_a_held_pose_ending_a_segment_a_continuous_stream_gets_the_answers_asom_eval_gives_it() {
+        let (model, _) = model();
+        let still = model.with_segment_overrides("[segment]\nstill_frames = 3\n").unwrap();
+        assert_ne!(continuous_online_equals_offline(&still), continuous_online_equals_offline(&model), "still_frames changed no answer");
+    }
+
     /// Onset hypotheses: more readers per segment, the clearest one answering. Every frame's
     /// state, class and confidence are still the offline reader's, the segments are the
     /// same, and inside them the answer is never less clear than the one reader's, sometimes
