@@ -412,6 +412,12 @@ fn calibrate_makes_confidences_probabilities_and_refuses_what_needs_one() {
     assert!(stderr(&o).contains("every sequence is one labelled action"), "{}", stderr(&o));
     let joined: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(joined["background_false_alarm"].as_f64().is_some(), "{joined}");
+    // Synthetic recordings all start at rest, so joining them through rest changes nothing.
+    let o = asom(&["eval", "--model", &model, "--continuous", "--dataset", recordings.to_str().unwrap(), "--test-subjects", "4,5", "--json", "--joining", "through-rest"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap(), joined);
+    let o = asom(&["eval", "--model", &model, "--continuous", "--dataset", recordings.to_str().unwrap(), "--joining", "by-cut"]);
+    assert!(!o.status.success() && stderr(&o).contains("keep-posture"), "{}", stderr(&o));
 
     // Nothing to fit on: a validation stream of a person who never moves gets no answer.
     let streams = dir.path().join("streams.jsonl");
