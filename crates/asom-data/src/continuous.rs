@@ -282,6 +282,26 @@ mod tests {
     }
 
     #[test]
+    fn recordings_that_start_and_end_seated_are_chained_without_a_loop_and_each_played_once() {
+        let mut data = sitting_subject();
+        let seated = data.sequences.last().unwrap().sequence.frames[0].clone();
+        let class = data.class_names.len();
+        data.class_names.push("wave seated".into());
+        // Two recordings that begin and end on the seat: each could follow the other.
+        for id in ["seated 1", "seated 2"] {
+            let frames = (0..10).map(|k| seated.iter().map(|p| *p + Vec3::Y * (0.01 * k as f32)).collect()).collect();
+            data.sequences.push(LabelledSequence { sequence: Sequence { id: id.into(), frames }, label: class, subject: 1 });
+        }
+        for seed in 0..20 {
+            let stream = join_by_subject(&data, seed, Joining::KeepPosture).streams.remove(0);
+            let segments = stream.true_segments();
+            assert_eq!(segments.len(), data.sequences.len(), "seed {seed}: every recording once");
+            let labelled: usize = data.sequences.iter().map(|s| s.sequence.frames.len()).sum();
+            assert_eq!(stream.labels.iter().filter(|l| l.is_some()).count(), labelled, "seed {seed}");
+        }
+    }
+
+    #[test]
     fn a_start_away_from_rest_with_no_recording_ending_near_it_is_reached_from_rest() {
         let mut data = sitting_subject();
         let sit_down = data.sequences.len() - 2;

@@ -59,8 +59,11 @@ fn trained_models_are_the_bits_they_always_were() {
     // training frames' mean bone lengths: three bytes more in a file whose bones are as
     // captured, the weights the same (the demo model's and a reproduce.toml model's
     // evaluations, segmented and continuous frame by frame, identical between the binaries).
+    // Session 23 added `segment.still_frames = 0` to the stored segment settings: 17 bytes of
+    // the config text and the lengths and checksum that cover it, nothing else (a Florence
+    // model of each binary compared byte by byte; older files read it as 0).
     let expected: [(&str, u32); 6] =
-        [("asom", 2026171314), ("som", 3138818480), ("euclidean", 2506003748), ("posture", 2999137661), ("softmax", 4014313596), ("bones", 1102379954)];
+        [("asom", 3337572880), ("som", 1701016723), ("euclidean", 324804266), ("posture", 432390905), ("softmax", 2547615088), ("bones", 2684722625)];
     let got: Vec<(&str, u32)> = configs()
         .into_iter()
         .map(|(name, config)| (name, crc32fast::hash(&config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes"))))
