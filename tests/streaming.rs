@@ -432,16 +432,43 @@ fn a_calibrated_models_confidences_and_unknowns_through_the_ingest_are_asom_eval
     assert!(states.iter().any(|s| s == "unknown") && states.iter().any(|s| s == "action"), "{states:?}");
 }
 
+/// A Florence 3D actor's recordings joined into a stream (real data: a seated "stand up"
+/// follows its "sit down"), read with configs/segment-florence.toml (a seat held still ends an
+/// action, one-frame onsets, lingering finals): the recognizer finds the segments and gives
+/// the answers `asom eval --continuous` gives. Skipped without `ASOM_DATA_DIR`.
+#[test]
+fn a_florence_stream_read_with_its_segment_file_through_the_ingest_gets_asom_evals_answers() {
+    if std::env::var_os("ASOM_DATA_DIR").is_none() {
+        eprintln!("skipped: no ASOM_DATA_DIR");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (config, model) = (dir.path().join("florence.toml"), dir.path().join("florence.asom"));
+    let reduced = "[preprocess]\nattention = \"all\"\nmirror = \"canonical\"\n[asom]\nepochs = 5\n[ordered]\nembedding = \"posture\"\nk_max = 10\n[som]\nepochs = 60\nsigma = 1e6\n[output]\nclassifier = \"softmax\"\n";
+    std::fs::write(&config, reduced).unwrap();
+    run(asom().args(["train", "--config", config.to_str().unwrap(), "--dataset", "florence", "--test-subjects", "8,9,10", "--out", model.to_str().unwrap()]));
+    let segment_file = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/segment-florence.toml");
+    let reading = ["--segment-config", segment_file];
+    continuous_online_equals_offline_of("florence", model.to_str().unwrap(), &["--dataset", "florence", "--test-subjects", "8"], &reading);
+}
+
 /// Streams one continuous test stream through ingest and recognizer and checks every frame's
 /// answer, state and confidence and every segment against `asom eval --continuous`; returns
 /// the states seen and what the status says the confidence is.
 fn continuous_online_equals_offline(name: &str, model: &str) -> (Vec<String>, String) {
+    let data = [&DATA[..], &["--continuous-streams", "1"]].concat();
+    continuous_online_equals_offline_of(name, model, &data, &[])
+}
+
+/// The same for the streams `data` (`asom streams` flags, one stream) read with `reading`
+/// (flags that both `asom eval` and `asom recognizer` take, e.g. `--segment-config`).
+fn continuous_online_equals_offline_of(name: &str, model: &str, data: &[&str], reading: &[&str]) -> (Vec<String>, String) {
     let net = net(name);
     let streams = net.dir.join("streams.jsonl");
-    run(asom().args(["streams", "--out", streams.to_str().unwrap(), "--continuous-streams", "1"]).args(DATA));
+    run(asom().args(["streams", "--out", streams.to_str().unwrap()]).args(data));
     let decisions = net.dir.join("continuous-decisions.jsonl");
     let eval = ["eval", "--model", model, "--continuous", "--split", "all", "--dataset", streams.to_str().unwrap()];
-    run(asom().args(eval).args(["--decisions", decisions.to_str().unwrap()]));
+    run(asom().args(eval).args(reading).args(["--decisions", decisions.to_str().unwrap()]));
     let offline: Vec<serde_json::Value> =
         std::fs::read_to_string(&decisions).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     let answers: Vec<&serde_json::Value> = offline.iter().filter(|d| d.get("frame").is_some()).collect();
@@ -458,7 +485,7 @@ fn continuous_online_equals_offline(name: &str, model: &str) -> (Vec<String>, St
         .collect();
     assert_eq!(lines.lines().count(), answers.len());
 
-    let mut recognizer = net.recognizer_of(model, &[]);
+    let mut recognizer = net.recognizer_of(model, reading);
     // Every prediction, not only the finals.
     let (mut record, out) = net.record_with("all-predictions.jsonl", &[]);
     let mut ingest = net.ingest(&["--source", "stdin"]).stdin(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();

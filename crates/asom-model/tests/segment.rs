@@ -90,10 +90,17 @@ fn two_actions_with_no_pause_between_them_are_two_segments() {
     assert_eq!(segments_of(&motion, &frames).0.len(), 1);
 }
 
-/// Subject 9 at rest for 30 frames, then raising an arm halfway and holding it still for
-/// `hold` frames: the subject, those frames, the frames that would finish the wave, and where
-/// the hold is.
-fn an_arm_raised_and_held(hold: usize) -> (Subject, Vec<Vec<Vec3>>, Vec<Vec<Vec3>>, std::ops::Range<usize>) {
+/// Subject 9 at rest for 30 frames, then raising an arm halfway and holding it still.
+struct HeldArm {
+    subject: Subject,
+    frames: Vec<Vec<Vec3>>,
+    /// The frames that would finish the wave.
+    rest_of_the_wave: Vec<Vec<Vec3>>,
+    /// Where the hold is in `frames`.
+    held: std::ops::Range<usize>,
+}
+
+fn an_arm_raised_and_held(hold: usize) -> HeldArm {
     let config = SynthConfig { subjects: 10, ..Default::default() };
     let subject = Subject::new(config.seed, 9);
     let raise = performance(&config, &subject, Action::HighWave, 1).frames;
@@ -104,13 +111,13 @@ fn an_arm_raised_and_held(hold: usize) -> (Subject, Vec<Vec<Vec3>>, Vec<Vec<Vec3
     let held_from = frames.len();
     frames.extend((0..hold).map(|k| raised.iter().map(|p| *p + Vec3::splat(0.002 * ((k % 3) as f32 - 1.0))).collect::<Vec<_>>()));
     let held = held_from..frames.len();
-    (subject, frames, raise[half..].to_vec(), held)
+    HeldArm { subject, frames, rest_of_the_wave: raise[half..].to_vec(), held }
 }
 
 #[test]
 fn a_pose_held_after_an_action_is_one_segment_then_the_new_rest() {
     let model = model();
-    let (_, frames, _, _) = an_arm_raised_and_held(300);
+    let frames = an_arm_raised_and_held(300).frames;
     let (segments, asserted) = segments_of(&model, &frames);
     assert_eq!(segments.len(), 1, "holding the arm up begins nothing new: {segments:?}");
     assert!(asserted[frames.len() - 100..].iter().all(Option::is_none), "the held pose became the rest");
@@ -119,7 +126,7 @@ fn a_pose_held_after_an_action_is_one_segment_then_the_new_rest() {
 #[test]
 fn with_still_frames_a_pose_reached_and_held_ends_the_action_and_leaving_it_begins_the_next() {
     let model = model();
-    let (subject, mut frames, rest_of_the_wave, held) = an_arm_raised_and_held(40);
+    let HeldArm { subject, mut frames, rest_of_the_wave, held } = an_arm_raised_and_held(40);
     let (held_from, held_to) = (held.start, held.end);
     frames.extend(rest_of_the_wave);
     frames.extend(standing(&subject, 30, 2));
