@@ -229,6 +229,11 @@ pub struct Counters {
     /// oldest of more than 64) are not seen and not counted (absent from older recognizers: 0).
     #[serde(default)]
     pub status_queries_dropped: u64,
+    /// END frames on streams read as continuous: a marked sequence whose START was lost on
+    /// the way (or a source that marks only ends). The END closes the stream, its open
+    /// action's final going out as `final_end` (absent from older recognizers: 0).
+    #[serde(default)]
+    pub unmatched_ends: u64,
 }
 
 impl Counters {
@@ -253,6 +258,7 @@ impl Counters {
         self.model_swaps_refused += other.model_swaps_refused;
         self.frames_shed += other.frames_shed;
         self.status_queries_dropped += other.status_queries_dropped;
+        self.unmatched_ends += other.unmatched_ends;
     }
 }
 

@@ -374,11 +374,14 @@ impl<'m> Engine<'m> {
     }
 
     /// Starts the frame's stream if it has none, after closing one this frame cuts off: a
-    /// START on an open stream, or another body on a continuous one (a new person).
+    /// START on an open stream, or another body on a continuous one (a new person). An END on
+    /// a continuous stream cuts nothing off: it is that stream's last frame
+    /// ([`Engine::read_continuous`]).
     fn open_stream(&mut self, frame: &SkeletonFrame, received_ns: u64, now: Instant, out: &mut Vec<Output>) {
-        let cut_off = self.streams.get(&frame.stream_id).is_some_and(|s| {
-            frame.is_start() || (matches!(s.reading, Reading::Continuous { .. }) && (frame.is_end() || s.body_id != frame.body_id))
-        });
+        let cut_off = self
+            .streams
+            .get(&frame.stream_id)
+            .is_some_and(|s| frame.is_start() || (matches!(s.reading, Reading::Continuous { .. }) && s.body_id != frame.body_id));
         if cut_off {
             let old = self.streams.remove(&frame.stream_id).expect("present");
             self.counters.streams_expired += 1;
@@ -485,7 +488,13 @@ impl<'m> Engine<'m> {
         };
         let (step, answer) = match read {
             Ok(x) => x,
-            Err(refused) => return Err(self.reject(refusal(refused))),
+            Err(refused) => {
+                // An END still ends the stream, with what was observed.
+                if frame.is_end() {
+                    self.close_at_unmatched_end(frame.stream_id, out);
+                }
+                return Err(self.reject(refusal(refused)));
+            }
         };
         self.counters.frames_accepted += 1;
         recent.push_back((index, frame.sequence, frame.capture_time_ns));
@@ -515,7 +524,21 @@ impl<'m> Engine<'m> {
             self.published(frame.stream_id, &o);
             out.push(o);
         }
+        if frame.is_end() {
+            self.close_at_unmatched_end(frame.stream_id, out);
+        }
         Ok(())
+    }
+
+    /// An END on a stream read as continuous: its START never came (lost on the way, or a
+    /// source that marks only ends), so it was read for actions, and the END closes it; the
+    /// action open at the END gets its final as `final_end`. Counted, not refused.
+    fn close_at_unmatched_end(&mut self, stream_id: u64, out: &mut Vec<Output>) {
+        self.counters.unmatched_ends += 1;
+        let Some(old) = self.streams.remove(&stream_id) else { return };
+        if let Some(o) = self.finish(stream_id, old, PredictionKind::FinalEnd) {
+            out.push(o);
+        }
     }
 
     /// Counts a published output and remembers the stream's last asserted action.
@@ -1313,6 +1336,40 @@ pub(crate) mod tests {
         let states = |s: ActivityState| live.iter().filter(|a| a.0 == s).count();
         assert!(states(ActivityState::Unknown) > 0 && states(ActivityState::Action) > 0, "both answered: {live:?}");
         live
+    }
+
+    /// A marked sequence whose START was lost on the way is read as continuous; its END is its
+    /// last frame: the action open there ends with `final_end` and the stream closes. No
+    /// stream is cut off and no one-frame sequence begins.
+    #[test]
+    fn a_sequence_whose_start_was_lost_is_read_for_actions_and_closed_by_its_end() {
+        let (model, data) = model();
+        // Two performances, the second cut mid-action by its END.
+        let second = &data.sequences[1].sequence.frames;
+        let joints: Vec<asom_model::Frame> = data.sequences[0].sequence.frames.iter().chain(&second[..second.len() / 2]).cloned().collect();
+        let mut frames = unmarked(&joints, 4, 1);
+        frames.last_mut().unwrap().flags = SkeletonFrame::END;
+        let stream = asom_model::sequence::ContinuousStream { id: "lost start".into(), subject: 1, frames: joints.clone(), labels: vec![None; joints.len()] };
+        let horizon = model.mean_training_frames().round() as usize;
+        let offline = asom_model::segment::read_stream(&model, &stream, horizon);
+        let mut engine = Engine::new(&model, 42, EngineConfig::default()).unwrap();
+        let mut out = Vec::new();
+        for f in &frames {
+            engine.on_frame(f, 0, Instant::now(), &mut out).unwrap();
+        }
+        let finals: Vec<(PredictionKind, u64, Option<usize>)> = out
+            .iter()
+            .filter(|o| o.prediction.kind != PredictionKind::Partial)
+            .map(|o| (o.prediction.kind, o.prediction.segment_onset_sequence, (o.prediction.state == ActivityState::Action).then_some(o.prediction.action as usize)))
+            .collect();
+        let last = finals.last().expect("a final");
+        assert_eq!(last.0, PredictionKind::FinalEnd, "{finals:?}");
+        assert!(finals[..finals.len() - 1].iter().all(|f| f.0 == PredictionKind::FinalSegment), "{finals:?}");
+        // The same segments and finals as asom eval reading the same frames to their end.
+        let offline_finals: Vec<(u64, Option<usize>)> = offline.segments.iter().map(|s| (s.0 as u64, s.2)).collect();
+        assert_eq!(finals.iter().map(|f| (f.1, f.2)).collect::<Vec<_>>(), offline_finals);
+        assert!(offline.segments.last().unwrap().1 == joints.len(), "the END came mid-action");
+        assert_eq!((engine.live_streams(), engine.counters().unmatched_ends, engine.counters().streams_expired), (0, 1, 0));
     }
 
     #[test]
