@@ -11,7 +11,7 @@ enum Input {
     Prediction(Prediction),
     Trace(SimulatedTrace),
     Token(String, bool),
-    Status(RecognizerStatus),
+    Status(Box<RecognizerStatus>),
     Expire,
 }
 
@@ -81,7 +81,7 @@ fn input() -> impl Strategy<Value = Input> {
         4 => prediction().prop_map(Input::Prediction),
         3 => trace().prop_map(Input::Trace),
         1 => ("[a-c]", any::<bool>()).prop_map(|(id, up)| Input::Token(id, up)),
-        1 => status().prop_map(Input::Status),
+        1 => status().prop_map(|s| Input::Status(Box::new(s))),
         1 => Just(Input::Expire),
     ]
 }
@@ -103,7 +103,7 @@ proptest! {
                     prop_assert_eq!(d.take_trace(t).is_ok(), inside);
                 }
                 Input::Token(id, up) => d.recognizer_alive(&id, up, now),
-                Input::Status(s) => d.take_status(s, now),
+                Input::Status(s) => d.take_status(*s, now),
                 Input::Expire => d.expire(now),
             }
             prop_assert!(d.stream_count() <= 5);
