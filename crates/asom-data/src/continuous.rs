@@ -75,22 +75,23 @@ fn join(data: &Dataset, order: &[usize], subject: u32, joining: Joining, rng: &m
     let layout = &data.layout;
     let recording = |i: usize| &data.sequences[i].sequence.frames;
     let place = order.iter().map(|&i| layout.pelvis(&recording(i)[0])).sum::<Vec3>() / order.len().max(1) as f32;
+    // A recording moved so that the pelvis of its first frame stands at `to`.
     let at_place = |frames: &[Frame], to: Vec3| -> Vec<Frame> {
         let shift = to - layout.pelvis(&frames[0]);
-        frames.iter().map(|f| f.iter().map(|p| *p + shift).collect()).collect()
+        frames.iter().map(|f| moved(f, shift)).collect()
     };
-    let all_rest = rest_posture(order.iter().map(|&i| at_place(&recording(i)[..1], place).remove(0)));
+    let starts: Vec<Frame> = order.iter().map(|&i| moved(&recording(i)[0], place - layout.pelvis(&recording(i)[0]))).collect();
+    let all_rest = rest_posture(starts.iter());
     let successor = match joining {
         Joining::ThroughRest => vec![None; order.len()],
         Joining::KeepPosture => successors(layout, &order.iter().map(|&i| recording(i).as_slice()).collect::<Vec<_>>(), &all_rest),
     };
-    let follows: Vec<bool> = (0..order.len()).map(|k| successor.contains(&Some(k))).collect();
+    let mut follows = vec![false; order.len()];
+    for &k in successor.iter().flatten() {
+        follows[k] = true;
+    }
     // The rest posture is where the recordings that start at rest start.
-    let rest = if follows.iter().any(|&f| f) {
-        rest_posture(order.iter().zip(&follows).filter(|(_, f)| !**f).map(|(&i, _)| at_place(&recording(i)[..1], place).remove(0)))
-    } else {
-        all_rest
-    };
+    let rest = if follows.contains(&true) { rest_posture(starts.iter().zip(&follows).filter(|(_, f)| !**f).map(|(s, _)| s)) } else { all_rest };
     let mut frames: Vec<Frame> = Vec::new();
     let mut labels: Vec<Option<usize>> = Vec::new();
     let hold = |frames: &mut Vec<Frame>, labels: &mut Vec<Option<usize>>, posture: &Frame, n: usize, rng: &mut Rng| {
@@ -168,15 +169,20 @@ fn jitter(rng: &mut Rng) -> Vec3 {
     Vec3::new(rng.normal() as f32, rng.normal() as f32, rng.normal() as f32) * REST_JITTER
 }
 
+/// A posture moved by `shift`.
+fn moved(frame: &Frame, shift: Vec3) -> Frame {
+    frame.iter().map(|p| *p + shift).collect()
+}
+
 /// The mean posture of these frames, joint by joint.
-fn rest_posture(frames: impl Iterator<Item = Frame>) -> Frame {
+fn rest_posture<'a>(frames: impl Iterator<Item = &'a Frame>) -> Frame {
     let mut sum: Frame = Vec::new();
     let mut n = 0.0f32;
     for f in frames {
         if sum.is_empty() {
             sum = vec![Vec3::ZERO; f.len()];
         }
-        for (s, p) in sum.iter_mut().zip(&f) {
+        for (s, p) in sum.iter_mut().zip(f) {
             *s += *p;
         }
         n += 1.0;
