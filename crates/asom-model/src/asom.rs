@@ -358,6 +358,26 @@ impl Asom {
         winner
     }
 
+    /// Eq. 8 alone, the native weights left as they are: one step teaching the recurrence on
+    /// an observed input (issue 18's class-conditioned recurrence experiment). Returns the
+    /// native winner.
+    pub fn train_recurrence_step(&mut self, state: &mut AsomState, native_input: &[f32], beta: f32) -> usize {
+        self.native_activity(native_input, state);
+        self.external_activity(state);
+        Self::combine(state);
+        let winner = argmax(&state.native);
+        self.learn_external(state, beta);
+        state.feedback.set_from(&state.total, self.feedback_threshold, self.feedback_max_entries);
+        winner
+    }
+
+    /// The neuron the fed-back activity alone points to (eq. 4's largest external activity):
+    /// the map's one-step-ahead guess, before the next input is seen.
+    pub fn expected_winner(&self, state: &mut AsomState) -> usize {
+        self.external_activity(state);
+        argmax(&state.external)
+    }
+
     /// Eq. 8: w^e_q += beta x^e_q (y^n - y^e) for every active input q.
     fn learn_external(&mut self, state: &mut AsomState, beta: f32) {
         let n = self.grid.neurons();
@@ -580,5 +600,26 @@ mod tests {
         // Capped: the two largest, in index order; the tie at 0.5 goes to the lower index.
         f.set_from(&[0.5, 0.001, 1.0, 0.5, -0.2], 0.0, 2);
         assert_eq!((f.indices.clone(), f.values.clone()), (vec![0, 2], vec![0.5, 1.0]));
+    }
+
+    #[test]
+    fn teaching_the_recurrence_alone_leaves_the_native_map_and_learns_what_follows() {
+        let (mut asom, _) = tiny(ExternalActivity::Cosine);
+        let native = asom.native_weights.clone();
+        let (a, b) = ([0.0, 0.0], [1.0, 0.0]); // the postures of neurons 0 and 1
+        let expected_after_a = |asom: &Asom| {
+            let mut state = asom.start();
+            asom.observe(&mut state, &a);
+            asom.expected_winner(&mut state)
+        };
+        assert_ne!(expected_after_a(&asom), 1, "untaught, the map does not expect b");
+        for _ in 0..200 {
+            let mut state = asom.start();
+            asom.train_recurrence_step(&mut state, &a, 0.3);
+            asom.train_recurrence_step(&mut state, &b, 0.3);
+        }
+        assert_eq!(asom.native_weights, native, "eq. 7 is not applied");
+        assert_eq!(asom.native_by_dim.rows(), native, "the dimension-major copy stays the same");
+        assert_eq!(expected_after_a(&asom), 1, "having seen a, the map now expects b's neuron");
     }
 }
