@@ -5,7 +5,13 @@
 //! For every recording of the cross-subject test people: each frame's largest joint
 //! displacement from the recording's first frame, both taken about their joints' centroid,
 //! in units of the first frame's mean joint distance from that centroid (a body-size unit).
-//! The lead-in is the number of frames before it first exceeds a threshold. Run:
+//! The lead-in is the number of frames before it first exceeds a threshold.
+//!
+//! Second, what the first frames tell: frame k of each validation recording (held-out
+//! training people) named by the nearest class centroid of the unit-length displacement of
+//! every joint from the recording's first frame (same centring and unit), the centroids taken
+//! over the other training people's recordings at the same frame. No smoothing, no body frame,
+//! no map: a probe of how soon the movement's direction names the action. Run:
 //!
 //! ```sh
 //! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example lead_in
@@ -30,6 +36,58 @@ fn main() {
     let (florence, _) = asom_data::florence::load(&root.join("florence3d")).expect("Florence 3D loads");
     report("Florence, actors 8-10", &florence, |s| s >= 8);
     report("Florence, actors 5-7 (validation)", &florence, |s| (5..=7).contains(&s));
+    println!();
+    println!("| validation people (training people) | recordings | named right at frame 1 / 2 / 3 / 4 / 6 / 8 / 12 / 16 |");
+    println!("|---|---|---|");
+    let validation = asom_data::synth::dataset(&asom_data::synth::SynthConfig { subjects: 20, ..asom_data::select::SyntheticArgs::default().config() });
+    first_frames("synthetic, subjects 11-20 (1-7)", &validation, |s| s <= 7, |s| s >= 11);
+    first_frames("MSR(2), subjects 7, 9 (1, 3, 5)", &msr, |s| s == 1 || s == 3 || s == 5, |s| s == 7 || s == 9);
+    first_frames("Florence, actors 5-7 (1-4)", &florence, |s| s <= 4, |s| (5..=7).contains(&s));
+}
+
+const PROBE_FRAMES: [usize; 8] = [1, 2, 3, 4, 6, 8, 12, 16];
+
+fn first_frames(name: &str, data: &Dataset, train: fn(u32) -> bool, test: fn(u32) -> bool) {
+    let classes = data.class_names.len();
+    let right: Vec<String> = PROBE_FRAMES
+        .iter()
+        .map(|&k| {
+            let mut centroids = vec![Vec::<f32>::new(); classes];
+            for s in data.sequences.iter().filter(|s| train(s.subject) && s.sequence.frames.len() > k) {
+                let d = direction(&s.sequence.frames, k);
+                let c = &mut centroids[s.label];
+                if c.is_empty() {
+                    *c = vec![0.0; d.len()];
+                }
+                c.iter_mut().zip(&d).for_each(|(c, d)| *c += d);
+            }
+            let tested: Vec<_> = data.sequences.iter().filter(|s| test(s.subject) && s.sequence.frames.len() > k).collect();
+            let named = tested
+                .iter()
+                .filter(|s| {
+                    let d = direction(&s.sequence.frames, k);
+                    let score = |c: &Vec<f32>| if c.is_empty() { f32::NEG_INFINITY } else { c.iter().zip(&d).map(|(a, b)| a * b).sum::<f32>() / c.iter().map(|a| a * a).sum::<f32>().sqrt().max(1e-12) };
+                    (0..classes).max_by(|&a, &b| score(&centroids[a]).total_cmp(&score(&centroids[b]))) == Some(s.label)
+                })
+                .count();
+            format!("{:.1}", 100.0 * named as f64 / tested.len().max(1) as f64)
+        })
+        .collect();
+    let n = data.sequences.iter().filter(|s| test(s.subject)).count();
+    println!("| {name} | {n} | {} |", right.join(" / "));
+}
+
+/// The unit-length displacement of every joint at frame `k` from frame 0, about the centroid.
+fn direction(frames: &[asom_model::Frame], k: usize) -> Vec<f32> {
+    let (first, now) = (centred(&frames[0]), centred(&frames[k]));
+    let d: Vec<f32> = now.iter().zip(&first).flat_map(|(p, q)| (*p - *q).to_array()).collect();
+    let norm = d.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-12);
+    d.iter().map(|v| v / norm).collect()
+}
+
+fn centred(frame: &asom_model::Frame) -> Vec<Vec3> {
+    let c = frame.iter().copied().sum::<Vec3>() / frame.len().max(1) as f32;
+    frame.iter().map(|p| *p - c).collect()
 }
 
 fn report(name: &str, data: &Dataset, test: fn(u32) -> bool) {
@@ -45,10 +103,6 @@ fn report(name: &str, data: &Dataset, test: fn(u32) -> bool) {
 /// Frames before the largest joint displacement from the first frame exceeds `threshold`
 /// body-size units (the whole recording when it never does).
 fn lead_in(frames: &[asom_model::Frame], threshold: f32) -> usize {
-    let centred = |f: &asom_model::Frame| -> Vec<Vec3> {
-        let c = f.iter().copied().sum::<Vec3>() / f.len().max(1) as f32;
-        f.iter().map(|p| *p - c).collect()
-    };
     let first = centred(&frames[0]);
     let scale = (first.iter().map(|p| p.length()).sum::<f32>() / first.len().max(1) as f32).max(1e-6);
     frames

@@ -1,0 +1,99 @@
+//! Issue 17 experiment: does a vote of maps trained on different seeds name new people's
+//! actions better than one map? Each held-out *training* person (`validation`, where the
+//! choice is made) or test person (`test`, to confirm it: MSR's even subjects; Florence leave
+//! one actor out) is read by models trained on seeds F..F+N-1 without them; the ensemble averages the readout's scores
+//! (the softmax readout's probabilities) of its members. Prints, per simulated share, the
+//! mean and spread of the single models and the ensembles of the first 3 and all N seeds.
+//!
+//! ```sh
+//! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example seed_ensemble -- msr2 5 1 validation
+//! ```
+
+use asom_data::msr::{self, Coordinates, Subset};
+use asom_model::{Dataset, PipelineConfig};
+
+const RECOMMENDED: &str = include_str!("../../../configs/recommended.toml");
+const FLORENCE: &str = include_str!("../../../configs/reproduce-florence.toml");
+const FRACTIONS: [f32; 3] = [0.0, 0.3, 0.5];
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let which = args.get(1).map_or("msr2", String::as_str);
+    let seeds: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5);
+    let first: u64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);
+    let test = args.get(4).is_some_and(|m| m == "test");
+    let (data, validation, config) = setting(which, test);
+    // scores[seed][fraction][sequence], labels[sequence], pooled over the validation folds.
+    let mut scores = vec![vec![Vec::new(); FRACTIONS.len()]; seeds as usize];
+    let mut labels = Vec::new();
+    for held_out in validation.people {
+        let keep = |pick: &dyn Fn(u32) -> bool| data.subset(&(0..data.sequences.len()).filter(|&i| pick(data.sequences[i].subject)).collect::<Vec<_>>());
+        let train = keep(&|s| (validation.train)(s) && !held_out.contains(&s));
+        let val = keep(&|s| held_out.contains(&s));
+        labels.extend(val.sequences.iter().map(|s| s.label));
+        for member in 0..seeds {
+            let model = config.fit(&train, first + member, &mut |_| {}).expect("fits");
+            for (k, &fraction) in FRACTIONS.iter().enumerate() {
+                for s in &val.sequences {
+                    scores[member as usize][k].push(model.predict_with_simulated_fraction(&s.sequence, fraction).expect("predicts").recognition.scores);
+                }
+            }
+        }
+    }
+    let last = first + seeds - 1;
+    println!("{which}: {} {} sequences, seeds {first}-{last}", labels.len(), if test { "test" } else { "validation" });
+    println!("| simulated | single models, mean ± sd | ensemble of the first 3 | ensemble of all {seeds} |");
+    println!("|---|---|---|---|");
+    for (k, fraction) in FRACTIONS.iter().enumerate() {
+        let singles: Vec<f64> = (0..seeds as usize).map(|m| accuracy(&[&scores[m][k]], &labels)).collect();
+        let mean = singles.iter().sum::<f64>() / singles.len() as f64;
+        let sd = (singles.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / (singles.len() as f64 - 1.0).max(1.0)).sqrt();
+        let of = |n: usize| accuracy(&scores[..n.min(seeds as usize)].iter().map(|m| &m[k]).collect::<Vec<_>>(), &labels);
+        println!("| {:.0} % | {mean:.2} ± {sd:.2} | {:.2} | {:.2} |", 100.0 * fraction, of(3), of(seeds as usize));
+    }
+}
+
+/// The people held out in turn, and who may train.
+struct Validation {
+    people: Vec<Vec<u32>>,
+    train: fn(u32) -> bool,
+}
+
+fn setting(which: &str, test: bool) -> (Dataset, Validation, PipelineConfig) {
+    let root = asom_data::data_dir(None).expect("ASOM_DATA_DIR");
+    match which {
+        "msr1" | "msr2" | "msr-as1" | "msr-as2" | "msr-as3" => {
+            let subset = match which {
+                "msr1" => Subset::Msr1,
+                "msr2" => Subset::Msr2,
+                "msr-as1" => Subset::As1,
+                "msr-as2" => Subset::As2,
+                _ => Subset::As3,
+            };
+            let (data, _) = msr::load(&root.join("msr-action3d"), subset, Coordinates::Real3d).expect("loads");
+            let people = if test { Validation { people: vec![vec![2, 4, 6, 8, 10]], train: |_| true } } else { Validation { people: vec![vec![7], vec![9]], train: |s| s % 2 == 1 } };
+            (data, people, PipelineConfig::from_toml(RECOMMENDED).expect("valid"))
+        }
+        "florence" => {
+            let (data, _) = asom_data::florence::load(&root.join("florence3d")).expect("loads");
+            // run 18's Florence model: its reproduction config, canonical bones, the softmax readout.
+            let text = format!("{}\n", FLORENCE).replace("[preprocess]\n", "[preprocess]\nbones = \"canonical\"\n") + "\n[output]\nclassifier = \"softmax\"\n";
+            let config = PipelineConfig::from_toml(&text).expect("valid");
+            let people = if test { Validation { people: (1..=10).map(|a| vec![a]).collect(), train: |_| true } } else { Validation { people: vec![vec![5], vec![6], vec![7]], train: |s| s <= 7 } };
+            (data, people, config)
+        }
+        other => panic!("unknown data set {other}"),
+    }
+}
+
+/// Accuracy of the members' averaged scores.
+fn accuracy(members: &[&Vec<Vec<f32>>], labels: &[usize]) -> f64 {
+    let right = (0..labels.len())
+        .filter(|&i| {
+            let classes = members[0][i].len();
+            let mean: Vec<f32> = (0..classes).map(|c| members.iter().map(|m| m[i][c]).sum::<f32>()).collect();
+            asom_model::map::argmax(&mean) == labels[i]
+        })
+        .count();
+    100.0 * right as f64 / labels.len() as f64
+}
