@@ -1,13 +1,16 @@
 //! Issue 17 experiment: does a vote of maps trained on different seeds name new people's
 //! actions better than one map? Each held-out *training* person (`validation`, where the
 //! choice is made) or test person (`test`, to confirm it: MSR's even subjects; Florence leave
-//! one actor out) is read by models trained on seeds F..F+N-1 without them; the ensemble averages the readout's scores
-//! (the softmax readout's probabilities) of its members. Prints, per simulated share, the
-//! mean and spread of the single models and the ensembles of the first 3 and all N seeds.
+//! one actor out) is read by models trained on seeds F..F+N-1 without them; the ensemble
+//! averages the readout's scores (the softmax readout's probabilities) of its members.
+//! Prints, per simulated share, the mean and spread of the single models and the ensembles
+//! of the first 3 and all N seeds.
 //!
 //! ```sh
-//! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example seed_ensemble -- msr2 5 1 validation
+//! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example seed_ensemble -- msr2 5 1 validation [som]
 //! ```
+//!
+//! `som` votes the SOM baseline instead (whole sequences only: it cannot simulate).
 
 use asom_data::msr::{self, Coordinates, Subset};
 use asom_model::{Dataset, PipelineConfig};
@@ -22,9 +25,15 @@ fn main() {
     let seeds: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5);
     let first: u64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);
     let test = args.get(4).is_some_and(|m| m == "test");
-    let (data, validation, config) = setting(which, test);
+    let (data, validation, mut config) = setting(which, test);
+    let fractions: &[f32] = if args.get(5).is_some_and(|a| a == "som") {
+        config.architecture = asom_model::config::Architecture::Som;
+        &FRACTIONS[..1]
+    } else {
+        &FRACTIONS
+    };
     // scores[seed][fraction][sequence], labels[sequence], pooled over the validation folds.
-    let mut scores = vec![vec![Vec::new(); FRACTIONS.len()]; seeds as usize];
+    let mut scores = vec![vec![Vec::new(); fractions.len()]; seeds as usize];
     let mut labels = Vec::new();
     for held_out in validation.people {
         let keep = |pick: &dyn Fn(u32) -> bool| data.subset(&(0..data.sequences.len()).filter(|&i| pick(data.sequences[i].subject)).collect::<Vec<_>>());
@@ -33,7 +42,7 @@ fn main() {
         labels.extend(val.sequences.iter().map(|s| s.label));
         for member in 0..seeds {
             let model = config.fit(&train, first + member, &mut |_| {}).expect("fits");
-            for (k, &fraction) in FRACTIONS.iter().enumerate() {
+            for (k, &fraction) in fractions.iter().enumerate() {
                 for s in &val.sequences {
                     scores[member as usize][k].push(model.predict_with_simulated_fraction(&s.sequence, fraction).expect("predicts").recognition.scores);
                 }
@@ -44,7 +53,7 @@ fn main() {
     println!("{which}: {} {} sequences, seeds {first}-{last}", labels.len(), if test { "test" } else { "validation" });
     println!("| simulated | single models, mean ± sd | ensemble of the first 3 | ensemble of all {seeds} |");
     println!("|---|---|---|---|");
-    for (k, fraction) in FRACTIONS.iter().enumerate() {
+    for (k, fraction) in fractions.iter().enumerate() {
         let singles: Vec<f64> = (0..seeds as usize).map(|m| accuracy(&[&scores[m][k]], &labels)).collect();
         let mean = singles.iter().sum::<f64>() / singles.len() as f64;
         let sd = (singles.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / (singles.len() as f64 - 1.0).max(1.0)).sqrt();
