@@ -98,6 +98,13 @@ fn train_eval_and_info_work_on_one_model_file() {
     let o = asom(&["info", &model]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("A-SOM 16 x 16") && stdout(&o).contains("prefix        25 %"), "{}", stdout(&o));
+    // As a flag too, as every other command takes its model; named twice, refused.
+    let flagged = asom(&["info", "--model", &model]);
+    assert!(flagged.status.success() && stdout(&flagged) == stdout(&o), "{}", stderr(&flagged));
+    let twice = asom(&["info", &model, "--model", &model]);
+    assert!(!twice.status.success() && stderr(&twice).contains("cannot be used with"), "{}", stderr(&twice));
+    let neither = asom(&["info"]);
+    assert!(!neither.status.success() && stderr(&neither).contains("MODEL"), "{}", stderr(&neither));
 }
 
 #[test]

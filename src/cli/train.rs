@@ -107,7 +107,11 @@ fn lose_and_fill(args: &EvalArgs, pipeline: &Pipeline, test: &mut asom_model::Da
 #[derive(Args, Debug)]
 pub struct InfoArgs {
     /// The model file to describe.
-    pub model: PathBuf,
+    #[arg(value_name = "MODEL", required_unless_present = "model_flag")]
+    pub model: Option<PathBuf>,
+    /// The same, as a flag (as every other command takes its model).
+    #[arg(long = "model", value_name = "MODEL", conflicts_with = "model")]
+    pub model_flag: Option<PathBuf>,
     /// Print as JSON.
     #[arg(long)]
     pub json: bool,
@@ -325,7 +329,8 @@ struct ModelInfo {
 }
 
 pub fn info(args: &InfoArgs) -> Result<()> {
-    let p = Pipeline::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
+    let path = args.model.as_ref().or(args.model_flag.as_ref()).context("name the model file: asom info MODEL")?;
+    let p = Pipeline::load(path).with_context(|| format!("loading {}", path.display()))?;
     let layout = p.preprocessor().layout();
     let grid = p.first_layer_grid();
     let first_layer = match p.config().architecture {
