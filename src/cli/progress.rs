@@ -8,7 +8,8 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 pub struct TrainingBars {
     label: String,
     group: MultiProgress,
-    bar: Option<(Phase, ProgressBar)>,
+    /// The bar of the phase (of the ensemble member) training now.
+    bar: Option<((usize, Phase), ProgressBar)>,
 }
 
 impl TrainingBars {
@@ -17,7 +18,7 @@ impl TrainingBars {
     }
 
     pub fn update(&mut self, p: Progress) {
-        let same_phase = matches!(&self.bar, Some((phase, _)) if *phase == p.phase);
+        let same_phase = matches!(&self.bar, Some((key, _)) if *key == (p.member, p.phase));
         if !same_phase {
             if let Some((_, old)) = self.bar.take() {
                 old.finish_and_clear();
@@ -32,8 +33,9 @@ impl TrainingBars {
                 Phase::FirstLayer => "first layer",
                 Phase::SomAndOutput => "SOM + output layer",
             };
-            bar.set_prefix(format!("{} {phase}", self.label));
-            self.bar = Some((p.phase, bar));
+            let member = if p.members > 1 { format!(" model {}/{}", p.member + 1, p.members) } else { String::new() };
+            bar.set_prefix(format!("{}{member} {phase}", self.label));
+            self.bar = Some(((p.member, p.phase), bar));
         }
         if let Some((_, bar)) = &self.bar {
             bar.set_position(p.epoch as u64);

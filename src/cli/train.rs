@@ -323,6 +323,8 @@ struct ModelInfo {
     prefix_readout_shares: Vec<f32>,
     /// What a prediction's confidence is: "probability" (calibrated) or "margin".
     confidence: String,
+    /// How many models vote (`ensemble.members`; 1: one model).
+    members: usize,
     /// Validation answers the calibration was fitted on, and how many were right.
     calibrated_on: Option<(u32, u32)>,
     config_toml: String,
@@ -349,6 +351,7 @@ pub fn info(args: &InfoArgs) -> Result<()> {
         readout_shares: p.readout_shares(),
         prefix_readout_shares: p.prefix_readout_shares(),
         confidence: if p.calibration().is_some() { "probability" } else { "margin" }.into(),
+        members: p.voters().len() + 1,
         calibrated_on: p.calibration().map(|c| c.fitted_on()),
         config_toml: p.config().to_toml(),
     };
@@ -366,6 +369,9 @@ pub fn info(args: &InfoArgs) -> Result<()> {
     if !info.prefix_readout_shares.is_empty() {
         let shares: Vec<String> = info.prefix_readout_shares.iter().map(|s| format!("{:.0} %", s * 100.0)).collect();
         println!("prefix        {} (trained on prefixes with this share cut off)", shares.join(", "));
+    }
+    if info.members > 1 {
+        println!("ensemble      {} models vote, trained alike on consecutive seeds (each answer averages their scores)", info.members);
     }
     match info.calibrated_on {
         Some((answers, right)) => println!(

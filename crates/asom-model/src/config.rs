@@ -595,6 +595,25 @@ impl Default for SegmentConfig {
     }
 }
 
+/// A vote of models trained alike on different seeds (issue 17, not in the paper).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnsembleConfig {
+    /// How many models vote: the first trained on the given seed, the others on the seeds
+    /// after it (seed + 1, seed + 2, ...); every answer averages their readouts' scores. Each
+    /// member costs a training and, live, a reader. 1 (default): one model, the paper's.
+    pub members: usize,
+}
+
+impl Default for EnsembleConfig {
+    fn default() -> Self {
+        EnsembleConfig { members: 1 }
+    }
+}
+
+/// At most this many models vote (each costs a training and a live reader).
+pub const MAX_ENSEMBLE_MEMBERS: usize = 16;
+
 /// Everything that defines a pipeline before it sees data.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -610,6 +629,7 @@ pub struct PipelineConfig {
     /// its default in an older file instead of making it unreadable.
     #[serde(with = "segment_text")]
     pub segment: SegmentConfig,
+    pub ensemble: EnsembleConfig,
 }
 
 /// `segment` as a table in human-readable formats (TOML, JSON) and as TOML text in binary ones
@@ -761,6 +781,9 @@ impl PipelineConfig {
         readout_shares("som.simulated_readouts", &s.simulated_readouts)?;
         readout_shares("som.prefix_readouts", &s.prefix_readouts)?;
         positive("output.gamma", self.output.gamma)?;
+        if !(1..=MAX_ENSEMBLE_MEMBERS).contains(&self.ensemble.members) {
+            return Err(invalid_config("ensemble.members", format!("{} must be within 1..={MAX_ENSEMBLE_MEMBERS}", self.ensemble.members)));
+        }
         let o = &self.output;
         if !(1..=100_000).contains(&o.softmax_epochs) {
             return Err(invalid_config("output.softmax_epochs", format!("{} must be within 1..=100000", o.softmax_epochs)));

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::asom::{Asom, Trajectory};
 use crate::calibration::{Calibration, Evidence};
-use crate::config::{Architecture, Classifier, Embedding, Mirror, PipelineConfig, SomDistance};
+use crate::config::{Architecture, Classifier, Embedding, EnsembleConfig, Mirror, PipelineConfig, SomDistance};
 use crate::error::{ModelError, Result};
 use crate::layout::{JointLayout, JointMapping};
 use crate::map::Grid;
@@ -62,6 +62,10 @@ pub struct Progress {
     pub phase: Phase,
     pub epoch: usize,
     pub epochs: usize,
+    /// Which model of an ensemble is training (0 for the first) and how many there are
+    /// (`ensemble.members`; 1 for one model).
+    pub member: usize,
+    pub members: usize,
 }
 
 /// A decision and the output layer's score for every class (eq. 9 activities).
@@ -111,6 +115,91 @@ pub struct Pipeline {
     /// preprocessor, so not stored in files.
     #[serde(skip)]
     reading_mirror: Option<FrameMirror>,
+    /// The other members of the vote (`ensemble.members`), each a whole model of one seed
+    /// fitted on the same data: every answer averages their readouts' scores with this
+    /// model's. Empty for one model. Stored without voters of their own, so a file cannot
+    /// nest models to any depth.
+    #[serde(with = "voters_codec")]
+    voters: Vec<Pipeline>,
+}
+
+/// A vote's members in a model file: each one's fields but `voters`, in [`Pipeline`]'s
+/// order.
+mod voters_codec {
+    use super::*;
+
+    #[derive(Serialize)]
+    struct MemberRef<'a> {
+        config: &'a PipelineConfig,
+        class_names: &'a [String],
+        preprocessor: &'a Preprocessor,
+        first_layer: &'a FirstLayer,
+        k_max: usize,
+        layers: &'a ReadoutLayers,
+        simulated_readouts: &'a [Readout],
+        prefix_readouts: &'a [Readout],
+        mean_training_frames: f32,
+        motion_median: f32,
+        calibration: &'a Option<Calibration>,
+    }
+
+    #[derive(Deserialize)]
+    struct Member {
+        config: PipelineConfig,
+        class_names: Vec<String>,
+        preprocessor: Preprocessor,
+        first_layer: FirstLayer,
+        k_max: usize,
+        layers: ReadoutLayers,
+        simulated_readouts: Vec<Readout>,
+        prefix_readouts: Vec<Readout>,
+        mean_training_frames: f32,
+        motion_median: f32,
+        calibration: Option<Calibration>,
+    }
+
+    pub fn serialize<S: serde::Serializer>(voters: &[Pipeline], out: S) -> std::result::Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        let mut seq = out.serialize_seq(Some(voters.len()))?;
+        for v in voters {
+            seq.serialize_element(&MemberRef {
+                config: &v.config,
+                class_names: &v.class_names,
+                preprocessor: &v.preprocessor,
+                first_layer: &v.first_layer,
+                k_max: v.k_max,
+                layers: &v.layers,
+                simulated_readouts: &v.simulated_readouts,
+                prefix_readouts: &v.prefix_readouts,
+                mean_training_frames: v.mean_training_frames,
+                motion_median: v.motion_median,
+                calibration: &v.calibration,
+            })?;
+        }
+        seq.end()
+    }
+
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(input: D) -> std::result::Result<Vec<Pipeline>, D::Error> {
+        let members = Vec::<Member>::deserialize(input)?;
+        Ok(members
+            .into_iter()
+            .map(|m| Pipeline {
+                config: m.config,
+                class_names: m.class_names,
+                preprocessor: m.preprocessor,
+                first_layer: m.first_layer,
+                k_max: m.k_max,
+                layers: m.layers,
+                simulated_readouts: m.simulated_readouts,
+                prefix_readouts: m.prefix_readouts,
+                mean_training_frames: m.mean_training_frames,
+                motion_median: m.motion_median,
+                calibration: m.calibration,
+                reading_mirror: None,
+                voters: Vec::new(),
+            })
+            .collect())
+    }
 }
 
 /// A readout (a SOM layer and output layer, or the softmax standing in for them) trained on
@@ -238,10 +327,25 @@ impl PipelineConfig {
     /// prefix ones) trained side by side on up to `threads` threads, or, for a lone SOM-layer
     /// readout, its map split between two threads within every step: the same model, bit for
     /// bit, on any number of threads.
+    /// With `ensemble.members` above 1, the members after the first are fitted the same way on
+    /// the seeds after `seed`, one after the other, and vote in every answer.
     pub fn fit_on_threads(&self, data: &Dataset, seed: u64, threads: usize, progress: &mut dyn FnMut(Progress)) -> Result<Pipeline> {
         self.validate()?;
         unknown_confidence_needs_calibration(&self.segment, false)?;
         check_training_data(data)?;
+        let member = PipelineConfig { ensemble: EnsembleConfig::default(), ..self.clone() };
+        let members = self.ensemble.members;
+        let mut model = member.fit_one(data, seed, threads, &mut |p| progress(Progress { members, ..p }))?;
+        for k in 1..members {
+            let mut tagged = |p: Progress| progress(Progress { member: k, members, ..p });
+            model.voters.push(member.fit_one(data, seed.wrapping_add(k as u64), threads, &mut tagged)?);
+        }
+        model.config = self.clone();
+        Ok(model)
+    }
+
+    /// One model (the whole pipeline, one seed).
+    fn fit_one(&self, data: &Dataset, seed: u64, threads: usize, progress: &mut dyn FnMut(Progress)) -> Result<Pipeline> {
         let sequences: Vec<&Sequence> = data.sequences.iter().map(|s| &s.sequence).collect();
         let preprocessor = Preprocessor::fit(&self.preprocess, &data.layout, &sequences)?;
         let mut encoded: Vec<Vec<Vec<f32>>> =
@@ -309,6 +413,7 @@ impl PipelineConfig {
             prefix_readouts,
             mean_training_frames,
             calibration: None,
+            voters: Vec::new(),
         })
     }
 
@@ -324,7 +429,7 @@ impl PipelineConfig {
         let mut done = 0;
         let mut tick = move |progress: &mut dyn FnMut(Progress)| {
             done += 1;
-            progress(Progress { phase: Phase::SomAndOutput, epoch: done, epochs });
+            progress(Progress { phase: Phase::SomAndOutput, epoch: done, epochs, member: 0, members: 1 });
         };
         if threads <= 1 || jobs.len() == 1 {
             // One readout alone gets the threads within each of its steps.
@@ -459,7 +564,7 @@ impl PipelineConfig {
             beta: Some(Decaying::new(a.beta, self.decay.rule)),
             every: self.decay.every,
         };
-        let mut report = |epoch: usize| progress(Progress { phase: Phase::FirstLayer, epoch: epoch + 1, epochs: a.epochs });
+        let mut report = |epoch: usize| progress(Progress { phase: Phase::FirstLayer, epoch: epoch + 1, epochs: a.epochs, member: 0, members: 1 });
         match self.architecture {
             Architecture::Asom => {
                 let mut asom = Asom::new(a, dim, &mut init);
@@ -696,6 +801,11 @@ impl Pipeline {
         let mut joints: Vec<usize> = pre.selected_joints().iter().copied().chain(centre).collect();
         joints.sort_unstable();
         joints
+    }
+
+    /// The other members of the vote (`ensemble.members`); empty for one model.
+    pub fn voters(&self) -> &[Pipeline] {
+        &self.voters
     }
 
     pub(crate) fn reading_mirror(&self) -> Option<&FrameMirror> {
@@ -1043,6 +1153,69 @@ impl Pipeline {
         if !(self.motion_median.is_finite() && self.motion_median > 0.0) {
             return Err("median training motion is not a positive number".into());
         }
+        self.check_voters()
+    }
+
+    /// An ensemble's members: as many as the config names, each a sound one-seed model that
+    /// reads what this one reads (the same classes and preprocessing: they share its encoded
+    /// frames).
+    fn check_voters(&mut self) -> std::result::Result<(), String> {
+        if self.voters.len() + 1 != self.config.ensemble.members {
+            return Err(format!("{} models vote, the config's ensemble.members is {}", self.voters.len() + 1, self.config.ensemble.members));
+        }
+        for (k, voter) in self.voters.iter_mut().enumerate() {
+            let which = format!("ensemble member {}", k + 2);
+            if voter.config.ensemble.members != 1 {
+                return Err(format!("{which} is an ensemble itself"));
+            }
+            voter.check_and_refresh().map_err(|e| format!("{which}: {e}"))?;
+            if voter.class_names != self.class_names || voter.preprocessor != self.preprocessor {
+                return Err(format!("{which} reads other classes or another preprocessing than the first member"));
+            }
+        }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::error::ModelFileError;
+
+    fn vote_of(members: usize) -> Pipeline {
+        let config = PipelineConfig::from_toml(&format!("[asom]\nrows = 6\ncols = 6\nepochs = 2\n[som]\nrows = 5\ncols = 5\nepochs = 5\n[ensemble]\nmembers = {members}\n")).unwrap();
+        // The synthetic actions, moved into this crate's types (the generator's are those of
+        // the asom-model it depends on, another copy in a unit test).
+        let synthetic = asom_synth::dataset(&asom_synth::SynthConfig { subjects: 1, repetitions: 1, ..Default::default() });
+        let sequences = synthetic
+            .sequences
+            .iter()
+            .map(|s| LabelledSequence { sequence: Sequence { id: s.sequence.id.clone(), frames: s.sequence.frames.clone() }, label: s.label, subject: s.subject })
+            .collect();
+        let data = Dataset { name: synthetic.name.clone(), layout: JointLayout::kinect_v1(), class_names: synthetic.class_names.clone(), sequences };
+        config.fit(&data, 1, &mut |_| {}).unwrap()
+    }
+
+    fn refused(model: &Pipeline) -> String {
+        match Pipeline::from_bytes(&model.to_bytes().unwrap()) {
+            Err(ModelFileError::Inconsistent(why)) => why,
+            other => panic!("read: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_file_whose_vote_is_not_the_one_its_config_names_is_refused() {
+        let mut short = vote_of(3);
+        short.voters.pop();
+        assert_eq!(refused(&short), "2 models vote, the config's ensemble.members is 3");
+        let mut nested = vote_of(2);
+        nested.voters[0].config.ensemble.members = 2;
+        assert_eq!(refused(&nested), "ensemble member 2 is an ensemble itself");
+        let mut other_classes = vote_of(2);
+        other_classes.voters[0].class_names.reverse();
+        assert!(refused(&other_classes).contains("other classes"));
+        let mut broken = vote_of(2);
+        broken.voters[0].k_max = 1;
+        assert_eq!(refused(&broken), "ensemble member 2: K_max 1 is below 2");
     }
 }

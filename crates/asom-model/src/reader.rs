@@ -76,6 +76,9 @@ pub struct SequenceReader<'m> {
     captured: Option<Track>,
     mirrored: Option<MirroredTrack<'m>>,
     som_scratch: SomScratch,
+    /// The other members of an ensemble model, reading the frames this reader encodes (their
+    /// preprocessing is this one's: it does not depend on the seed). Empty for one model.
+    voters: Vec<SequenceReader<'m>>,
 }
 
 impl<'m> SequenceReader<'m> {
@@ -92,6 +95,7 @@ impl<'m> SequenceReader<'m> {
             captured: captured.then(|| Track::new(model)),
             mirrored: mirrored.map(|(mirror, handedness)| MirroredTrack { mirror, track: Track::new(model), handedness }),
             som_scratch: SomScratch::default(),
+            voters: model.voters().iter().map(|v| SequenceReader::new(v, side)).collect(),
         }
     }
 
@@ -116,6 +120,28 @@ impl<'m> SequenceReader<'m> {
             let image = m.mirror.apply(encoded);
             m.track.observe(self.model, &image, &mut self.som_scratch);
         }
+        for voter in &mut self.voters {
+            voter.push_encoded(encoded);
+        }
+    }
+
+    /// This reader's prediction with the voters' scores averaged in (an ensemble model): the
+    /// class is the largest mean score; the trajectory and activity stay this model's.
+    fn with_votes(&self, own: Prediction, vote: impl Fn(&SequenceReader<'m>) -> Option<Prediction>) -> Prediction {
+        if self.voters.is_empty() {
+            return own;
+        }
+        let mut sum = own.recognition.scores.clone();
+        for voter in &self.voters {
+            let theirs = vote(voter).expect("voters read the frames this reader reads");
+            for (s, v) in sum.iter_mut().zip(&theirs.recognition.scores) {
+                *s += v;
+            }
+        }
+        let members = (self.voters.len() + 1) as f32;
+        let scores: Vec<f32> = sum.iter().map(|s| s / members).collect();
+        let class = crate::map::argmax(&scores);
+        Prediction { recognition: crate::pipeline::Recognition { class, scores }, ..own }
     }
 
     /// The reading predictions use: the mirrored one when it is the only one or when the left
@@ -160,7 +186,8 @@ impl<'m> SequenceReader<'m> {
         let recognition = self.model.classify_prefix(&track.winners, cut_share);
         let observed = track.winners.len();
         let activity = track.asom_state.as_ref().map(|state| state.total.clone());
-        Some(Prediction { recognition, trajectory: Trajectory { winners: track.winners.clone(), observed, activities: Vec::new() }, activity })
+        let own = Prediction { recognition, trajectory: Trajectory { winners: track.winners.clone(), observed, activities: Vec::new() }, activity };
+        Some(self.with_votes(own, |v| v.prefix(cut_share)))
     }
 
     /// The recognition of what was observed, nothing simulated. `None` before the first
@@ -188,6 +215,7 @@ impl<'m> SequenceReader<'m> {
             activity = Some(imagined.total);
         }
         let recognition = self.model.classify_trajectory(&winners, observed);
-        Some(Prediction { recognition, trajectory: Trajectory { winners, observed, activities: Vec::new() }, activity })
+        let own = Prediction { recognition, trajectory: Trajectory { winners, observed, activities: Vec::new() }, activity };
+        Some(self.with_votes(own, |v| v.simulate(steps)))
     }
 }

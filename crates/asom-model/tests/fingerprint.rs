@@ -62,8 +62,12 @@ fn trained_models_are_the_bits_they_always_were() {
     // Session 23 added `segment.still_frames = 0` to the stored segment settings: 17 bytes of
     // the config text and the lengths and checksum that cover it, nothing else (a Florence
     // model of each binary compared byte by byte; older files read it as 0).
+    // Format 12 (session 24) stores `ensemble.members` (1) at the end of the config and the
+    // vote's other members (none) at the end of the pipeline: a Florence model of each binary
+    // compared byte by byte is the old payload with one byte (1) inserted after the config and
+    // one (0) appended, nothing else.
     let expected: [(&str, u32); 6] =
-        [("asom", 3337572880), ("som", 1701016723), ("euclidean", 324804266), ("posture", 432390905), ("softmax", 2547615088), ("bones", 2684722625)];
+        [("asom", 2550427829), ("som", 2225927180), ("euclidean", 4143918967), ("posture", 1492871212), ("softmax", 3518567691), ("bones", 1604841037)];
     let got: Vec<(&str, u32)> = configs()
         .into_iter()
         .map(|(name, config)| (name, crc32fast::hash(&config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes"))))

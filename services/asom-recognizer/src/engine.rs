@@ -1019,6 +1019,20 @@ pub(crate) mod tests {
         continuous_online_equals_offline(&model.with_segment_overrides("[segment]\nunknown_below = 0.05\n").unwrap());
     }
 
+    /// An ensemble model (`ensemble.members`): every partial, every final and a continuous
+    /// stream's every answer are the offline pipeline's, which votes; and the vote answers
+    /// otherwise than its first member alone would.
+    #[test]
+    fn with_a_vote_of_seeds_streams_get_the_answers_the_offline_pipeline_gives() {
+        let softmax = "simulated_readouts = [0.5]\n[output]\nclassifier = \"softmax\"\nsoftmax_epochs = 100\n";
+        let (vote, data) = small_model("", &format!("{softmax}[ensemble]\nmembers = 3\n"));
+        let (first, _) = small_model("", softmax);
+        assert_eq!(vote.voters().len(), 2);
+        let predictions = marked_streams_answer_as_offline(&vote, &data);
+        assert!(answers_differ(&predictions, &first, &data), "the vote answered as its first member does");
+        continuous_online_equals_offline(&vote);
+    }
+
     #[test]
     fn with_canonical_bones_streams_get_the_answers_the_offline_pipeline_gives() {
         let (model, data) = small_model("bones = \"canonical\"\n", "");
