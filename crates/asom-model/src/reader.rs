@@ -131,7 +131,7 @@ impl<'m> SequenceReader<'m> {
         if self.voters.is_empty() {
             return own;
         }
-        let mut sum = own.recognition.scores.clone();
+        let mut sum = own.recognition.scores;
         for voter in &self.voters {
             let theirs = vote(voter).expect("voters read the frames this reader reads");
             for (s, v) in sum.iter_mut().zip(&theirs.recognition.scores) {
