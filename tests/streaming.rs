@@ -308,6 +308,7 @@ fn a_replay_through_the_service_decides_as_asom_eval_and_loses_no_frame() {
     assert_eq!(counters["frames_rejected"], serde_json::json!({}));
     assert_eq!(counters["finals_published"].as_u64().unwrap(), TEST_SEQUENCES as u64);
     assert_eq!(status["model"]["classes"].as_array().unwrap().len(), 8);
+    assert_eq!(status["model"]["members"], 1, "one model answers: {}", status["model"]);
     recognizer.signal(libc::SIGTERM);
     let mut recognizer = recognizer;
     assert!(recognizer.wait_exit(Duration::from_secs(10)).success(), "recognizer exits cleanly on SIGTERM");

@@ -173,10 +173,19 @@ pub struct ModelInfo {
     /// score). Statuses from before it was added read as `"margin"`.
     #[serde(default = "margin_confidence")]
     pub confidence: String,
+    /// Models that vote on every answer (`[ensemble] members`): each reads every frame, so
+    /// a recognizer's cost per frame grows with it. Statuses from before it was added read
+    /// as 1.
+    #[serde(default = "one_member")]
+    pub members: u32,
 }
 
 fn margin_confidence() -> String {
     "margin".into()
+}
+
+fn one_member() -> u32 {
+    1
 }
 
 /// What the recognizer has counted since it started.

@@ -49,6 +49,7 @@ mod tests {
             map_cols: 1,
             horizon_frames: 1,
             confidence: "margin".into(),
+            members: 1,
         };
         let json = String::from_utf8(encode(&info, WireFormat::Json)).unwrap();
         assert!(json.contains("\"model_id\":\"18446744073709551614\""), "{json}");

@@ -603,6 +603,7 @@ mod tests {
                 map_cols: 5,
                 horizon_frames: 40,
                 confidence: "margin".into(),
+                members: 1,
             },
             counters: Counters { frames_accepted: accepted, ..Counters::default() },
             streams: Vec::new(),

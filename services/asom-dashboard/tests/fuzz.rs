@@ -70,7 +70,7 @@ fn status() -> impl Strategy<Value = RecognizerStatus> {
         recognizer_id: id,
         version: String::new(),
         uptime_ms,
-        model: ModelInfo { model_id: uptime_ms % 3, architecture: "asom".into(), layout: String::new(), classes, map_rows: 3, map_cols: 3, horizon_frames: 0, confidence: "margin".into() },
+        model: ModelInfo { model_id: uptime_ms % 3, architecture: "asom".into(), layout: String::new(), classes, map_rows: 3, map_cols: 3, horizon_frames: 0, confidence: "margin".into(), members: 1 },
         counters: Counters { frames_accepted: accepted, ..Counters::default() },
         streams: Vec::new(),
     })

@@ -251,6 +251,7 @@ impl<'m> Engine<'m> {
             map_cols: grid.cols as u32,
             horizon_frames: horizon,
             confidence: if model.calibration().is_some() { "probability" } else { "margin" }.into(),
+            members: 1 + model.voters().len() as u32,
         };
         Ok(Engine {
             model,
@@ -1028,6 +1029,8 @@ pub(crate) mod tests {
         let (vote, data) = small_model("", &format!("{softmax}[ensemble]\nmembers = 3\n"));
         let (first, _) = small_model("", softmax);
         assert_eq!(vote.voters().len(), 2);
+        let status_model = |m: &Pipeline| Engine::new(m, 42, EngineConfig::default()).unwrap().model_info().members;
+        assert_eq!((status_model(&vote), status_model(&first)), (3, 1), "the status names how many models vote");
         let predictions = marked_streams_answer_as_offline(&vote, &data);
         assert!(answers_differ(&predictions, &first, &data), "the vote answered as its first member does");
         continuous_online_equals_offline(&vote);

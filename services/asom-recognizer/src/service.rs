@@ -198,6 +198,7 @@ pub fn run(args: RecognizerArgs) -> Result<()> {
         model_id = format!("{model_id:#x}"),
         classes = info.classes.len(),
         horizon = info.horizon_frames,
+        members = info.members,
         iceoryx = iceoryx_config.is_some(),
         workers = engines.len(),
         zenoh_frames = args.zenoh_frames,
