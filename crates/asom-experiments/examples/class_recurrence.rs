@@ -57,7 +57,12 @@ fn data(which: &str) -> (Dataset, Dataset, PipelineConfig) {
             let root = asom_data::data_dir(None).expect("ASOM_DATA_DIR").join("msr-action3d");
             let (data, _) = msr::load(&root, Subset::Msr2, Coordinates::Real3d).expect("loads");
             let split = |keep: fn(u32) -> bool| data.subset(&(0..data.sequences.len()).filter(|&i| keep(data.sequences[i].subject)).collect::<Vec<_>>());
-            (split(|s| s % 2 == 1 && s != 7 && s != 9), split(|s| s == 7 || s == 9), PipelineConfig::from_toml(RECOMMENDED).expect("valid"))
+            // Run 23's model: configs/recommended.toml as one 30 x 30 map (the config votes five
+            // 15 x 15 maps since session 25; the class maps here copy one shared map).
+            let mut config = PipelineConfig::from_toml(RECOMMENDED).expect("valid");
+            config.ensemble.members = 1;
+            (config.asom.rows, config.asom.cols, config.asom.rho.initial) = (30, 30, 30.0);
+            (split(|s| s % 2 == 1 && s != 7 && s != 9), split(|s| s == 7 || s == 9), config)
         }
         other => panic!("unknown data set {other}"),
     }

@@ -7,10 +7,15 @@
 //! of the first 3 and all N seeds.
 //!
 //! ```sh
-//! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example seed_ensemble -- msr2 5 1 validation [som]
+//! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example seed_ensemble -- msr2 5 1 validation [som] [side=S]
 //! ```
 //!
 //! `som` votes the SOM baseline instead (whole sequences only: it cannot simulate).
+//! The members are configs/recommended.toml's single model (its `[ensemble]` set aside);
+//! run 23 (docs/results.md), before that config's maps became 15 x 15, is `side=30`.
+//! `side=S` gives every member an S x S A-SOM (its neighbourhood radius starting at S, as the
+//! paper's 30 does on its 30 x 30 map): smaller members make a cheaper vote, since a
+//! simulated step costs about the square of the neurons (the fed-back activity's weights).
 
 use asom_data::msr::{self, Coordinates, Subset};
 use asom_model::{Dataset, PipelineConfig};
@@ -26,7 +31,16 @@ fn main() {
     let first: u64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);
     let test = args.get(4).is_some_and(|m| m == "test");
     let (data, validation, mut config) = setting(which, test);
-    let fractions: &[f32] = if args.get(5).is_some_and(|a| a == "som") {
+    // The example votes itself: each member is the config's single model.
+    config.ensemble.members = 1;
+    let options = &args[5.min(args.len())..];
+    if let Some(side) = options.iter().find_map(|a| a.strip_prefix("side=")) {
+        let side: usize = side.parse().expect("side=S takes a number of rows");
+        config.asom.rows = side;
+        config.asom.cols = side;
+        config.asom.rho.initial = side as f32;
+    }
+    let fractions: &[f32] = if options.iter().any(|a| a == "som") {
         config.architecture = asom_model::config::Architecture::Som;
         &FRACTIONS[..1]
     } else {
@@ -50,7 +64,7 @@ fn main() {
         }
     }
     let last = first + seeds - 1;
-    println!("{which}: {} {} sequences, seeds {first}-{last}", labels.len(), if test { "test" } else { "validation" });
+    println!("{which}: {} {} sequences, seeds {first}-{last}, {} x {} A-SOM", labels.len(), if test { "test" } else { "validation" }, config.asom.rows, config.asom.cols);
     println!("| simulated | single models, mean ± sd | ensemble of the first 3 | ensemble of all {seeds} |");
     println!("|---|---|---|---|");
     for (k, fraction) in fractions.iter().enumerate() {
