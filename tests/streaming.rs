@@ -1124,6 +1124,7 @@ fn the_dashboard_shows_live_streams_predictions_and_trajectories_in_a_browser() 
                         action: document.getElementById("action").textContent,
                         recognizer: (document.querySelector(".recognizer .name") || {}).textContent || "",
                         alive: !!document.querySelector(".recognizer.alive"),
+                        model: (document.querySelector(".recognizer dd") || {}).textContent || "",
                         errors: window.asomDashboard.errors };"##,
         )
     };
@@ -1235,6 +1236,9 @@ fn the_dashboard_shows_live_streams_predictions_and_trajectories_in_a_browser() 
     let now = page();
     assert_eq!(now["recognizer"], "dash", "{now}");
     assert_eq!(now["alive"], true);
+    // The card names the model from the recognizer's status: one model, so no vote.
+    let model = now["model"].as_str().unwrap_or_default();
+    assert!(model.starts_with("asom, 8 actions, map ") && !model.contains("voting"), "{now}");
     let shot = browser.screenshot();
     assert_eq!(&shot[..8], b"\x89PNG\r\n\x1a\n");
     let file = Path::new(env!("CARGO_TARGET_TMPDIR")).join("dashboard.png");

@@ -552,7 +552,9 @@ function renderHealth(s) {
     const dl = el("dl");
     const add = (k, v, warn) => { dl.append(el("dt", k), el("dd", v, warn ? "warn" : "")); };
     if (r.model) {
-      add("model", `${r.model.architecture}, ${r.model.classes.length} actions, map ${r.model.map_rows}×${r.model.map_cols}`);
+      // A vote's maps are alike in size; older recognizers send no `members` (one model).
+      const vote = r.model.members > 1 ? `, ${r.model.members} voting` : "";
+      add("model", `${r.model.architecture}, ${r.model.classes.length} actions, map ${r.model.map_rows}×${r.model.map_cols}${vote}`);
       add("horizon", `${r.model.horizon_frames} frames`);
     }
     if (r.uptime_ms !== null && r.uptime_ms !== undefined) add("uptime", duration(r.uptime_ms));
