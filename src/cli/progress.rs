@@ -1,26 +1,29 @@
 //! Progress bars for training, fed by the model's progress callback.
 
+use std::collections::BTreeMap;
+
 use asom_model::pipeline::{Phase, Progress};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
-/// One bar per training phase; hidden automatically when stderr is not a terminal. Bars of
+/// One bar per training phase of each model (an ensemble's members train side by side, so
+/// their bars run at once); hidden automatically when stderr is not a terminal. Bars of
 /// models trained at the same time share one `MultiProgress`.
 pub struct TrainingBars {
     label: String,
     group: MultiProgress,
-    /// The bar of the phase (of the ensemble member) training now.
-    bar: Option<((usize, Phase), ProgressBar)>,
+    /// Per ensemble member, the bar of the phase it trains now.
+    bars: BTreeMap<usize, (Phase, ProgressBar)>,
 }
 
 impl TrainingBars {
     pub fn new(label: impl Into<String>, group: &MultiProgress) -> Self {
-        TrainingBars { label: label.into(), group: group.clone(), bar: None }
+        TrainingBars { label: label.into(), group: group.clone(), bars: BTreeMap::new() }
     }
 
     pub fn update(&mut self, p: Progress) {
-        let same_phase = matches!(&self.bar, Some((key, _)) if *key == (p.member, p.phase));
+        let same_phase = matches!(self.bars.get(&p.member), Some((phase, _)) if *phase == p.phase);
         if !same_phase {
-            if let Some((_, old)) = self.bar.take() {
+            if let Some((_, old)) = self.bars.remove(&p.member) {
                 old.finish_and_clear();
             }
             let bar = self.group.add(ProgressBar::new(p.epochs as u64));
@@ -35,9 +38,9 @@ impl TrainingBars {
             };
             let member = if p.members > 1 { format!(" model {}/{}", p.member + 1, p.members) } else { String::new() };
             bar.set_prefix(format!("{}{member} {phase}", self.label));
-            self.bar = Some(((p.member, p.phase), bar));
+            self.bars.insert(p.member, (p.phase, bar));
         }
-        if let Some((_, bar)) = &self.bar {
+        if let Some((_, bar)) = self.bars.get(&p.member) {
             bar.set_position(p.epoch as u64);
         }
     }
@@ -45,7 +48,7 @@ impl TrainingBars {
 
 impl Drop for TrainingBars {
     fn drop(&mut self) {
-        if let Some((_, bar)) = self.bar.take() {
+        for (_, bar) in std::mem::take(&mut self.bars).into_values() {
             bar.finish_and_clear();
         }
     }

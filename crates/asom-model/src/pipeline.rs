@@ -327,21 +327,53 @@ impl PipelineConfig {
     /// prefix ones) trained side by side on up to `threads` threads, or, for a lone SOM-layer
     /// readout, its map split between two threads within every step: the same model, bit for
     /// bit, on any number of threads.
-    /// With `ensemble.members` above 1, the members after the first are fitted the same way on
-    /// the seeds after `seed`, one after the other, and vote in every answer.
+    /// With `ensemble.members` above 1, the members after the first are fitted on the seeds
+    /// after `seed`, up to `threads` of them side by side, and vote in every answer.
     pub fn fit_on_threads(&self, data: &Dataset, seed: u64, threads: usize, progress: &mut dyn FnMut(Progress)) -> Result<Pipeline> {
         self.validate()?;
         unknown_confidence_needs_calibration(&self.segment, false)?;
         check_training_data(data)?;
         let member = PipelineConfig { ensemble: EnsembleConfig::default(), ..self.clone() };
         let members = self.ensemble.members;
-        let mut model = member.fit_one(data, seed, threads, &mut |p| progress(Progress { members, ..p }))?;
-        for k in 1..members {
-            let mut tagged = |p: Progress| progress(Progress { member: k, members, ..p });
-            model.voters.push(member.fit_one(data, seed.wrapping_add(k as u64), threads, &mut tagged)?);
+        let mut fitted = Vec::with_capacity(members);
+        // Members share nothing, so a model is the same bits however they are spread: side by
+        // side, one per thread (a member's first layer runs on one thread, so a lone member
+        // would leave the other cores idle in phase I); a member left over alone gets them all.
+        for first in (0..members).step_by(threads.max(1)) {
+            let group: Vec<usize> = (first..members.min(first + threads.max(1))).collect();
+            fitted.extend(member.fit_members(data, seed, &group, threads, members, progress)?);
         }
+        let mut fitted = fitted.into_iter();
+        let mut model = fitted.next().expect("at least one member");
+        model.voters = fitted.collect();
         model.config = self.clone();
         Ok(model)
+    }
+
+    /// The members numbered `group` of a vote of `members`, side by side on `threads` threads
+    /// (shared evenly), in group order; `progress` hears every member's epochs on this thread.
+    fn fit_members(&self, data: &Dataset, seed: u64, group: &[usize], threads: usize, members: usize, progress: &mut dyn FnMut(Progress)) -> Result<Vec<Pipeline>> {
+        let member_seed = |k: usize| seed.wrapping_add(k as u64);
+        if let [k] = *group {
+            return Ok(vec![self.fit_one(data, member_seed(k), threads, &mut |p| progress(Progress { member: k, members, ..p }))?]);
+        }
+        let each = (threads / group.len()).max(1);
+        let (report, reports) = mpsc::channel::<Progress>();
+        std::thread::scope(|scope| {
+            let workers: Vec<_> = group
+                .iter()
+                .map(|&k| {
+                    let report = report.clone();
+                    // The receiver lives until every member is done, so a send cannot fail.
+                    scope.spawn(move || self.fit_one(data, member_seed(k), each, &mut |p| report.send(Progress { member: k, members, ..p }).unwrap_or(())))
+                })
+                .collect();
+            drop(report);
+            for p in reports {
+                progress(p);
+            }
+            workers.into_iter().map(|w| w.join().expect("a member's training panicked")).collect()
+        })
     }
 
     /// One model (the whole pipeline, one seed).

@@ -46,6 +46,24 @@ fn a_vote_answers_with_the_mean_of_the_scores_its_seeds_give_alone() {
 }
 
 #[test]
+fn members_trained_side_by_side_are_the_members_trained_one_after_the_other() {
+    let data = dataset(&SynthConfig { subjects: 2, repetitions: 1, ..Default::default() });
+    // Three members on two threads: two side by side, then the third alone on both.
+    let one = config(3).fit_on_threads(&data, 5, 1, &mut |_| {}).expect("fits");
+    let mut heard = std::collections::BTreeMap::new();
+    let two = config(3)
+        .fit_on_threads(&data, 5, 2, &mut |p| {
+            assert_eq!(p.members, 3);
+            *heard.entry((p.member, p.phase == asom_model::pipeline::Phase::FirstLayer)).or_insert(0) += 1;
+        })
+        .expect("fits");
+    assert_eq!(two.to_bytes().unwrap(), one.to_bytes().unwrap(), "the same model, bit for bit");
+    let first_layer = |k: usize| heard.get(&(k, true)).copied().unwrap_or(0);
+    assert!((0..3).all(|k| first_layer(k) == config(1).asom.epochs), "every member's first-layer epochs heard once: {heard:?}");
+    assert!((0..3).all(|k| heard.contains_key(&(k, false))), "every member's readout epochs heard: {heard:?}");
+}
+
+#[test]
 fn a_model_file_keeps_every_member_and_a_vote_outside_its_bounds_is_refused() {
     let data = dataset(&SynthConfig { subjects: 2, repetitions: 1, ..Default::default() });
     let vote = config(2).fit(&data, 3, &mut |_| {}).expect("fits");
