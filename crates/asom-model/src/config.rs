@@ -614,6 +614,48 @@ impl Default for EnsembleConfig {
 /// At most this many models vote (each costs a training and a live reader).
 pub const MAX_ENSEMBLE_MEMBERS: usize = 16;
 
+/// How a departure's displacement is brought to unit length ([`crate::departure`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum DepartureUnit {
+    /// Each joint's displacement (each three encoded values): a small first movement of a
+    /// hand weighs as much as a large one of the trunk.
+    #[default]
+    Joint,
+    /// The whole frame's displacement.
+    Whole,
+}
+
+/// Which frames of the training sequences a departure readout learns from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum DepartureTiming {
+    /// One readout per count of observed frames, each fitted on the training sequences'
+    /// frame at that count.
+    #[default]
+    PerFrame,
+    /// One readout for every count, fitted on all of the training sequences' first frames up
+    /// to `frames`: a stream's segment begins a few frames before its action does (the
+    /// pre-roll), so a count does not say how far the action has gone.
+    Pooled,
+}
+
+/// The first frames of a reading named by the direction of the first movement (issue 15, not
+/// in the paper; [`crate::departure`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct DepartureConfig {
+    /// While a reading (a marked sequence, or a continuous stream's segment from its
+    /// pre-roll) has observed 2 to `frames` frames, a readout of its displacement from its
+    /// first frame names it instead of the maps. 0 (default): off, the paper's path.
+    pub frames: usize,
+    pub unit: DepartureUnit,
+    pub timing: DepartureTiming,
+}
+
+/// At most this many frames are named by their departure (one readout per frame).
+pub const MAX_DEPARTURE_FRAMES: usize = 60;
+
 /// Everything that defines a pipeline before it sees data.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -630,6 +672,7 @@ pub struct PipelineConfig {
     #[serde(with = "segment_text")]
     pub segment: SegmentConfig,
     pub ensemble: EnsembleConfig,
+    pub departure: DepartureConfig,
 }
 
 /// `segment` as a table in human-readable formats (TOML, JSON) and as TOML text in binary ones
@@ -783,6 +826,10 @@ impl PipelineConfig {
         positive("output.gamma", self.output.gamma)?;
         if !(1..=MAX_ENSEMBLE_MEMBERS).contains(&self.ensemble.members) {
             return Err(invalid_config("ensemble.members", format!("{} must be within 1..={MAX_ENSEMBLE_MEMBERS}", self.ensemble.members)));
+        }
+        let frames = self.departure.frames;
+        if frames == 1 || frames > MAX_DEPARTURE_FRAMES {
+            return Err(invalid_config("departure.frames", format!("{frames} must be 0 (off) or within 2..={MAX_DEPARTURE_FRAMES}: a first frame has no departure")));
         }
         let o = &self.output;
         if !(1..=100_000).contains(&o.softmax_epochs) {

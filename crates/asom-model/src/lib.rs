@@ -17,12 +17,14 @@
 //! use of a fitted model, live or offline, reads sequences through one [`reader`], so a
 //! stream and a file of the same frames get the same decisions; [`segment`] finds the actions
 //! of a continuous stream (no START / END) and reads each through its own reader;
+//! [`departure`] names a reading's first frames by the direction of the first movement;
 //! [`calibration`] turns a prediction's margin into the probability that it is right;
 //! [`simulation_quality`] measures how well the internal simulation continues an action.
 
 pub mod asom;
 pub mod calibration;
 pub mod config;
+pub mod departure;
 pub mod error;
 pub mod layout;
 pub mod map;

@@ -31,8 +31,9 @@ pub const MAGIC: &[u8; 8] = b"ASOMMODL";
 /// and output layer or the softmax readout standing in for them (`output.classifier`), and
 /// the config gained `output.classifier` and `output.softmax_*`; 11: the config gained
 /// `preprocess.bones` and the preprocessor the training frames' mean bone lengths; 12: the
-/// config gained `ensemble.members` and the pipeline the other members of its vote.
-pub const FORMAT_VERSION: u32 = 12;
+/// config gained `ensemble.members` and the pipeline the other members of its vote; 13: the
+/// config gained `departure` and the pipeline (and each member) its departure readout.
+pub const FORMAT_VERSION: u32 = 13;
 pub const HEADER_LEN: usize = 24;
 /// The largest payload the loader accepts (and the decoder's allocation bound).
 pub const MAX_PAYLOAD: u64 = 1 << 30;

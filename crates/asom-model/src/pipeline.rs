@@ -28,6 +28,7 @@ use crate::simulation_quality::Continuation;
 use crate::rng::Rng;
 use crate::schedule::{DecayEvery, Decaying};
 use crate::sequence::{Dataset, LabelledSequence, Sequence};
+use crate::departure::Departure;
 use crate::softmax::{Softmax, SoftmaxParams};
 use crate::som::{Som, SomScratch, TrainingStep};
 
@@ -111,6 +112,8 @@ pub struct Pipeline {
     /// validation streams after training (`asom calibrate`); `None` until then, when a
     /// prediction's confidence is its margin.
     calibration: Option<Calibration>,
+    /// The readout of a reading's first frames (`departure.frames`); `None` when off.
+    departure: Option<Departure>,
     /// The mirror a canonical-mirror model reads sequences through; derived from the
     /// preprocessor, so not stored in files.
     #[serde(skip)]
@@ -141,6 +144,7 @@ mod voters_codec {
         mean_training_frames: f32,
         motion_median: f32,
         calibration: &'a Option<Calibration>,
+        departure: &'a Option<Departure>,
     }
 
     #[derive(Deserialize)]
@@ -156,6 +160,7 @@ mod voters_codec {
         mean_training_frames: f32,
         motion_median: f32,
         calibration: Option<Calibration>,
+        departure: Option<Departure>,
     }
 
     pub fn serialize<S: serde::Serializer>(voters: &[Pipeline], out: S) -> std::result::Result<S::Ok, S::Error> {
@@ -174,6 +179,7 @@ mod voters_codec {
                 mean_training_frames: v.mean_training_frames,
                 motion_median: v.motion_median,
                 calibration: &v.calibration,
+                departure: &v.departure,
             })?;
         }
         seq.end()
@@ -195,6 +201,7 @@ mod voters_codec {
                 mean_training_frames: m.mean_training_frames,
                 motion_median: m.motion_median,
                 calibration: m.calibration,
+                departure: m.departure,
                 reading_mirror: None,
                 voters: Vec::new(),
             })
@@ -432,6 +439,11 @@ impl PipelineConfig {
         let mean_training_frames = encoded.iter().map(|e| e.len()).sum::<usize>() as f32 / encoded.len() as f32;
         let motion_median = crate::segment::median_energy(&sequences, self.segment.energy_frames, preprocessor.layout());
         let reading_mirror = reading_mirror(&preprocessor)?;
+        let departure = (self.departure.frames >= 2).then(|| {
+            let o = &self.output;
+            let params = SoftmaxParams { epochs: o.softmax_epochs, rate: o.softmax_rate, l2: o.softmax_l2 };
+            Departure::fit(&encoded, &observed_labels, data.class_names.len(), &self.departure, params)
+        });
         Ok(Pipeline {
             reading_mirror,
             motion_median,
@@ -445,6 +457,7 @@ impl PipelineConfig {
             prefix_readouts,
             mean_training_frames,
             calibration: None,
+            departure,
             voters: Vec::new(),
         })
     }
@@ -840,6 +853,11 @@ impl Pipeline {
         &self.voters
     }
 
+    /// The readout of a reading's first frames, if `departure.frames` asked for one.
+    pub fn departure(&self) -> Option<&Departure> {
+        self.departure.as_ref()
+    }
+
     pub(crate) fn reading_mirror(&self) -> Option<&FrameMirror> {
         self.reading_mirror.as_ref()
     }
@@ -1185,6 +1203,12 @@ impl Pipeline {
         if !(self.motion_median.is_finite() && self.motion_median > 0.0) {
             return Err("median training motion is not a positive number".into());
         }
+        match (&self.departure, self.config.departure.frames) {
+            (Some(_), frames) if frames < 2 => return Err("the file holds a departure readout but departure.frames is off".into()),
+            (Some(d), frames) => d.check(frames, dim, classes)?,
+            (None, frames) if frames >= 2 => return Err(format!("departure.frames is {frames} but the file holds no departure readout")),
+            (None, _) => {}
+        }
         self.check_voters()
     }
 
@@ -1216,6 +1240,10 @@ mod tests {
 
     fn vote_of(members: usize) -> Pipeline {
         let config = PipelineConfig::from_toml(&format!("[asom]\nrows = 6\ncols = 6\nepochs = 2\n[som]\nrows = 5\ncols = 5\nepochs = 5\n[ensemble]\nmembers = {members}\n")).unwrap();
+        config.fit(&synthetic_in_this_crate(), 1, &mut |_| {}).unwrap()
+    }
+
+    fn synthetic_in_this_crate() -> Dataset {
         // The synthetic actions, moved into this crate's types (the generator's are those of
         // the asom-model it depends on, another copy in a unit test).
         let synthetic = asom_synth::dataset(&asom_synth::SynthConfig { subjects: 1, repetitions: 1, ..Default::default() });
@@ -1224,8 +1252,7 @@ mod tests {
             .iter()
             .map(|s| LabelledSequence { sequence: Sequence { id: s.sequence.id.clone(), frames: s.sequence.frames.clone() }, label: s.label, subject: s.subject })
             .collect();
-        let data = Dataset { name: synthetic.name.clone(), layout: JointLayout::kinect_v1(), class_names: synthetic.class_names.clone(), sequences };
-        config.fit(&data, 1, &mut |_| {}).unwrap()
+        Dataset { name: synthetic.name.clone(), layout: JointLayout::kinect_v1(), class_names: synthetic.class_names.clone(), sequences }
     }
 
     fn refused(model: &Pipeline) -> String {
@@ -1249,5 +1276,25 @@ mod tests {
         let mut broken = vote_of(2);
         broken.voters[0].k_max = 1;
         assert_eq!(refused(&broken), "ensemble member 2: K_max 1 is below 2");
+    }
+
+    #[test]
+    fn a_file_whose_departure_readout_is_not_the_one_its_config_names_is_refused() {
+        let mut config = vote_of(2).config;
+        config.departure.frames = 6;
+        let fitted = config.fit(&synthetic_in_this_crate(), 1, &mut |_| {}).unwrap();
+        assert!(Pipeline::from_bytes(&fitted.to_bytes().unwrap()).is_ok());
+        let mut off = fitted.clone();
+        off.config.departure.frames = 0;
+        assert_eq!(refused(&off), "the file holds a departure readout but departure.frames is off");
+        let mut fewer = fitted.clone();
+        fewer.config.departure.frames = 4;
+        assert_eq!(refused(&fewer), "a departure readout naming up to 6 frames, departure.frames is 4");
+        let mut missing = fitted.clone();
+        missing.departure = None;
+        assert_eq!(refused(&missing), "departure.frames is 6 but the file holds no departure readout");
+        let mut member = fitted;
+        member.voters[0].departure = None;
+        assert_eq!(refused(&member), "ensemble member 2: departure.frames is 6 but the file holds no departure readout");
     }
 }

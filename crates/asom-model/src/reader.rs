@@ -10,6 +10,9 @@
 //! copies the A-SOM's state and lets it *imagine* the rest of the action up to a horizon
 //! (external input only), then classifies the whole winner trajectory with layers 3-5:
 //! the paper's intention prediction. [`SequenceReader::finish`] classifies what was observed.
+//! With `departure.frames` set, a reading of that many frames or fewer is named by the
+//! direction of its first movement instead ([`crate::departure`]); the simulation still runs,
+//! for the trace.
 //!
 //! Canonical-mirror models (`preprocess.mirror = "canonical"`) read a sequence mirrored when
 //! its left side has moved further *so far*. A live reader cannot know what comes, so it reads
@@ -20,7 +23,7 @@
 use glam::Vec3;
 
 use crate::asom::{AsomState, Trajectory};
-use crate::pipeline::{FirstLayer, Pipeline, Prediction};
+use crate::pipeline::{FirstLayer, Pipeline, Prediction, Recognition};
 use crate::preprocess::{FrameEncoder, FrameMirror, FrameRejection, Handedness};
 use crate::som::SomScratch;
 
@@ -41,11 +44,15 @@ struct Track {
     /// The A-SOM's state after the last observed frame (`None` for the SOM baseline).
     asom_state: Option<AsomState>,
     winners: Vec<usize>,
+    /// The first and the latest encoded frame, while the departure readout names the reading
+    /// (`departure.frames`; empty otherwise).
+    first: Vec<f32>,
+    latest: Vec<f32>,
 }
 
 impl Track {
     fn new(model: &Pipeline) -> Self {
-        Track { asom_state: model.asom().map(|a| a.start()), winners: Vec::new() }
+        Track { asom_state: model.asom().map(|a| a.start()), winners: Vec::new(), first: Vec::new(), latest: Vec::new() }
     }
 
     /// One observed frame through the first layer (eq. 6's winner; the A-SOM's state advances).
@@ -56,6 +63,18 @@ impl Track {
             (FirstLayer::Asom(_), None) => unreachable!("an A-SOM track starts with a state"),
         };
         self.winners.push(winner);
+        if model.departure().is_some_and(|d| self.winners.len() <= d.last_frame()) {
+            if self.first.is_empty() {
+                self.first.extend_from_slice(frame);
+            }
+            self.latest.clear();
+            self.latest.extend_from_slice(frame);
+        }
+    }
+
+    /// The departure readout's recognition while it names this reading.
+    fn departure(&self, model: &Pipeline) -> Option<Recognition> {
+        model.departure()?.recognise(self.winners.len(), &self.first, &self.latest)
     }
 }
 
@@ -183,7 +202,7 @@ impl<'m> SequenceReader<'m> {
         if track.winners.is_empty() {
             return None;
         }
-        let recognition = self.model.classify_prefix(&track.winners, cut_share);
+        let recognition = track.departure(self.model).unwrap_or_else(|| self.model.classify_prefix(&track.winners, cut_share));
         let observed = track.winners.len();
         let activity = track.asom_state.as_ref().map(|state| state.total.clone());
         let own = Prediction { recognition, trajectory: Trajectory { winners: track.winners.clone(), observed, activities: Vec::new() }, activity };
@@ -214,7 +233,7 @@ impl<'m> SequenceReader<'m> {
             }
             activity = Some(imagined.total);
         }
-        let recognition = self.model.classify_trajectory(&winners, observed);
+        let recognition = track.departure(self.model).unwrap_or_else(|| self.model.classify_trajectory(&winners, observed));
         let own = Prediction { recognition, trajectory: Trajectory { winners, observed, activities: Vec::new() }, activity };
         Some(self.with_votes(own, |v| v.simulate(steps)))
     }

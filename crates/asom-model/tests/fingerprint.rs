@@ -66,8 +66,12 @@ fn trained_models_are_the_bits_they_always_were() {
     // vote's other members (none) at the end of the pipeline: a Florence model of each binary
     // compared byte by byte is the old payload with one byte (1) inserted after the config and
     // one (0) appended, nothing else.
+    // Format 13 (session 26) stores `departure.frames` (0), `.unit` and `.timing` (0, 0) at the
+    // end of the config and the departure readout (none) before the vote's members: a demo
+    // model of each binary compared byte by byte is the old payload with three zero bytes
+    // inserted after the config and one appended, nothing else.
     let expected: [(&str, u32); 6] =
-        [("asom", 2550427829), ("som", 2225927180), ("euclidean", 4143918967), ("posture", 1492871212), ("softmax", 3518567691), ("bones", 1604841037)];
+        [("asom", 1289187014), ("som", 3320544308), ("euclidean", 1178985582), ("posture", 3603352591), ("softmax", 1669417886), ("bones", 90996974)];
     let got: Vec<(&str, u32)> = configs()
         .into_iter()
         .map(|(name, config)| (name, crc32fast::hash(&config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes"))))

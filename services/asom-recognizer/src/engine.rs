@@ -1036,6 +1036,24 @@ pub(crate) mod tests {
         continuous_online_equals_offline(&vote);
     }
 
+    /// A reading's first frames named by their departure (`departure.frames`): live streams,
+    /// marked and continuous, get what the offline pipeline gives; alone, and with a vote of
+    /// canonical-mirror models (both sides read, each member its own departure readout).
+    #[test]
+    fn with_the_departure_readout_streams_get_the_answers_the_offline_pipeline_gives() {
+        let departure = "[departure]\nframes = 12\nunit = \"whole\"\ntiming = \"pooled\"\n";
+        let (model, data) = small_model("", departure);
+        let (maps_only, _) = small_model("", "");
+        assert_eq!(model.departure().map(|d| d.last_frame()), Some(12));
+        let predictions = marked_streams_answer_as_offline(&model, &data);
+        assert!(predictions.iter().any(|(_, p)| p.frames_observed <= 12), "partials within the departure's frames");
+        assert!(answers_differ(&predictions, &maps_only, &data), "the departure readout answered as the maps do");
+        assert_ne!(continuous_online_equals_offline(&model), continuous_online_equals_offline(&maps_only), "continuous answers as the maps' alone");
+        let (vote, data) = small_model("mirror = \"canonical\"\n", &format!("{departure}[ensemble]\nmembers = 2\n"));
+        marked_streams_answer_as_offline(&vote, &data);
+        continuous_online_equals_offline(&vote);
+    }
+
     #[test]
     fn with_canonical_bones_streams_get_the_answers_the_offline_pipeline_gives() {
         let (model, data) = small_model("bones = \"canonical\"\n", "");
