@@ -325,6 +325,9 @@ struct ModelInfo {
     confidence: String,
     /// How many models vote (`ensemble.members`; 1: one model).
     members: usize,
+    /// Up to how many observed frames a reading is named by its departure (`departure.frames`;
+    /// 0: the maps name every reading).
+    departure_frames: usize,
     /// Validation answers the calibration was fitted on, and how many were right.
     calibrated_on: Option<(u32, u32)>,
     config_toml: String,
@@ -352,6 +355,7 @@ pub fn info(args: &InfoArgs) -> Result<()> {
         prefix_readout_shares: p.prefix_readout_shares(),
         confidence: if p.calibration().is_some() { "probability" } else { "margin" }.into(),
         members: p.voters().len() + 1,
+        departure_frames: p.departure().map_or(0, |d| d.last_frame()),
         calibrated_on: p.calibration().map(|c| c.fitted_on()),
         config_toml: p.config().to_toml(),
     };
@@ -372,6 +376,9 @@ pub fn info(args: &InfoArgs) -> Result<()> {
     }
     if info.members > 1 {
         println!("ensemble      {} models vote, trained alike on consecutive seeds (each answer averages their scores)", info.members);
+    }
+    if info.departure_frames > 0 {
+        println!("departure     readings of 2 to {} frames are named by the direction of their first movement", info.departure_frames);
     }
     match info.calibrated_on {
         Some((answers, right)) => println!(
