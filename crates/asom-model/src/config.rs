@@ -645,9 +645,10 @@ pub enum DepartureTiming {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct DepartureConfig {
-    /// While a reading (a marked sequence, or a continuous stream's segment from its
-    /// pre-roll) has observed 2 to `frames` frames, a readout of its displacement from its
-    /// first frame names it instead of the maps. 0 (default): off, the paper's path.
+    /// While an action in progress (a marked sequence, or a continuous stream's segment from
+    /// its pre-roll) has been read for 2 to `frames` frames, a readout of its displacement
+    /// from its first frame predicts it instead of the maps; finals stay the maps'. 0
+    /// (default): off, the paper's path.
     pub frames: usize,
     pub unit: DepartureUnit,
     pub timing: DepartureTiming,

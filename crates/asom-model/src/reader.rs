@@ -10,9 +10,10 @@
 //! copies the A-SOM's state and lets it *imagine* the rest of the action up to a horizon
 //! (external input only), then classifies the whole winner trajectory with layers 3-5:
 //! the paper's intention prediction. [`SequenceReader::finish`] classifies what was observed.
-//! With `departure.frames` set, a reading of that many frames or fewer is named by the
-//! direction of its first movement instead ([`crate::departure`]); the simulation still runs,
-//! for the trace.
+//! With `departure.frames` set, an action in progress (something left to simulate, or a share
+//! cut off) read for that many frames or fewer is named by the direction of its first movement
+//! instead ([`crate::departure`]); the simulation still runs, for the trace. A final
+//! recognition is always the maps': a whole short action is what they were trained on.
 //!
 //! Canonical-mirror models (`preprocess.mirror = "canonical"`) read a sequence mirrored when
 //! its left side has moved further *so far*. A live reader cannot know what comes, so it reads
@@ -202,7 +203,8 @@ impl<'m> SequenceReader<'m> {
         if track.winners.is_empty() {
             return None;
         }
-        let recognition = track.departure(self.model).unwrap_or_else(|| self.model.classify_prefix(&track.winners, cut_share));
+        let in_progress = if cut_share > 0.0 { track.departure(self.model) } else { None };
+        let recognition = in_progress.unwrap_or_else(|| self.model.classify_prefix(&track.winners, cut_share));
         let observed = track.winners.len();
         let activity = track.asom_state.as_ref().map(|state| state.total.clone());
         let own = Prediction { recognition, trajectory: Trajectory { winners: track.winners.clone(), observed, activities: Vec::new() }, activity };
@@ -233,7 +235,8 @@ impl<'m> SequenceReader<'m> {
             }
             activity = Some(imagined.total);
         }
-        let recognition = track.departure(self.model).unwrap_or_else(|| self.model.classify_trajectory(&winners, observed));
+        let in_progress = if steps > 0 { track.departure(self.model) } else { None };
+        let recognition = in_progress.unwrap_or_else(|| self.model.classify_trajectory(&winners, observed));
         let own = Prediction { recognition, trajectory: Trajectory { winners, observed, activities: Vec::new() }, activity };
         Some(self.with_votes(own, |v| v.simulate(steps)))
     }

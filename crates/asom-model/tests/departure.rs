@@ -1,7 +1,7 @@
-//! The departure readout (`departure.frames`, issue 15): a reading of at most that many frames
-//! is named by the direction of its first movement, through every door a model has (a
-//! prefix's prediction, its prefix twin, a final, a vote), and the maps name the rest; a
-//! model file keeps the readout, and a file whose readout does not fit is refused.
+//! The departure readout (`departure.frames`, issue 15): an action in progress read for at
+//! most that many frames is named by the direction of its first movement, through every door
+//! a model has (a prefix's prediction, its prefix twin, a vote), and the maps name the rest and
+//! every final; a model file keeps the readout.
 
 use asom_model::config::{Classifier, DepartureTiming, DepartureUnit};
 use asom_model::{Pipeline, PipelineConfig};
@@ -33,6 +33,7 @@ fn the_first_frames_are_named_by_their_departure_and_the_rest_by_the_maps() {
         for s in &data.sequences {
             let encoded = model.preprocessor().encode(&s.sequence).expect("encodes");
             for observed in 1..=12 {
+                // Something left to simulate: an action in progress.
                 let got = model.predict_from_prefix(&s.sequence, observed, 5).expect("predicts");
                 let by_maps = maps.predict_from_prefix(&s.sequence, observed, 5).expect("predicts");
                 assert_eq!(got.trajectory, by_maps.trajectory, "the maps read and simulate as before");
@@ -49,8 +50,11 @@ fn the_first_frames_are_named_by_their_departure_and_the_rest_by_the_maps() {
                 }
             }
             let short = asom_model::Sequence { id: "short".into(), frames: s.sequence.frames[..5].to_vec() };
-            let whole = model.recognise(&short).expect("recognises");
-            assert_eq!(whole, departure.recognise(5, &encoded[0], &encoded[4]).unwrap(), "a final of five frames");
+            assert_eq!(model.recognise(&short).unwrap(), maps.recognise(&short).unwrap(), "a final of five frames is the maps'");
+            let whole = model.predict_with_simulated_fraction(&short, 0.0).unwrap().recognition;
+            assert_eq!(whole, maps.recognise(&short).unwrap(), "nothing simulated: the maps'");
+            let nothing_left = model.predict_from_prefix(&s.sequence, 5, 0).unwrap().recognition;
+            assert_eq!(nothing_left, maps.predict_from_prefix(&s.sequence, 5, 0).unwrap().recognition, "nothing left to simulate: the maps'");
             let twin = model.predict_prefix_only(&short, 0.3).expect("predicts");
             let observed = twin.trajectory.observed;
             assert!(observed < 5);
@@ -77,7 +81,7 @@ fn a_vote_averages_its_members_departures_and_a_file_keeps_them() {
         .map(|m| m.departure().unwrap().recognise(4, &encoded[0], &encoded[3]).unwrap().scores)
         .collect();
     let mean: Vec<f32> = (0..each[0].len()).map(|k| (each[0][k] + each[1][k]) / 2.0).collect();
-    assert_eq!(back.predict_from_prefix(s, 4, 0).unwrap().recognition.scores, mean);
+    assert_eq!(back.predict_from_prefix(s, 4, 3).unwrap().recognition.scores, mean);
 }
 
 #[test]

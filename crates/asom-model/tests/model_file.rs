@@ -136,10 +136,10 @@ fn a_valid_checksum_over_inconsistent_content_is_still_refused() {
     // A weight set to NaN decodes but fails validation. The payload ends with the output
     // layer's weights, the empty lists of simulated and prefix readouts (one byte each), the
     // mean training length and the training motion median (four bytes each), the absent
-    // calibration and the empty list of the vote's other members (one byte each): the 9th
-    // weight from the end of the output layer.
+    // calibration, the absent departure readout and the empty list of the vote's other
+    // members (one byte each): the 9th weight from the end of the output layer.
     let mut corrupt = bytes.to_vec();
-    let weights_end = corrupt.len() - 12;
+    let weights_end = corrupt.len() - 13;
     corrupt[weights_end - 36..weights_end - 32].copy_from_slice(&f32::NAN.to_le_bytes());
     let result = Pipeline::from_bytes(&with_checksum(corrupt));
     assert!(result.is_err(), "a NaN weight was accepted");
@@ -221,9 +221,10 @@ fn a_calibration_survives_the_file_and_a_bad_one_is_refused() {
     assert_eq!(back.calibration(), Some(&calibration));
     assert_eq!(back, model);
     // The payload ends with the calibration's counts, right last (a one-byte varint below 251),
-    // then the empty list of the vote's other members (one byte).
-    let right_at = bytes.len() - 2;
-    assert!(right < 251 && bytes[right_at] == right as u8 && *bytes.last().unwrap() == 0);
+    // then the absent departure readout and the empty list of the vote's other members (one
+    // byte each).
+    let right_at = bytes.len() - 3;
+    assert!(right < 251 && bytes[right_at] == right as u8 && bytes[bytes.len() - 2..] == [0, 0]);
     let mut corrupt = bytes.clone();
     corrupt[right_at] = 250;
     let e = Pipeline::from_bytes(&with_checksum(corrupt)).unwrap_err();
