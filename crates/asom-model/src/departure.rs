@@ -11,7 +11,8 @@
 //! from 2 to `departure.frames` (or one for them all, `timing = "pooled"`), fitted on the
 //! training sequences' frames as the model encodes them (so heading, size and bones are
 //! normalised as the maps see them): the frame at that count against the sequence's first. While a reading has observed that many frames or fewer,
-//! its recognition is this readout's; from the next frame on it is the maps'.
+//! its recognition while the action is in progress is this readout's; from the next frame on,
+//! and for its final (the whole sequence, or a segment that has ended), it is the maps'.
 
 use serde::{Deserialize, Serialize};
 
