@@ -53,7 +53,7 @@ impl Departure {
         };
         let reached = (2..=frames).take_while(|&m| encoded.iter().any(|f| f.len() >= m)).count();
         let readouts = match timing {
-            DepartureTiming::PerFrame => (2..reached + 2).map(|m| at(m)).map(|(v, l)| Softmax::fit(&v, &l, classes, params, &mut |_| {})).collect(),
+            DepartureTiming::PerFrame => (2..reached + 2).map(&at).map(|(v, l)| Softmax::fit(&v, &l, classes, params, &mut |_| {})).collect(),
             DepartureTiming::Pooled if reached > 0 => {
                 let (mut vectors, mut named) = (Vec::new(), Vec::new());
                 for m in 2..reached + 2 {
