@@ -433,6 +433,22 @@ fn a_calibrated_models_confidences_and_unknowns_through_the_ingest_are_asom_eval
     assert!(states.iter().any(|s| s == "unknown") && states.iter().any(|s| s == "action"), "{states:?}");
 }
 
+/// The same with a model whose departure readout names each segment's first frames, read with
+/// configs/demo.toml's onset settings (one-frame onsets, a pre-roll of 4): the live
+/// recognizer's answers and segments are `asom eval --continuous`'s.
+#[test]
+fn a_continuous_stream_named_by_its_departure_through_the_ingest_gets_asom_evals_answers() {
+    let dir = tempfile::tempdir().unwrap();
+    let (config, model) = (dir.path().join("departure.toml"), dir.path().join("departure.asom"));
+    let departure = "[departure]\nframes = 12\nunit = \"whole\"\ntiming = \"pooled\"\n[segment]\nonset_frames = 1\npre_roll = 4\n";
+    std::fs::write(&config, format!("{SMALL}{departure}")).unwrap();
+    run(asom().args(["train", "--config", config.to_str().unwrap(), "--out", model.to_str().unwrap()]).args(DATA));
+    let info: serde_json::Value = serde_json::from_slice(&run(asom().args(["info", model.to_str().unwrap(), "--json"])).stdout).unwrap();
+    assert_eq!(info["departure_frames"], 12, "{info}");
+    let (states, _) = continuous_online_equals_offline("departure", model.to_str().unwrap());
+    assert!(states.iter().any(|s| s == "action"), "{states:?}");
+}
+
 /// A Florence 3D actor's recordings joined into a stream (real data: a seated "stand up"
 /// follows its "sit down"), read with configs/segment-florence.toml (a seat held still ends an
 /// action, one-frame onsets, lingering finals): the recognizer finds the segments and gives
