@@ -395,6 +395,13 @@ impl Default for OutputConfig {
     }
 }
 
+impl OutputConfig {
+    /// The softmax settings, for every softmax the model fits (the readouts and the departure).
+    pub fn softmax_params(&self) -> crate::softmax::SoftmaxParams {
+        crate::softmax::SoftmaxParams { epochs: self.softmax_epochs, rate: self.softmax_rate, l2: self.softmax_l2 }
+    }
+}
+
 /// How the schedules of Table 1 are applied.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]

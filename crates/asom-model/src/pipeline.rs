@@ -29,7 +29,7 @@ use crate::rng::Rng;
 use crate::schedule::{DecayEvery, Decaying};
 use crate::sequence::{Dataset, LabelledSequence, Sequence};
 use crate::departure::Departure;
-use crate::softmax::{Softmax, SoftmaxParams};
+use crate::softmax::Softmax;
 use crate::som::{Som, SomScratch, TrainingStep};
 
 /// Independent random streams, so that e.g. changing the SOM layer's size does not change the
@@ -439,11 +439,8 @@ impl PipelineConfig {
         let mean_training_frames = encoded.iter().map(|e| e.len()).sum::<usize>() as f32 / encoded.len() as f32;
         let motion_median = crate::segment::median_energy(&sequences, self.segment.energy_frames, preprocessor.layout());
         let reading_mirror = reading_mirror(&preprocessor)?;
-        let departure = (self.departure.frames >= 2).then(|| {
-            let o = &self.output;
-            let params = SoftmaxParams { epochs: o.softmax_epochs, rate: o.softmax_rate, l2: o.softmax_l2 };
-            Departure::fit(&encoded, &observed_labels, data.class_names.len(), &self.departure, params)
-        });
+        let departure = (self.departure.frames >= 2)
+            .then(|| Departure::fit(&encoded, &observed_labels, data.class_names.len(), &self.departure, self.output.softmax_params()));
         Ok(Pipeline {
             reading_mirror,
             motion_median,
@@ -555,9 +552,7 @@ impl PipelineConfig {
     ) -> ReadoutLayers {
         let ReadoutInputs { classes, som_input, seed, .. } = *inputs;
         if self.output.classifier == Classifier::Softmax {
-            let o = &self.output;
-            let params = SoftmaxParams { epochs: o.softmax_epochs, rate: o.softmax_rate, l2: o.softmax_l2 };
-            return ReadoutLayers::Softmax(Softmax::fit(vectors, labels, classes, params, progress));
+            return ReadoutLayers::Softmax(Softmax::fit(vectors, labels, classes, self.output.softmax_params(), progress));
         }
         let s = &self.som;
         let som_grid = Grid::new(s.rows, s.cols);
