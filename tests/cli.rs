@@ -66,7 +66,7 @@ fn the_demo_trains_scores_and_reloads() {
 #[test]
 fn train_eval_and_info_work_on_one_model_file() {
     let dir = tempfile::tempdir().unwrap();
-    let config = write(dir.path(), "small.toml", &format!("{SMALL}prefix_readouts = [0.25]\n[departure]\nframes = 6\nunit = \"whole\"\n"));
+    let config = write(dir.path(), "small.toml", &format!("{SMALL}prefix_readouts = [0.25]\n[departure]\nframes = 6\nunit = \"whole\"\n[augment]\ncopies = 1\namplitude = 0.2\n"));
     let model = dir.path().join("m.asom").display().to_string();
     let data = ["--subjects", "3", "--test-subjects", "3", "--repetitions", "1"];
     let mut train = vec!["train", "--config", &config, "--out", &model, "--seed", "3", "--json"];
@@ -99,6 +99,7 @@ fn train_eval_and_info_work_on_one_model_file() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("A-SOM 16 x 16") && stdout(&o).contains("prefix        25 %"), "{}", stdout(&o));
     assert!(stdout(&o).contains("departure     readings of 2 to 6 frames"), "{}", stdout(&o));
+    assert!(stdout(&o).contains("augment       trained on 1 copy of each training sequence besides it (amplitude 1 ± 0.2"), "{}", stdout(&o));
     // As a flag too, as every other command takes its model; named twice, refused.
     let flagged = asom(&["info", "--model", &model]);
     assert!(flagged.status.success() && stdout(&flagged) == stdout(&o), "{}", stderr(&flagged));

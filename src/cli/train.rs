@@ -328,6 +328,8 @@ struct ModelInfo {
     /// Up to how many observed frames a reading is named by its departure (`departure.frames`;
     /// 0: the maps name every reading).
     departure_frames: usize,
+    /// Copies of each training sequence the model was also trained on (`augment.copies`).
+    augment_copies: usize,
     /// Validation answers the calibration was fitted on, and how many were right.
     calibrated_on: Option<(u32, u32)>,
     config_toml: String,
@@ -356,6 +358,7 @@ pub fn info(args: &InfoArgs) -> Result<()> {
         confidence: if p.calibration().is_some() { "probability" } else { "margin" }.into(),
         members: p.voters().len() + 1,
         departure_frames: p.departure().map_or(0, |d| d.last_frame()),
+        augment_copies: p.config().augment.copies,
         calibrated_on: p.calibration().map(|c| c.fitted_on()),
         config_toml: p.config().to_toml(),
     };
@@ -379,6 +382,16 @@ pub fn info(args: &InfoArgs) -> Result<()> {
     }
     if info.departure_frames > 0 {
         println!("departure     readings of 2 to {} frames are named by the direction of their first movement", info.departure_frames);
+    }
+    if info.augment_copies > 0 {
+        let a = p.config().augment;
+        println!(
+            "augment       trained on {} {} of each training sequence besides it (amplitude 1 ± {}, turned by up to {} degrees)",
+            info.augment_copies,
+            if info.augment_copies == 1 { "copy" } else { "copies" },
+            a.amplitude,
+            a.turn_degrees
+        );
     }
     match info.calibrated_on {
         Some((answers, right)) => println!(

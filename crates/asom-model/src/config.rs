@@ -664,6 +664,25 @@ pub struct DepartureConfig {
 /// At most this many frames are named by their departure (one readout per frame).
 pub const MAX_DEPARTURE_FRAMES: usize = 60;
 
+/// More training performers from the recorded ones (issue 17, not in the paper;
+/// [`crate::augment`]): copies of every training sequence with another amplitude and heading.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct AugmentConfig {
+    /// Copies of each training sequence, beside it (training takes 1 + `copies` times as
+    /// long). 0 (default): none, the paper's path.
+    pub copies: usize,
+    /// Each copy moves every frame `a` times as far from the sequence's mean posture, `a`
+    /// drawn uniformly within `1 - amplitude ..= 1 + amplitude`.
+    pub amplitude: f32,
+    /// ... and turns the body about its up axis by an angle drawn uniformly within
+    /// `-turn_degrees ..= turn_degrees`.
+    pub turn_degrees: f32,
+}
+
+/// At most this many copies of each training sequence.
+pub const MAX_AUGMENT_COPIES: usize = 20;
+
 /// Everything that defines a pipeline before it sees data.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -681,6 +700,7 @@ pub struct PipelineConfig {
     pub segment: SegmentConfig,
     pub ensemble: EnsembleConfig,
     pub departure: DepartureConfig,
+    pub augment: AugmentConfig,
 }
 
 /// `segment` as a table in human-readable formats (TOML, JSON) and as TOML text in binary ones
@@ -838,6 +858,16 @@ impl PipelineConfig {
         let frames = self.departure.frames;
         if frames == 1 || frames > MAX_DEPARTURE_FRAMES {
             return Err(invalid_config("departure.frames", format!("{frames} must be 0 (off) or within 2..={MAX_DEPARTURE_FRAMES}: a first frame has no departure")));
+        }
+        let g = &self.augment;
+        if g.copies > MAX_AUGMENT_COPIES {
+            return Err(invalid_config("augment.copies", format!("{} must be at most {MAX_AUGMENT_COPIES}", g.copies)));
+        }
+        if !(g.amplitude.is_finite() && (0.0..1.0).contains(&g.amplitude)) {
+            return Err(invalid_config("augment.amplitude", format!("{} must be within [0, 1): a copy keeps the direction of each movement", g.amplitude)));
+        }
+        if !(g.turn_degrees.is_finite() && (0.0..=180.0).contains(&g.turn_degrees)) {
+            return Err(invalid_config("augment.turn_degrees", format!("{} must be within [0, 180]", g.turn_degrees)));
         }
         let o = &self.output;
         if !(1..=100_000).contains(&o.softmax_epochs) {

@@ -22,6 +22,7 @@
 //! [`simulation_quality`] measures how well the internal simulation continues an action.
 
 pub mod asom;
+pub mod augment;
 pub mod calibration;
 pub mod config;
 pub mod departure;

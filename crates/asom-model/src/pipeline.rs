@@ -404,6 +404,7 @@ impl PipelineConfig {
             }
             _ => {}
         }
+        crate::augment::extend_with_copies(&mut encoded, &mut observed_labels, preprocessor.selected_joints().len(), &self.augment, seed);
         let dim = preprocessor.dim();
 
         // Phase I.

@@ -70,8 +70,11 @@ fn trained_models_are_the_bits_they_always_were() {
     // end of the config and the departure readout (none) before the vote's members: a demo
     // model of each binary compared byte by byte is the old payload with three zero bytes
     // inserted after the config and one appended, nothing else.
+    // Format 14 (session 27) stores `augment.copies` (0), `.amplitude` and `.turn_degrees` (0.0,
+    // 0.0) at the end of the config: a demo model of each binary compared byte by byte is the
+    // old payload with nine zero bytes inserted after the departure settings, nothing else.
     let expected: [(&str, u32); 6] =
-        [("asom", 1289187014), ("som", 3320544308), ("euclidean", 1178985582), ("posture", 3603352591), ("softmax", 1669417886), ("bones", 90996974)];
+        [("asom", 2230158898), ("som", 4245023034), ("euclidean", 1460712871), ("posture", 4189201328), ("softmax", 2313329375), ("bones", 2171240348)];
     let got: Vec<(&str, u32)> = configs()
         .into_iter()
         .map(|(name, config)| (name, crc32fast::hash(&config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes"))))
