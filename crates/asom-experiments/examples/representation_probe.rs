@@ -1,0 +1,175 @@
+//! Issue 17: how much of an action do the encoded frames tell about people no model saw,
+//! before any map quantises them? The maps' cross-subject accuracy (MSR(2) about 65 %,
+//! Florence about 80 %) is far below the literature's skeleton-only figures; this probe says
+//! whether the loss lies in the frames as the preprocessing encodes them or in the layers
+//! after it.
+//!
+//! Each sequence's encoded frames (the preprocessing of the model's config, fitted on the
+//! training people, canonical mirroring applied as a model applies it) are summarised as a
+//! temporal pyramid: the mean frame over the whole sequence, its halves and its quarters
+//! (7 means), optionally with the same pyramid of frame-to-frame differences (`motion`). The
+//! softmax readout the models use (`asom_model::softmax`, the config's `output.softmax_*`)
+//! names the action from that vector. No map, no seed: the fit is full-batch from zero
+//! weights, so the figures are exact. `cut=P` summarises only the first (100 - P) % of
+//! every sequence, training and test alike (the fair twin of a prefix readout at P % cut).
+//!
+//! ```sh
+//! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example representation_probe -- msr2 validation [motion] [cut=50] [positions]
+//! ```
+//!
+//! `validation` holds out training people (MSR(2): subjects 7 and 9 of the odd ones in turn;
+//! Florence: actors 5, 6, 7 of 1-7); `test` reads the test people (MSR: even subjects;
+//! Florence: leave one actor out, decisions pooled). `positions` encodes with the paper's
+//! preprocessing (Table 1: no body frame, bones as captured, no mirroring) instead of the
+//! recommended one.
+
+use asom_data::msr::{self, Coordinates, Subset};
+use asom_model::preprocess::Preprocessor;
+use asom_model::softmax::Softmax;
+use asom_model::{Dataset, PipelineConfig};
+
+const RECOMMENDED: &str = include_str!("../../../configs/recommended.toml");
+const FLORENCE: &str = include_str!("../../../configs/reproduce-florence.toml");
+/// Pyramid levels: the whole, halves, quarters.
+const LEVELS: [usize; 3] = [1, 2, 4];
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let which = args.get(1).map_or("msr2", String::as_str);
+    let test = args.get(2).is_some_and(|m| m == "test");
+    let options = &args[3.min(args.len())..];
+    let motion = options.iter().any(|a| a == "motion");
+    let pairs = options.iter().any(|a| a == "pairs");
+    let cut: f32 = options.iter().find_map(|a| a.strip_prefix("cut=")).map_or(0.0, |p| p.parse::<f32>().expect("cut=P takes a percentage") / 100.0);
+    let (data, folds, mut config) = setting(which, test);
+    if options.iter().any(|a| a == "positions") {
+        config.preprocess = asom_model::config::PreprocessConfig::default();
+    }
+    let (mut right, mut total) = (0usize, 0usize);
+    for held_out in &folds.people {
+        let pick = |keep: &dyn Fn(u32) -> bool| data.subset(&(0..data.sequences.len()).filter(|&i| keep(data.sequences[i].subject)).collect::<Vec<_>>());
+        let train = pick(&|s| (folds.train)(s) && !held_out.contains(&s));
+        let val = pick(&|s| held_out.contains(&s));
+        let refs: Vec<&asom_model::Sequence> = train.sequences.iter().map(|s| &s.sequence).collect();
+        let pre = Preprocessor::fit(&config.preprocess, &train.layout, &refs).expect("the preprocessing fits");
+        let features = |d: &Dataset| -> Vec<Vec<f32>> { d.sequences.iter().map(|s| pyramid(&per_frame(encoded(&pre, &s.sequence, cut), pairs), motion)).collect() };
+        let labels: Vec<usize> = train.sequences.iter().map(|s| s.label).collect();
+        let mut params = config.output.softmax_params();
+        if let Some(l2) = options.iter().find_map(|a| a.strip_prefix("l2=")) {
+            params.l2 = l2.parse().expect("l2=X takes a number");
+        }
+        if let Some(epochs) = options.iter().find_map(|a| a.strip_prefix("epochs=")) {
+            params.epochs = epochs.parse().expect("epochs=N takes a number");
+        }
+        let readout = Softmax::fit(&features(&train), &labels, data.class_names.len(), params, &mut |_| {});
+        for (f, s) in features(&val).iter().zip(&val.sequences) {
+            right += usize::from(readout.classify(f) == s.label);
+            total += 1;
+        }
+    }
+    let what = if test { "test" } else { "validation" };
+    println!(
+        "{which}, {total} {what} sequences, pyramid of means{}{}{}{}: {:.2} % named right",
+        if motion { " and of differences" } else { "" },
+        if pairs { ", frames as their joints' pairwise distances" } else { "" },
+        if cut > 0.0 { format!(", first {:.0} % of each sequence", 100.0 * (1.0 - cut)) } else { String::new() },
+        if options.iter().any(|a| a == "positions") { ", Table 1's preprocessing" } else { "" },
+        100.0 * right as f64 / total.max(1) as f64
+    );
+}
+
+/// A sequence's frames as the model encodes them (mirrored to canonical as a model reads the
+/// whole), the first `(1 - cut)` of them (at least two).
+fn encoded(pre: &Preprocessor, sequence: &asom_model::Sequence, cut: f32) -> Vec<Vec<f32>> {
+    let mut frames = pre.encode(sequence).expect("a dataset sequence encodes");
+    let keep = ((frames.len() as f32 * (1.0 - cut)).round() as usize).clamp(2.min(frames.len()), frames.len());
+    frames.truncate(keep);
+    let whole = frames.len();
+    pre.orient(&mut frames, whole).expect("mirroring works on encoded frames");
+    frames
+}
+
+/// Each encoded frame as it is, or (`pairs`) as the distances between every two of its joints
+/// (an encoded frame holds x, y, z per selected joint).
+fn per_frame(frames: Vec<Vec<f32>>, pairs: bool) -> Vec<Vec<f32>> {
+    if !pairs {
+        return frames;
+    }
+    frames
+        .iter()
+        .map(|f| {
+            let joints: Vec<&[f32]> = f.chunks_exact(3).collect();
+            let mut out = Vec::with_capacity(joints.len() * (joints.len() - 1) / 2);
+            for a in 0..joints.len() {
+                for b in a + 1..joints.len() {
+                    out.push(joints[a].iter().zip(joints[b]).map(|(x, y)| (x - y) * (x - y)).sum::<f32>().sqrt());
+                }
+            }
+            out
+        })
+        .collect()
+}
+
+/// The mean frame over each part of every pyramid level, then (with `motion`) the same of
+/// the frame-to-frame differences.
+fn pyramid(frames: &[Vec<f32>], motion: bool) -> Vec<f32> {
+    let mut out = means(frames);
+    if motion {
+        let differences: Vec<Vec<f32>> = frames.windows(2).map(|w| w[1].iter().zip(&w[0]).map(|(b, a)| b - a).collect()).collect();
+        let differences = if differences.is_empty() { vec![vec![0.0; frames[0].len()]] } else { differences };
+        out.extend(means(&differences));
+    }
+    out
+}
+
+fn means(frames: &[Vec<f32>]) -> Vec<f32> {
+    let dim = frames[0].len();
+    let mut out = Vec::with_capacity(dim * LEVELS.iter().sum::<usize>());
+    for &parts in &LEVELS {
+        for part in 0..parts {
+            // Part `part` of `parts`, at least one frame wide.
+            let from = (part * frames.len() / parts).min(frames.len() - 1);
+            let to = ((part + 1) * frames.len() / parts).max(from + 1);
+            let mut mean = vec![0.0f32; dim];
+            for f in &frames[from..to] {
+                mean.iter_mut().zip(f).for_each(|(m, x)| *m += x);
+            }
+            mean.iter_mut().for_each(|m| *m /= (to - from) as f32);
+            out.extend(mean);
+        }
+    }
+    out
+}
+
+/// The people held out in turn, and who may train.
+struct Folds {
+    people: Vec<Vec<u32>>,
+    train: fn(u32) -> bool,
+}
+
+fn setting(which: &str, test: bool) -> (Dataset, Folds, PipelineConfig) {
+    let root = asom_data::data_dir(None).expect("ASOM_DATA_DIR");
+    match which {
+        "msr1" | "msr2" | "msr-as1" | "msr-as2" | "msr-as3" => {
+            let subset = match which {
+                "msr1" => Subset::Msr1,
+                "msr2" => Subset::Msr2,
+                "msr-as1" => Subset::As1,
+                "msr-as2" => Subset::As2,
+                _ => Subset::As3,
+            };
+            let (data, _) = msr::load(&root.join("msr-action3d"), subset, Coordinates::Real3d).expect("loads");
+            let folds = if test { Folds { people: vec![vec![2, 4, 6, 8, 10]], train: |_| true } } else { Folds { people: vec![vec![7], vec![9]], train: |s| s % 2 == 1 } };
+            (data, folds, PipelineConfig::from_toml(RECOMMENDED).expect("valid"))
+        }
+        "florence" => {
+            let (data, _) = asom_data::florence::load(&root.join("florence3d")).expect("loads");
+            // The Florence models' preprocessing: its reproduction config with canonical bones.
+            let text = format!("{}\n", FLORENCE).replace("[preprocess]\n", "[preprocess]\nbones = \"canonical\"\n") + "\n[output]\nclassifier = \"softmax\"\n";
+            let config = PipelineConfig::from_toml(&text).expect("valid");
+            let folds = if test { Folds { people: (1..=10).map(|a| vec![a]).collect(), train: |_| true } } else { Folds { people: vec![vec![5], vec![6], vec![7]], train: |s| s <= 7 } };
+            (data, folds, config)
+        }
+        other => panic!("unknown data set {other}"),
+    }
+}
