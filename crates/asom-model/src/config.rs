@@ -491,7 +491,22 @@ pub struct SegmentConfig {
     /// observed part alone with the readout trained on prefixes cut as much
     /// (`som.prefix_readouts`). A segment's final is the observed whole either way.
     pub in_progress: InProgress,
+    /// The answer about a frame is given this many frames later, with what is known then
+    /// (a stated look-ahead, issue 15): a frame inside an action whose onset is confirmed
+    /// within the lag is answered with the prediction of the later frame (or the action's
+    /// final, if it has ended by then) instead of "no action". 0 (default): every frame is
+    /// answered as it is read. Not written when 0, so models that do not use it keep their
+    /// bytes.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub answer_lag: usize,
 }
+
+fn is_zero(frames: &usize) -> bool {
+    *frames == 0
+}
+
+/// The longest `segment.answer_lag`: a second at 30 fps.
+pub const MAX_ANSWER_LAG: usize = 30;
 
 /// How the answer to an action in progress is made (`segment.in_progress`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -531,6 +546,9 @@ impl SegmentConfig {
             if frames > 300 {
                 return Err(invalid_config(field, format!("{frames} must be at most 300 frames")));
             }
+        }
+        if g.answer_lag > MAX_ANSWER_LAG {
+            return Err(invalid_config("segment.answer_lag", format!("{} frames: at most {MAX_ANSWER_LAG} (a second at 30 fps)", g.answer_lag)));
         }
         if g.rest_joints > 64 {
             return Err(invalid_config("segment.rest_joints", format!("{} joints: at most 64 (0 for all of them)", g.rest_joints)));
@@ -598,6 +616,7 @@ impl Default for SegmentConfig {
             still_frames: 0,
             linger: 2,
             in_progress: InProgress::Simulate,
+            answer_lag: 0,
         }
     }
 }

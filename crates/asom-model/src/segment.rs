@@ -88,6 +88,45 @@ pub struct Step {
     pub began: bool,
 }
 
+/// The answer about an earlier frame, given `segment.answer_lag` frames after it was read.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LaggedAnswer {
+    /// Index of the frame the answer is about, among the stream's accepted frames.
+    pub frame: u64,
+    pub activity: Activity,
+    /// The prediction behind it (`None` for no action).
+    pub prediction: Option<Prediction>,
+    /// The segment it belongs to: the one the frame lies in, or whose final lingers at it.
+    pub segment: Option<SegmentInfo>,
+}
+
+/// One frame read with an answer lag: what it did to the stream, and the answer about the
+/// frame `segment.answer_lag` frames before it, if one was asked for and there is one.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LaggedReading {
+    pub step: Step,
+    pub answer: Option<LaggedAnswer>,
+}
+
+/// A frame read whose answer is still to be given (`segment.answer_lag`).
+#[derive(Clone, Debug)]
+struct Waiting {
+    frame: u64,
+    /// Its answer as it was read, when it lay between segments (no action, or a final
+    /// lingering); `None` inside a segment, whose answer is made later.
+    between: Option<(Activity, Option<Prediction>, Option<SegmentInfo>)>,
+}
+
+/// A segment that ended within the last `segment.answer_lag` frames, with its final.
+#[derive(Clone, Debug)]
+struct Ended {
+    info: SegmentInfo,
+    /// The frame that ended it (after its last one, which the confirming quiet frames follow).
+    ended_at: u64,
+    activity: Activity,
+    prediction: Option<Prediction>,
+}
+
 /// One frame read, and the stream's answer at it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FrameReading {
@@ -100,12 +139,11 @@ pub struct FrameReading {
 /// Reads a whole continuous stream frame by frame, answering at every frame: what
 /// `asom eval --continuous` scores. Frames the preprocessing refuses are left out.
 pub fn read_stream(model: &Pipeline, stream: &ContinuousStream, horizon: usize) -> StreamDecisions {
+    if model.config().segment.answer_lag > 0 {
+        return read_stream_lagged(model, stream, horizon);
+    }
     let mut reader = model.continuous_reader();
     let mut out = StreamDecisions::default();
-    let found = |e: EndedSegment| {
-        let first = e.info.onset as usize;
-        (first, first + e.info.frames, e.activity.asserted())
-    };
     for (frame, label) in stream.frames.iter().zip(&stream.labels) {
         let Ok(reading) = reader.read(frame, horizon) else { continue };
         if let Some(e) = reading.step.ended {
@@ -117,6 +155,42 @@ pub fn read_stream(model: &Pipeline, stream: &ContinuousStream, horizon: usize) 
     }
     if let Some(e) = reader.close() {
         out.segments.push(found(e));
+    }
+    out
+}
+
+/// A found segment as the scores count it: first frame, end, the class its final asserts.
+fn found(e: EndedSegment) -> (usize, usize, Option<usize>) {
+    let first = e.info.onset as usize;
+    (first, first + e.info.frames, e.activity.asserted())
+}
+
+/// [`read_stream`] with `segment.answer_lag`: each frame scored by the answer about it, given
+/// that many frames later (the last ones when the stream is over), as the recognizer
+/// publishes them.
+fn read_stream_lagged(model: &Pipeline, stream: &ContinuousStream, horizon: usize) -> StreamDecisions {
+    let mut reader = model.continuous_reader();
+    let mut out = StreamDecisions::default();
+    let record = |out: &mut StreamDecisions, a: LaggedAnswer| {
+        debug_assert_eq!(a.frame as usize, out.asserted.len(), "answers come in the order of the frames");
+        out.asserted.push(a.activity.asserted());
+        out.answers.push(answer(model, a.activity, a.prediction.as_ref()));
+    };
+    for (frame, label) in stream.frames.iter().zip(&stream.labels) {
+        let Ok(reading) = reader.read_lagged(frame, horizon, true) else { continue };
+        if let Some(e) = reading.step.ended {
+            out.segments.push(found(e));
+        }
+        out.truth.push(*label);
+        if let Some(a) = reading.answer {
+            record(&mut out, a);
+        }
+    }
+    if let Some(e) = reader.close() {
+        out.segments.push(found(e));
+    }
+    for a in reader.flush() {
+        record(&mut out, a);
     }
     out
 }
@@ -179,6 +253,8 @@ struct Linger {
     activity: Activity,
     prediction: Option<Prediction>,
     frames: usize,
+    /// The segment whose final it is.
+    segment: SegmentInfo,
 }
 
 /// Why a segment ends.
@@ -247,6 +323,10 @@ pub struct ContinuousReader<'m> {
     open: Option<Open<'m>>,
     /// The last segment's final answer, held for `segment.linger` frames after it ended.
     linger: Option<Linger>,
+    /// `segment.answer_lag`: the frames whose answers are still to be given, oldest first,
+    /// and the segments that ended while they waited.
+    waiting: VecDeque<Waiting>,
+    ended: VecDeque<Ended>,
     segments: u64,
     accepted: u64,
 }
@@ -273,6 +353,8 @@ impl<'m> ContinuousReader<'m> {
             still: 0,
             open: None,
             linger: None,
+            waiting: VecDeque::with_capacity(config.answer_lag + 1),
+            ended: VecDeque::new(),
             segments: 0,
             accepted: 0,
         }
@@ -387,6 +469,81 @@ impl<'m> ContinuousReader<'m> {
         Ok(FrameReading { step, activity, prediction })
     }
 
+    /// Reads the next frame and, with `segment.answer_lag = L`, gives the answer about the
+    /// frame read L frames before it, made with what is known now (when `answer`; a frame
+    /// whose answer is not asked for costs no prediction). A frame inside a segment whose
+    /// onset has been confirmed by now is answered as this frame would be (the prediction of
+    /// the segment read so far), or with the segment's final if it has ended by now (the
+    /// quiet frames that confirmed the end included); any other frame keeps the answer it had
+    /// when it was read (no action, or a final lingering). With L = 0 this is [`read`](Self::read)
+    /// (or [`push`](Self::push) when no answer is asked for).
+    pub fn read_lagged(&mut self, frame: &[Vec3], horizon: usize, answer: bool) -> Result<LaggedReading, FrameRejection> {
+        let lag = self.config.answer_lag as u64;
+        if lag == 0 {
+            let index = self.accepted;
+            return Ok(if answer {
+                let r = self.read(frame, horizon)?;
+                let segment = match (&r.step.ended, &self.open, &self.linger) {
+                    (Some(e), _, _) => Some(e.info),
+                    (None, Some(open), _) => Some(open.info),
+                    (None, None, Some(l)) => Some(l.segment),
+                    (None, None, None) => None,
+                };
+                LaggedReading { step: r.step, answer: Some(LaggedAnswer { frame: index, activity: r.activity, prediction: r.prediction, segment }) }
+            } else {
+                LaggedReading { step: self.push(frame)?, answer: None }
+            });
+        }
+        let step = self.push(frame)?;
+        let now = self.accepted - 1;
+        let between = match (&step.ended, &self.open) {
+            (None, None) => Some(self.between_answer()),
+            _ => None,
+        };
+        self.waiting.push_back(Waiting { frame: now, between });
+        if self.waiting.len() as u64 <= lag {
+            return Ok(LaggedReading { step, answer: None });
+        }
+        let due = self.waiting.pop_front().expect("more than the lag waits");
+        // A segment that ended before the frame now answered about is no longer needed.
+        while self.ended.front().is_some_and(|e| e.ended_at < due.frame) {
+            self.ended.pop_front();
+        }
+        let answer = answer.then(|| self.answer_about(due, horizon));
+        Ok(LaggedReading { step, answer })
+    }
+
+    /// The answers still owed when the stream is over (after [`close`](Self::close)): each
+    /// waiting frame's, with what is known at the end.
+    pub fn flush(&mut self) -> Vec<LaggedAnswer> {
+        let waiting: Vec<Waiting> = self.waiting.drain(..).collect();
+        let answers = waiting.into_iter().map(|w| self.answer_about(w, 0)).collect();
+        self.ended.clear();
+        answers
+    }
+
+    /// The answer about a waiting frame now.
+    fn answer_about(&self, waiting: Waiting, horizon: usize) -> LaggedAnswer {
+        let frame = waiting.frame;
+        if let Some(open) = self.open.as_ref().filter(|o| o.info.onset <= frame) {
+            let (activity, prediction) = self.current(horizon);
+            return LaggedAnswer { frame, activity, prediction, segment: Some(open.info) };
+        }
+        if let Some(e) = self.ended.iter().find(|e| e.info.onset <= frame && frame <= e.ended_at) {
+            return LaggedAnswer { frame, activity: e.activity, prediction: e.prediction.clone(), segment: Some(e.info) };
+        }
+        let (activity, prediction, segment) = waiting.between.unwrap_or((Activity::NoAction, None, None));
+        LaggedAnswer { frame, activity, prediction, segment }
+    }
+
+    /// The answer between segments: a final lingering, or no action.
+    fn between_answer(&self) -> (Activity, Option<Prediction>, Option<SegmentInfo>) {
+        match &self.linger {
+            Some(l) => (l.activity, l.prediction.clone(), Some(l.segment)),
+            None => (Activity::NoAction, None, None),
+        }
+    }
+
     /// The stream's answer now: no action between segments; inside one, the action predicted
     /// with the rest simulated up to `horizon` frames, or "unknown" when its margin is small.
     /// The prediction is the model's (for traces); `None` between segments.
@@ -458,14 +615,23 @@ impl<'m> ContinuousReader<'m> {
         self.run = 0;
         self.recent.clear();
         if open.info.frames < self.min_frames || ending == Ending::Walked {
+            self.remember_end(open.info, Activity::NoAction, None);
             return Some(EndedSegment { info: open.info, activity: Activity::NoAction, prediction: None });
         }
         let prediction = open.most_confident(SequenceReader::finish);
         let activity = prediction.as_ref().map_or(Activity::NoAction, |p| self.activity_of(p));
+        self.remember_end(open.info, activity, prediction.as_ref());
         if self.config.linger > 0 && activity != Activity::NoAction {
-            self.linger = Some(Linger { activity, prediction: prediction.clone(), frames: self.config.linger });
+            self.linger = Some(Linger { activity, prediction: prediction.clone(), frames: self.config.linger, segment: open.info });
         }
         Some(EndedSegment { info: open.info, activity, prediction })
+    }
+
+    /// With an answer lag, the frames of a segment that ended are answered with its final.
+    fn remember_end(&mut self, info: SegmentInfo, activity: Activity, prediction: Option<&Prediction>) {
+        if self.config.answer_lag > 0 {
+            self.ended.push_back(Ended { info, ended_at: self.accepted.saturating_sub(1), activity, prediction: prediction.cloned() });
+        }
     }
 
     fn activity_of(&self, p: &Prediction) -> Activity {

@@ -31,6 +31,7 @@ fn segment_overrides_change_only_what_they_name_and_refuse_the_rest() {
         ("[segment]\nrest_joints = 65\n", "segment.rest_joints"),
         ("[segment]\nstill_frames = 301\n", "segment.still_frames"),
         ("[segment]\nunknown_confidence = 0.5\n", "calibrated"),
+        ("[segment]\nanswer_lag = 31\n", "segment.answer_lag"),
     ] {
         let err = model.with_segment_overrides(text).unwrap_err().to_string();
         assert!(err.contains(expected), "{text:?} -> {err}");
@@ -207,4 +208,39 @@ fn cut_by_truth_the_segments_are_the_labelled_actions() {
     assert!(d.truth.iter().zip(&d.asserted).all(|(t, a)| t.is_some() || a.is_none()), "no action outside the labels");
     let (e, _) = ContinuousEvaluation::from_streams(&[d]);
     assert_eq!(e.background_false_alarm, 0.0);
+}
+
+/// With `segment.answer_lag = L` the segments are those found without it, and the answer
+/// about frame t is the one known at t + L: inside a segment still open then (its onset at
+/// or before t), what the reader without the lag answered at t + L; at a frame no found
+/// segment holds, and no final lingers at, what it answered at t (no action). Earlier onsets
+/// become visible: some frames answered "no action" as they were read now name an action.
+#[test]
+fn with_an_answer_lag_each_frame_gets_the_answer_known_that_many_frames_later() {
+    let model = model();
+    let config = SynthConfig { subjects: 10, ..Default::default() };
+    let data = continuous::dataset(&config, &ContinuousConfig::default(), &[9], 1);
+    let lag = 4;
+    let lagged = model.with_segment_overrides(&format!("[segment]\nanswer_lag = {lag}\nlinger = 0\n")).unwrap();
+    let plain = model.with_segment_overrides("[segment]\nlinger = 0\n").unwrap();
+    let (mut inside, mut earlier) = (0, 0);
+    for stream in &data.streams {
+        let now = asom_model::segment::read_stream(&plain, stream, 40);
+        let later = asom_model::segment::read_stream(&lagged, stream, 40);
+        assert_eq!(later.segments, now.segments, "the lag changes no segment");
+        assert_eq!(later.asserted.len(), now.asserted.len(), "every frame answered once");
+        for t in 0..now.asserted.len() {
+            let u = t + lag;
+            let open_then = now.segments.iter().any(|&(first, end, _)| first <= t && u < end);
+            let held = now.segments.iter().any(|&(first, end, _)| first <= t && t < end + 3);
+            if open_then && u < now.asserted.len() {
+                assert_eq!(later.asserted[t], now.asserted[u], "frame {t}: the answer at {u}");
+                inside += 1;
+                earlier += usize::from(now.asserted[t].is_none() && later.asserted[t].is_some());
+            } else if !held {
+                assert_eq!(later.asserted[t], now.asserted[t], "frame {t}: between segments");
+            }
+        }
+    }
+    assert!(inside > 0 && earlier > 0, "{inside} frames inside open segments, {earlier} named sooner");
 }

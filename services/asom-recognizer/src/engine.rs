@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use asom_model::config::Architecture;
 use asom_model::preprocess::FrameRejection;
-use asom_model::segment::EndedSegment;
+use asom_model::segment::{EndedSegment, LaggedAnswer};
 use asom_model::layout::{builtin_layouts, JointMapping};
 use asom_model::tracking::JointFill;
 use asom_model::{Activity, ContinuousReader, JointLayout, Pipeline, SequenceReader, Vec3};
@@ -140,6 +140,24 @@ struct Onset {
     time_ns: u64,
 }
 
+/// A frame of a continuous stream as it arrived: enough to name it in an answer about it.
+#[derive(Clone, Copy, Debug)]
+struct Recent {
+    /// Its index among the stream's accepted frames.
+    index: u64,
+    sequence: u64,
+    capture_ns: u64,
+    received_ns: u64,
+    true_label: i32,
+}
+
+/// Frames of a continuous stream remembered (`Recent`): more than the longest pre-roll the
+/// detector reads and the longest answer lag.
+const RECENT_FRAMES: usize = 64;
+
+/// Segment onsets a continuous stream remembers for lagged answers.
+const RECENT_ONSETS: usize = 8;
+
 /// How the model reads a stream. Both variants are large (a reader with its map state); one
 /// lives per stream, so boxing either would only add an allocation per stream.
 #[allow(clippy::large_enum_variant)]
@@ -149,10 +167,13 @@ enum Reading<'m> {
     /// A continuous stream: segments found as it goes.
     Continuous {
         reader: ContinuousReader<'m>,
-        /// (accepted index, sequence number, capture time) of the last frames, to name where
-        /// a segment that begins on buffered frames began.
-        recent: VecDeque<(u64, u64, u64)>,
+        /// The last frames, to name where a segment that begins on buffered frames began, and
+        /// which frame a lagged answer is about (`segment.answer_lag`).
+        recent: VecDeque<Recent>,
         onset: Option<Onset>,
+        /// The onsets of the last few segments, for answers about frames of a segment that
+        /// has ended or been followed by another (`segment.answer_lag`).
+        onsets: VecDeque<Onset>,
         /// Added to the reader's segment ids: segments the stream had under an earlier model
         /// (a hot swap) keep their numbers, and the next is one higher.
         segment_base: u64,
@@ -386,9 +407,7 @@ impl<'m> Engine<'m> {
         if cut_off {
             let old = self.streams.remove(&frame.stream_id).expect("present");
             self.counters.streams_expired += 1;
-            if let Some(o) = self.finish(frame.stream_id, old, PredictionKind::FinalExpired) {
-                out.push(o);
-            }
+            self.finish(frame.stream_id, old, PredictionKind::FinalExpired, out);
         }
         let model = self.model;
         if let Some(s) = self.streams.get_mut(&frame.stream_id) {
@@ -405,7 +424,7 @@ impl<'m> Engine<'m> {
             let reading = if marked {
                 Reading::Marked { reader: model.reader(), onset: Onset { id: 1, sequence: frame.sequence, time_ns: frame.capture_time_ns } }
             } else {
-                Reading::Continuous { reader: model.continuous_reader(), recent: VecDeque::new(), onset: None, segment_base }
+                Reading::Continuous { reader: model.continuous_reader(), recent: VecDeque::new(), onset: None, onsets: VecDeque::new(), segment_base }
             };
             self.streams.insert(
                 frame.stream_id,
@@ -442,9 +461,7 @@ impl<'m> Engine<'m> {
             // An END still ends the sequence, with what was observed.
             if frame.is_end() {
                 let old = self.streams.remove(&frame.stream_id).expect("present");
-                if let Some(o) = self.finish(frame.stream_id, old, PredictionKind::FinalEnd) {
-                    out.push(o);
-                }
+                self.finish(frame.stream_id, old, PredictionKind::FinalEnd, out);
             }
             return Err(self.reject(refusal(refused)));
         }
@@ -454,9 +471,7 @@ impl<'m> Engine<'m> {
         if frame.is_end() || observed >= self.config.max_sequence_frames {
             let kind = if frame.is_end() { PredictionKind::FinalEnd } else { PredictionKind::FinalLengthCap };
             let old = self.streams.remove(&frame.stream_id).expect("present");
-            if let Some(o) = self.finish(frame.stream_id, old, kind) {
-                out.push(o);
-            }
+            self.finish(frame.stream_id, old, kind, out);
         } else if due && !answer {
             self.counters.partials_shed += 1;
         } else if due {
@@ -473,9 +488,12 @@ impl<'m> Engine<'m> {
     /// every `predict_every` frames the stream's answer goes out (an action, unknown, or
     /// none), unless the frame came too late to `answer`.
     fn read_continuous(&mut self, frame: &SkeletonFrame, answer: bool, out: &mut Vec<Output>) -> Result<(), Rejection> {
+        if self.model.config().segment.answer_lag > 0 {
+            return self.read_continuous_lagged(frame, answer, out);
+        }
         let horizon = self.horizon as usize;
         let stream = self.streams.get_mut(&frame.stream_id).expect("caller checked");
-        let Reading::Continuous { reader, recent, onset, segment_base } = &mut stream.reading else { unreachable!("caller checked") };
+        let Reading::Continuous { reader, recent, onset, segment_base, .. } = &mut stream.reading else { unreachable!("caller checked") };
         let index = reader.accepted();
         let due = (index + 1) % self.config.predict_every as u64 == 0;
         if due && !answer {
@@ -498,14 +516,9 @@ impl<'m> Engine<'m> {
             }
         };
         self.counters.frames_accepted += 1;
-        recent.push_back((index, frame.sequence, frame.capture_time_ns));
-        if recent.len() > 64 {
-            recent.pop_front();
-        }
+        remember(recent, frame, index, stream.last_received_ns);
         if step.began {
-            let segment = reader.segment().expect("a segment began");
-            let (_, sequence, time_ns) = recent.iter().copied().find(|r| r.0 == segment.onset).unwrap_or((0, frame.sequence, frame.capture_time_ns));
-            *onset = Some(Onset { id: *segment_base + segment.id, sequence, time_ns });
+            *onset = Some(onset_of(reader, recent, *segment_base, frame));
         }
         let output = match (step.ended, answer) {
             (Some(ended), _) => {
@@ -531,15 +544,67 @@ impl<'m> Engine<'m> {
         Ok(())
     }
 
+    /// A frame of a continuous stream with `segment.answer_lag = L`: read; a segment that
+    /// ended publishes its final, and the answer about the frame read L frames before goes
+    /// out (every `predict_every` frames counted on that frame, unless this one came too late
+    /// to `answer`), naming that frame: its sequence number, capture and receive times, and
+    /// the segment it lies in.
+    fn read_continuous_lagged(&mut self, frame: &SkeletonFrame, answer: bool, out: &mut Vec<Output>) -> Result<(), Rejection> {
+        let horizon = self.horizon as usize;
+        let lag = self.model.config().segment.answer_lag as u64;
+        let stream = self.streams.get_mut(&frame.stream_id).expect("caller checked");
+        let Reading::Continuous { reader, recent, onset, onsets, segment_base } = &mut stream.reading else { unreachable!("caller checked") };
+        let index = reader.accepted();
+        let due = index >= lag && (index - lag + 1) % self.config.predict_every as u64 == 0;
+        if due && !answer {
+            self.counters.partials_shed += 1;
+        }
+        let reading = match reader.read_lagged(&self.frame_buffer, horizon, due && answer) {
+            Ok(r) => r,
+            Err(refused) => {
+                if frame.is_end() {
+                    self.close_at_unmatched_end(frame.stream_id, out);
+                }
+                return Err(self.reject(refusal(refused)));
+            }
+        };
+        self.counters.frames_accepted += 1;
+        remember(recent, frame, index, stream.last_received_ns);
+        if reading.step.began {
+            let began = onset_of(reader, recent, *segment_base, frame);
+            *onset = Some(began);
+            onsets.push_back(began);
+            if onsets.len() > RECENT_ONSETS {
+                onsets.pop_front();
+            }
+        }
+        let mark = onset.unwrap_or_default();
+        let about = reading.answer.map(|a| lagged_about(a, recent, onsets, *segment_base));
+        if let Some(ended) = reading.step.ended {
+            self.counters.finals_published += 1;
+            let o = ended_output(&self.info, self.config.trace_activity, frame.stream_id, stream, PredictionKind::FinalSegment, ended, mark);
+            self.published(frame.stream_id, &o);
+            out.push(o);
+        }
+        if let Some((answer, named, mark)) = about {
+            let stream = self.streams.get(&frame.stream_id).expect("read above");
+            let o = lagged_output(&self.info, self.config.trace_activity, frame.stream_id, stream, answer, named, mark);
+            self.published(frame.stream_id, &o);
+            out.push(o);
+        }
+        if frame.is_end() {
+            self.close_at_unmatched_end(frame.stream_id, out);
+        }
+        Ok(())
+    }
+
     /// An END on a stream read as continuous: its START never came (lost on the way, or a
     /// source that marks only ends), so it was read for actions, and the END closes it; the
     /// action open at the END gets its final as `final_end`. Counted, not refused.
     fn close_at_unmatched_end(&mut self, stream_id: u64, out: &mut Vec<Output>) {
         self.counters.unmatched_ends += 1;
         let Some(old) = self.streams.remove(&stream_id) else { return };
-        if let Some(o) = self.finish(stream_id, old, PredictionKind::FinalEnd) {
-            out.push(o);
-        }
+        self.finish(stream_id, old, PredictionKind::FinalEnd, out);
     }
 
     /// Counts a published output and remembers the stream's last asserted action.
@@ -552,17 +617,38 @@ impl<'m> Engine<'m> {
 
     /// The final recognition of a stream leaving the table (none if it never had a usable
     /// frame, or a continuous one is between actions).
-    fn finish(&mut self, stream_id: u64, mut stream: Stream<'m>, kind: PredictionKind) -> Option<Output> {
+    fn finish(&mut self, stream_id: u64, mut stream: Stream<'m>, kind: PredictionKind, out: &mut Vec<Output>) {
+        if let Some(o) = self.final_of(stream_id, &mut stream, kind) {
+            out.push(o);
+        }
+        self.flush_lagged(stream_id, &mut stream, out);
+    }
+
+    /// With `segment.answer_lag`, the answers still owed about a closed continuous stream's
+    /// last frames, with what was known at its end (after its final).
+    fn flush_lagged(&mut self, stream_id: u64, stream: &mut Stream<'m>, out: &mut Vec<Output>) {
+        let Reading::Continuous { reader, recent, onsets, segment_base, .. } = &mut stream.reading else { return };
+        let every = self.config.predict_every as u64;
+        let owed: Vec<_> = reader.flush().into_iter().filter(|a| (a.frame + 1) % every == 0).map(|a| lagged_about(a, recent, onsets, *segment_base)).collect();
+        for (answer, named, mark) in owed {
+            let o = lagged_output(&self.info, self.config.trace_activity, stream_id, stream, answer, named, mark);
+            self.counters.predictions_published += 1;
+            out.push(o);
+        }
+    }
+
+    /// The final recognition of a stream leaving the table (see [`Engine::finish`]).
+    fn final_of(&mut self, stream_id: u64, stream: &mut Stream<'m>, kind: PredictionKind) -> Option<Output> {
         let output = match &mut stream.reading {
             Reading::Marked { reader, onset } => {
                 let prediction = reader.finish()?;
                 let onset = *onset;
-                wire_output(&self.info, self.config.trace_activity, stream_id, &stream, kind, marked_activity(self.model, &prediction), Some(prediction), onset)
+                wire_output(&self.info, self.config.trace_activity, stream_id, stream, kind, marked_activity(self.model, &prediction), Some(prediction), onset)
             }
             Reading::Continuous { reader, onset, .. } => {
                 let ended = reader.close()?;
                 let mark = onset.take().unwrap_or_default();
-                ended_output(&self.info, self.config.trace_activity, stream_id, &stream, kind, ended, mark)
+                ended_output(&self.info, self.config.trace_activity, stream_id, stream, kind, ended, mark)
             }
         };
         self.counters.predictions_published += 1;
@@ -599,9 +685,7 @@ impl<'m> Engine<'m> {
         if matches!(stream.reading, Reading::Marked { .. }) {
             self.counters.streams_expired += 1;
         }
-        if let Some(o) = self.finish(stream_id, stream, PredictionKind::FinalExpired) {
-            out.push(o);
-        }
+        self.finish(stream_id, stream, PredictionKind::FinalExpired, out);
         used
     }
 
@@ -645,9 +729,7 @@ impl<'m> Engine<'m> {
         ids.sort_unstable();
         for id in ids {
             if let Some(stream) = self.streams.remove(&id) {
-                if let Some(o) = self.finish(id, stream, kind) {
-                    out.push(o);
-                }
+                self.finish(id, stream, kind, out);
             }
         }
     }
@@ -689,6 +771,45 @@ fn refusal(refused: FrameRejection) -> Rejection {
 /// model's confidence (calibrated probability, or margin) goes along.
 fn marked_activity(model: &Pipeline, p: &asom_model::Prediction) -> Activity {
     Activity::Action { class: p.recognition.class, confidence: model.confidence(p) }
+}
+
+/// Remembers an accepted frame of a continuous stream.
+fn remember(recent: &mut VecDeque<Recent>, frame: &SkeletonFrame, index: u64, received_ns: u64) {
+    recent.push_back(Recent { index, sequence: frame.sequence, capture_ns: frame.capture_time_ns, received_ns, true_label: frame.true_label });
+    if recent.len() > RECENT_FRAMES {
+        recent.pop_front();
+    }
+}
+
+/// Where the segment that just began began: its wire id, and its first frame's sequence
+/// number and capture time (this frame's if that one is no longer remembered).
+fn onset_of(reader: &ContinuousReader<'_>, recent: &VecDeque<Recent>, segment_base: u64, frame: &SkeletonFrame) -> Onset {
+    let segment = reader.segment().expect("a segment began");
+    let first = recent.iter().find(|r| r.index == segment.onset);
+    Onset { id: segment_base + segment.id, sequence: first.map_or(frame.sequence, |r| r.sequence), time_ns: first.map_or(frame.capture_time_ns, |r| r.capture_ns) }
+}
+
+/// A lagged answer with the frame it is about and the onset of the segment it belongs to.
+fn lagged_about(answer: LaggedAnswer, recent: &VecDeque<Recent>, onsets: &VecDeque<Onset>, segment_base: u64) -> (LaggedAnswer, Option<Recent>, Onset) {
+    let named = recent.iter().copied().find(|r| r.index == answer.frame);
+    let mark = answer.segment.and_then(|g| onsets.iter().copied().find(|o| o.id == segment_base + g.id)).unwrap_or_default();
+    (answer, named, mark)
+}
+
+/// The partial answer about an earlier frame (`segment.answer_lag`): named by that frame's
+/// sequence number, capture and receive times and true label.
+fn lagged_output(info: &ModelInfo, with_activity: bool, stream_id: u64, stream: &Stream<'_>, answer: LaggedAnswer, named: Option<Recent>, onset: Onset) -> Output {
+    let mut out = wire_output(info, with_activity, stream_id, stream, PredictionKind::Partial, answer.activity, answer.prediction, onset);
+    if let Some(r) = named {
+        out.prediction.frame_sequence = r.sequence;
+        out.prediction.capture_time_ns = r.capture_ns;
+        out.prediction.received_time_ns = r.received_ns;
+        out.prediction.true_label = r.true_label;
+        if let Some(trace) = &mut out.trace {
+            trace.frame_sequence = r.sequence;
+        }
+    }
+    out
 }
 
 /// The final of an ended segment: its action, or no action for one too short to be one.
@@ -1237,6 +1358,61 @@ pub(crate) mod tests {
         let inside: Vec<(f32, f32)> = one.iter().zip(&several).filter(|(a, b)| a.1.is_some() && b.1.is_some()).map(|(a, b)| (a.2, b.2)).collect();
         assert!(inside.iter().all(|(a, b)| b >= a), "the clearest reader answers");
         assert!(inside.iter().any(|(a, b)| b > a), "the other onsets were never clearer");
+    }
+
+    /// With an answer lag (`segment.answer_lag`), every frame of a continuous performer is
+    /// answered once, that many frames late, named by its own sequence number, capture time
+    /// and true label: the answers and finals `asom eval --continuous` gives the same frames,
+    /// the last frames' answers after the final at the close, and not the answers without
+    /// the lag.
+    #[test]
+    fn with_an_answer_lag_every_frame_gets_the_answer_asom_eval_gives_it_that_many_frames_late() {
+        let (model, _) = model();
+        let lagged = model.with_segment_overrides("[segment]\nanswer_lag = 3\n").unwrap();
+        let config = SynthConfig { subjects: 10, ..Default::default() };
+        let continuous = asom_data::synth::continuous::ContinuousConfig { actions_per_stream: 4, ..Default::default() };
+        let stream = asom_data::synth::continuous::stream(&config, &continuous, &synth::Subject::new(config.seed, 9), 0);
+        let horizon = lagged.mean_training_frames().round() as usize;
+        let offline = asom_model::segment::read_stream(&lagged, &stream, horizon);
+        let mut engine = Engine::new(&lagged, 42, EngineConfig::default()).unwrap();
+        let frames: Vec<SkeletonFrame> = unmarked(&stream.frames, 3, 1).into_iter().enumerate().map(|(i, mut f)| {
+            f.capture_time_ns = 1_000 + 33 * i as u64;
+            f.true_label = i as i32 % 5;
+            f
+        }).collect();
+        let (mut partials, mut finals) = (Vec::new(), Vec::new());
+        let take = |out: Vec<Output>, partials: &mut Vec<Prediction>, finals: &mut Vec<(usize, Option<usize>)>| {
+            for o in out {
+                let p = o.prediction;
+                assert_eq!(o.trace.is_some(), p.state != ActivityState::NoAction);
+                if p.kind == PredictionKind::Partial {
+                    partials.push(p);
+                } else {
+                    finals.push((p.segment_onset_sequence as usize, (p.state == ActivityState::Action).then_some(p.action as usize)));
+                }
+            }
+        };
+        for (i, f) in frames.iter().enumerate() {
+            let mut out = Vec::new();
+            engine.on_frame(f, 0, Instant::now(), &mut out).unwrap();
+            let answered: Vec<u64> = out.iter().filter(|o| o.prediction.kind == PredictionKind::Partial).map(|o| o.prediction.frame_sequence).collect();
+            assert_eq!(answered, if i >= 3 { vec![i as u64 - 3] } else { vec![] }, "frame {i} answers about the frame three before it");
+            take(out, &mut partials, &mut finals);
+        }
+        let mut out = Vec::new();
+        engine.close_all(PredictionKind::FinalSourceStopped, &mut out);
+        assert!(out.len() >= 3 && out[..out.len() - 3].iter().all(|o| o.prediction.kind != PredictionKind::Partial), "the close's final first, then the last three frames' answers");
+        take(out, &mut partials, &mut finals);
+        assert_eq!(partials.iter().map(|p| p.frame_sequence).collect::<Vec<_>>(), (0..frames.len() as u64).collect::<Vec<_>>(), "every frame answered once, in order");
+        for p in &partials {
+            let f = &frames[p.frame_sequence as usize];
+            assert_eq!((p.capture_time_ns, p.true_label), (f.capture_time_ns, f.true_label), "an answer names the frame it is about");
+        }
+        let answers: Vec<Option<usize>> = partials.iter().map(|p| (p.state == ActivityState::Action).then_some(p.action as usize)).collect();
+        assert_eq!(answers, offline.asserted, "every frame's answer as asom eval --continuous gives it");
+        let offline_finals: Vec<(usize, Option<usize>)> = offline.segments.iter().map(|s| (s.0, s.2)).collect();
+        assert_eq!(finals, offline_finals, "the same segments and finals");
+        assert_ne!(answers, continuous_online_equals_offline(&model), "the lag changed no answer");
     }
 
     /// Every frame's answer and every final the engine gives a continuous performer, checked
