@@ -449,6 +449,25 @@ fn a_continuous_stream_named_by_its_departure_through_the_ingest_gets_asom_evals
     assert!(states.iter().any(|s| s == "action"), "{states:?}");
 }
 
+/// With answers four frames late (`segment.answer_lag = 4`, through `--segment-config`, as
+/// configs/demo.toml has it): every frame's partial, named by that frame, is the answer
+/// `asom eval --continuous` gives it, the finals are its finals, and some frames answered
+/// "no action" without the lag now name an action.
+#[test]
+fn a_continuous_stream_answered_four_frames_late_through_the_ingest_gets_asom_evals_answers() {
+    let dir = tempfile::tempdir().unwrap();
+    let lagged = dir.path().join("lagged.toml");
+    std::fs::write(&lagged, "[segment]\nonset_frames = 1\npre_roll = 4\nanswer_lag = 4\n").unwrap();
+    let now = dir.path().join("now.toml");
+    std::fs::write(&now, "[segment]\nonset_frames = 1\npre_roll = 4\n").unwrap();
+    let data = [&DATA[..], &["--continuous-streams", "1"]].concat();
+    let (late, _, partials) = continuous_online_equals_offline_of("lagged", &trained().model, &data, &["--segment-config", lagged.to_str().unwrap()]);
+    let (prompt, _, _) = continuous_online_equals_offline_of("unlagged", &trained().model, &data, &["--segment-config", now.to_str().unwrap()]);
+    assert_eq!(partials, late.len(), "with the lag every frame has a partial of its own");
+    assert_eq!(late.len(), prompt.len());
+    assert!(late.iter().zip(&prompt).any(|(l, p)| l == "action" && p == "no_action"), "the lag named no frame sooner");
+}
+
 /// A Florence 3D actor's recordings joined into a stream (real data: a seated "stand up"
 /// follows its "sit down"), read with configs/segment-florence.toml (a seat held still ends an
 /// action, one-frame onsets, lingering finals): the recognizer finds the segments and gives
@@ -474,12 +493,14 @@ fn a_florence_stream_read_with_its_segment_file_through_the_ingest_gets_asom_eva
 /// the states seen and what the status says the confidence is.
 fn continuous_online_equals_offline(name: &str, model: &str) -> (Vec<String>, String) {
     let data = [&DATA[..], &["--continuous-streams", "1"]].concat();
-    continuous_online_equals_offline_of(name, model, &data, &[])
+    let (states, confidence, _) = continuous_online_equals_offline_of(name, model, &data, &[]);
+    (states, confidence)
 }
 
 /// The same for the streams `data` (`asom streams` flags, one stream) read with `reading`
-/// (flags that both `asom eval` and `asom recognizer` take, e.g. `--segment-config`).
-fn continuous_online_equals_offline_of(name: &str, model: &str, data: &[&str], reading: &[&str]) -> (Vec<String>, String) {
+/// (flags that both `asom eval` and `asom recognizer` take, e.g. `--segment-config`); also
+/// returns how many partials came.
+fn continuous_online_equals_offline_of(name: &str, model: &str, data: &[&str], reading: &[&str]) -> (Vec<String>, String, usize) {
     let net = net(name);
     let streams = net.dir.join("streams.jsonl");
     run(asom().args(["streams", "--out", streams.to_str().unwrap()]).args(data));
@@ -516,8 +537,17 @@ fn continuous_online_equals_offline_of(name: &str, model: &str, data: &[&str], r
 
     let mut live: Vec<serde_json::Value> = finals(&out).into_iter().filter(|p| p["stream_id"] == 1).collect();
     live.sort_by_key(|p| p["frame_sequence"].as_u64().unwrap());
-    let per_frame: Vec<&serde_json::Value> = live.iter().filter(|p| p["kind"] == "partial" || p["kind"] == "final_segment").collect();
+    // A frame's answer is its partial, or the final of the segment it ended (without an
+    // answer lag an ending frame has no partial of its own; with one, every frame has).
+    let mut by_frame: std::collections::BTreeMap<u64, &serde_json::Value> = std::collections::BTreeMap::new();
+    for kind in ["final_segment", "partial"] {
+        for p in live.iter().filter(|p| p["kind"] == kind) {
+            by_frame.insert(p["frame_sequence"].as_u64().unwrap(), p);
+        }
+    }
+    let per_frame: Vec<&serde_json::Value> = by_frame.into_values().collect();
     assert_eq!(per_frame.len(), answers.len(), "one answer per frame");
+
     for (i, (p, offline)) in per_frame.iter().zip(&answers).enumerate() {
         assert_eq!(p["frame_sequence"].as_u64().unwrap(), i as u64);
         let asserted = if p["state"] == "action" { p["action"].clone() } else { serde_json::Value::Null };
@@ -536,7 +566,8 @@ fn continuous_online_equals_offline_of(name: &str, model: &str, data: &[&str], r
     assert_eq!(live_segments, segments, "the same segments with the same finals");
     assert!(segments.len() >= 3, "{segments:?}");
     let states = per_frame.iter().map(|p| p["state"].as_str().unwrap().to_string()).collect();
-    (states, status["model"]["confidence"].as_str().unwrap_or_default().to_string())
+    let partials = live.iter().filter(|p| p["kind"] == "partial").count();
+    (states, status["model"]["confidence"].as_str().unwrap_or_default().to_string(), partials)
 }
 
 
