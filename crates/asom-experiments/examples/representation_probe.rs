@@ -23,13 +23,11 @@
 //! preprocessing (Table 1: no body frame, bones as captured, no mirroring) instead of the
 //! recommended one.
 
-use asom_data::msr::{self, Coordinates, Subset};
+mod common;
+
 use asom_model::preprocess::Preprocessor;
 use asom_model::softmax::Softmax;
-use asom_model::{Dataset, PipelineConfig};
-
-const RECOMMENDED: &str = include_str!("../../../configs/recommended.toml");
-const FLORENCE: &str = include_str!("../../../configs/reproduce-florence.toml");
+use asom_model::Dataset;
 /// Pyramid levels: the whole, halves, quarters.
 const LEVELS: [usize; 3] = [1, 2, 4];
 
@@ -41,7 +39,7 @@ fn main() {
     let motion = options.iter().any(|a| a == "motion");
     let pairs = options.iter().any(|a| a == "pairs");
     let cut: f32 = options.iter().find_map(|a| a.strip_prefix("cut=")).map_or(0.0, |p| p.parse::<f32>().expect("cut=P takes a percentage") / 100.0);
-    let (data, folds, mut config) = setting(which, test);
+    let (data, folds, mut config) = common::setting(which, test);
     if options.iter().any(|a| a == "positions") {
         config.preprocess = asom_model::config::PreprocessConfig::default();
     }
@@ -139,37 +137,4 @@ fn means(frames: &[Vec<f32>]) -> Vec<f32> {
         }
     }
     out
-}
-
-/// The people held out in turn, and who may train.
-struct Folds {
-    people: Vec<Vec<u32>>,
-    train: fn(u32) -> bool,
-}
-
-fn setting(which: &str, test: bool) -> (Dataset, Folds, PipelineConfig) {
-    let root = asom_data::data_dir(None).expect("ASOM_DATA_DIR");
-    match which {
-        "msr1" | "msr2" | "msr-as1" | "msr-as2" | "msr-as3" => {
-            let subset = match which {
-                "msr1" => Subset::Msr1,
-                "msr2" => Subset::Msr2,
-                "msr-as1" => Subset::As1,
-                "msr-as2" => Subset::As2,
-                _ => Subset::As3,
-            };
-            let (data, _) = msr::load(&root.join("msr-action3d"), subset, Coordinates::Real3d).expect("loads");
-            let folds = if test { Folds { people: vec![vec![2, 4, 6, 8, 10]], train: |_| true } } else { Folds { people: vec![vec![7], vec![9]], train: |s| s % 2 == 1 } };
-            (data, folds, PipelineConfig::from_toml(RECOMMENDED).expect("valid"))
-        }
-        "florence" => {
-            let (data, _) = asom_data::florence::load(&root.join("florence3d")).expect("loads");
-            // The Florence models' preprocessing: its reproduction config with canonical bones.
-            let text = format!("{}\n", FLORENCE).replace("[preprocess]\n", "[preprocess]\nbones = \"canonical\"\n") + "\n[output]\nclassifier = \"softmax\"\n";
-            let config = PipelineConfig::from_toml(&text).expect("valid");
-            let folds = if test { Folds { people: (1..=10).map(|a| vec![a]).collect(), train: |_| true } } else { Folds { people: vec![vec![5], vec![6], vec![7]], train: |s| s <= 7 } };
-            (data, folds, config)
-        }
-        other => panic!("unknown data set {other}"),
-    }
 }

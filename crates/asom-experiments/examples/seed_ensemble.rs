@@ -17,11 +17,8 @@
 //! paper's 30 does on its 30 x 30 map): smaller members make a cheaper vote, since a
 //! simulated step costs about the square of the neurons (the fed-back activity's weights).
 
-use asom_data::msr::{self, Coordinates, Subset};
-use asom_model::{Dataset, PipelineConfig};
+mod common;
 
-const RECOMMENDED: &str = include_str!("../../../configs/recommended.toml");
-const FLORENCE: &str = include_str!("../../../configs/reproduce-florence.toml");
 const FRACTIONS: [f32; 3] = [0.0, 0.3, 0.5];
 
 fn main() {
@@ -30,7 +27,7 @@ fn main() {
     let seeds: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5);
     let first: u64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);
     let test = args.get(4).is_some_and(|m| m == "test");
-    let (data, validation, mut config) = setting(which, test);
+    let (data, validation, mut config) = common::setting(which, test);
     // The example votes itself: each member is the config's single model.
     config.ensemble.members = 1;
     let options = &args[5.min(args.len())..];
@@ -73,39 +70,6 @@ fn main() {
         let sd = (singles.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / (singles.len() as f64 - 1.0).max(1.0)).sqrt();
         let of = |n: usize| accuracy(&scores[..n.min(seeds as usize)].iter().map(|m| &m[k]).collect::<Vec<_>>(), &labels);
         println!("| {:.0} % | {mean:.2} ± {sd:.2} | {:.2} | {:.2} |", 100.0 * fraction, of(3), of(seeds as usize));
-    }
-}
-
-/// The people held out in turn, and who may train.
-struct Validation {
-    people: Vec<Vec<u32>>,
-    train: fn(u32) -> bool,
-}
-
-fn setting(which: &str, test: bool) -> (Dataset, Validation, PipelineConfig) {
-    let root = asom_data::data_dir(None).expect("ASOM_DATA_DIR");
-    match which {
-        "msr1" | "msr2" | "msr-as1" | "msr-as2" | "msr-as3" => {
-            let subset = match which {
-                "msr1" => Subset::Msr1,
-                "msr2" => Subset::Msr2,
-                "msr-as1" => Subset::As1,
-                "msr-as2" => Subset::As2,
-                _ => Subset::As3,
-            };
-            let (data, _) = msr::load(&root.join("msr-action3d"), subset, Coordinates::Real3d).expect("loads");
-            let people = if test { Validation { people: vec![vec![2, 4, 6, 8, 10]], train: |_| true } } else { Validation { people: vec![vec![7], vec![9]], train: |s| s % 2 == 1 } };
-            (data, people, PipelineConfig::from_toml(RECOMMENDED).expect("valid"))
-        }
-        "florence" => {
-            let (data, _) = asom_data::florence::load(&root.join("florence3d")).expect("loads");
-            // run 18's Florence model: its reproduction config, canonical bones, the softmax readout.
-            let text = format!("{}\n", FLORENCE).replace("[preprocess]\n", "[preprocess]\nbones = \"canonical\"\n") + "\n[output]\nclassifier = \"softmax\"\n";
-            let config = PipelineConfig::from_toml(&text).expect("valid");
-            let people = if test { Validation { people: (1..=10).map(|a| vec![a]).collect(), train: |_| true } } else { Validation { people: vec![vec![5], vec![6], vec![7]], train: |s| s <= 7 } };
-            (data, people, config)
-        }
-        other => panic!("unknown data set {other}"),
     }
 }
 

@@ -507,13 +507,7 @@ impl<'m> Engine<'m> {
         };
         let (step, answer) = match read {
             Ok(x) => x,
-            Err(refused) => {
-                // An END still ends the stream, with what was observed.
-                if frame.is_end() {
-                    self.close_at_unmatched_end(frame.stream_id, out);
-                }
-                return Err(self.reject(refusal(refused)));
-            }
+            Err(refused) => return Err(self.refused_continuous(frame, refused, out)),
         };
         self.counters.frames_accepted += 1;
         remember(recent, frame, index, stream.last_received_ns);
@@ -561,12 +555,7 @@ impl<'m> Engine<'m> {
         }
         let reading = match reader.read_lagged(&self.frame_buffer, horizon, due && answer) {
             Ok(r) => r,
-            Err(refused) => {
-                if frame.is_end() {
-                    self.close_at_unmatched_end(frame.stream_id, out);
-                }
-                return Err(self.reject(refusal(refused)));
-            }
+            Err(refused) => return Err(self.refused_continuous(frame, refused, out)),
         };
         self.counters.frames_accepted += 1;
         remember(recent, frame, index, stream.last_received_ns);
@@ -596,6 +585,15 @@ impl<'m> Engine<'m> {
             self.close_at_unmatched_end(frame.stream_id, out);
         }
         Ok(())
+    }
+
+    /// A continuous stream's frame the preprocessing refused: counted; an END still ends the
+    /// stream, with what was observed.
+    fn refused_continuous(&mut self, frame: &SkeletonFrame, refused: FrameRejection, out: &mut Vec<Output>) -> Rejection {
+        if frame.is_end() {
+            self.close_at_unmatched_end(frame.stream_id, out);
+        }
+        self.reject(refusal(refused))
     }
 
     /// An END on a stream read as continuous: its START never came (lost on the way, or a

@@ -1,0 +1,45 @@
+//! What the issue-17 examples share: the people held out in turn on each data set
+//! (validation: held-out training people; test: the cross-subject test people) and the
+//! config their models are made with.
+
+use asom_data::msr::{self, Coordinates, Subset};
+use asom_model::{Dataset, PipelineConfig};
+
+const RECOMMENDED: &str = include_str!("../../../../configs/recommended.toml");
+const FLORENCE: &str = include_str!("../../../../configs/reproduce-florence.toml");
+
+/// The people held out in turn, and who may train.
+pub struct Folds {
+    pub people: Vec<Vec<u32>>,
+    pub train: fn(u32) -> bool,
+}
+
+/// The data set, its folds (`test`: the test people; else validation people), and the
+/// config: configs/recommended.toml (Florence: its reproduction config with canonical
+/// bones and the softmax readout, run 18's).
+pub fn setting(which: &str, test: bool) -> (Dataset, Folds, PipelineConfig) {
+    let root = asom_data::data_dir(None).expect("ASOM_DATA_DIR");
+    match which {
+        "msr1" | "msr2" | "msr-as1" | "msr-as2" | "msr-as3" => {
+            let subset = match which {
+                "msr1" => Subset::Msr1,
+                "msr2" => Subset::Msr2,
+                "msr-as1" => Subset::As1,
+                "msr-as2" => Subset::As2,
+                _ => Subset::As3,
+            };
+            let (data, _) = msr::load(&root.join("msr-action3d"), subset, Coordinates::Real3d).expect("loads");
+            let folds = if test { Folds { people: vec![vec![2, 4, 6, 8, 10]], train: |_| true } } else { Folds { people: vec![vec![7], vec![9]], train: |s| s % 2 == 1 } };
+            (data, folds, PipelineConfig::from_toml(RECOMMENDED).expect("valid"))
+        }
+        "florence" => {
+            let (data, _) = asom_data::florence::load(&root.join("florence3d")).expect("loads");
+            // The Florence models' preprocessing: its reproduction config with canonical bones.
+            let text = format!("{}\n", FLORENCE).replace("[preprocess]\n", "[preprocess]\nbones = \"canonical\"\n") + "\n[output]\nclassifier = \"softmax\"\n";
+            let config = PipelineConfig::from_toml(&text).expect("valid");
+            let folds = if test { Folds { people: (1..=10).map(|a| vec![a]).collect(), train: |_| true } } else { Folds { people: vec![vec![5], vec![6], vec![7]], train: |s| s <= 7 } };
+            (data, folds, config)
+        }
+        other => panic!("unknown data set {other}"),
+    }
+}
