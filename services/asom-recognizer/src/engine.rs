@@ -147,7 +147,6 @@ struct Recent {
     index: u64,
     sequence: u64,
     capture_ns: u64,
-    received_ns: u64,
     true_label: i32,
 }
 
@@ -510,7 +509,7 @@ impl<'m> Engine<'m> {
             Err(refused) => return Err(self.refused_continuous(frame, refused, out)),
         };
         self.counters.frames_accepted += 1;
-        remember(recent, frame, index, stream.last_received_ns);
+        remember(recent, frame, index);
         if step.began {
             *onset = Some(onset_of(reader, recent, *segment_base, frame));
         }
@@ -541,8 +540,8 @@ impl<'m> Engine<'m> {
     /// A frame of a continuous stream with `segment.answer_lag = L`: read; a segment that
     /// ended publishes its final, and the answer about the frame read L frames before goes
     /// out (every `predict_every` frames counted on that frame, unless this one came too late
-    /// to `answer`), naming that frame: its sequence number, capture and receive times, and
-    /// the segment it lies in.
+    /// to `answer`), naming that frame (its sequence number and true label) and the segment
+    /// it lies in.
     fn read_continuous_lagged(&mut self, frame: &SkeletonFrame, answer: bool, out: &mut Vec<Output>) -> Result<(), Rejection> {
         let horizon = self.horizon as usize;
         let lag = self.model.config().segment.answer_lag as u64;
@@ -558,7 +557,7 @@ impl<'m> Engine<'m> {
             Err(refused) => return Err(self.refused_continuous(frame, refused, out)),
         };
         self.counters.frames_accepted += 1;
-        remember(recent, frame, index, stream.last_received_ns);
+        remember(recent, frame, index);
         if reading.step.began {
             let began = onset_of(reader, recent, *segment_base, frame);
             *onset = Some(began);
@@ -772,8 +771,8 @@ fn marked_activity(model: &Pipeline, p: &asom_model::Prediction) -> Activity {
 }
 
 /// Remembers an accepted frame of a continuous stream.
-fn remember(recent: &mut VecDeque<Recent>, frame: &SkeletonFrame, index: u64, received_ns: u64) {
-    recent.push_back(Recent { index, sequence: frame.sequence, capture_ns: frame.capture_time_ns, received_ns, true_label: frame.true_label });
+fn remember(recent: &mut VecDeque<Recent>, frame: &SkeletonFrame, index: u64) {
+    recent.push_back(Recent { index, sequence: frame.sequence, capture_ns: frame.capture_time_ns, true_label: frame.true_label });
     if recent.len() > RECENT_FRAMES {
         recent.pop_front();
     }
@@ -795,13 +794,12 @@ fn lagged_about(answer: LaggedAnswer, recent: &VecDeque<Recent>, onsets: &VecDeq
 }
 
 /// The partial answer about an earlier frame (`segment.answer_lag`): named by that frame's
-/// sequence number, capture and receive times and true label.
+/// sequence number and true label; its capture and receive times stay those of the frame
+/// just read, whose arrival made the answer (so latencies measure the service, not the lag).
 fn lagged_output(info: &ModelInfo, with_activity: bool, stream_id: u64, stream: &Stream<'_>, answer: LaggedAnswer, named: Option<Recent>, onset: Onset) -> Output {
     let mut out = wire_output(info, with_activity, stream_id, stream, PredictionKind::Partial, answer.activity, answer.prediction, onset);
     if let Some(r) = named {
         out.prediction.frame_sequence = r.sequence;
-        out.prediction.capture_time_ns = r.capture_ns;
-        out.prediction.received_time_ns = r.received_ns;
         out.prediction.true_label = r.true_label;
         if let Some(trace) = &mut out.trace {
             trace.frame_sequence = r.sequence;
@@ -1359,8 +1357,8 @@ pub(crate) mod tests {
     }
 
     /// With an answer lag (`segment.answer_lag`), every frame of a continuous performer is
-    /// answered once, that many frames late, named by its own sequence number, capture time
-    /// and true label: the answers and finals `asom eval --continuous` gives the same frames,
+    /// answered once, that many frames late, named by its own sequence number and true label
+    /// and timed by the frame whose arrival made the answer: the answers and finals `asom eval --continuous` gives the same frames,
     /// the last frames' answers after the final at the close, and not the answers without
     /// the lag.
     #[test]
@@ -1403,8 +1401,9 @@ pub(crate) mod tests {
         take(out, &mut partials, &mut finals);
         assert_eq!(partials.iter().map(|p| p.frame_sequence).collect::<Vec<_>>(), (0..frames.len() as u64).collect::<Vec<_>>(), "every frame answered once, in order");
         for p in &partials {
-            let f = &frames[p.frame_sequence as usize];
-            assert_eq!((p.capture_time_ns, p.true_label), (f.capture_time_ns, f.true_label), "an answer names the frame it is about");
+            let (about, read) = (&frames[p.frame_sequence as usize], &frames[(p.frame_sequence as usize + 3).min(frames.len() - 1)]);
+            assert_eq!(p.true_label, about.true_label, "an answer names the frame it is about");
+            assert_eq!(p.capture_time_ns, read.capture_time_ns, "and is timed by the frame whose arrival made it");
         }
         let answers: Vec<Option<usize>> = partials.iter().map(|p| (p.state == ActivityState::Action).then_some(p.action as usize)).collect();
         assert_eq!(answers, offline.asserted, "every frame's answer as asom eval --continuous gives it");
