@@ -121,7 +121,8 @@ struct Waiting {
 #[derive(Clone, Debug)]
 struct Ended {
     info: SegmentInfo,
-    /// The frame that ended it (after its last one, which the confirming quiet frames follow).
+    /// The frame that ended it: its last frame is followed by the quiet frames that
+    /// confirmed the end, this one the last of them.
     ended_at: u64,
     activity: Activity,
     prediction: Option<Prediction>,
@@ -136,39 +137,11 @@ pub struct FrameReading {
     pub prediction: Option<Prediction>,
 }
 
-/// Reads a whole continuous stream frame by frame, answering at every frame: what
-/// `asom eval --continuous` scores. Frames the preprocessing refuses are left out.
+/// Reads a whole continuous stream frame by frame, answering about every frame as the
+/// recognizer publishes it (with `segment.answer_lag`, that many frames later, the last ones
+/// when the stream is over): what `asom eval --continuous` scores. Frames the preprocessing
+/// refuses are left out.
 pub fn read_stream(model: &Pipeline, stream: &ContinuousStream, horizon: usize) -> StreamDecisions {
-    if model.config().segment.answer_lag > 0 {
-        return read_stream_lagged(model, stream, horizon);
-    }
-    let mut reader = model.continuous_reader();
-    let mut out = StreamDecisions::default();
-    for (frame, label) in stream.frames.iter().zip(&stream.labels) {
-        let Ok(reading) = reader.read(frame, horizon) else { continue };
-        if let Some(e) = reading.step.ended {
-            out.segments.push(found(e));
-        }
-        out.truth.push(*label);
-        out.asserted.push(reading.activity.asserted());
-        out.answers.push(answer(model, reading.activity, reading.prediction.as_ref()));
-    }
-    if let Some(e) = reader.close() {
-        out.segments.push(found(e));
-    }
-    out
-}
-
-/// A found segment as the scores count it: first frame, end, the class its final asserts.
-fn found(e: EndedSegment) -> (usize, usize, Option<usize>) {
-    let first = e.info.onset as usize;
-    (first, first + e.info.frames, e.activity.asserted())
-}
-
-/// [`read_stream`] with `segment.answer_lag`: each frame scored by the answer about it, given
-/// that many frames later (the last ones when the stream is over), as the recognizer
-/// publishes them.
-fn read_stream_lagged(model: &Pipeline, stream: &ContinuousStream, horizon: usize) -> StreamDecisions {
     let mut reader = model.continuous_reader();
     let mut out = StreamDecisions::default();
     let record = |out: &mut StreamDecisions, a: LaggedAnswer| {
@@ -193,6 +166,12 @@ fn read_stream_lagged(model: &Pipeline, stream: &ContinuousStream, horizon: usiz
         record(&mut out, a);
     }
     out
+}
+
+/// A found segment as the scores count it: first frame, end, the class its final asserts.
+fn found(e: EndedSegment) -> (usize, usize, Option<usize>) {
+    let first = e.info.onset as usize;
+    (first, first + e.info.frames, e.activity.asserted())
 }
 
 /// The stream with its actions cut where its labels say, the segmenter replaced by the truth:
@@ -516,8 +495,7 @@ impl<'m> ContinuousReader<'m> {
     /// The answers still owed when the stream is over (after [`close`](Self::close)): each
     /// waiting frame's, with what is known at the end.
     pub fn flush(&mut self) -> Vec<LaggedAnswer> {
-        let waiting: Vec<Waiting> = self.waiting.drain(..).collect();
-        let answers = waiting.into_iter().map(|w| self.answer_about(w, 0)).collect();
+        let answers = std::mem::take(&mut self.waiting).into_iter().map(|w| self.answer_about(w, 0)).collect();
         self.ended.clear();
         answers
     }

@@ -171,7 +171,7 @@ enum Reading<'m> {
         recent: VecDeque<Recent>,
         onset: Option<Onset>,
         /// The onsets of the last few segments, for answers about frames of a segment that
-        /// has ended or been followed by another (`segment.answer_lag`).
+        /// has ended or been followed by another (`segment.answer_lag`) or whose final lingers.
         onsets: VecDeque<Onset>,
         /// Added to the reader's segment ids: segments the stream had under an earlier model
         /// (a hot swap) keep their numbers, and the next is one higher.
@@ -484,65 +484,12 @@ impl<'m> Engine<'m> {
     }
 
     /// A frame of a continuous stream: read; a segment that ended publishes its final, and
-    /// every `predict_every` frames the stream's answer goes out (an action, unknown, or
-    /// none), unless the frame came too late to `answer`.
-    fn read_continuous(&mut self, frame: &SkeletonFrame, answer: bool, out: &mut Vec<Output>) -> Result<(), Rejection> {
-        if self.model.config().segment.answer_lag > 0 {
-            return self.read_continuous_lagged(frame, answer, out);
-        }
-        let horizon = self.horizon as usize;
-        let stream = self.streams.get_mut(&frame.stream_id).expect("caller checked");
-        let Reading::Continuous { reader, recent, onset, segment_base, .. } = &mut stream.reading else { unreachable!("caller checked") };
-        let index = reader.accepted();
-        let due = (index + 1) % self.config.predict_every as u64 == 0;
-        if due && !answer {
-            self.counters.partials_shed += 1;
-        }
-        let answer_now = due && answer;
-        let read = if answer_now {
-            reader.read(&self.frame_buffer, horizon).map(|r| (r.step, Some((r.activity, r.prediction))))
-        } else {
-            reader.push(&self.frame_buffer).map(|step| (step, None))
-        };
-        let (step, answer) = match read {
-            Ok(x) => x,
-            Err(refused) => return Err(self.refused_continuous(frame, refused, out)),
-        };
-        self.counters.frames_accepted += 1;
-        remember(recent, frame, index);
-        if step.began {
-            *onset = Some(onset_of(reader, recent, *segment_base, frame));
-        }
-        let output = match (step.ended, answer) {
-            (Some(ended), _) => {
-                // The onset stays until the next segment begins: the answers that linger
-                // after the final (`segment.linger`) name the segment they belong to.
-                let mark = onset.unwrap_or_default();
-                self.counters.finals_published += 1;
-                Some(ended_output(&self.info, self.config.trace_activity, frame.stream_id, stream, PredictionKind::FinalSegment, ended, mark))
-            }
-            (None, Some((activity, prediction))) => {
-                let mark = onset.unwrap_or_default();
-                Some(wire_output(&self.info, self.config.trace_activity, frame.stream_id, stream, PredictionKind::Partial, activity, prediction, mark))
-            }
-            (None, None) => None,
-        };
-        if let Some(o) = output {
-            self.published(frame.stream_id, &o);
-            out.push(o);
-        }
-        if frame.is_end() {
-            self.close_at_unmatched_end(frame.stream_id, out);
-        }
-        Ok(())
-    }
-
-    /// A frame of a continuous stream with `segment.answer_lag = L`: read; a segment that
-    /// ended publishes its final, and the answer about the frame read L frames before goes
-    /// out (every `predict_every` frames counted on that frame, unless this one came too late
-    /// to `answer`), naming that frame (its sequence number and true label) and the segment
+    /// the stream's answer (an action, unknown, or none) about the frame read
+    /// `segment.answer_lag` frames before this one (this one, by default) goes out every
+    /// `predict_every` frames counted on that frame, unless this one came too late to
+    /// `answer`. The answer names its frame (sequence number and true label) and the segment
     /// it lies in.
-    fn read_continuous_lagged(&mut self, frame: &SkeletonFrame, answer: bool, out: &mut Vec<Output>) -> Result<(), Rejection> {
+    fn read_continuous(&mut self, frame: &SkeletonFrame, answer: bool, out: &mut Vec<Output>) -> Result<(), Rejection> {
         let horizon = self.horizon as usize;
         let lag = self.model.config().segment.answer_lag as u64;
         let stream = self.streams.get_mut(&frame.stream_id).expect("caller checked");
@@ -566,8 +513,11 @@ impl<'m> Engine<'m> {
                 onsets.pop_front();
             }
         }
+        // The onset stays until the next segment begins: a final's answers that linger
+        // (`segment.linger`) name the segment they belong to.
         let mark = onset.unwrap_or_default();
-        let about = reading.answer.map(|a| lagged_about(a, recent, onsets, *segment_base));
+        // A frame that ended a segment is answered by that final itself.
+        let about = reading.answer.filter(|a| a.frame != index || reading.step.ended.is_none()).map(|a| lagged_about(a, recent, onsets, *segment_base));
         if let Some(ended) = reading.step.ended {
             self.counters.finals_published += 1;
             let o = ended_output(&self.info, self.config.trace_activity, frame.stream_id, stream, PredictionKind::FinalSegment, ended, mark);
@@ -786,15 +736,15 @@ fn onset_of(reader: &ContinuousReader<'_>, recent: &VecDeque<Recent>, segment_ba
     Onset { id: segment_base + segment.id, sequence: first.map_or(frame.sequence, |r| r.sequence), time_ns: first.map_or(frame.capture_time_ns, |r| r.capture_ns) }
 }
 
-/// A lagged answer with the frame it is about and the onset of the segment it belongs to.
+/// An answer with the frame it is about and the onset of the segment it belongs to.
 fn lagged_about(answer: LaggedAnswer, recent: &VecDeque<Recent>, onsets: &VecDeque<Onset>, segment_base: u64) -> (LaggedAnswer, Option<Recent>, Onset) {
-    let named = recent.iter().copied().find(|r| r.index == answer.frame);
+    let named = recent.iter().rev().copied().find(|r| r.index == answer.frame);
     let mark = answer.segment.and_then(|g| onsets.iter().copied().find(|o| o.id == segment_base + g.id)).unwrap_or_default();
     (answer, named, mark)
 }
 
-/// The partial answer about an earlier frame (`segment.answer_lag`): named by that frame's
-/// sequence number and true label; its capture and receive times stay those of the frame
+/// The partial answer about a frame (an earlier one with `segment.answer_lag`): named by
+/// that frame's sequence number and true label; its capture and receive times stay those of the frame
 /// just read, whose arrival made the answer (so latencies measure the service, not the lag).
 fn lagged_output(info: &ModelInfo, with_activity: bool, stream_id: u64, stream: &Stream<'_>, answer: LaggedAnswer, named: Option<Recent>, onset: Onset) -> Output {
     let mut out = wire_output(info, with_activity, stream_id, stream, PredictionKind::Partial, answer.activity, answer.prediction, onset);
