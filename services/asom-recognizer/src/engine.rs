@@ -513,12 +513,11 @@ impl<'m> Engine<'m> {
                 onsets.pop_front();
             }
         }
-        // The onset stays until the next segment begins: a final's answers that linger
-        // (`segment.linger`) name the segment they belong to.
-        let mark = onset.unwrap_or_default();
         // A frame that ended a segment is answered by that final itself.
         let about = reading.answer.filter(|a| a.frame != index || reading.step.ended.is_none()).map(|a| lagged_about(a, recent, onsets, *segment_base));
         if let Some(ended) = reading.step.ended {
+            // The segment that ended is the last one begun.
+            let mark = onset.unwrap_or_default();
             self.counters.finals_published += 1;
             let o = ended_output(&self.info, self.config.trace_activity, frame.stream_id, stream, PredictionKind::FinalSegment, ended, mark);
             self.published(frame.stream_id, &o);
@@ -562,8 +561,9 @@ impl<'m> Engine<'m> {
         }
     }
 
-    /// The final recognition of a stream leaving the table (none if it never had a usable
-    /// frame, or a continuous one is between actions).
+    /// A stream leaving the table: its final recognition (none if it never had a usable
+    /// frame, or a continuous one is between actions), then the answers still owed about its
+    /// last frames (`segment.answer_lag`).
     fn finish(&mut self, stream_id: u64, mut stream: Stream<'m>, kind: PredictionKind, out: &mut Vec<Output>) {
         if let Some(o) = self.final_of(stream_id, &mut stream, kind) {
             out.push(o);
