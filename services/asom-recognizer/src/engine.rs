@@ -153,6 +153,7 @@ struct Recent {
 /// Frames of a continuous stream remembered (`Recent`): more than the longest pre-roll the
 /// detector reads and the longest answer lag.
 const RECENT_FRAMES: usize = 64;
+const _: () = assert!(RECENT_FRAMES > asom_model::config::MAX_ANSWER_LAG, "every frame an answer may still be owed about is remembered");
 
 /// Segment onsets a continuous stream remembers for lagged answers.
 const RECENT_ONSETS: usize = 8;
