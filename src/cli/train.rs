@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use asom_model::config::Architecture;
+use asom_model::config::{Architecture, SpectrumSteps, Summary};
 use asom_model::metrics::Evaluation;
 use asom_model::simulation_quality::{Continuation, SimulationQuality};
 use asom_model::{Dataset, LabelledSequence, Pipeline, PipelineConfig};
@@ -314,8 +314,15 @@ struct ModelInfo {
     classes: Vec<String>,
     first_layer: String,
     k_max: usize,
-    /// Where layer 3 places an activation: "grid" or "posture".
+    /// Where layer 3's path places an activation: "grid" or "posture".
     embedding: String,
+    /// How layer 3 summarises the placed trajectory: "path" (eqs. 16-20), "spectrum" or
+    /// "path-and-spectrum".
+    summary: String,
+    /// Fourier coefficients per part of the spectrum (0 with the path alone).
+    spectrum_coefficients: usize,
+    /// What the spectrum is taken of: "frames" or "placed" ("" with the path alone).
+    spectrum_steps: String,
     /// The simulated share each readout (SOM layer + output layer) was trained on; 0 is the
     /// paper's, trained on observed trajectories.
     readout_shares: Vec<f32>,
@@ -353,6 +360,19 @@ pub fn info(args: &InfoArgs) -> Result<()> {
         first_layer,
         k_max: p.k_max(),
         embedding: format!("{:?}", p.config().ordered.embedding).to_lowercase(),
+        summary: match p.config().ordered.summary {
+            Summary::Path => "path",
+            Summary::Spectrum => "spectrum",
+            Summary::PathAndSpectrum => "path-and-spectrum",
+        }
+        .into(),
+        spectrum_coefficients: if p.config().ordered.summary == Summary::Path { 0 } else { p.config().ordered.spectrum_coefficients },
+        spectrum_steps: match (p.config().ordered.summary, p.config().ordered.spectrum_steps) {
+            (Summary::Path, _) => "",
+            (_, SpectrumSteps::Frames) => "frames",
+            (_, SpectrumSteps::Placed) => "placed",
+        }
+        .into(),
         readout_shares: p.readout_shares(),
         prefix_readout_shares: p.prefix_readout_shares(),
         confidence: if p.calibration().is_some() { "probability" } else { "margin" }.into(),
@@ -370,7 +390,15 @@ pub fn info(args: &InfoArgs) -> Result<()> {
     println!("attention     {}", info.selected_joints.join(", "));
     println!("classes       {}", info.classes.join(", "));
     println!("first layer   {}", info.first_layer);
-    println!("K_max         {} (activations placed by {})", info.k_max, info.embedding);
+    let path = format!("the path through K_max = {} activations placed by {}", info.k_max, info.embedding);
+    let of = if info.spectrum_steps == "frames" { "the observed frames (simulated steps at their postures)".to_owned() } else { format!("every step placed by {}", info.embedding) };
+    let spectrum = format!("a Fourier pyramid, {} coefficients per part, of {of}", info.spectrum_coefficients);
+    let summary = match info.summary.as_str() {
+        "path" => path,
+        "spectrum" => spectrum,
+        _ => format!("{path}, then {spectrum}"),
+    };
+    println!("layer 3       {summary}");
     let shares: Vec<String> = info.readout_shares.iter().map(|s| format!("{:.0} %", s * 100.0)).collect();
     println!("readouts      {} (trained with this share simulated)", shares.join(", "));
     if !info.prefix_readout_shares.is_empty() {

@@ -9,12 +9,15 @@
 //! temporal pyramid: the mean frame over the whole sequence, its halves and its quarters
 //! (7 means), optionally with the same pyramid of frame-to-frame differences (`motion`). The
 //! softmax readout the models use (`asom_model::softmax`, the config's `output.softmax_*`)
-//! names the action from that vector. No map, no seed: the fit is full-batch from zero
+//! names the action from that vector. `fourier=N` takes the Fourier temporal pyramid of the
+//! frames instead (`asom_model::ordered::spectrum`: per part, the mean and the magnitudes of
+//! the next N - 1 frequencies), `path=K` the eqs. 16-20 path through the frames at K points.
+//! No map, no seed: the fit is full-batch from zero
 //! weights, so the figures are exact. `cut=P` summarises only the first (100 - P) % of
 //! every sequence, training and test alike (the fair twin of a prefix readout at P % cut).
 //!
 //! ```sh
-//! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example representation_probe -- msr2 validation [motion] [cut=50] [positions]
+//! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example representation_probe -- msr2 validation [motion] [cut=50] [positions] [fourier=4] [path=10]
 //! ```
 //!
 //! `validation` holds out training people (MSR(2): subjects 7 and 9 of the odd ones in turn;
@@ -38,6 +41,8 @@ fn main() {
     let options = &args[3.min(args.len())..];
     let motion = options.iter().any(|a| a == "motion");
     let pairs = options.iter().any(|a| a == "pairs");
+    let fourier: Option<usize> = options.iter().find_map(|a| a.strip_prefix("fourier=")).map(|n| n.parse().expect("fourier=N takes a count"));
+    let path: Option<usize> = options.iter().find_map(|a| a.strip_prefix("path=")).map(|n| n.parse().expect("path=K takes a count"));
     let cut: f32 = options.iter().find_map(|a| a.strip_prefix("cut=")).map_or(0.0, |p| p.parse::<f32>().expect("cut=P takes a percentage") / 100.0);
     let (data, folds, mut config) = common::setting(which, test);
     if options.iter().any(|a| a == "positions") {
@@ -50,7 +55,7 @@ fn main() {
         let val = pick(&|s| held_out.contains(&s));
         let refs: Vec<&asom_model::Sequence> = train.sequences.iter().map(|s| &s.sequence).collect();
         let pre = Preprocessor::fit(&config.preprocess, &train.layout, &refs).expect("the preprocessing fits");
-        let features = |d: &Dataset| -> Vec<Vec<f32>> { d.sequences.iter().map(|s| pyramid(&per_frame(encoded(&pre, &s.sequence, cut), pairs), motion)).collect() };
+        let features = |d: &Dataset| -> Vec<Vec<f32>> { d.sequences.iter().map(|s| pyramid(&per_frame(encoded(&pre, &s.sequence, cut), pairs), motion, fourier, path)).collect() };
         let labels: Vec<usize> = train.sequences.iter().map(|s| s.label).collect();
         let mut params = config.output.softmax_params();
         if let Some(l2) = options.iter().find_map(|a| a.strip_prefix("l2=")) {
@@ -67,7 +72,12 @@ fn main() {
     }
     let what = if test { "test" } else { "validation" };
     println!(
-        "{which}, {total} {what} sequences, pyramid of means{}{}{}{}: {:.2} % named right",
+        "{which}, {total} {what} sequences, {}{}{}{}{}: {:.2} % named right",
+        match (fourier, path) {
+            (_, Some(k)) => format!("the path at {k} points"),
+            (Some(n), None) => format!("Fourier pyramid of {n} coefficients"),
+            (None, None) => "pyramid of means".to_owned(),
+        },
         if motion { " and of differences" } else { "" },
         if pairs { ", frames as their joints' pairwise distances" } else { "" },
         if cut > 0.0 { format!(", first {:.0} % of each sequence", 100.0 * (1.0 - cut)) } else { String::new() },
@@ -110,7 +120,15 @@ fn per_frame(frames: Vec<Vec<f32>>, pairs: bool) -> Vec<Vec<f32>> {
 
 /// The mean frame over each part of every pyramid level, then (with `motion`) the same of
 /// the frame-to-frame differences.
-fn pyramid(frames: &[Vec<f32>], motion: bool) -> Vec<f32> {
+fn pyramid(frames: &[Vec<f32>], motion: bool, fourier: Option<usize>, path: Option<usize>) -> Vec<f32> {
+    let means = |f: &[Vec<f32>]| match (fourier, path) {
+        (_, Some(k)) => {
+            let flat: Vec<f32> = f.iter().flatten().copied().collect();
+            asom_model::ordered::resample_points(&flat, f[0].len(), k)
+        }
+        (Some(n), None) => asom_model::ordered::spectrum(&f.iter().flatten().copied().collect::<Vec<f32>>(), f[0].len(), n),
+        (None, None) => means(f),
+    };
     let mut out = means(frames);
     if motion {
         let differences: Vec<Vec<f32>> = frames.windows(2).map(|w| w[1].iter().zip(&w[0]).map(|(b, a)| b - a).collect()).collect();
@@ -138,3 +156,4 @@ fn means(frames: &[Vec<f32>]) -> Vec<f32> {
     }
     out
 }
+

@@ -352,13 +352,54 @@ pub enum Embedding {
     Posture,
 }
 
+/// What the spectrum (`ordered.summary`) is taken of, step by step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum SpectrumSteps {
+    /// Every step where `ordered.embedding` places its winner.
+    Placed,
+    /// An observed step at its own encoded frame (what the winner stands for, as the sensor
+    /// gave it, small swings included), a simulated step (no frame) at its winner's posture.
+    #[default]
+    Frames,
+}
+
+/// How layer 3 turns a trajectory of placed activations into one vector.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Summary {
+    /// Eqs. 16-20: repeats collapsed, the path resampled to K_max points at equal arc length
+    /// (the frames' timing is dropped).
+    #[default]
+    Path,
+    /// Not in the paper (issue 17): a Fourier temporal pyramid of the trajectory in time, one
+    /// point per step (`ordered::spectrum`, the steps as `spectrum_steps` says): per part of
+    /// the whole, its halves and its quarters, the mean point and the magnitudes of the next
+    /// `spectrum_coefficients - 1` lowest frequencies. K_max is then unused.
+    Spectrum,
+    /// Both, the path's numbers followed by the spectrum's.
+    PathAndSpectrum,
+}
+
 /// Layer 3: the ordered vector representation.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OrderedConfig {
     /// K_max; learned on the training set when absent.
     pub k_max: Option<usize>,
     pub embedding: Embedding,
+    pub summary: Summary,
+    /// With a spectrum: the coefficients kept per part (4, as Wang et al. 2012 and
+    /// Vemulapalli et al. 2014 keep; 1 is the pyramid of means) ...
+    pub spectrum_coefficients: usize,
+    /// ... and what it is taken of.
+    pub spectrum_steps: SpectrumSteps,
+}
+
+impl Default for OrderedConfig {
+    fn default() -> Self {
+        OrderedConfig { k_max: None, embedding: Embedding::Grid, summary: Summary::Path, spectrum_coefficients: 4, spectrum_steps: SpectrumSteps::Frames }
+    }
 }
 
 /// What reads the ordered vectors.
@@ -848,10 +889,16 @@ impl PipelineConfig {
                 return Err(invalid_config("ordered.k_max", format!("{k} must be within 2..=10000")));
             }
         }
-        if self.ordered.embedding == Embedding::Posture && self.ordered.k_max.is_none() {
+        if self.ordered.summary != Summary::Path && !(1..=crate::ordered::MAX_SPECTRUM_COEFFICIENTS).contains(&self.ordered.spectrum_coefficients) {
+            return Err(invalid_config(
+                "ordered.spectrum_coefficients",
+                format!("{} must be within 1..={}", self.ordered.spectrum_coefficients, crate::ordered::MAX_SPECTRUM_COEFFICIENTS),
+            ));
+        }
+        if self.ordered.embedding == Embedding::Posture && self.ordered.summary != Summary::Spectrum && self.ordered.k_max.is_none() {
             // A learned K_max (often 100+) times the frame dimension would make SOM-layer
             // inputs of thousands of numbers for no measured gain.
-            return Err(invalid_config("ordered.k_max", "must be set when ordered.embedding = \"posture\" (e.g. 20)"));
+            return Err(invalid_config("ordered.k_max", "must be set when ordered.embedding = \"posture\" places a path (e.g. 20)"));
         }
         let s = &self.som;
         grid("som.rows/cols", s.rows, s.cols)?;
@@ -961,6 +1008,20 @@ mod tests {
         let e = PipelineConfig::from_toml("[ordered]\nembedding = \"posture\"\n").unwrap_err().to_string();
         assert!(e.contains("ordered.k_max"), "{e}");
         assert!(PipelineConfig::from_toml("[ordered]\nembedding = \"posture\"\nk_max = 10\n").is_ok());
+        let e = PipelineConfig::from_toml("[ordered]\nembedding = \"posture\"\nsummary = \"path-and-spectrum\"\n").unwrap_err().to_string();
+        assert!(e.contains("ordered.k_max"), "{e}");
+        // The spectrum alone needs no K_max.
+        let spectrum = PipelineConfig::from_toml("[ordered]\nembedding = \"posture\"\nsummary = \"spectrum\"\n").unwrap();
+        let o = &spectrum.ordered;
+        assert_eq!((o.summary, o.spectrum_coefficients, o.spectrum_steps), (Summary::Spectrum, 4, SpectrumSteps::Frames));
+        let e = PipelineConfig::from_toml("[ordered]\nspectrum_steps = \"winners\"\n").unwrap_err().to_string();
+        assert!(e.contains("winners") && e.contains("placed"), "{e}");
+        for coefficients in [0, 17] {
+            let e = PipelineConfig::from_toml(&format!("[ordered]\nsummary = \"spectrum\"\nspectrum_coefficients = {coefficients}\n")).unwrap_err().to_string();
+            assert!(e.contains("ordered.spectrum_coefficients") && e.contains(&coefficients.to_string()), "{e}");
+        }
+        let e = PipelineConfig::from_toml("[ordered]\nsummary = \"fourier\"\n").unwrap_err().to_string();
+        assert!(e.contains("fourier") && e.contains("spectrum"), "{e}");
         let e = PipelineConfig::from_toml("[som]\nsimulated_training = [0.25, 1.5]\n").unwrap_err().to_string();
         assert!(e.contains("som.simulated_training") && e.contains("1.5"), "{e}");
         let e = PipelineConfig::from_toml("[som]\nsimulated_readouts = [0.5, 0.0]\n").unwrap_err().to_string();

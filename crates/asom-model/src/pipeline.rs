@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::asom::{Asom, Trajectory};
 use crate::calibration::{Calibration, Evidence};
-use crate::config::{Architecture, Classifier, Embedding, EnsembleConfig, Mirror, PipelineConfig, SomDistance};
+use crate::config::{Architecture, Classifier, Embedding, EnsembleConfig, Mirror, OrderedConfig, PipelineConfig, SomDistance, SpectrumSteps, Summary};
 use crate::error::{ModelError, Result};
 use crate::layout::{JointLayout, JointMapping};
 use crate::map::Grid;
@@ -281,7 +281,7 @@ enum ReadoutJob<'a> {
     /// `som.simulated_readouts`: the training sequences with `share` of their end simulated.
     Simulated { share: f32, asom: &'a Asom, encoded: &'a [Vec<Vec<f32>>] },
     /// `som.prefix_readouts`: the training trajectories with `share` of their end cut off.
-    Prefix { share: f32, trajectories: &'a [Vec<usize>] },
+    Prefix { share: f32, trajectories: &'a [Vec<usize>], encoded: &'a [Vec<Vec<f32>>] },
 }
 
 impl ReadoutJob<'_> {
@@ -412,7 +412,7 @@ impl PipelineConfig {
         let trajectories: Vec<Vec<usize>> = encoded.iter().map(|frames| first_layer_winners(&first_layer, frames, 0)).collect();
         let k_max = self.ordered.k_max.unwrap_or_else(|| ordered::k_max(trajectories.iter().map(|t| t.as_slice())));
         let mut vectors: Vec<Vec<f32>> =
-            trajectories.iter().map(|t| ordered_vector(self.ordered.embedding, &first_layer, t, k_max)).collect();
+            trajectories.iter().zip(&encoded).map(|(t, frames)| ordered_vector(&self.ordered, &first_layer, t, &ObservedFrames::new(frames), k_max)).collect();
         let mut labels = observed_labels.clone();
         if let FirstLayer::Asom(asom) = &first_layer {
             for &fraction in &self.som.simulated_training {
@@ -423,12 +423,12 @@ impl PipelineConfig {
 
         // Phase II: the paper's readout, then one per `simulated_readouts` share, then one per
         // `prefix_readouts` share.
-        let som_input = ordered_dim(self.ordered.embedding, &first_layer, k_max);
+        let som_input = ordered_dim(&self.ordered, &first_layer, k_max);
         let mut jobs = vec![ReadoutJob::Paper { vectors: &vectors, labels: &labels }];
         if let FirstLayer::Asom(asom) = &first_layer {
             jobs.extend(self.som.simulated_readouts.iter().map(|&share| ReadoutJob::Simulated { share, asom, encoded: &encoded }));
         }
-        jobs.extend(self.som.prefix_readouts.iter().map(|&share| ReadoutJob::Prefix { share, trajectories: &trajectories }));
+        jobs.extend(self.som.prefix_readouts.iter().map(|&share| ReadoutJob::Prefix { share, trajectories: &trajectories, encoded: &encoded }));
         let inputs = ReadoutInputs { first_layer: &first_layer, observed_labels: &observed_labels, classes: data.class_names.len(), som_input, k_max, seed };
         let mut fitted = self.fit_readouts(&jobs, &inputs, threads, progress).into_iter();
         let layers = fitted.next().expect("the paper's readout is the first job");
@@ -509,8 +509,8 @@ impl PipelineConfig {
                 let vectors = self.simulated_vectors(asom, first_layer, encoded, share, k_max);
                 self.fit_readout(&vectors, observed_labels, inputs, threads, progress)
             }
-            ReadoutJob::Prefix { share, trajectories } => {
-                let vectors = self.prefix_vectors(first_layer, trajectories, share, k_max);
+            ReadoutJob::Prefix { share, trajectories, encoded } => {
+                let vectors = self.prefix_vectors(first_layer, trajectories, encoded, share, k_max);
                 self.fit_readout(&vectors, observed_labels, inputs, threads, progress)
             }
         }
@@ -518,12 +518,13 @@ impl PipelineConfig {
 
     /// The ordered vector of every training sequence's observed prefix with `share` of its
     /// end cut off (the first layer is causal: a prefix's winners begin its whole trajectory).
-    fn prefix_vectors(&self, first_layer: &FirstLayer, trajectories: &[Vec<usize>], share: f32, k_max: usize) -> Vec<Vec<f32>> {
+    fn prefix_vectors(&self, first_layer: &FirstLayer, trajectories: &[Vec<usize>], encoded: &[Vec<Vec<f32>>], share: f32, k_max: usize) -> Vec<Vec<f32>> {
         trajectories
             .iter()
-            .map(|winners| {
+            .zip(encoded)
+            .map(|(winners, frames)| {
                 let observed = winners.len() - simulated_steps(winners.len(), share);
-                ordered_vector(self.ordered.embedding, first_layer, &winners[..observed], k_max)
+                ordered_vector(&self.ordered, first_layer, &winners[..observed], &ObservedFrames::new(&frames[..observed]), k_max)
             })
             .collect()
     }
@@ -534,8 +535,9 @@ impl PipelineConfig {
             .iter()
             .map(|frames| {
                 let simulated = simulated_steps(frames.len(), share);
-                let winners = asom.run(&frames[..frames.len() - simulated], simulated, false).winners;
-                ordered_vector(self.ordered.embedding, first_layer, &winners, k_max)
+                let observed = &frames[..frames.len() - simulated];
+                let winners = asom.run(observed, simulated, false).winners;
+                ordered_vector(&self.ordered, first_layer, &winners, &ObservedFrames::new(observed), k_max)
             })
             .collect()
     }
@@ -734,24 +736,102 @@ fn first_layer_map(layer: &FirstLayer) -> (Grid, &[f32], usize) {
     }
 }
 
-/// Numbers per ordered vector: K_max activations of 2 (grid) or frame-dimension (posture).
-fn ordered_dim(embedding: Embedding, layer: &FirstLayer, k_max: usize) -> usize {
-    match embedding {
-        // Saturating: k_max may come from a model file that has not been validated yet.
-        Embedding::Grid => k_max.saturating_mul(2),
-        Embedding::Posture => first_layer_map(layer).2.saturating_mul(k_max),
+/// Numbers per ordered vector: K_max activations (eqs. 16-20) of 2 (grid) or frame-dimension
+/// (posture) numbers, or the spectrum's parts times its coefficients times its steps'
+/// numbers, or both.
+fn ordered_dim(ordered: &OrderedConfig, layer: &FirstLayer, k_max: usize) -> usize {
+    let frame_dim = first_layer_map(layer).2;
+    let placed = match ordered.embedding {
+        Embedding::Grid => 2,
+        Embedding::Posture => frame_dim,
+    };
+    let step = match ordered.spectrum_steps {
+        SpectrumSteps::Placed => placed,
+        SpectrumSteps::Frames => frame_dim,
+    };
+    // Saturating: k_max may come from a model file that has not been validated yet.
+    let path = placed.saturating_mul(k_max);
+    let spectrum = step.saturating_mul(ordered::SPECTRUM_PARTS).saturating_mul(ordered.spectrum_coefficients);
+    match ordered.summary {
+        Summary::Path => path,
+        Summary::Spectrum => spectrum,
+        Summary::PathAndSpectrum => path.saturating_add(spectrum),
     }
 }
 
-/// Layer 3 on a first-layer winner trajectory, activations placed as configured.
-fn ordered_vector(embedding: Embedding, layer: &FirstLayer, winners: &[usize], k_max: usize) -> Vec<f32> {
+/// Layer 3 on a first-layer winner trajectory, summarised as configured. `frames` are the
+/// encoded frames of the trajectory's first (observed) steps; only a spectrum of
+/// `spectrum_steps = "frames"` reads them, and takes the steps after them (simulated) at their
+/// winners' postures.
+fn ordered_vector(ordered: &OrderedConfig, layer: &FirstLayer, winners: &[usize], frames: &ObservedFrames, k_max: usize) -> Vec<f32> {
     let (grid, weights, dim) = first_layer_map(layer);
-    match embedding {
+    let posture = |w: usize| &weights[w * dim..(w + 1) * dim];
+    let path = || match ordered.embedding {
         Embedding::Grid => ordered::ordered_vector(grid, winners, k_max),
-        Embedding::Posture => {
-            ordered::ordered_vector_with(winners, k_max, dim, |w, out| out.extend_from_slice(&weights[w * dim..(w + 1) * dim]))
+        Embedding::Posture => ordered::ordered_vector_with(winners, k_max, dim, |w, out| out.extend_from_slice(posture(w))),
+    };
+    let spectrum = || {
+        let coefficients = ordered.spectrum_coefficients;
+        match (ordered.spectrum_steps, ordered.embedding) {
+            (SpectrumSteps::Placed, Embedding::Grid) => {
+                let points: Vec<f32> = winners.iter().flat_map(|&w| grid.position(w)).collect();
+                ordered::spectrum(&points, 2, coefficients)
+            }
+            (SpectrumSteps::Placed, Embedding::Posture) => {
+                let points: Vec<f32> = winners.iter().flat_map(|&w| posture(w)).copied().collect();
+                ordered::spectrum(&points, dim, coefficients)
+            }
+            (SpectrumSteps::Frames, _) => frames_spectrum(winners, frames, dim, coefficients, posture),
+        }
+    };
+    match ordered.summary {
+        Summary::Path => path(),
+        Summary::Spectrum => spectrum(),
+        Summary::PathAndSpectrum => {
+            let mut both = path();
+            both.extend(spectrum());
+            both
         }
     }
+}
+
+/// The observed frames a reading hands layer 3, with the spectrum sums over them that the
+/// members of a vote share: they read the same frames and simulate to the same length, so
+/// the sums over the frames are taken once per prediction, not once per member.
+pub(crate) struct ObservedFrames<'f> {
+    frames: &'f [Vec<f32>],
+    shared: std::cell::RefCell<Option<ordered::SpectrumSums>>,
+}
+
+impl<'f> ObservedFrames<'f> {
+    pub(crate) fn new(frames: &'f [Vec<f32>]) -> Self {
+        ObservedFrames { frames, shared: std::cell::RefCell::new(None) }
+    }
+
+    /// The sums over the first `observed` frames of a trajectory of `steps` steps.
+    fn sums(&self, steps: usize, observed: usize, dim: usize, coefficients: usize) -> ordered::SpectrumSums {
+        let mut shared = self.shared.borrow_mut();
+        if let Some(sums) = shared.as_ref().filter(|s| s.steps() == steps) {
+            return sums.clone();
+        }
+        let mut sums = ordered::SpectrumSums::new(steps, dim, coefficients);
+        for frame in &self.frames[..observed] {
+            sums.extend(frame);
+        }
+        *shared = Some(sums.clone());
+        sums
+    }
+}
+
+/// The spectrum of a trajectory's observed frames followed by its simulated steps at their
+/// winners' postures.
+fn frames_spectrum<'w>(winners: &[usize], frames: &ObservedFrames, dim: usize, coefficients: usize, posture: impl Fn(usize) -> &'w [f32]) -> Vec<f32> {
+    let observed = frames.frames.len().min(winners.len());
+    let mut sums = frames.sums(winners.len(), observed, dim, coefficients);
+    for &w in &winners[observed..] {
+        sums.extend(posture(w));
+    }
+    sums.finish()
 }
 
 fn first_layer_winners(layer: &FirstLayer, frames: &[Vec<f32>], simulate_steps: usize) -> Vec<usize> {
@@ -1023,22 +1103,41 @@ impl Pipeline {
     }
 
     /// Layers 3-5 on a first-layer winner trajectory whose first `observed` winners came from
-    /// native input and the rest from internal simulation.
-    pub fn classify_trajectory(&self, winners: &[usize], observed: usize) -> Recognition {
+    /// native input and the rest from internal simulation. `frames`: the encoded frames of the
+    /// observed steps, which a spectrum of `ordered.spectrum_steps = "frames"` reads (others
+    /// ignore them; pass `&[]`).
+    pub fn classify_trajectory(&self, winners: &[usize], observed: usize, frames: &[Vec<f32>]) -> Recognition {
+        self.classify_trajectory_of(winners, observed, &ObservedFrames::new(frames))
+    }
+
+    /// [`Pipeline::classify_trajectory`] with frames whose spectrum sums a vote shares.
+    pub(crate) fn classify_trajectory_of(&self, winners: &[usize], observed: usize, frames: &ObservedFrames) -> Recognition {
         let simulated = winners.len().saturating_sub(observed);
         let share = if winners.is_empty() { 0.0 } else { simulated as f32 / winners.len() as f32 };
-        self.read_out(winners, self.readout_for(share))
+        self.read_out(winners, frames, self.readout_for(share))
     }
 
     /// Layers 3-5 on the winners of an observed prefix believed to miss `cut_share` of its
     /// action (nothing simulated): the prefix twin of [`Pipeline::classify_trajectory`].
-    pub fn classify_prefix(&self, winners: &[usize], cut_share: f32) -> Recognition {
-        self.read_out(winners, self.prefix_readout_for(cut_share))
+    pub fn classify_prefix(&self, winners: &[usize], cut_share: f32, frames: &[Vec<f32>]) -> Recognition {
+        self.classify_prefix_of(winners, cut_share, &ObservedFrames::new(frames))
+    }
+
+    /// [`Pipeline::classify_prefix`] with frames whose spectrum sums a vote shares.
+    pub(crate) fn classify_prefix_of(&self, winners: &[usize], cut_share: f32, frames: &ObservedFrames) -> Recognition {
+        self.read_out(winners, frames, self.prefix_readout_for(cut_share))
+    }
+
+    /// Whether layer 3 reads the observed frames themselves (a spectrum of
+    /// `spectrum_steps = "frames"`), so that a reader must keep them.
+    pub(crate) fn reads_frames(&self) -> bool {
+        let o = &self.config.ordered;
+        o.summary != Summary::Path && o.spectrum_steps == SpectrumSteps::Frames
     }
 
     /// Layer 3's ordered vector of `winners`, read by one readout.
-    fn read_out(&self, winners: &[usize], layers: &ReadoutLayers) -> Recognition {
-        let vector = ordered_vector(self.config.ordered.embedding, &self.first_layer, winners, self.k_max);
+    fn read_out(&self, winners: &[usize], frames: &ObservedFrames, layers: &ReadoutLayers) -> Recognition {
+        let vector = ordered_vector(&self.config.ordered, &self.first_layer, winners, frames, self.k_max);
         let scores = layers.scores(&vector);
         let class = crate::map::argmax(&scores);
         Recognition { class, scores }
@@ -1171,7 +1270,7 @@ impl Pipeline {
                 }
             }
         }
-        let expected_input = ordered_dim(self.config.ordered.embedding, &self.first_layer, self.k_max);
+        let expected_input = ordered_dim(&self.config.ordered, &self.first_layer, self.k_max);
         if self.k_max < 2 {
             return Err(format!("K_max {} is below 2", self.k_max));
         }

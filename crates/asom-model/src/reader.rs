@@ -24,7 +24,7 @@
 use glam::Vec3;
 
 use crate::asom::{AsomState, Trajectory};
-use crate::pipeline::{FirstLayer, Pipeline, Prediction, Recognition};
+use crate::pipeline::{FirstLayer, ObservedFrames, Pipeline, Prediction, Recognition};
 use crate::preprocess::{FrameEncoder, FrameMirror, FrameRejection, Handedness};
 use crate::som::SomScratch;
 
@@ -49,11 +49,17 @@ struct Track {
     /// (`departure.frames`; empty otherwise).
     first: Vec<f32>,
     latest: Vec<f32>,
+    /// Every encoded frame read, as this track read it, when layer 3 reads frames (a spectrum
+    /// of `ordered.spectrum_steps = "frames"`) and this reader leads its vote (its voters read the
+    /// same frames and are handed these); empty otherwise.
+    frames: Vec<Vec<f32>>,
+    keeps_frames: bool,
 }
 
 impl Track {
-    fn new(model: &Pipeline) -> Self {
-        Track { asom_state: model.asom().map(|a| a.start()), winners: Vec::new(), first: Vec::new(), latest: Vec::new() }
+    fn new(model: &Pipeline, leads: bool) -> Self {
+        let keeps_frames = leads && model.reads_frames();
+        Track { asom_state: model.asom().map(|a| a.start()), winners: Vec::new(), first: Vec::new(), latest: Vec::new(), frames: Vec::new(), keeps_frames }
     }
 
     /// One observed frame through the first layer (eq. 6's winner; the A-SOM's state advances).
@@ -64,6 +70,9 @@ impl Track {
             (FirstLayer::Asom(_), None) => unreachable!("an A-SOM track starts with a state"),
         };
         self.winners.push(winner);
+        if self.keeps_frames {
+            self.frames.push(frame.to_vec());
+        }
         if model.departure().is_some_and(|d| self.winners.len() <= d.last_frame()) {
             if self.first.is_empty() {
                 self.first.extend_from_slice(frame);
@@ -103,6 +112,12 @@ pub struct SequenceReader<'m> {
 
 impl<'m> SequenceReader<'m> {
     pub(crate) fn new(model: &'m Pipeline, side: Side) -> Self {
+        Self::reading(model, side, true)
+    }
+
+    /// A reader that leads its vote (keeps the frames layer 3 may place) or is one of the
+    /// voters (handed the leader's).
+    fn reading(model: &'m Pipeline, side: Side, leads: bool) -> Self {
         let mirror = model.reading_mirror();
         let (captured, mirrored) = match (side, mirror) {
             (Side::Captured, _) | (_, None) => (true, None),
@@ -112,10 +127,10 @@ impl<'m> SequenceReader<'m> {
         SequenceReader {
             model,
             encoder: model.preprocessor().encoder(),
-            captured: captured.then(|| Track::new(model)),
-            mirrored: mirrored.map(|(mirror, handedness)| MirroredTrack { mirror, track: Track::new(model), handedness }),
+            captured: captured.then(|| Track::new(model, leads)),
+            mirrored: mirrored.map(|(mirror, handedness)| MirroredTrack { mirror, track: Track::new(model, leads), handedness }),
             som_scratch: SomScratch::default(),
-            voters: model.voters().iter().map(|v| SequenceReader::new(v, side)).collect(),
+            voters: model.voters().iter().map(|v| SequenceReader::reading(v, side, false)).collect(),
         }
     }
 
@@ -199,16 +214,21 @@ impl<'m> SequenceReader<'m> {
 
     /// The observed winners classified as a prefix missing `cut_share` of its action.
     pub(crate) fn prefix(&self, cut_share: f32) -> Option<Prediction> {
+        self.prefix_of(cut_share, &ObservedFrames::new(&self.track().frames))
+    }
+
+    /// [`SequenceReader::prefix`] with the observed frames the vote's leader kept.
+    fn prefix_of(&self, cut_share: f32, frames: &ObservedFrames) -> Option<Prediction> {
         let track = self.track();
         if track.winners.is_empty() {
             return None;
         }
         let in_progress = if cut_share > 0.0 { track.departure(self.model) } else { None };
-        let recognition = in_progress.unwrap_or_else(|| self.model.classify_prefix(&track.winners, cut_share));
+        let recognition = in_progress.unwrap_or_else(|| self.model.classify_prefix_of(&track.winners, cut_share, frames));
         let observed = track.winners.len();
         let activity = track.asom_state.as_ref().map(|state| state.total.clone());
         let own = Prediction { recognition, trajectory: Trajectory { winners: track.winners.clone(), observed, activities: Vec::new() }, activity };
-        Some(self.with_votes(own, |v| v.prefix(cut_share)))
+        Some(self.with_votes(own, |v| v.prefix_of(cut_share, frames)))
     }
 
     /// The recognition of what was observed, nothing simulated. `None` before the first
@@ -220,6 +240,11 @@ impl<'m> SequenceReader<'m> {
     /// The observed winners followed by `steps` steps of internal simulation (A-SOM only),
     /// classified; the reader's own state is left as it was.
     pub(crate) fn simulate(&self, steps: usize) -> Option<Prediction> {
+        self.simulate_from(steps, &ObservedFrames::new(&self.track().frames))
+    }
+
+    /// [`SequenceReader::simulate`] with the observed frames the vote's leader kept.
+    fn simulate_from(&self, steps: usize, frames: &ObservedFrames) -> Option<Prediction> {
         let track = self.track();
         if track.winners.is_empty() {
             return None;
@@ -236,8 +261,8 @@ impl<'m> SequenceReader<'m> {
             activity = Some(imagined.total);
         }
         let in_progress = if steps > 0 { track.departure(self.model) } else { None };
-        let recognition = in_progress.unwrap_or_else(|| self.model.classify_trajectory(&winners, observed));
+        let recognition = in_progress.unwrap_or_else(|| self.model.classify_trajectory_of(&winners, observed, frames));
         let own = Prediction { recognition, trajectory: Trajectory { winners, observed, activities: Vec::new() }, activity };
-        Some(self.with_votes(own, |v| v.simulate(steps)))
+        Some(self.with_votes(own, |v| v.simulate_from(steps, frames)))
     }
 }

@@ -2,21 +2,14 @@
 //! are the models those seeds train alone, every answer is the mean of their scores, and a
 //! model file keeps them all.
 
-use asom_model::config::Classifier;
 use asom_model::{Pipeline, PipelineConfig};
 use asom_synth::{dataset, SynthConfig};
 
 mod common;
-use common::small_config;
+use common::small_vote_config;
 
 fn config(members: usize) -> PipelineConfig {
-    let mut c = small_config();
-    c.output.classifier = Classifier::Softmax;
-    c.output.softmax_epochs = 50;
-    c.som.simulated_readouts = vec![0.5];
-    c.som.prefix_readouts = vec![0.3];
-    c.ensemble.members = members;
-    c
+    small_vote_config(members)
 }
 
 #[test]

@@ -4,7 +4,7 @@
 //! says why in its commit. The hashes hold on this project's machines (x86-64 with AVX2 and
 //! glibc's `expf`); another libm may round an exponential differently and fail them all.
 
-use asom_model::config::{Architecture, Attention, Bones, Classifier, Embedding, ExternalActivity};
+use asom_model::config::{Architecture, Attention, Bones, Classifier, Embedding, ExternalActivity, Summary};
 use asom_model::pipeline::Phase;
 use asom_model::PipelineConfig;
 use asom_synth::{dataset, SynthConfig};
@@ -13,8 +13,8 @@ mod common;
 use common::small_config;
 
 /// The configs fingerprinted: both architectures, both external activities, both
-/// embeddings, every kind of readout, Table 1's four attention joints and all joints, both
-/// bone modes.
+/// embeddings, the path alone and with the spectrum, every kind of readout, Table 1's four attention joints and all
+/// joints, both bone modes.
 fn configs() -> Vec<(&'static str, PipelineConfig)> {
     let mut asom = small_config();
     asom.asom.rows = 12;
@@ -39,7 +39,10 @@ fn configs() -> Vec<(&'static str, PipelineConfig)> {
     softmax.som.prefix_readouts = vec![0.2];
     let mut bones = softmax.clone();
     bones.preprocess.bones = Bones::Canonical;
-    vec![("asom", asom), ("som", som), ("euclidean", euclidean), ("posture", posture), ("softmax", softmax), ("bones", bones)]
+    let mut spectrum = softmax.clone();
+    spectrum.ordered.summary = Summary::PathAndSpectrum;
+    spectrum.som.simulated_readouts = vec![0.3];
+    vec![("asom", asom), ("som", som), ("euclidean", euclidean), ("posture", posture), ("softmax", softmax), ("bones", bones), ("spectrum", spectrum)]
 }
 
 #[test]
@@ -73,8 +76,20 @@ fn trained_models_are_the_bits_they_always_were() {
     // Format 14 (session 27) stores `augment.copies` (0), `.amplitude` and `.turn_degrees` (0.0,
     // 0.0) at the end of the config: a demo model of each binary compared byte by byte is the
     // old payload with nine zero bytes inserted after the departure settings, nothing else.
-    let expected: [(&str, u32); 6] =
-        [("asom", 2230158898), ("som", 4245023034), ("euclidean", 1460712871), ("posture", 4189201328), ("softmax", 2313329375), ("bones", 2171240348)];
+    // Format 15 (session 29) stores `ordered.summary` (0, the path),
+    // `ordered.spectrum_coefficients` (4) and `ordered.spectrum_steps` (1, frames) after
+    // `ordered.embedding`: a demo model of each binary compared byte by byte is the old payload
+    // with the three bytes 00 04 01 inserted there, nothing else. "spectrum" (the path and a
+    // Fourier pyramid of the frames) is new in that session.
+    let expected: [(&str, u32); 7] = [
+        ("asom", 650375957),
+        ("som", 3242687318),
+        ("euclidean", 2444619115),
+        ("posture", 427029337),
+        ("softmax", 4065832),
+        ("bones", 207841916),
+        ("spectrum", 2143116046),
+    ];
     let got: Vec<(&str, u32)> = configs()
         .into_iter()
         .map(|(name, config)| (name, crc32fast::hash(&config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes"))))

@@ -51,16 +51,16 @@ fn the_readout_is_chosen_by_the_share_of_the_trajectory_that_was_simulated() {
     let frames = with.preprocessor().encode(&data.sequences[0].sequence).unwrap();
     let trajectory = asom.run(&frames[..10], 10, false);
     // The same winners read as observed or as half imagined give different scores.
-    let as_observed = with.classify_trajectory(&trajectory.winners, trajectory.winners.len());
-    let as_imagined = with.classify_trajectory(&trajectory.winners, trajectory.observed);
+    let as_observed = with.classify_trajectory(&trajectory.winners, trajectory.winners.len(), &[]);
+    let as_imagined = with.classify_trajectory(&trajectory.winners, trajectory.observed, &[]);
     assert_ne!(as_observed.scores, as_imagined.scores);
     // Below the readout's share the paper's layers read it; from exactly 0.5 on, the readout.
-    let below = with.classify_trajectory(&trajectory.winners[..19], 10);
-    assert_eq!(below, with.classify_trajectory(&trajectory.winners[..19], 19));
-    let at = with.classify_trajectory(&trajectory.winners[..20], 10);
+    let below = with.classify_trajectory(&trajectory.winners[..19], 10, &[]);
+    assert_eq!(below, with.classify_trajectory(&trajectory.winners[..19], 19, &[]));
+    let at = with.classify_trajectory(&trajectory.winners[..20], 10, &[]);
     assert_eq!(at, as_imagined);
-    let beyond = with.classify_trajectory(&trajectory.winners[..20], 2);
-    assert_ne!(beyond, with.classify_trajectory(&trajectory.winners[..20], 20));
+    let beyond = with.classify_trajectory(&trajectory.winners[..20], 2, &[]);
+    assert_ne!(beyond, with.classify_trajectory(&trajectory.winners[..20], 20, &[]));
 }
 
 #[test]
@@ -115,8 +115,8 @@ fn a_prefix_is_read_by_the_prefix_readout_nearest_its_cut_and_nothing_is_simulat
         }
         // The nearest share reads: 0.5 is nearer 0.6 than 0.3.
         let winners = &with.predict_prefix_only(&s.sequence, 0.5).unwrap().trajectory.winners;
-        assert_eq!(with.classify_prefix(winners, 0.5), with.classify_prefix(winners, 0.6));
-        assert_ne!(with.classify_prefix(winners, 0.5).scores, with.classify_prefix(winners, 0.3).scores);
+        assert_eq!(with.classify_prefix(winners, 0.5, &[]), with.classify_prefix(winners, 0.6, &[]));
+        assert_ne!(with.classify_prefix(winners, 0.5, &[]).scores, with.classify_prefix(winners, 0.3, &[]).scores);
     }
     assert!(differed, "the prefix readouts were never used");
     let loaded = Pipeline::from_bytes(&with.to_bytes().unwrap()).expect("loads");
@@ -139,7 +139,7 @@ fn a_live_readers_prefix_prediction_is_the_offline_one_on_the_same_frames() {
         // A horizon of the whole sequence: the prefix of i + 1 frames misses the rest.
         let live = reader.predict_prefix(frames).unwrap();
         let cut = 1.0 - (i + 1) as f32 / frames as f32;
-        assert_eq!(live.recognition, with.classify_prefix(&live.trajectory.winners, cut));
+        assert_eq!(live.recognition, with.classify_prefix(&live.trajectory.winners, cut, &[]));
     }
     assert_eq!(reader.predict_prefix(frames).unwrap().recognition, with.recognise(s).unwrap());
 }

@@ -13,3 +13,16 @@ pub fn small_config() -> PipelineConfig {
     c.som.epochs = 5;
     c
 }
+
+/// [`small_config`] with softmax readouts (50 epochs), a readout for half the sequence
+/// simulated and a prefix readout for 30 % cut off, voted on by `members` seeds.
+#[allow(dead_code)] // not every test crate votes
+pub fn small_vote_config(members: usize) -> PipelineConfig {
+    let mut c = small_config();
+    c.output.classifier = asom_model::config::Classifier::Softmax;
+    c.output.softmax_epochs = 50;
+    c.som.simulated_readouts = vec![0.5];
+    c.som.prefix_readouts = vec![0.3];
+    c.ensemble.members = members;
+    c
+}
