@@ -1,10 +1,10 @@
 //! Layer 3 with a Fourier temporal pyramid of the observed frames (`ordered.summary =
 //! "path-and-spectrum"`, `ordered.spectrum_steps = "frames"`, issue 17): the frames are what
 //! it reads, a live reader keeps them and answers as the offline reading of the same frames
-//! does (both sides of a canonical-mirror model included), and a vote hands them to every
-//! member.
+//! does (both sides of a canonical-mirror model included, and the spectrum of the winners'
+//! postures alike), and a vote hands them to every member.
 
-use asom_model::config::{Attention, Embedding, Mirror, Summary};
+use asom_model::config::{Attention, Embedding, Mirror, SpectrumSteps, Summary};
 use asom_model::{Pipeline, PipelineConfig};
 use asom_synth::{dataset, SynthConfig};
 
@@ -41,8 +41,10 @@ fn the_observed_frames_are_what_layer_three_reads() {
 #[test]
 fn a_live_reader_answers_as_the_offline_reading_of_the_same_frames() {
     let data = dataset(&SynthConfig { subjects: 2, repetitions: 1, ..Default::default() });
-    for mirror in [Mirror::Off, Mirror::Canonical] {
-        let vote = config(2, mirror).fit(&data, 3, &mut |_| {}).expect("fits");
+    for (mirror, steps) in [(Mirror::Off, SpectrumSteps::Frames), (Mirror::Canonical, SpectrumSteps::Frames), (Mirror::Canonical, SpectrumSteps::Placed)] {
+        let mut config = config(2, mirror);
+        config.ordered.spectrum_steps = steps;
+        let vote = config.fit(&data, 3, &mut |_| {}).expect("fits");
         for s in data.sequences.iter().step_by(3) {
             let frames = s.sequence.frames.len();
             for fraction in [0.0, 0.3, 0.5] {
@@ -52,7 +54,7 @@ fn a_live_reader_answers_as_the_offline_reading_of_the_same_frames() {
                     reader.push(frame).expect("a synthetic frame is valid");
                 }
                 let live = reader.predict(frames).expect("a frame was read");
-                assert_eq!(live.recognition, offline.recognition, "{mirror:?}, {} at {fraction}", s.sequence.id);
+                assert_eq!(live.recognition, offline.recognition, "{mirror:?}, {steps:?}, {} at {fraction}", s.sequence.id);
                 assert_eq!(live.trajectory, offline.trajectory);
             }
         }
