@@ -428,11 +428,17 @@ pub struct OutputConfig {
     pub softmax_rate: f32,
     /// ... and the L2 penalty on the weights (0 = none).
     pub softmax_l2: f32,
+    /// Not in the paper (issue 17): when a softmax readout reads a vector, each standardised
+    /// component is bounded to +- this many training standard deviations (0 = unbounded, the
+    /// default). A component the training vectors barely vary (a spectrum of a coordinate the
+    /// body frame holds fixed) turns a tiny deviation into thousands of deviations otherwise,
+    /// and names whatever it meets with certainty. The fit is unchanged.
+    pub softmax_clip: f32,
 }
 
 impl Default for OutputConfig {
     fn default() -> Self {
-        OutputConfig { gamma: 0.35, classifier: Classifier::SomLayer, softmax_epochs: 400, softmax_rate: 0.5, softmax_l2: 1e-2 }
+        OutputConfig { gamma: 0.35, classifier: Classifier::SomLayer, softmax_epochs: 400, softmax_rate: 0.5, softmax_l2: 1e-2, softmax_clip: 0.0 }
     }
 }
 
@@ -943,6 +949,9 @@ impl PipelineConfig {
         if !(o.softmax_l2.is_finite() && o.softmax_l2 >= 0.0) {
             return Err(invalid_config("output.softmax_l2", format!("{} must be a finite number, at least 0", o.softmax_l2)));
         }
+        if !(o.softmax_clip.is_finite() && o.softmax_clip >= 0.0) {
+            return Err(invalid_config("output.softmax_clip", format!("{} must be a finite number, at least 0 (0: unbounded)", o.softmax_clip)));
+        }
         self.segment.validate()
     }
 }
@@ -996,7 +1005,7 @@ mod tests {
         assert!(e.contains("asom.alpha"), "{e}");
         let e = PipelineConfig::from_toml("[output]\nclassifier = \"svm\"\n").unwrap_err().to_string();
         assert!(e.contains("svm") && e.contains("softmax"), "{e}");
-        for (setting, field) in [("softmax_epochs = 0", "output.softmax_epochs"), ("softmax_rate = 0.0", "output.softmax_rate"), ("softmax_l2 = -1.0", "output.softmax_l2"), ("softmax_l2 = nan", "output.softmax_l2")] {
+        for (setting, field) in [("softmax_epochs = 0", "output.softmax_epochs"), ("softmax_rate = 0.0", "output.softmax_rate"), ("softmax_l2 = -1.0", "output.softmax_l2"), ("softmax_l2 = nan", "output.softmax_l2"), ("softmax_clip = -1.0", "output.softmax_clip"), ("softmax_clip = inf", "output.softmax_clip")] {
             let e = PipelineConfig::from_toml(&format!("[output]\nclassifier = \"softmax\"\n{setting}\n")).unwrap_err().to_string();
             assert!(e.contains(field), "{setting}: {e}");
         }

@@ -33,7 +33,7 @@ pub const MAGIC: &[u8; 8] = b"ASOMMODL";
 /// `preprocess.bones` and the preprocessor the training frames' mean bone lengths; 12: the
 /// config gained `ensemble.members` and the pipeline the other members of its vote; 13: the
 /// config gained `departure` and the pipeline (and each member) its departure readout; 14: the
-/// config gained `augment`; 15: the config gained `ordered.summary` and `ordered.spectrum_coefficients`.
+/// config gained `augment`; 15: the config gained `ordered.summary`, `ordered.spectrum_coefficients`, `ordered.spectrum_steps` and `output.softmax_clip`.
 pub const FORMAT_VERSION: u32 = 15;
 pub const HEADER_LEN: usize = 24;
 /// The largest payload the loader accepts (and the decoder's allocation bound).

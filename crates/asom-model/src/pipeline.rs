@@ -230,7 +230,7 @@ enum ReadoutLayers {
 impl ReadoutLayers {
     /// Every class's score for an ordered vector: output-layer activities (eq. 9) or class
     /// probabilities.
-    fn scores(&self, vector: &[f32]) -> Vec<f32> {
+    fn scores(&self, vector: &[f32], softmax_clip: f32) -> Vec<f32> {
         match self {
             ReadoutLayers::SomLayer { som, output } => {
                 let mut activity = vec![0.0; som.grid().neurons()];
@@ -238,7 +238,7 @@ impl ReadoutLayers {
                 unit_length(&mut activity);
                 output.activity(&activity)
             }
-            ReadoutLayers::Softmax(softmax) => softmax.scores(vector),
+            ReadoutLayers::Softmax(softmax) => softmax.scores_within(vector, softmax_clip),
         }
     }
 
@@ -1138,7 +1138,7 @@ impl Pipeline {
     /// Layer 3's ordered vector of `winners`, read by one readout.
     fn read_out(&self, winners: &[usize], frames: &ObservedFrames, layers: &ReadoutLayers) -> Recognition {
         let vector = ordered_vector(&self.config.ordered, &self.first_layer, winners, frames, self.k_max);
-        let scores = layers.scores(&vector);
+        let scores = layers.scores(&vector, self.config.output.softmax_clip);
         let class = crate::map::argmax(&scores);
         Recognition { class, scores }
     }

@@ -81,7 +81,16 @@ impl Softmax {
 
     /// The probability of every class for an ordered vector.
     pub fn scores(&self, vector: &[f32]) -> Vec<f32> {
-        let x = self.standardise(vector);
+        self.scores_within(vector, 0.0)
+    }
+
+    /// [`Softmax::scores`] with every standardised component bounded to +- `bound` (0: not
+    /// bounded): what the training vectors never spanned cannot outweigh all the rest.
+    pub fn scores_within(&self, vector: &[f32], bound: f32) -> Vec<f32> {
+        let mut x = self.standardise(vector);
+        if bound > 0.0 {
+            x.iter_mut().for_each(|v| *v = v.clamp(-bound, bound));
+        }
         let mut scores = self.logits(&x);
         softmax_in_place(&mut scores);
         scores
@@ -234,6 +243,23 @@ mod tests {
         let mut epochs = 0;
         Softmax::fit(&vectors, &labels, 3, PARAMS, &mut |e| epochs = e);
         assert_eq!(epochs, PARAMS.epochs);
+    }
+
+    #[test]
+    fn a_bound_keeps_a_component_the_training_never_varied_from_deciding() {
+        // Component 0 tells the classes apart; component 1 is all but constant in training
+        // (sd 1e-4) and sides with the class in three samples of four.
+        let lean = |i: usize| if (i % 2 == 1) != (i % 8 >= 6) { 1e-4 } else { -1e-4 };
+        let vectors: Vec<Vec<f32>> = (0..40).map(|i| vec![if i % 2 == 0 { -1.0 } else { 1.0 }, 5.0 + lean(i)]).collect();
+        let labels: Vec<usize> = (0..40).map(|i| i % 2).collect();
+        let readout = Softmax::fit(&vectors, &labels, 2, PARAMS, &mut |_| {});
+        // Class 0's value of component 0, and component 1 moved by 1 % of its value: 500 sd.
+        let new = [-1.0, 5.05];
+        let unbounded = readout.scores(&new);
+        let bounded = readout.scores_within(&new, 3.0);
+        assert_eq!(argmax(&unbounded), 1, "unbounded, the deviation decides: {unbounded:?}");
+        assert_eq!(argmax(&bounded), 0, "bounded, component 0 decides: {bounded:?}");
+        assert_eq!(readout.scores_within(&vectors[0], 3.0), readout.scores(&vectors[0]), "a training vector lies within the bound");
     }
 
     #[test]

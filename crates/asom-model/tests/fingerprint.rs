@@ -79,16 +79,17 @@ fn trained_models_are_the_bits_they_always_were() {
     // Format 15 (session 29) stores `ordered.summary` (0, the path),
     // `ordered.spectrum_coefficients` (4) and `ordered.spectrum_steps` (1, frames) after
     // `ordered.embedding`: a demo model of each binary compared byte by byte is the old payload
-    // with the three bytes 00 04 01 inserted there, nothing else. "spectrum" (the path and a
-    // Fourier pyramid of the frames) is new in that session.
+    // with the three bytes 00 04 01 inserted there, and `output.softmax_clip` (0.0: four zero
+    // bytes) after `output.softmax_l2`, nothing else. "spectrum" (the path and a Fourier
+    // pyramid of the frames) is new in that session.
     let expected: [(&str, u32); 7] = [
-        ("asom", 650375957),
-        ("som", 3242687318),
-        ("euclidean", 2444619115),
-        ("posture", 427029337),
-        ("softmax", 4065832),
-        ("bones", 207841916),
-        ("spectrum", 2143116046),
+        ("asom", 654090317),
+        ("som", 2828397435),
+        ("euclidean", 747163401),
+        ("posture", 1534260874),
+        ("softmax", 3062471814),
+        ("bones", 3346511866),
+        ("spectrum", 2003161408),
     ];
     let got: Vec<(&str, u32)> = configs()
         .into_iter()
