@@ -1131,6 +1131,20 @@ pub(crate) mod tests {
         continuous_online_equals_offline(&model);
     }
 
+    /// Layer 3's spectrum of the frames, read with the readout's bound by a canonical-mirror
+    /// vote (session 29): marked and continuous streams get the answers the offline pipeline
+    /// gives, and the spectrum changes them (else this would test nothing new).
+    #[test]
+    fn with_the_spectrum_of_the_frames_streams_get_the_answers_the_offline_pipeline_gives() {
+        let layer_3 = "[ordered]\nembedding = \"posture\"\nk_max = 6\nsummary = \"path-and-spectrum\"\n";
+        let readout = "[output]\nclassifier = \"softmax\"\nsoftmax_epochs = 50\nsoftmax_clip = 2.0\n[ensemble]\nmembers = 2\n";
+        let (model, data) = small_model("mirror = \"canonical\"\n", &format!("{layer_3}{readout}"));
+        let (path, _) = small_model("mirror = \"canonical\"\n", &format!("{}{readout}", layer_3.replace("summary = \"path-and-spectrum\"\n", "")));
+        let predictions = marked_streams_answer_as_offline(&model, &data);
+        assert!(answers_differ(&predictions, &path, &data), "the spectrum changed no answer");
+        continuous_online_equals_offline(&model);
+    }
+
     /// Streams the first four sequences of `data` marked (START ... END), one stream each,
     /// and checks every partial against the offline pipeline on the same prefix and every
     /// final against its offline recognition; returns the predictions with their sequence.
