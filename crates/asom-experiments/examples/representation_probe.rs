@@ -31,8 +31,6 @@ mod common;
 use asom_model::preprocess::Preprocessor;
 use asom_model::softmax::Softmax;
 use asom_model::Dataset;
-/// Pyramid levels: the whole, halves, quarters.
-const LEVELS: [usize; 3] = [1, 2, 4];
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -118,42 +116,23 @@ fn per_frame(frames: Vec<Vec<f32>>, pairs: bool) -> Vec<Vec<f32>> {
         .collect()
 }
 
-/// The mean frame over each part of every pyramid level, then (with `motion`) the same of
-/// the frame-to-frame differences.
+/// Each frame summarised: the mean frame over each part of every pyramid level (or the
+/// Fourier pyramid, or the path), then (with `motion`) the same of the frame-to-frame
+/// differences.
 fn pyramid(frames: &[Vec<f32>], motion: bool, fourier: Option<usize>, path: Option<usize>) -> Vec<f32> {
-    let means = |f: &[Vec<f32>]| match (fourier, path) {
-        (_, Some(k)) => {
-            let flat: Vec<f32> = f.iter().flatten().copied().collect();
-            asom_model::ordered::resample_points(&flat, f[0].len(), k)
+    let summary = |f: &[Vec<f32>]| {
+        let flat: Vec<f32> = f.iter().flatten().copied().collect();
+        match path {
+            Some(k) => asom_model::ordered::resample_points(&flat, f[0].len(), k),
+            // One coefficient is the pyramid of means.
+            None => asom_model::ordered::spectrum(&flat, f[0].len(), fourier.unwrap_or(1)),
         }
-        (Some(n), None) => asom_model::ordered::spectrum(&f.iter().flatten().copied().collect::<Vec<f32>>(), f[0].len(), n),
-        (None, None) => means(f),
     };
-    let mut out = means(frames);
+    let mut out = summary(frames);
     if motion {
         let differences: Vec<Vec<f32>> = frames.windows(2).map(|w| w[1].iter().zip(&w[0]).map(|(b, a)| b - a).collect()).collect();
         let differences = if differences.is_empty() { vec![vec![0.0; frames[0].len()]] } else { differences };
-        out.extend(means(&differences));
+        out.extend(summary(&differences));
     }
     out
 }
-
-fn means(frames: &[Vec<f32>]) -> Vec<f32> {
-    let dim = frames[0].len();
-    let mut out = Vec::with_capacity(dim * LEVELS.iter().sum::<usize>());
-    for &parts in &LEVELS {
-        for part in 0..parts {
-            // Part `part` of `parts`, at least one frame wide.
-            let from = (part * frames.len() / parts).min(frames.len() - 1);
-            let to = ((part + 1) * frames.len() / parts).max(from + 1);
-            let mut mean = vec![0.0f32; dim];
-            for f in &frames[from..to] {
-                mean.iter_mut().zip(f).for_each(|(m, x)| *m += x);
-            }
-            mean.iter_mut().for_each(|m| *m /= (to - from) as f32);
-            out.extend(mean);
-        }
-    }
-    out
-}
-

@@ -808,14 +808,19 @@ impl<'f> ObservedFrames<'f> {
         ObservedFrames { frames, shared: std::cell::RefCell::new(None) }
     }
 
-    /// The sums over the first `observed` frames of a trajectory of `steps` steps.
-    fn sums(&self, steps: usize, observed: usize, dim: usize, coefficients: usize) -> ordered::SpectrumSums {
+    /// How many of a trajectory's `steps` steps have a frame.
+    fn observed(&self, steps: usize) -> usize {
+        self.frames.len().min(steps)
+    }
+
+    /// The sums over the frames of a trajectory of `steps` steps.
+    fn sums(&self, steps: usize, dim: usize, coefficients: usize) -> ordered::SpectrumSums {
         let mut shared = self.shared.borrow_mut();
         if let Some(sums) = shared.as_ref().filter(|s| s.steps() == steps) {
             return sums.clone();
         }
         let mut sums = ordered::SpectrumSums::new(steps, dim, coefficients);
-        for frame in &self.frames[..observed] {
+        for frame in &self.frames[..self.observed(steps)] {
             sums.extend(frame);
         }
         *shared = Some(sums.clone());
@@ -826,9 +831,8 @@ impl<'f> ObservedFrames<'f> {
 /// The spectrum of a trajectory's observed frames followed by its simulated steps at their
 /// winners' postures.
 fn frames_spectrum<'w>(winners: &[usize], frames: &ObservedFrames, dim: usize, coefficients: usize, posture: impl Fn(usize) -> &'w [f32]) -> Vec<f32> {
-    let observed = frames.frames.len().min(winners.len());
-    let mut sums = frames.sums(winners.len(), observed, dim, coefficients);
-    for &w in &winners[observed..] {
+    let mut sums = frames.sums(winners.len(), dim, coefficients);
+    for &w in &winners[frames.observed(winners.len())..] {
         sums.extend(posture(w));
     }
     sums.finish()
