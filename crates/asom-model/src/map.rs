@@ -305,7 +305,7 @@ pub fn squared_distances_by_dim(by_dim: &[f32], x: &[f32], out: &mut [f32]) {
 
 /// Eight consecutive values from `start` on.
 #[inline(always)]
-fn lanes_from(values: &[f32], start: usize) -> f32x8 {
+pub(crate) fn lanes_from(values: &[f32], start: usize) -> f32x8 {
     let eight: [f32; 8] = values[start..start + 8].try_into().expect("eight values");
     f32x8::from(eight)
 }

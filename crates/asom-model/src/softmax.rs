@@ -16,7 +16,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::map::{argmax, dot};
+use wide::f32x8;
+
+use crate::map::{argmax, dot, lanes_from};
 
 /// How a softmax readout is fitted (`output.softmax_*` in the config).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -118,29 +120,53 @@ impl Softmax {
 
     /// The mean cross-entropy (plus the L2 penalty) over standardised inputs, and its
     /// gradient with respect to the weights and biases.
+    ///
+    /// In phases, each over blocks of inputs and classes so that a weight or gradient row is
+    /// read once for several inputs (issue 21: one dot product at a time waits on its adder,
+    /// and a fit is 400 of these passes). Every logit is [`dot`]'s sum and every gradient
+    /// element adds the inputs' terms in their order, so the bits are those of the plain loop
+    /// over one input at a time (tested against it below).
     fn loss_and_gradient(&self, inputs: &[Vec<f32>], labels: &[usize], l2: f32) -> Gradient {
         let n = inputs.len() as f32;
-        let mut gradient = Gradient { loss: 0.0, weights: vec![0.0; self.weights.len()], biases: vec![0.0; self.classes] };
+        let mut errors = self.all_logits(inputs);
         let mut loss = 0.0f64;
-        for (x, &label) in inputs.iter().zip(labels) {
-            let mut p = self.logits(x);
-            softmax_in_place(&mut p);
+        for (p, &label) in errors.chunks_exact_mut(self.classes).zip(labels) {
+            softmax_in_place(p);
             loss -= f64::from(p[label].max(f32::MIN_POSITIVE).ln());
-            for (class, (row, bias)) in gradient.weights.chunks_exact_mut(self.dim).zip(&mut gradient.biases).enumerate() {
-                let error = p[class] - if class == label { 1.0 } else { 0.0 };
-                let scaled = error / n;
-                *bias += scaled;
-                for (g, xi) in row.iter_mut().zip(x) {
-                    *g += scaled * xi;
-                }
+            // The error of each class's probability, over the number of inputs.
+            for (class, v) in p.iter_mut().enumerate() {
+                *v = (*v - if class == label { 1.0 } else { 0.0 }) / n;
             }
         }
+        let mut gradient = Gradient { loss: 0.0, weights: vec![0.0; self.weights.len()], biases: vec![0.0; self.classes] };
+        for e in errors.chunks_exact(self.classes) {
+            gradient.biases.iter_mut().zip(e).for_each(|(b, e)| *b += e);
+        }
+        accumulate_outer(&mut gradient.weights, &errors, inputs, self.classes);
         let penalty: f64 = self.weights.iter().map(|&w| f64::from(w) * f64::from(w)).sum();
         gradient.loss = loss / f64::from(n) + 0.5 * f64::from(l2) * penalty;
         for (g, w) in gradient.weights.iter_mut().zip(&self.weights) {
             *g += l2 * w;
         }
         gradient
+    }
+
+    /// [`Softmax::logits`] of every input, input-major: two inputs against four classes at a
+    /// time.
+    fn all_logits(&self, inputs: &[Vec<f32>]) -> Vec<f32> {
+        let classes = self.classes;
+        let rows: Vec<&[f32]> = self.weights.chunks_exact(self.dim).collect();
+        let mut logits = vec![0.0; inputs.len() * classes];
+        let mut pairs = inputs.chunks_exact(2);
+        let mut outs = logits.chunks_exact_mut(2 * classes);
+        for (pair, out) in (&mut pairs).zip(&mut outs) {
+            let (first, second) = out.split_at_mut(classes);
+            logits_of(&rows, &self.biases, [&pair[0], &pair[1]], [first, second]);
+        }
+        if let [last] = pairs.remainder() {
+            logits_of(&rows, &self.biases, [last], [outs.into_remainder()]);
+        }
+        logits
     }
 
     fn step(&mut self, gradient: &Gradient, rate: f32) {
@@ -184,6 +210,94 @@ fn standardisation(vectors: &[Vec<f32>], dim: usize) -> (Vec<f32>, Vec<f32>) {
     (mean.iter().map(|&m| m as f32).collect(), inverse_sd)
 }
 
+/// `b + dot(w, x)` for every class row `w` and each of the `I` inputs, written to `out`.
+fn logits_of<const I: usize>(rows: &[&[f32]], biases: &[f32], xs: [&[f32]; I], mut out: [&mut [f32]; I]) {
+    let mut quads = rows.chunks_exact(4);
+    let mut at = 0;
+    for quad in &mut quads {
+        let dots = dots::<I, 4>([quad[0], quad[1], quad[2], quad[3]], xs);
+        for (o, d) in out.iter_mut().zip(dots) {
+            for (k, d) in d.into_iter().enumerate() {
+                o[at + k] = biases[at + k] + d;
+            }
+        }
+        at += 4;
+    }
+    for &row in quads.remainder() {
+        let dots = dots::<I, 1>([row], xs);
+        for (o, d) in out.iter_mut().zip(dots) {
+            o[at] = biases[at] + d[0];
+        }
+        at += 1;
+    }
+}
+
+/// [`dot`] of each of `R` rows with each of `I` vectors, side by side: every one keeps its
+/// own eight lanes, summed over the chunks in order, then across the lanes, then the tail,
+/// as [`dot`] does, so the same bits.
+#[inline(always)]
+fn dots<const I: usize, const R: usize>(rows: [&[f32]; R], xs: [&[f32]; I]) -> [[f32; R]; I] {
+    let dim = xs[0].len();
+    let whole = dim - dim % 8;
+    let mut acc = [[f32x8::ZERO; R]; I];
+    for start in (0..whole).step_by(8) {
+        let w: [f32x8; R] = std::array::from_fn(|r| lanes_from(rows[r], start));
+        for (acc, x) in acc.iter_mut().zip(xs) {
+            let x = lanes_from(x, start);
+            for (a, w) in acc.iter_mut().zip(w) {
+                *a += w * x;
+            }
+        }
+    }
+    std::array::from_fn(|i| {
+        std::array::from_fn(|r| {
+            let tail: f32 = rows[r][whole..].iter().zip(&xs[i][whole..]).map(|(a, b)| a * b).sum();
+            acc[i][r].to_array().iter().sum::<f32>() + tail
+        })
+    })
+}
+
+/// `gradient[class] += errors[i][class] x_i` over the inputs i in their order, four inputs
+/// per pass over a gradient row; each element's adds are the plain loop's, in its order.
+fn accumulate_outer(gradient: &mut [f32], errors: &[f32], inputs: &[Vec<f32>], classes: usize) {
+    let dim = gradient.len() / classes;
+    let mut quads = inputs.chunks_exact(4).zip(errors.chunks_exact(4 * classes));
+    for (xs, e) in &mut quads {
+        let xs = [&xs[0][..], &xs[1], &xs[2], &xs[3]];
+        for (class, row) in gradient.chunks_exact_mut(dim).enumerate() {
+            accumulate(row, std::array::from_fn(|i| e[i * classes + class]), xs);
+        }
+    }
+    let done = inputs.len() - inputs.len() % 4;
+    for (x, e) in inputs[done..].iter().zip(errors[done * classes..].chunks_exact(classes)) {
+        for (row, &e) in gradient.chunks_exact_mut(dim).zip(e) {
+            accumulate(row, [e], [x]);
+        }
+    }
+}
+
+/// `row += scale_i x_i` for the `I` vectors in their order (chunks rather than indices
+/// into the row: without the bounds checks, 1.3x faster).
+#[inline(always)]
+fn accumulate<const I: usize>(row: &mut [f32], scale: [f32; I], xs: [&[f32]; I]) {
+    let len = row.len();
+    let xs: [&[f32]; I] = xs.map(|x| &x[..len]);
+    let mut chunks = row.chunks_exact_mut(8);
+    for (c, g) in (&mut chunks).enumerate() {
+        let mut v = lanes_from(g, 0);
+        for (s, x) in scale.iter().zip(xs) {
+            v += f32x8::splat(*s) * lanes_from(x, c * 8);
+        }
+        g.copy_from_slice(&v.to_array());
+    }
+    let whole = len - chunks.into_remainder().len();
+    for j in whole..len {
+        for (s, x) in scale.iter().zip(xs) {
+            row[j] += s * x[j];
+        }
+    }
+}
+
 fn softmax_in_place(logits: &mut [f32]) {
     let top = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     let mut total = 0.0;
@@ -217,6 +331,49 @@ mod tests {
             labels.push(class);
         }
         (vectors, labels)
+    }
+
+    /// The loss and gradient as they were computed before issue 21: one input at a time.
+    fn one_input_at_a_time(readout: &Softmax, inputs: &[Vec<f32>], labels: &[usize], l2: f32) -> Gradient {
+        let n = inputs.len() as f32;
+        let mut gradient = Gradient { loss: 0.0, weights: vec![0.0; readout.weights.len()], biases: vec![0.0; readout.classes] };
+        let mut loss = 0.0f64;
+        for (x, &label) in inputs.iter().zip(labels) {
+            let mut p = readout.logits(x);
+            softmax_in_place(&mut p);
+            loss -= f64::from(p[label].max(f32::MIN_POSITIVE).ln());
+            for (class, (row, bias)) in gradient.weights.chunks_exact_mut(readout.dim).zip(&mut gradient.biases).enumerate() {
+                let scaled = (p[class] - if class == label { 1.0 } else { 0.0 }) / n;
+                *bias += scaled;
+                for (g, xi) in row.iter_mut().zip(x) {
+                    *g += scaled * xi;
+                }
+            }
+        }
+        let penalty: f64 = readout.weights.iter().map(|&w| f64::from(w) * f64::from(w)).sum();
+        gradient.loss = loss / f64::from(n) + 0.5 * f64::from(l2) * penalty;
+        for (g, w) in gradient.weights.iter_mut().zip(&readout.weights) {
+            *g += l2 * w;
+        }
+        gradient
+    }
+
+    #[test]
+    fn the_blocked_loss_and_gradient_are_the_bits_of_one_input_at_a_time() {
+        let mut rng = crate::rng::Rng::new(11);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        // Inputs, classes and lengths that leave every remainder of the blocks.
+        for (inputs, classes, dim) in [(1, 1, 1), (2, 3, 7), (5, 4, 8), (9, 6, 13), (13, 20, 131), (4, 5, 16), (7, 9, 70)] {
+            let mut readout = Softmax { classes, dim, mean: vec![0.0; dim], inverse_sd: vec![1.0; dim], weights: vec![0.0; classes * dim], biases: vec![0.0; classes] };
+            readout.weights.iter_mut().for_each(|w| *w = rng.next_f32() - 0.5);
+            readout.biases.iter_mut().for_each(|b| *b = rng.next_f32() - 0.5);
+            let xs: Vec<Vec<f32>> = (0..inputs).map(|_| (0..dim).map(|_| 4.0 * rng.next_f32() - 2.0).collect()).collect();
+            let labels: Vec<usize> = (0..inputs).map(|i| (i * 7 + 3) % classes).collect();
+            let (blocked, plain) = (readout.loss_and_gradient(&xs, &labels, 1e-2), one_input_at_a_time(&readout, &xs, &labels, 1e-2));
+            assert_eq!(blocked.loss.to_bits(), plain.loss.to_bits(), "{inputs} x {classes} x {dim}");
+            assert_eq!(bits(&blocked.weights), bits(&plain.weights), "{inputs} x {classes} x {dim}");
+            assert_eq!(bits(&blocked.biases), bits(&plain.biases), "{inputs} x {classes} x {dim}");
+        }
     }
 
     #[test]
