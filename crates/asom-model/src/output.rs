@@ -7,6 +7,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use wide::f32x8;
+
+use crate::map::lanes_from;
 use crate::rng::Rng;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -23,28 +26,55 @@ fn normalise(v: &mut [f32]) {
 }
 
 /// [`normalise`] on every row of a row-major matrix. Each row's norm is the same in-order sum
-/// as `normalise` takes, but the rows' sums advance side by side: one row's sum is a chain
-/// of dependent adds, several rows' chains keep the adder busy.
+/// as `normalise` takes, but the rows' sums advance side by side, eight rows at a time, then
+/// four: one row's sum is a chain of dependent adds, several rows' chains keep the adder busy.
 fn normalise_rows(weights: &mut [f32], dim: usize) {
-    let mut quads = weights.chunks_exact_mut(4 * dim);
+    let mut eights = weights.chunks_exact_mut(8 * dim);
+    for eight in &mut eights {
+        normalise_side_by_side::<8>(eight, dim);
+    }
+    let mut quads = eights.into_remainder().chunks_exact_mut(4 * dim);
     for quad in &mut quads {
-        let (r0, rest) = quad.split_at_mut(dim);
-        let (r1, rest) = rest.split_at_mut(dim);
-        let (r2, r3) = rest.split_at_mut(dim);
-        let mut sums = [0.0f32; 4];
-        for (((a, b), c), d) in r0.iter().zip(r1.iter()).zip(r2.iter()).zip(r3.iter()) {
-            sums[0] += a * a;
-            sums[1] += b * b;
-            sums[2] += c * c;
-            sums[3] += d * d;
-        }
-        for (row, sum) in [r0, r1, r2, r3].into_iter().zip(sums) {
-            divide_by_norm(row, sum);
-        }
+        normalise_side_by_side::<4>(quad, dim);
     }
     for row in quads.into_remainder().chunks_exact_mut(dim) {
         normalise(row);
     }
+}
+
+/// [`normalise`] on each of the `R` rows of `rows`, their sums side by side.
+fn normalise_side_by_side<const R: usize>(rows: &mut [f32], dim: usize) {
+    let mut sums = [0.0f32; R];
+    let views: [&[f32]; R] = std::array::from_fn(|r| &rows[r * dim..(r + 1) * dim]);
+    for j in 0..dim {
+        for (sum, row) in sums.iter_mut().zip(views) {
+            *sum += row[j] * row[j];
+        }
+    }
+    for (row, sum) in rows.chunks_exact_mut(dim).zip(sums) {
+        divide_by_norm(row, sum);
+    }
+}
+
+/// `dot(w, w)` and `dot(w, x)` for each of the `R` rows, side by side: each of the 2R sums
+/// keeps [`crate::map::dot`]'s eight lanes and order, so the same bits, but one dot product
+/// alone waits on its adder and 2R of them keep it busy (issue 21).
+fn squares_and_dots<const R: usize>(rows: [&[f32]; R], x: &[f32]) -> ([f32; R], [f32; R]) {
+    let whole = x.len() - x.len() % 8;
+    let (mut squares, mut dots) = ([f32x8::ZERO; R], [f32x8::ZERO; R]);
+    for start in (0..whole).step_by(8) {
+        let xv = lanes_from(x, start);
+        for ((s, d), row) in squares.iter_mut().zip(&mut dots).zip(rows) {
+            let w = lanes_from(row, start);
+            *s += w * w;
+            *d += w * xv;
+        }
+    }
+    let finish = |acc: f32x8, tail: f32| acc.to_array().iter().sum::<f32>() + tail;
+    (
+        std::array::from_fn(|r| finish(squares[r], rows[r][whole..].iter().map(|w| w * w).sum())),
+        std::array::from_fn(|r| finish(dots[r], rows[r][whole..].iter().zip(&x[whole..]).map(|(w, x)| w * x).sum())),
+    )
 }
 
 fn divide_by_norm(v: &mut [f32], squared_norm: f32) {
@@ -88,14 +118,21 @@ impl OutputLayer {
     /// Eq. 9: `y_i = x . w_i / (||x|| ||w_i||)` for every class.
     pub fn activity(&self, x: &[f32]) -> Vec<f32> {
         let x_norm = crate::map::dot(x, x).sqrt();
-        self.weights
-            .chunks_exact(self.dim)
-            .map(|w| {
-                let w_norm = crate::map::dot(w, w).sqrt();
-                let dot = crate::map::dot(w, x);
-                if x_norm > 0.0 && w_norm > 0.0 { dot / (x_norm * w_norm) } else { 0.0 }
-            })
-            .collect()
+        let cosine = |(w_squared, dot): (f32, f32)| {
+            let w_norm = w_squared.sqrt();
+            if x_norm > 0.0 && w_norm > 0.0 { dot / (x_norm * w_norm) } else { 0.0 }
+        };
+        let mut y = Vec::with_capacity(self.classes);
+        let mut quads = self.weights.chunks_exact(4 * self.dim);
+        for quad in &mut quads {
+            let rows: Vec<&[f32]> = quad.chunks_exact(self.dim).collect();
+            let (squares, dots) = squares_and_dots([rows[0], rows[1], rows[2], rows[3]], x);
+            y.extend(squares.into_iter().zip(dots).map(cosine));
+        }
+        for w in quads.remainder().chunks_exact(self.dim) {
+            y.push(cosine((crate::map::dot(w, w), crate::map::dot(w, x))));
+        }
+        y
     }
 
     /// Eq. 10 with the sign fixed: `w_i += gamma x (d_i - y_i)`, then renormalise.
@@ -119,7 +156,7 @@ mod tests {
     #[test]
     fn rows_normalised_side_by_side_are_the_bits_of_one_at_a_time() {
         let mut rng = Rng::new(5);
-        for (rows, dim) in [(1, 7), (4, 1225), (7, 33), (10, 1225)] {
+        for (rows, dim) in [(1, 7), (4, 1225), (7, 33), (10, 1225), (12, 33), (20, 1225)] {
             let start: Vec<f32> = (0..rows * dim).map(|_| rng.next_f32() - 0.3).collect();
             let mut together = start.clone();
             normalise_rows(&mut together, dim);
@@ -128,6 +165,23 @@ mod tests {
                 normalise(row);
             }
             assert!(together.iter().zip(&alone).all(|(a, b)| a.to_bits() == b.to_bits()), "{rows} x {dim}");
+        }
+    }
+
+    #[test]
+    fn the_activity_of_rows_side_by_side_is_the_bits_of_one_row_at_a_time() {
+        let mut rng = Rng::new(9);
+        for (classes, dim) in [(1, 5), (3, 8), (4, 13), (9, 1225), (20, 77)] {
+            let layer = OutputLayer::new(classes, dim, &mut rng);
+            let x: Vec<f32> = (0..dim).map(|_| rng.next_f32() - 0.2).collect();
+            let x_norm = crate::map::dot(&x, &x).sqrt();
+            let alone: Vec<u32> = layer
+                .weights
+                .chunks_exact(dim)
+                .map(|w| (crate::map::dot(w, &x) / (x_norm * crate::map::dot(w, w).sqrt())).to_bits())
+                .collect();
+            let together: Vec<u32> = layer.activity(&x).iter().map(|y| y.to_bits()).collect();
+            assert_eq!(together, alone, "{classes} x {dim}");
         }
     }
 
