@@ -7,7 +7,8 @@
 //! benchmark: a 30 x 30 first-layer map on 12-value postures (Table 1's four joints), the
 //! paper's A-SOM at the same size, a 35 x 35 phase II map on 278-value ordered vectors
 //! (K_max 139 on MSR(1)), an output layer of 8 classes; radius at its floor of 1 and
-//! alpha at 0.01, where training spends nearly all its steps; the last two rows are a whole
+//! alpha at 0.01, where training spends nearly all its steps; then one epoch of the softmax
+//! readout (configs/recommended.toml's layers 4-5) at MSR(2)'s size; the last two rows are a whole
 //! phase II step on one thread and on two, the map split where that is faster (its ratio is
 //! still against one core's rate). Figures go to
 //! docs/performance.md; rerun with `cargo bench -p asom-experiments --bench training`.
@@ -19,6 +20,7 @@ use asom_model::config::{PipelineConfig, SomDistance};
 use asom_model::map::{pull_towards_each, squared_distances, Grid};
 use asom_model::output::OutputLayer;
 use asom_model::rng::Rng;
+use asom_model::softmax::{Softmax, SoftmaxParams};
 use asom_model::som::{Som, SomScratch, TrainingStep};
 use asom_synth::{dataset, SynthConfig};
 
@@ -160,11 +162,34 @@ fn main() {
     let seconds = seconds_per_step(|i| output.train_step(&activities[i % activities.len()], i % 8, 0.35));
     rows.push(Row { layer: "output layer, 8 classes x 1,225 inputs (phase II)", multiply_adds: (5 * 8 * 1225 + 1225) as f64, seconds });
 
+    // The softmax readout of configs/recommended.toml (`output.classifier = "softmax"`): one
+    // epoch of its full-batch gradient descent, at MSR(2)'s size (291 training sequences, 20
+    // classes, 2,166-number ordered vectors: a path of 10 postures of 57 values and a
+    // spectrum of 7 parts x 4 coefficients x 57). An epoch computes one loss and gradient:
+    // 2 x 291 x 20 x 2,166 multiply-adds (the logits and the gradient).
+    let (n, classes, dim) = (291, 20, 2166);
+    let ordered: Vec<Vec<f32>> = (0..n).map(|_| random(dim, &mut rng)).collect();
+    let actions: Vec<usize> = (0..n).map(|i| i % classes).collect();
+    // A fit's standardisation and first loss cost as much as an epoch or two: the epoch's
+    // cost is the difference between fits of 10 and of 40 epochs.
+    let fit_seconds = |epochs: usize| {
+        (0..3)
+            .map(|_| {
+                let start = Instant::now();
+                black_box(Softmax::fit(&ordered, &actions, classes, SoftmaxParams { epochs, rate: 0.5, l2: 1e-2 }, &mut |_| {}));
+                start.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let seconds = (fit_seconds(40) - fit_seconds(10)) / 30.0;
+    let per_epoch = (2 * n * classes * dim) as f64;
+    rows.push(Row { layer: "softmax readout, one epoch, 291 vectors x 20 classes x 2,166 inputs", multiply_adds: per_epoch, seconds });
+
     // A whole phase II step (the SOM layer, then the output layer on its activity) on one
     // thread, and on two as `asom train` runs it (`Som::train_with_activity`: chunks of 256
     // steps, split unless one thread was faster; 8,192 steps = 32 chunks, one of them timed
     // on one thread).
-    let multiply_adds = rows[rows.len() - 2].multiply_adds + rows[rows.len() - 1].multiply_adds;
+    let multiply_adds = rows[rows.len() - 3].multiply_adds + rows[rows.len() - 2].multiply_adds;
     let labels: Vec<usize> = (0..vectors.len()).map(|i| i % 8).collect();
     let steps: Vec<TrainingStep> = (0..8192).map(|i| TrainingStep { input: (i * 37) % vectors.len(), alpha, rho }).collect();
     for (threads, name) in [(1, "phase II step, SOM layer + output layer, one thread"), (2, "phase II step, two threads (the map split where faster)")] {
