@@ -26,34 +26,47 @@ fn normalise(v: &mut [f32]) {
 }
 
 /// [`normalise`] on every row of a row-major matrix. Each row's norm is the same in-order sum
-/// as `normalise` takes, but the rows' sums advance side by side, eight rows at a time, then
-/// four: one row's sum is a chain of dependent adds, several rows' chains keep the adder busy.
+/// as `normalise` takes, but up to sixteen rows' sums advance side by side, one row to a vector lane
+/// (issue 21: one row's sum is a chain of dependent adds, and a step of the output layer
+/// renormalises every row).
 fn normalise_rows(weights: &mut [f32], dim: usize) {
-    let mut eights = weights.chunks_exact_mut(8 * dim);
-    for eight in &mut eights {
-        normalise_side_by_side::<8>(eight, dim);
+    let rows = weights.len() / dim;
+    let zeros = vec![0.0; if rows % 8 == 0 { 0 } else { dim }];
+    let row = |r: usize| if r < rows { &weights[r * dim..(r + 1) * dim] } else { &zeros[..] };
+    let group = |first: usize| -> [&[f32]; 8] { std::array::from_fn(|r| row(first + r)) };
+    let mut squared_norms = Vec::with_capacity(rows.next_multiple_of(16));
+    let mut first = 0;
+    while first < rows {
+        if rows - first > 8 {
+            squared_norms.extend(squared_norms_side_by_side([group(first), group(first + 8)], dim).into_iter().flatten());
+            first += 16;
+        } else {
+            squared_norms.extend(squared_norms_side_by_side([group(first)], dim).into_iter().flatten());
+            first += 8;
+        }
     }
-    let mut quads = eights.into_remainder().chunks_exact_mut(4 * dim);
-    for quad in &mut quads {
-        normalise_side_by_side::<4>(quad, dim);
-    }
-    for row in quads.into_remainder().chunks_exact_mut(dim) {
-        normalise(row);
+    for (row, sum) in weights.chunks_exact_mut(dim).zip(squared_norms) {
+        divide_by_norm(row, sum);
     }
 }
 
-/// [`normalise`] on each of the `R` rows of `rows`, their sums side by side.
-fn normalise_side_by_side<const R: usize>(rows: &mut [f32], dim: usize) {
-    let mut sums = [0.0f32; R];
-    let views: [&[f32]; R] = std::array::from_fn(|r| &rows[r * dim..(r + 1) * dim]);
-    for j in 0..dim {
-        for (sum, row) in sums.iter_mut().zip(views) {
-            *sum += row[j] * row[j];
+/// The in-order sum of squares of each row of `G` groups of eight rows, all `dim` long:
+/// eight values of each row of a group are loaded, transposed so that each lane holds one
+/// row, and added in their order.
+fn squared_norms_side_by_side<const G: usize>(groups: [[&[f32]; 8]; G], dim: usize) -> [[f32; 8]; G] {
+    let whole = dim - dim % 8;
+    let mut acc = [f32x8::ZERO; G];
+    for start in (0..whole).step_by(8) {
+        for (acc, group) in acc.iter_mut().zip(&groups) {
+            for v in f32x8::transpose(group.map(|row| lanes_from(row, start))) {
+                *acc += v * v;
+            }
         }
     }
-    for (row, sum) in rows.chunks_exact_mut(dim).zip(sums) {
-        divide_by_norm(row, sum);
-    }
+    std::array::from_fn(|g| {
+        let lanes = acc[g].to_array();
+        std::array::from_fn(|r| groups[g][r][whole..].iter().fold(lanes[r], |sum, w| sum + w * w))
+    })
 }
 
 /// `dot(w, w)` and `dot(w, x)` for each of the `R` rows, side by side: each of the 2R sums
