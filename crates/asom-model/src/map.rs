@@ -414,29 +414,35 @@ pub fn pull_towards_by_dim(by_dim: &mut [f32], x: &[f32], alpha: f32, row_factor
         }
         rates.clear();
         rates.extend(col_factor.iter().map(|&cf| row_rate * cf));
-        // The span of columns that reach the cut; inside it a column below the cut keeps its
-        // weights (the select below), as `pull_towards_each` skips it.
         let (Some(first), Some(last)) = (rates.iter().position(|&v| v >= RATE_CUT), rates.iter().rposition(|&v| v >= RATE_CUT)) else {
             continue;
         };
-        // Widened to whole vectors where the grid row allows: the columns it adds are below
-        // the cut, so the select keeps them.
-        let len = (last + 1 - first).next_multiple_of(8).min(cols);
-        let first = first.min(cols - len);
-        let span = &rates[first..first + len];
-        let whole = len - len % 8;
-        for (d, &xd) in x.iter().enumerate() {
-            let start = d * neurons + r * cols + first;
-            let weights = &mut by_dim[start..start + span.len()];
-            // Blended in registers and stored whole: a masked store is slow on some cores.
-            for (w, rate) in weights[..whole].chunks_exact_mut(8).zip(span.chunks_exact(8)) {
-                let (old, rate) = (lanes_from(w, 0), lanes_from(rate, 0));
-                let moved = old + rate * (f32x8::splat(xd) - old);
-                w.copy_from_slice(&rate.simd_lt(f32x8::splat(RATE_CUT)).select(old, moved).to_array());
-            }
-            for (w, &rate) in weights[whole..].iter_mut().zip(&span[whole..]) {
-                if rate >= RATE_CUT {
+        let span = &rates[first..=last];
+        let row_start = r * cols + first;
+        // The Gaussian falls away from the winner's column, so every column of the span is
+        // above the cut and moves: whole vectors need no select. (Widening the span to whole
+        // vectors and keeping the extra columns by a select let the compiler turn the store
+        // into a masked store, which took half of this function's time on this machine.)
+        if span.iter().all(|&v| v >= RATE_CUT) {
+            let whole = span.len() - span.len() % 8;
+            for (d, &xd) in x.iter().enumerate() {
+                let weights = &mut by_dim[d * neurons + row_start..][..span.len()];
+                let xv = f32x8::splat(xd);
+                for (w, rate) in weights.chunks_exact_mut(8).zip(span.chunks_exact(8)) {
+                    let old = lanes_from(w, 0);
+                    w.copy_from_slice(&(old + lanes_from(rate, 0) * (xv - old)).to_array());
+                }
+                for (w, &rate) in weights[whole..].iter_mut().zip(&span[whole..]) {
                     *w += rate * (xd - *w);
+                }
+            }
+        } else {
+            for (d, &xd) in x.iter().enumerate() {
+                let weights = &mut by_dim[d * neurons + row_start..][..span.len()];
+                for (w, &rate) in weights.iter_mut().zip(span) {
+                    if rate >= RATE_CUT {
+                        *w += rate * (xd - *w);
+                    }
                 }
             }
         }
