@@ -918,11 +918,28 @@ fn finals_of_file(path: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
-fn wait_until(limit: Duration, what: &str, mut done: impl FnMut() -> bool) {
+fn wait_until(limit: Duration, what: &str, done: impl FnMut() -> bool) {
+    wait_until_or(limit, what, done, String::new);
+}
+
+/// [`wait_until`], failing with `context()` (say, the logs of the processes waited for), so
+/// that a timeout on a loaded CI machine says where it stood.
+fn wait_until_or(limit: Duration, what: &str, mut done: impl FnMut() -> bool, context: impl Fn() -> String) {
     let until = Instant::now() + limit;
     while !done() {
-        assert!(Instant::now() < until, "timed out waiting for {what}");
+        assert!(Instant::now() < until, "timed out waiting for {what}\n{}", context());
         std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// The last `lines` lines of a log file (or why it could not be read).
+fn log_tail(path: &Path, lines: usize) -> String {
+    match std::fs::read_to_string(path) {
+        Ok(text) => {
+            let all: Vec<&str> = text.lines().collect();
+            format!("--- {} (last {} of {} lines)\n{}", path.display(), lines.min(all.len()), all.len(), all[all.len().saturating_sub(lines)..].join("\n"))
+        }
+        Err(e) => format!("--- {}: {e}", path.display()),
     }
 }
 
@@ -1691,7 +1708,10 @@ fn the_deploy_configs_let_in_only_whom_they_name_and_only_for_what_they_allow() 
         let replies = session.get("asom/status/recognizer/*").timeout(Duration::from_secs(3)).wait().unwrap();
         replies.iter().filter_map(|r| r.into_result().ok()).map(|s| serde_json::from_slice(&s.payload().to_bytes()).unwrap()).collect()
     };
-    wait_until(Duration::from_secs(30), "the recognizer behind the router", || !status_of(&operator).is_empty());
+    // Started before the router, the recognizer connects at its next retry; on a timeout
+    // (once in a full CI run, 2026-12-24) both logs say how far it got.
+    let logs = || format!("{}\n{}", log_tail(&dir.join("recognizer.log"), 40), log_tail(&dir.join("router.log"), 40));
+    wait_until_or(Duration::from_secs(30), "the recognizer behind the router", || !status_of(&operator).is_empty(), logs);
     assert!(early_status.wait_exit(Duration::from_secs(20)).success(), "a status query started before the router");
 
     // Refused at the door.
