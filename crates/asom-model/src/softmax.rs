@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use wide::f32x8;
 
-use crate::map::{argmax, dot, lanes_from};
+use crate::map::{argmax, lanes_from};
 
 /// How a softmax readout is fitted (`output.softmax_*` in the config).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -114,8 +114,13 @@ impl Softmax {
         vector.iter().zip(&self.mean).zip(&self.inverse_sd).map(|((v, m), s)| (v - m) * s).collect()
     }
 
+    /// `b + dot(w, x)` for every class, four classes side by side ([`logits_of`]; a live
+    /// prediction reads one of these per frame and map of the vote).
     fn logits(&self, x: &[f32]) -> Vec<f32> {
-        self.weights.chunks_exact(self.dim).zip(&self.biases).map(|(w, b)| b + dot(w, x)).collect()
+        let rows: Vec<&[f32]> = self.weights.chunks_exact(self.dim).collect();
+        let mut logits = vec![0.0; self.classes];
+        logits_of(&rows, &self.biases, [x], [&mut logits]);
+        logits
     }
 
     /// The mean cross-entropy (plus the L2 penalty) over standardised inputs, and its
@@ -123,7 +128,7 @@ impl Softmax {
     ///
     /// In phases, each over blocks of inputs and classes so that a weight or gradient row is
     /// read once for several inputs (issue 21: one dot product at a time waits on its adder,
-    /// and a fit is 400 of these passes). Every logit is [`dot`]'s sum and every gradient
+    /// and a fit is 400 of these passes). Every logit is [`crate::map::dot`]'s sum and every gradient
     /// element adds the inputs' terms in their order, so the bits are those of the plain loop
     /// over one input at a time (tested against it below).
     fn loss_and_gradient(&self, inputs: &[Vec<f32>], labels: &[usize], l2: f32) -> Gradient {
@@ -232,9 +237,9 @@ fn logits_of<const I: usize>(rows: &[&[f32]], biases: &[f32], xs: [&[f32]; I], m
     }
 }
 
-/// [`dot`] of each of `R` rows with each of `I` vectors, side by side: every one keeps its
+/// [`crate::map::dot`] of each of `R` rows with each of `I` vectors, side by side: every one keeps its
 /// own eight lanes, summed over the chunks in order, then across the lanes, then the tail,
-/// as [`dot`] does, so the same bits.
+/// as [`crate::map::dot`] does, so the same bits.
 #[inline(always)]
 fn dots<const I: usize, const R: usize>(rows: [&[f32]; R], xs: [&[f32]; I]) -> [[f32; R]; I] {
     let dim = xs[0].len();
@@ -313,6 +318,7 @@ fn softmax_in_place(logits: &mut [f32]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::map::dot;
 
     const PARAMS: SoftmaxParams = SoftmaxParams { epochs: 200, rate: 0.5, l2: 1e-3 };
 
@@ -339,7 +345,7 @@ mod tests {
         let mut gradient = Gradient { loss: 0.0, weights: vec![0.0; readout.weights.len()], biases: vec![0.0; readout.classes] };
         let mut loss = 0.0f64;
         for (x, &label) in inputs.iter().zip(labels) {
-            let mut p = readout.logits(x);
+            let mut p: Vec<f32> = readout.weights.chunks_exact(readout.dim).zip(&readout.biases).map(|(w, b)| b + dot(w, x)).collect();
             softmax_in_place(&mut p);
             loss -= f64::from(p[label].max(f32::MIN_POSITIVE).ln());
             for (class, (row, bias)) in gradient.weights.chunks_exact_mut(readout.dim).zip(&mut gradient.biases).enumerate() {
@@ -373,6 +379,11 @@ mod tests {
             assert_eq!(blocked.loss.to_bits(), plain.loss.to_bits(), "{inputs} x {classes} x {dim}");
             assert_eq!(bits(&blocked.weights), bits(&plain.weights), "{inputs} x {classes} x {dim}");
             assert_eq!(bits(&blocked.biases), bits(&plain.biases), "{inputs} x {classes} x {dim}");
+            // A live prediction's logits, one input against four classes at a time.
+            for x in &xs {
+                let one_by_one: Vec<f32> = readout.weights.chunks_exact(dim).zip(&readout.biases).map(|(w, b)| b + dot(w, x)).collect();
+                assert_eq!(bits(&readout.logits(x)), bits(&one_by_one), "{classes} x {dim}");
+            }
         }
     }
 
