@@ -12,7 +12,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::{AsomConfig, ExternalActivity, Recurrence, SimulationMode, TrainingWinner};
-use crate::map::{argmax, contrast_activity, pull_towards_each, ByDimension, Grid, Neighbourhood};
+use wide::f32x8;
+
+use crate::map::{argmax, contrast_activity, lanes_from, pull_towards_each, ByDimension, Grid, Neighbourhood};
 use crate::rng::Rng;
 
 /// The sparse total activity of the previous step: the external input x^e(t).
@@ -39,12 +41,25 @@ impl Feedback {
     /// Keeps the entries of `total` above `threshold` times its maximum (and above zero), at
     /// most `max_entries` of them (the largest; ties go to the lower index), in index order.
     fn set_from(&mut self, total: &[f32], threshold: f32, max_entries: usize) {
+        let cut = (threshold * largest_or_zero(total)).max(0.0);
         self.clear();
-        let max = total.iter().copied().fold(0.0f32, f32::max);
-        let cut = (threshold * max).max(0.0);
-        for (i, &v) in total.iter().enumerate() {
+        // Eight entries compared at once, and only the set bits of the mask visited: an
+        // activity is peaked, so most groups of eight have none (simulation calls this every
+        // step of every map).
+        let mut chunks = total.chunks_exact(8);
+        for (c, chunk) in (&mut chunks).enumerate() {
+            let mut above = lanes_from(chunk, 0).simd_gt(f32x8::splat(cut)).to_bitmask();
+            while above != 0 {
+                let k = above.trailing_zeros() as usize;
+                self.indices.push((c * 8 + k) as u32);
+                self.values.push(chunk[k]);
+                above &= above - 1;
+            }
+        }
+        let whole = total.len() - chunks.remainder().len();
+        for (i, &v) in chunks.remainder().iter().enumerate() {
             if v > cut {
-                self.indices.push(i as u32);
+                self.indices.push((whole + i) as u32);
                 self.values.push(v);
             }
         }
@@ -61,6 +76,17 @@ impl Feedback {
             }
         }
     }
+}
+
+/// The largest of `values` and 0 (`fold(0.0, f32::max)` over finite values), eight lanes at
+/// a time: a maximum is exact, so the order does not matter.
+fn largest_or_zero(values: &[f32]) -> f32 {
+    let mut chunks = values.chunks_exact(8);
+    let mut lanes = f32x8::ZERO;
+    for chunk in &mut chunks {
+        lanes = lanes.max(lanes_from(chunk, 0));
+    }
+    chunks.remainder().iter().chain(&lanes.to_array()).copied().fold(0.0f32, f32::max)
 }
 
 /// `out += sum_q (scale * v_q) * row_q` over the fed-back entries: the sparse product of eqs.
@@ -463,6 +489,27 @@ mod tests {
         ];
         asom.refresh_derived();
         (asom, config)
+    }
+
+    /// The fed-back entries as they were chosen before (issue 21): a branch per entry.
+    fn kept_one_by_one(total: &[f32], threshold: f32) -> (Vec<u32>, Vec<f32>) {
+        let max = total.iter().copied().fold(0.0f32, f32::max);
+        let cut = (threshold * max).max(0.0);
+        total.iter().enumerate().filter(|(_, &v)| v > cut).map(|(i, &v)| (i as u32, v)).unzip()
+    }
+
+    #[test]
+    fn feedback_keeps_the_entries_a_branch_per_entry_kept() {
+        let mut rng = Rng::new(21);
+        let mut f = Feedback::default();
+        for len in [0, 1, 7, 8, 9, 225, 900, 901] {
+            for threshold in [0.0, 0.2, 0.9] {
+                let total: Vec<f32> = (0..len).map(|i| if i % 5 == 0 { 0.0 } else { rng.next_f32() - 0.3 }).collect();
+                f.set_from(&total, threshold, usize::MAX);
+                let (indices, values) = kept_one_by_one(&total, threshold);
+                assert_eq!((f.indices.clone(), f.values.clone()), (indices, values), "{len} entries, threshold {threshold}");
+            }
+        }
     }
 
     #[test]
