@@ -31,22 +31,27 @@ fn normalise(v: &mut [f32]) {
 /// renormalises every row).
 fn normalise_rows(weights: &mut [f32], dim: usize) {
     let rows = weights.len() / dim;
-    let zeros = vec![0.0; if rows % 8 == 0 { 0 } else { dim }];
-    let row = |r: usize| if r < rows { &weights[r * dim..(r + 1) * dim] } else { &zeros[..] };
-    let group = |first: usize| -> [&[f32]; 8] { std::array::from_fn(|r| row(first + r)) };
-    let mut squared_norms = Vec::with_capacity(rows.next_multiple_of(16));
     let mut first = 0;
     while first < rows {
-        if rows - first > 8 {
-            squared_norms.extend(squared_norms_side_by_side([group(first), group(first + 8)], dim).into_iter().flatten());
-            first += 16;
-        } else {
-            squared_norms.extend(squared_norms_side_by_side([group(first)], dim).into_iter().flatten());
-            first += 8;
+        let count = (rows - first).min(16);
+        let mut sums = [0.0f32; 16];
+        {
+            // A group's lanes past the last row repeat it; their sums are not used.
+            let w = &*weights;
+            let group = |from: usize| -> [&[f32]; 8] { std::array::from_fn(|r| &w[(from + r).min(rows - 1) * dim..][..dim]) };
+            if count > 8 {
+                let [a, b] = squared_norms_side_by_side([group(first), group(first + 8)], dim);
+                sums[..8].copy_from_slice(&a);
+                sums[8..].copy_from_slice(&b);
+            } else {
+                let [a] = squared_norms_side_by_side([group(first)], dim);
+                sums[..8].copy_from_slice(&a);
+            }
         }
-    }
-    for (row, sum) in weights.chunks_exact_mut(dim).zip(squared_norms) {
-        divide_by_norm(row, sum);
+        for (row, sum) in weights[first * dim..(first + count) * dim].chunks_exact_mut(dim).zip(sums) {
+            divide_by_norm(row, sum);
+        }
+        first += count;
     }
 }
 
@@ -138,8 +143,8 @@ impl OutputLayer {
         let mut y = Vec::with_capacity(self.classes);
         let mut quads = self.weights.chunks_exact(4 * self.dim);
         for quad in &mut quads {
-            let rows: Vec<&[f32]> = quad.chunks_exact(self.dim).collect();
-            let (squares, dots) = squares_and_dots([rows[0], rows[1], rows[2], rows[3]], x);
+            let rows: [&[f32]; 4] = std::array::from_fn(|r| &quad[r * self.dim..(r + 1) * self.dim]);
+            let (squares, dots) = squares_and_dots(rows, x);
             y.extend(squares.into_iter().zip(dots).map(cosine));
         }
         for w in quads.remainder().chunks_exact(self.dim) {

@@ -117,9 +117,8 @@ impl Softmax {
     /// `b + dot(w, x)` for every class, four classes side by side ([`logits_of`]; a live
     /// prediction reads one of these per frame and map of the vote).
     fn logits(&self, x: &[f32]) -> Vec<f32> {
-        let rows: Vec<&[f32]> = self.weights.chunks_exact(self.dim).collect();
         let mut logits = vec![0.0; self.classes];
-        logits_of(&rows, &self.biases, [x], [&mut logits]);
+        logits_of(&self.weights, &self.biases, [x], [&mut logits]);
         logits
     }
 
@@ -160,16 +159,15 @@ impl Softmax {
     /// time.
     fn all_logits(&self, inputs: &[Vec<f32>]) -> Vec<f32> {
         let classes = self.classes;
-        let rows: Vec<&[f32]> = self.weights.chunks_exact(self.dim).collect();
         let mut logits = vec![0.0; inputs.len() * classes];
         let mut pairs = inputs.chunks_exact(2);
         let mut outs = logits.chunks_exact_mut(2 * classes);
         for (pair, out) in (&mut pairs).zip(&mut outs) {
             let (first, second) = out.split_at_mut(classes);
-            logits_of(&rows, &self.biases, [&pair[0], &pair[1]], [first, second]);
+            logits_of(&self.weights, &self.biases, [&pair[0], &pair[1]], [first, second]);
         }
         if let [last] = pairs.remainder() {
-            logits_of(&rows, &self.biases, [last], [outs.into_remainder()]);
+            logits_of(&self.weights, &self.biases, [last], [outs.into_remainder()]);
         }
         logits
     }
@@ -215,12 +213,14 @@ fn standardisation(vectors: &[Vec<f32>], dim: usize) -> (Vec<f32>, Vec<f32>) {
     (mean.iter().map(|&m| m as f32).collect(), inverse_sd)
 }
 
-/// `b + dot(w, x)` for every class row `w` and each of the `I` inputs, written to `out`.
-fn logits_of<const I: usize>(rows: &[&[f32]], biases: &[f32], xs: [&[f32]; I], mut out: [&mut [f32]; I]) {
-    let mut quads = rows.chunks_exact(4);
+/// `b + dot(w, x)` for every class row `w` of `weights` (class-major, one bias each) and each
+/// of the `I` inputs, written to `out`.
+fn logits_of<const I: usize>(weights: &[f32], biases: &[f32], xs: [&[f32]; I], mut out: [&mut [f32]; I]) {
+    let dim = xs[0].len();
+    let mut quads = weights.chunks_exact(4 * dim);
     let mut at = 0;
     for quad in &mut quads {
-        let dots = dots::<I, 4>([quad[0], quad[1], quad[2], quad[3]], xs);
+        let dots = dots::<I, 4>(std::array::from_fn(|r| &quad[r * dim..(r + 1) * dim]), xs);
         for (o, d) in out.iter_mut().zip(dots) {
             for (k, d) in d.into_iter().enumerate() {
                 o[at + k] = biases[at + k] + d;
@@ -228,7 +228,7 @@ fn logits_of<const I: usize>(rows: &[&[f32]], biases: &[f32], xs: [&[f32]; I], m
         }
         at += 4;
     }
-    for &row in quads.remainder() {
+    for row in quads.remainder().chunks_exact(dim) {
         let dots = dots::<I, 1>([row], xs);
         for (o, d) in out.iter_mut().zip(dots) {
             o[at] = biases[at] + d[0];
