@@ -23,8 +23,9 @@
 //! ```
 //!
 //! `validation` holds out training people (MSR(2): subjects 7 and 9 of the odd ones in turn;
-//! Florence: actors 5, 6, 7 of 1-7); `test` reads the test people (MSR: even subjects;
-//! Florence: leave one actor out, decisions pooled). `positions` encodes with the paper's
+//! Florence: actors 5, 6, 7 of 1-7), `validation-all` every training person in turn (MSR:
+//! the five odd subjects; Florence: actors 1-7); `test` reads the test people (MSR: even
+//! subjects; Florence: leave one actor out, decisions pooled). `positions` encodes with the paper's
 //! preprocessing (Table 1: no body frame, bones as captured, no mirroring) instead of the
 //! recommended one.
 
@@ -37,7 +38,7 @@ use asom_model::Dataset;
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let which = args.get(1).map_or("msr2", String::as_str);
-    let test = args.get(2).is_some_and(|m| m == "test");
+    let people = args.get(2).map_or("validation", String::as_str);
     let options = &args[3.min(args.len())..];
     let motion = options.iter().any(|a| a == "motion");
     let pairs = options.iter().any(|a| a == "pairs");
@@ -46,7 +47,7 @@ fn main() {
     let fourier: Option<usize> = options.iter().find_map(|a| a.strip_prefix("fourier=")).map(|n| n.parse().expect("fourier=N takes a count"));
     let path: Option<usize> = options.iter().find_map(|a| a.strip_prefix("path=")).map(|n| n.parse().expect("path=K takes a count"));
     let cut: f32 = options.iter().find_map(|a| a.strip_prefix("cut=")).map_or(0.0, |p| p.parse::<f32>().expect("cut=P takes a percentage") / 100.0);
-    let (data, folds, mut config) = common::setting(which, test);
+    let (data, folds, mut config) = common::setting(which, people);
     if options.iter().any(|a| a == "positions") {
         config.preprocess = asom_model::config::PreprocessConfig::default();
     }
@@ -72,9 +73,8 @@ fn main() {
             total += 1;
         }
     }
-    let what = if test { "test" } else { "validation" };
     println!(
-        "{which}, {total} {what} sequences, {}{}{}{}{}: {:.2} % named right",
+        "{which}, {total} {people} sequences, {}{}{}{}{}: {:.2} % named right",
         match (fourier, path) {
             (_, Some(k)) => format!("the path at {k} points"),
             (Some(n), None) => format!("Fourier pyramid of {n} coefficients"),

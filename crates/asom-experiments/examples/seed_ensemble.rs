@@ -1,7 +1,7 @@
 //! Issue 17 experiment: does a vote of maps trained on different seeds name new people's
 //! actions better than one map? Each held-out *training* person (`validation`, where the
-//! choice is made) or test person (`test`, to confirm it: MSR's even subjects; Florence leave
-//! one actor out) is read by models trained on seeds F..F+N-1 without them; the ensemble
+//! choice is made; `validation-all`: every training person in turn) or test person (`test`,
+//! to confirm it: MSR's even subjects; Florence leave one actor out) is read by models trained on seeds F..F+N-1 without them; the ensemble
 //! averages the readout's scores (the softmax readout's probabilities) of its members.
 //! Prints, per simulated share, the mean and spread of the single models and the ensembles
 //! of the first 3 and all N seeds.
@@ -26,8 +26,8 @@ fn main() {
     let which = args.get(1).map_or("msr2", String::as_str);
     let seeds: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5);
     let first: u64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);
-    let test = args.get(4).is_some_and(|m| m == "test");
-    let (data, validation, mut config) = common::setting(which, test);
+    let people = args.get(4).map_or("validation", String::as_str);
+    let (data, validation, mut config) = common::setting(which, people);
     // The example votes itself: each member is the config's single model.
     config.ensemble.members = 1;
     let options = &args[5.min(args.len())..];
@@ -61,7 +61,7 @@ fn main() {
         }
     }
     let last = first + seeds - 1;
-    println!("{which}: {} {} sequences, seeds {first}-{last}, {} x {} A-SOM", labels.len(), if test { "test" } else { "validation" }, config.asom.rows, config.asom.cols);
+    println!("{which}: {} {} sequences, seeds {first}-{last}, {} x {} A-SOM", labels.len(), people, config.asom.rows, config.asom.cols);
     println!("| simulated | single models, mean ± sd | ensemble of the first 3 | ensemble of all {seeds} |");
     println!("|---|---|---|---|");
     for (k, fraction) in fractions.iter().enumerate() {
