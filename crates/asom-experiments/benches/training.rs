@@ -150,17 +150,15 @@ fn main() {
         black_box(layer.train_step_with_activity(&vectors[i % vectors.len()], alpha, rho, &mut scratch, &mut activity));
     });
     let moved = moved_neurons(grid, 278, alpha, rho);
-    rows.push(Row {
-        layer: "SOM layer 35 x 35, 278 values, with its activity (phase II)",
-        multiply_adds: (1225 * 278 + 2 * moved * 278) as f64,
-        seconds,
-    });
+    let som_layer_multiply_adds = (1225 * 278 + 2 * moved * 278) as f64;
+    rows.push(Row { layer: "SOM layer 35 x 35, 278 values, with its activity (phase II)", multiply_adds: som_layer_multiply_adds, seconds });
 
     // Phase II: the output layer (eqs. 9-10 and the renormalisation).
     let mut output = OutputLayer::new(8, 1225, &mut rng);
     let activities: Vec<Vec<f32>> = (0..64).map(|_| random(1225, &mut rng)).collect();
     let seconds = seconds_per_step(|i| output.train_step(&activities[i % activities.len()], i % 8, 0.35));
-    rows.push(Row { layer: "output layer, 8 classes x 1,225 inputs (phase II)", multiply_adds: (5 * 8 * 1225 + 1225) as f64, seconds });
+    let output_multiply_adds = (5 * 8 * 1225 + 1225) as f64;
+    rows.push(Row { layer: "output layer, 8 classes x 1,225 inputs (phase II)", multiply_adds: output_multiply_adds, seconds });
 
     // The softmax readout of configs/recommended.toml (`output.classifier = "softmax"`): one
     // epoch of its full-batch gradient descent, at MSR(2)'s size (291 training sequences, 20
@@ -189,7 +187,7 @@ fn main() {
     // thread, and on two as `asom train` runs it (`Som::train_with_activity`: chunks of 256
     // steps, split unless one thread was faster; 8,192 steps = 32 chunks, one of them timed
     // on one thread).
-    let multiply_adds = rows[rows.len() - 3].multiply_adds + rows[rows.len() - 2].multiply_adds;
+    let multiply_adds = som_layer_multiply_adds + output_multiply_adds;
     let labels: Vec<usize> = (0..vectors.len()).map(|i| i % 8).collect();
     let steps: Vec<TrainingStep> = (0..8192).map(|i| TrainingStep { input: (i * 37) % vectors.len(), alpha, rho }).collect();
     for (threads, name) in [(1, "phase II step, SOM layer + output layer, one thread"), (2, "phase II step, two threads (the map split where faster)")] {

@@ -19,15 +19,15 @@
 //! every sequence, training and test alike (the fair twin of a prefix readout at P % cut).
 //!
 //! ```sh
-//! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example representation_probe -- msr2 validation [motion] [cut=50] [positions] [fourier=4] [path=10] [pairs|relative] [and-positions]
+//! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example representation_probe -- msr2 validation|validation-all|test [motion] [cut=50] [positions] [fourier=4] [path=10] [pairs|relative] [and-positions]
 //! ```
 //!
 //! `validation` holds out training people (MSR(2): subjects 7 and 9 of the odd ones in turn;
 //! Florence: actors 5, 6, 7 of 1-7), `validation-all` every training person in turn (MSR:
 //! the five odd subjects; Florence: actors 1-7); `test` reads the test people (MSR: even
-//! subjects; Florence: leave one actor out, decisions pooled). `positions` encodes with the paper's
-//! preprocessing (Table 1: no body frame, bones as captured, no mirroring) instead of the
-//! recommended one.
+//! subjects; Florence: leave one actor out, decisions pooled). `positions` encodes with the
+//! paper's preprocessing (Table 1: no body frame, bones as captured, no mirroring) instead of
+//! the recommended one.
 
 mod common;
 

@@ -1,8 +1,9 @@
 //! Issue 17 experiment: does a vote of maps trained on different seeds name new people's
 //! actions better than one map? Each held-out *training* person (`validation`, where the
 //! choice is made; `validation-all`: every training person in turn) or test person (`test`,
-//! to confirm it: MSR's even subjects; Florence leave one actor out) is read by models trained on seeds F..F+N-1 without them; the ensemble
-//! averages the readout's scores (the softmax readout's probabilities) of its members.
+//! to confirm it: MSR's even subjects; Florence leave one actor out) is read by models
+//! trained on seeds F..F+N-1 without them; the ensemble averages the readout's scores (the
+//! softmax readout's probabilities) of its members.
 //! Prints, per simulated share, the mean and spread of the single models and the ensembles
 //! of the first 3 and all N seeds.
 //!

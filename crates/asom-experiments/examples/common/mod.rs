@@ -16,9 +16,11 @@ pub struct Folds {
 
 /// The data set, its folds, and the config: configs/recommended.toml (Florence: its
 /// reproduction config with canonical bones and the softmax readout, run 18's). `people`:
-/// `test` holds out the test people; `validation-all` each training person in turn (MSR:
-/// the five odd subjects; Florence: actors 1-7); anything else run 22's validation people.
+/// `test` holds out the test people; `validation` run 22's validation people;
+/// `validation-all` each training person in turn (MSR: the five odd subjects; Florence:
+/// actors 1-7).
 pub fn setting(which: &str, people: &str) -> (Dataset, Folds, PipelineConfig) {
+    assert!(matches!(people, "test" | "validation" | "validation-all"), "people: test, validation or validation-all, not {people}");
     let (test, all) = (people == "test", people == "validation-all");
     let root = asom_data::data_dir(None).expect("ASOM_DATA_DIR");
     match which {
@@ -31,7 +33,8 @@ pub fn setting(which: &str, people: &str) -> (Dataset, Folds, PipelineConfig) {
                 _ => Subset::As3,
             };
             let (data, _) = msr::load(&root.join("msr-action3d"), subset, Coordinates::Real3d).expect("loads");
-            let folds = if test { Folds { people: vec![vec![2, 4, 6, 8, 10]], train: |_| true } } else { Folds { people: if all { vec![vec![1], vec![3], vec![5], vec![7], vec![9]] } else { vec![vec![7], vec![9]] }, train: |s| s % 2 == 1 } };
+            let held_out = if all { vec![vec![1], vec![3], vec![5], vec![7], vec![9]] } else { vec![vec![7], vec![9]] };
+            let folds = if test { Folds { people: vec![vec![2, 4, 6, 8, 10]], train: |_| true } } else { Folds { people: held_out, train: |s| s % 2 == 1 } };
             (data, folds, PipelineConfig::from_toml(RECOMMENDED).expect("valid"))
         }
         "florence" => {
@@ -39,7 +42,8 @@ pub fn setting(which: &str, people: &str) -> (Dataset, Folds, PipelineConfig) {
             // The Florence models' preprocessing: its reproduction config with canonical bones.
             let text = format!("{}\n", FLORENCE).replace("[preprocess]\n", "[preprocess]\nbones = \"canonical\"\n") + "\n[output]\nclassifier = \"softmax\"\n";
             let config = PipelineConfig::from_toml(&text).expect("valid");
-            let folds = if test { Folds { people: (1..=10).map(|a| vec![a]).collect(), train: |_| true } } else { Folds { people: if all { (1..=7).map(|a| vec![a]).collect() } else { vec![vec![5], vec![6], vec![7]] }, train: |s| s <= 7 } };
+            let held_out = if all { (1..=7).map(|a| vec![a]).collect() } else { vec![vec![5], vec![6], vec![7]] };
+            let folds = if test { Folds { people: (1..=10).map(|a| vec![a]).collect(), train: |_| true } } else { Folds { people: held_out, train: |s| s <= 7 } };
             (data, folds, config)
         }
         other => panic!("unknown data set {other}"),
