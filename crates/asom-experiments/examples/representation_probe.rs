@@ -17,9 +17,13 @@
 //! No map, no seed: the fit is full-batch from zero
 //! weights, so the figures are exact. `cut=P` summarises only the first (100 - P) % of
 //! every sequence, training and test alike (the fair twin of a prefix readout at P % cut).
+//! `smooth=K` sets `preprocess.smoothing_frames` (a causal mean over K frames). `kernel=G`
+//! names the action by kernel ridge regression onto the one-hot labels instead of the
+//! softmax (a Gaussian kernel `exp(-G / dim ||a - b||^2)` on standardised vectors, ridge
+//! `ridge=L`, 0.01 unless given): is a readout that is not linear worth building?
 //!
 //! ```sh
-//! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example representation_probe -- msr2 validation|validation-all|test [motion] [cut=50] [positions] [fourier=4] [path=10] [pairs|relative] [and-positions]
+//! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example representation_probe -- msr2 validation|validation-all|test [motion] [cut=50] [positions] [fourier=4] [path=10] [pairs|relative] [and-positions] [smooth=3] [kernel=0.1 ridge=0.1]
 //! ```
 //!
 //! `validation` holds out training people (MSR(2): subjects 7 and 9 of the odd ones in turn;
@@ -51,6 +55,9 @@ fn main() {
     if options.iter().any(|a| a == "positions") {
         config.preprocess = asom_model::config::PreprocessConfig::default();
     }
+    if let Some(k) = options.iter().find_map(|a| a.strip_prefix("smooth=")) {
+        config.preprocess.smoothing_frames = k.parse().expect("smooth=K takes a frame count");
+    }
     let (mut right, mut total) = (0usize, 0usize);
     for held_out in &folds.people {
         let pick = |keep: &dyn Fn(u32) -> bool| data.subset(&(0..data.sequences.len()).filter(|&i| keep(data.sequences[i].subject)).collect::<Vec<_>>());
@@ -67,14 +74,25 @@ fn main() {
         if let Some(epochs) = options.iter().find_map(|a| a.strip_prefix("epochs=")) {
             params.epochs = epochs.parse().expect("epochs=N takes a number");
         }
-        let readout = Softmax::fit(&features(&train), &labels, data.class_names.len(), params, &mut |_| {});
+        let kernel: Option<f64> = options.iter().find_map(|a| a.strip_prefix("kernel=")).map(|g| g.parse().expect("kernel=G takes a number"));
+        let ridge: f64 = options.iter().find_map(|a| a.strip_prefix("ridge=")).map_or(0.01, |l| l.parse().expect("ridge=L takes a number"));
+        let classify: Classifier = match kernel {
+            Some(gamma) => {
+                let readout = KernelRidge::fit(&features(&train), &labels, data.class_names.len(), gamma, ridge);
+                Box::new(move |f| readout.classify(f))
+            }
+            None => {
+                let readout = Softmax::fit(&features(&train), &labels, data.class_names.len(), params, &mut |_| {});
+                Box::new(move |f| readout.classify(f))
+            }
+        };
         for (f, s) in features(&val).iter().zip(&val.sequences) {
-            right += usize::from(readout.classify(f) == s.label);
+            right += usize::from(classify(f) == s.label);
             total += 1;
         }
     }
     println!(
-        "{which}, {total} {people} sequences, {}{}{}{}{}: {:.2} % named right",
+        "{which}, {total} {people} sequences, {}{}{}{}{}{}{}: {:.2} % named right",
         match (fourier, path) {
             (_, Some(k)) => format!("the path at {k} points"),
             (Some(n), None) => format!("Fourier pyramid of {n} coefficients"),
@@ -90,6 +108,11 @@ fn main() {
         },
         if cut > 0.0 { format!(", first {:.0} % of each sequence", 100.0 * (1.0 - cut)) } else { String::new() },
         if options.iter().any(|a| a == "positions") { ", Table 1's preprocessing" } else { "" },
+        if config.preprocess.smoothing_frames > 1 { format!(", frames smoothed over {}", config.preprocess.smoothing_frames) } else { String::new() },
+        match options.iter().find_map(|a| a.strip_prefix("kernel=")) {
+            Some(g) => format!(", kernel ridge (G {g}, ridge {})", options.iter().find_map(|a| a.strip_prefix("ridge=")).unwrap_or("0.01")),
+            None => String::new(),
+        },
         100.0 * right as f64 / total.max(1) as f64
     );
 }
@@ -150,4 +173,72 @@ fn pyramid(frames: &[Vec<f32>], motion: bool, fourier: Option<usize>, path: Opti
         out.extend(summary(&differences));
     }
     out
+}
+
+/// A fitted readout: a summary vector in, a class out.
+type Classifier = Box<dyn Fn(&[f32]) -> usize>;
+
+/// Kernel ridge regression onto one-hot labels with a Gaussian kernel on standardised
+/// features: `exp(-gamma / dim * ||a - b||^2)`.
+struct KernelRidge {
+    mean: Vec<f64>,
+    scale: Vec<f64>,
+    support: Vec<Vec<f64>>,
+    alpha: Vec<Vec<f64>>,
+    gamma: f64,
+}
+
+impl KernelRidge {
+    fn standardise(&self, v: &[f32]) -> Vec<f64> {
+        v.iter().zip(&self.mean).zip(&self.scale).map(|((&x, m), s)| (x as f64 - m) / s).collect()
+    }
+
+    fn kernel(&self, a: &[f64], b: &[f64]) -> f64 {
+        let d2: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum();
+        (-self.gamma / a.len() as f64 * d2).exp()
+    }
+
+    fn fit(vectors: &[Vec<f32>], labels: &[usize], classes: usize, gamma: f64, ridge: f64) -> Self {
+        let (n, dim) = (vectors.len(), vectors[0].len());
+        let mean: Vec<f64> = (0..dim).map(|d| vectors.iter().map(|v| v[d] as f64).sum::<f64>() / n as f64).collect();
+        let scale: Vec<f64> = (0..dim).map(|d| (vectors.iter().map(|v| (v[d] as f64 - mean[d]).powi(2)).sum::<f64>() / n as f64).sqrt().max(1e-9)).collect();
+        let mut model = KernelRidge { mean, scale, support: Vec::new(), alpha: Vec::new(), gamma };
+        model.support = vectors.iter().map(|v| model.standardise(v)).collect();
+        let support = &model.support;
+        let k: Vec<Vec<f64>> = support
+            .iter()
+            .enumerate()
+            .map(|(i, a)| support.iter().enumerate().map(|(j, b)| model.kernel(a, b) + if i == j { ridge } else { 0.0 }).collect())
+            .collect();
+        // Cholesky: k = l l^T.
+        let mut l = vec![vec![0.0; n]; n];
+        for i in 0..n {
+            for j in 0..=i {
+                let s: f64 = k[i][j] - (0..j).map(|m| l[i][m] * l[j][m]).sum::<f64>();
+                l[i][j] = if i == j { s.max(1e-12).sqrt() } else { s / l[j][j] };
+            }
+        }
+        model.alpha = (0..classes)
+            .map(|c| {
+                let y: Vec<f64> = labels.iter().map(|&t| if t == c { 1.0 } else { 0.0 }).collect();
+                let mut z = vec![0.0; n];
+                for i in 0..n {
+                    z[i] = (y[i] - (0..i).map(|m| l[i][m] * z[m]).sum::<f64>()) / l[i][i];
+                }
+                let mut a = vec![0.0; n];
+                for i in (0..n).rev() {
+                    a[i] = (z[i] - (i + 1..n).map(|m| l[m][i] * a[m]).sum::<f64>()) / l[i][i];
+                }
+                a
+            })
+            .collect();
+        model
+    }
+
+    fn classify(&self, v: &[f32]) -> usize {
+        let x = self.standardise(v);
+        let k: Vec<f64> = self.support.iter().map(|s| self.kernel(&x, s)).collect();
+        let scores: Vec<f64> = self.alpha.iter().map(|a| a.iter().zip(&k).map(|(p, q)| p * q).sum()).collect();
+        (0..scores.len()).max_by(|&a, &b| scores[a].total_cmp(&scores[b])).unwrap_or(0)
+    }
 }
