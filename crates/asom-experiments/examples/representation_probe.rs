@@ -17,13 +17,16 @@
 //! No map, no seed: the fit is full-batch from zero
 //! weights, so the figures are exact. `cut=P` summarises only the first (100 - P) % of
 //! every sequence, training and test alike (the fair twin of a prefix readout at P % cut).
-//! `smooth=K` sets `preprocess.smoothing_frames` (a causal mean over K frames). `kernel=G`
+//! `smooth=K` sets `preprocess.smoothing_frames` (a causal mean over K frames). `centre=mean`
+//! (or `first`) takes every frame less the sequence's mean (or first) frame, `mean+` /
+//! `first+` with that offset kept beside each frame. `path=K fourier=N` together give the
+//! path's numbers, then the spectrum's, as `ordered.summary = "path-and-spectrum"` does. `kernel=G`
 //! names the action by kernel ridge regression onto the one-hot labels instead of the
 //! softmax (a Gaussian kernel `exp(-G / dim ||a - b||^2)` on standardised vectors, ridge
 //! `ridge=L`, 0.01 unless given): is a readout that is not linear worth building?
 //!
 //! ```sh
-//! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example representation_probe -- msr2 validation|validation-all|test [motion] [cut=50] [positions] [fourier=4] [path=10] [pairs|relative] [and-positions] [smooth=3] [kernel=0.1 ridge=0.1]
+//! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example representation_probe -- msr2 validation|validation-all|test [motion] [cut=50] [positions] [fourier=4] [path=10] [pairs|relative] [and-positions] [smooth=3] [centre=mean] [kernel=0.1 ridge=0.1]
 //! ```
 //!
 //! `validation` holds out training people (MSR(2): subjects 7 and 9 of the odd ones in turn;
@@ -65,7 +68,8 @@ fn main() {
         let val = pick(&|s| held_out.contains(&s));
         let refs: Vec<&asom_model::Sequence> = train.sequences.iter().map(|s| &s.sequence).collect();
         let pre = Preprocessor::fit(&config.preprocess, &train.layout, &refs).expect("the preprocessing fits");
-        let features = |d: &Dataset| -> Vec<Vec<f32>> { d.sequences.iter().map(|s| pyramid(&per_frame(encoded(&pre, &s.sequence, cut), pairs, relative, with_positions), motion, fourier, path)).collect() };
+        let centre = options.iter().find_map(|a| a.strip_prefix("centre="));
+        let features = |d: &Dataset| -> Vec<Vec<f32>> { d.sequences.iter().map(|s| pyramid(&centred(per_frame(encoded(&pre, &s.sequence, cut), pairs, relative, with_positions), centre), motion, fourier, path)).collect() };
         let labels: Vec<usize> = train.sequences.iter().map(|s| s.label).collect();
         let mut params = config.output.softmax_params();
         if let Some(l2) = options.iter().find_map(|a| a.strip_prefix("l2=")) {
@@ -94,7 +98,8 @@ fn main() {
     println!(
         "{which}, {total} {people} sequences, {}{}{}{}{}{}{}: {:.2} % named right",
         match (fourier, path) {
-            (_, Some(k)) => format!("the path at {k} points"),
+            (Some(n), Some(k)) => format!("the path at {k} points and the Fourier pyramid of {n} coefficients"),
+            (None, Some(k)) => format!("the path at {k} points"),
             (Some(n), None) => format!("Fourier pyramid of {n} coefficients"),
             (None, None) => "pyramid of means".to_owned(),
         },
@@ -154,16 +159,44 @@ fn per_frame(frames: Vec<Vec<f32>>, pairs: bool, relative: bool, with_positions:
         .collect()
 }
 
+/// The frames less the sequence's first frame (`first`) or its mean frame (`mean`); with
+/// `first+` / `mean+` that offset also follows the frames, so the posture is kept apart.
+fn centred(frames: Vec<Vec<f32>>, centre: Option<&str>) -> Vec<Vec<f32>> {
+    let Some(how) = centre else { return frames };
+    let dim = frames[0].len();
+    let offset: Vec<f32> = match how.trim_end_matches('+') {
+        "first" => frames[0].clone(),
+        "mean" => (0..dim).map(|d| frames.iter().map(|f| f[d]).sum::<f32>() / frames.len() as f32).collect(),
+        other => panic!("centre={other}: first, mean, first+ or mean+"),
+    };
+    frames
+        .iter()
+        .map(|f| {
+            let mut out: Vec<f32> = f.iter().zip(&offset).map(|(x, o)| x - o).collect();
+            if how.ends_with('+') {
+                out.extend(&offset);
+            }
+            out
+        })
+        .collect()
+}
+
 /// Each frame summarised: the mean frame over each part of every pyramid level (or the
 /// Fourier pyramid, or the path), then (with `motion`) the same of the frame-to-frame
 /// differences.
 fn pyramid(frames: &[Vec<f32>], motion: bool, fourier: Option<usize>, path: Option<usize>) -> Vec<f32> {
     let summary = |f: &[Vec<f32>]| {
         let flat: Vec<f32> = f.iter().flatten().copied().collect();
-        match path {
-            Some(k) => asom_model::ordered::resample_points(&flat, f[0].len(), k),
+        match (path, fourier) {
+            (Some(k), None) => asom_model::ordered::resample_points(&flat, f[0].len(), k),
+            // Both: the path's numbers, then the spectrum's, as `path-and-spectrum` does.
+            (Some(k), Some(n)) => {
+                let mut both = asom_model::ordered::resample_points(&flat, f[0].len(), k);
+                both.extend(asom_model::ordered::spectrum(&flat, f[0].len(), n));
+                both
+            }
             // One coefficient is the pyramid of means.
-            None => asom_model::ordered::spectrum(&flat, f[0].len(), fourier.unwrap_or(1)),
+            (None, n) => asom_model::ordered::spectrum(&flat, f[0].len(), n.unwrap_or(1)),
         }
     };
     let mut out = summary(frames);
