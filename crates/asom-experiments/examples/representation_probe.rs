@@ -96,7 +96,7 @@ fn main() {
         }
     }
     println!(
-        "{which}, {total} {people} sequences, {}{}{}{}{}{}{}: {:.2} % named right",
+        "{which}, {total} {people} sequences, {}{}{}{}{}{}{}{}: {:.2} % named right",
         match (fourier, path) {
             (Some(n), Some(k)) => format!("the path at {k} points and the Fourier pyramid of {n} coefficients"),
             (None, Some(k)) => format!("the path at {k} points"),
@@ -113,6 +113,7 @@ fn main() {
         },
         if cut > 0.0 { format!(", first {:.0} % of each sequence", 100.0 * (1.0 - cut)) } else { String::new() },
         if options.iter().any(|a| a == "positions") { ", Table 1's preprocessing" } else { "" },
+        options.iter().find_map(|a| a.strip_prefix("centre=")).map_or(String::new(), |c| format!(", frames less the sequence's {c} frame")),
         if config.preprocess.smoothing_frames > 1 { format!(", frames smoothed over {}", config.preprocess.smoothing_frames) } else { String::new() },
         match options.iter().find_map(|a| a.strip_prefix("kernel=")) {
             Some(g) => format!(", kernel ridge (G {g}, ridge {})", options.iter().find_map(|a| a.strip_prefix("ridge=")).unwrap_or("0.01")),
