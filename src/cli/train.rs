@@ -48,7 +48,11 @@ pub struct EvalArgs {
     /// The model file to score.
     #[arg(long, short)]
     pub model: PathBuf,
-    /// Percentages of each test sequence to simulate internally (A-SOM models only).
+    /// Percentages of each test sequence to simulate internally (A-SOM models only). The
+    /// simulation's nearest-prefix baseline (`simulation_error_ratio_nearest`) continues as the
+    /// nearest sequence of this split's training part: with a split other than the model's
+    /// own (a validation person held out with --test-subjects alone), that part holds people
+    /// the model never saw.
     #[arg(long, value_delimiter = ',', default_value = "0")]
     pub simulated: Vec<u32>,
     #[command(flatten)]
