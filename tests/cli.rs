@@ -88,6 +88,8 @@ fn train_eval_and_info_work_on_one_model_file() {
     // wherever something was simulated.
     assert_eq!(results[0]["prefix_only_accuracy"], results[0]["accuracy"]);
     assert!(results[1]["prefix_only_accuracy"].as_f64().is_some_and(|a| (0.0..=1.0).contains(&a)), "{}", results[1]);
+    assert_eq!(results[0]["simulated_with_prefix_accuracy"], results[0]["accuracy"]);
+    assert!(results[1]["simulated_with_prefix_accuracy"].as_f64().is_some_and(|a| (0.0..=1.0).contains(&a)), "{}", results[1]);
     assert!(results[0]["simulation_error_ratio"].is_null());
     for key in ["simulation_error_ratio", "simulation_error_ratio_nearest"] {
         assert!(results[1][key].as_f64().is_some_and(|r| r > 0.0), "{key}: {}", results[1]);

@@ -52,14 +52,16 @@ pub struct EvalArgs {
     /// simulation's nearest-prefix baseline (`simulation_error_ratio_nearest`) continues as the
     /// nearest sequence of this split's training part: with a split other than the model's
     /// own (a validation person held out with --test-subjects alone), that part holds people
-    /// the model never saw.
+    /// the model never saw. Beside each share's accuracy: the prefix twin
+    /// (`prefix_only_accuracy`, that share cut off and the rest classified alone) and the two
+    /// readings' scores averaged (`simulated_with_prefix_accuracy`).
     #[arg(long, value_delimiter = ',', default_value = "0")]
     pub simulated: Vec<u32>,
     #[command(flatten)]
     pub data: DataArgs,
     /// Write every test sequence's decision as JSON Lines (sequence index, id, truth,
-    /// prediction per simulated percentage): what a replay through the recognizer must match.
-    /// With --continuous: every frame's answer and every segment found.
+    /// prediction per simulated percentage, the prefix twin's and the two averaged): what a
+    /// replay through the recognizer must match. With --continuous: every frame's answer and every segment found.
     #[arg(long)]
     pub decisions: Option<PathBuf>,
     /// Score continuous test streams nobody cut into sequences (a file of streams, see
@@ -218,25 +220,36 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             asom_experiments::parallel::decide_prefix_only(&pipeline, &test.sequences, fraction)?
         };
         let prefix_only = Evaluation::from_decisions(pipeline.class_names(), &prefix_decisions, fraction);
+        // The two averaged: with nothing cut off both are the decisions just made.
+        let together_decisions = match (percent, pipeline.asom()) {
+            (0, _) => Some(decisions.clone()),
+            (_, Some(_)) => Some(asom_experiments::parallel::decide_simulated_with_prefix(&pipeline, &test.sequences, fraction)?),
+            (_, None) => None,
+        };
+        let together = together_decisions.as_ref().map(|d| Evaluation::from_decisions(pipeline.class_names(), d, fraction).accuracy);
         let simulation = simulation_quality(&pipeline, &training.sequences, &test.sequences, fraction)?;
         results.push(EvalEntry {
             evaluation: Evaluation::from_decisions(pipeline.class_names(), &decisions, fraction),
             prefix_only_accuracy: prefix_only.accuracy,
+            simulated_with_prefix_accuracy: together,
             simulation_error_ratio: simulation.as_ref().map(|q| q.simulation_error_ratio),
             simulation_error_ratio_nearest: simulation.as_ref().and_then(|q| q.simulation_error_ratio_nearest),
             simulation,
         });
-        per_sequence.push((percent, decisions, prefix_decisions));
+        per_sequence.push((percent, decisions, prefix_decisions, together_decisions));
     }
     if let Some(path) = &args.decisions {
         let mut text = String::new();
         for (index, s) in test.sequences.iter().enumerate() {
             let predicted: serde_json::Map<String, serde_json::Value> =
-                per_sequence.iter().map(|(p, d, _)| (p.to_string(), d[index].1.into())).collect();
+                per_sequence.iter().map(|(p, d, _, _)| (p.to_string(), d[index].1.into())).collect();
             let prefix_only: serde_json::Map<String, serde_json::Value> =
-                per_sequence.iter().map(|(p, _, d)| (p.to_string(), d[index].1.into())).collect();
+                per_sequence.iter().map(|(p, _, d, _)| (p.to_string(), d[index].1.into())).collect();
+            let with_prefix: serde_json::Map<String, serde_json::Value> =
+                per_sequence.iter().filter_map(|(p, _, _, d)| Some((p.to_string(), d.as_ref()?[index].1.into()))).collect();
             let line = serde_json::json!({
                 "index": index, "sequence": s.sequence.id, "label": s.label, "predicted": predicted, "prefix_only": prefix_only,
+                "simulated_with_prefix": with_prefix,
             });
             text.push_str(&line.to_string());
             text.push('\n');
@@ -254,6 +267,9 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
         print!("simulated {percent:>3} %: accuracy {:6.2} % ({} of {})", 100.0 * e.accuracy, e.correct, e.sequences);
         if percent > 0.0 {
             print!("; that share cut off, the rest alone: {:6.2} %", 100.0 * entry.prefix_only_accuracy);
+            if let Some(a) = entry.simulated_with_prefix_accuracy {
+                print!("; both readings averaged: {:6.2} %", 100.0 * a);
+            }
         }
         println!();
         if let Some(q) = &entry.simulation {
@@ -282,6 +298,10 @@ struct EvalEntry {
     /// The same share cut off instead of simulated, the observed part classified by the
     /// prefix readouts (`som.prefix_readouts`; the whole-sequence readout when there are none).
     prefix_only_accuracy: f64,
+    /// The scores of the simulation and of its prefix twin averaged
+    /// (`Pipeline::predict_simulated_with_prefix`): what imagining adds to the observed part.
+    /// The accuracy itself with nothing simulated; null for the SOM baseline.
+    simulated_with_prefix_accuracy: Option<f64>,
     /// Aligned posture error of the simulated continuation over holding the last posture's
     /// (A-SOM models, a share above 0).
     simulation_error_ratio: Option<f64>,

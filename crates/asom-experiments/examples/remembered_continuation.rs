@@ -9,15 +9,18 @@
 //! steps to imagine. Scored as `asom eval` scores the simulation (`SimulationQuality`), beside
 //! the model's own imagination, on the first member of each given model; and by what layers
 //! 3-5 of that member decide on each trajectory (the readout for the simulated share, as for
-//! the imagined one), beside the prefix twin, the remembered sequence's own label and the
-//! real continuation observed.
+//! the imagined one), beside the prefix twin, the mean of the imagined trajectory's scores
+//! and the twin's, the remembered sequence's own label and the real continuation observed.
 //!
 //! ```sh
 //! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example remembered_continuation -- msr2 7 MODEL [MODEL ...]
+//! ASOM_DATA_DIR=../shared/data cargo run --profile test -p asom-experiments --example remembered_continuation -- msr2 test even MODEL [MODEL ...]
 //! ```
 //!
-//! Each model must have been trained with the data set's training people less the held-out
-//! person given (MSR(2): odd subjects; Florence: actors 1-7), as in docs/results.md run 31.
+//! With a person, each model must have been trained with the data set's training people less
+//! that person (MSR(2): odd subjects; Florence: actors 1-7), as in docs/results.md run 31.
+//! With `test`, on everyone but the test people named (MSR(2): `even`, the models trained on
+//! the odd subjects; Florence: one actor, the models trained on the other nine).
 
 mod common;
 
@@ -27,13 +30,22 @@ use asom_model::Pipeline;
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let which = args.get(1).map_or("msr2", String::as_str);
-    let held_out: u32 = args.get(2).and_then(|s| s.parse().ok()).expect("the held-out person");
-    let (data, folds, _) = common::setting(which, "validation-all");
-    assert!(folds.people.contains(&vec![held_out]), "{held_out} is not a training person of {which}");
+    // `DATASET PERSON MODEL...` holds a training person out (validation-all);
+    // `DATASET test PEOPLE MODEL...` reads test people (MSR: `even`; Florence: one actor)
+    // with models trained on everyone else.
+    let (people, held, first_model) = if args.get(2).map(String::as_str) == Some("test") { ("test", args.get(3), 4) } else { ("validation-all", args.get(2), 3) };
+    let held_out: Vec<u32> = match held.map(String::as_str) {
+        Some("even") => vec![2, 4, 6, 8, 10],
+        Some(person) => vec![person.parse().expect("a person's number")],
+        None => panic!("the held-out person"),
+    };
+    let (data, folds, _) = common::setting(which, people);
+    assert!(folds.people.contains(&held_out), "{held_out:?} are not {people} people of {which}");
     let pick = |keep: &dyn Fn(u32) -> bool| data.subset(&(0..data.sequences.len()).filter(|&i| keep(data.sequences[i].subject)).collect::<Vec<_>>());
-    let train = pick(&|s| (folds.train)(s) && s != held_out);
-    let val = pick(&|s| s == held_out);
-    for path in &args[3..] {
+    let train = pick(&|s| (folds.train)(s) && !held_out.contains(&s));
+    let val = pick(&|s| held_out.contains(&s));
+    let held_out = held_out.iter().map(u32::to_string).collect::<Vec<_>>().join(",");
+    for path in &args[first_model..] {
         let model = Pipeline::load(std::path::Path::new(path)).expect("a model file");
         // Each training sequence's winners from its first frame to its last, as a live reader
         // that does not know how far an action has gone would remember them.
@@ -57,13 +69,21 @@ fn main() {
                 model.classify_trajectory(&winners, winners.len(), &c.frames[..c.observed]).class
             };
             let prefix = |c: &Continuation| model.classify_prefix(&observed_winners(&model, c), fraction, &c.frames[..c.observed]).class;
+            // The imagined trajectory's scores and the prefix twin's, averaged: does the
+            // imagination add anything to what the observed part alone tells?
+            let together = |c: &Continuation| {
+                let imagined = model.classify_trajectory(&trajectory(&model, c), c.observed, &c.frames[..c.observed]).scores;
+                let twin = model.classify_prefix(&observed_winners(&model, c), fraction, &c.frames[..c.observed]).scores;
+                let mean: Vec<f32> = imagined.iter().zip(&twin).map(|(a, b)| (a + b) / 2.0).collect();
+                asom_model::map::argmax(&mean)
+            };
             let whole = |c: &Continuation| {
                 let winners = [observed_winners(&model, c), c.real_winners.clone()].concat();
                 model.classify_trajectory(&winners, winners.len(), &c.frames).class
             };
             println!(
                 "{which} {held_out} {path} {:.0} %: error over hold-last: imagined {:.3}, remembered {:.3} (open end {:.3}), nearest training frames {:.3}; \
-                 accuracy (first member): imagined {:.2}, remembered {:.2} (by the whole-sequence readout {:.2}; open end {:.2}, {:.2}), prefix twin {:.2}, remembered label {:.2}, real continuation observed {:.2}",
+                 accuracy (first member): imagined {:.2}, remembered {:.2} (by the whole-sequence readout {:.2}; open end {:.2}, {:.2}), prefix twin {:.2}, imagined and twin averaged {:.2}, remembered label {:.2}, real continuation observed {:.2}",
                 100.0 * fraction,
                 own.simulation_error_ratio,
                 memory.simulation_error_ratio,
@@ -75,6 +95,7 @@ fn main() {
                 share_right(&|i| decided(&open[i]) == test[i].label),
                 share_right(&|i| as_observed(&open[i]) == test[i].label),
                 share_right(&|i| prefix(&test[i]) == test[i].label),
+                share_right(&|i| together(&test[i]) == test[i].label),
                 share_right(&|i| memory_labels[i] == test[i].label),
                 share_right(&|i| whole(&test[i]) == test[i].label),
             );

@@ -43,6 +43,12 @@ pub fn decide_prefix_only(pipeline: &Pipeline, sequences: &[LabelledSequence], f
     decide_each(sequences, |s| pipeline.decide_prefix_only(std::slice::from_ref(s), fraction))
 }
 
+/// The simulation's scores and its prefix twin's averaged
+/// (`Pipeline::decide_simulated_with_prefix`), spread over the cores as [`decide`].
+pub fn decide_simulated_with_prefix(pipeline: &Pipeline, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<(usize, usize)>> {
+    decide_each(sequences, |s| pipeline.decide_simulated_with_prefix(std::slice::from_ref(s), fraction))
+}
+
 fn decide_each(
     sequences: &[LabelledSequence],
     decide_one: impl Fn(&LabelledSequence) -> Result<Vec<(usize, usize)>, asom_model::ModelError> + Sync,

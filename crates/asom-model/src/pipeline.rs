@@ -1186,6 +1186,26 @@ impl Pipeline {
         Ok(self.read_observed(&frames[..observed]).prefix(fraction).expect("at least one frame observed"))
     }
 
+    /// What the simulation adds to the observed part: the mean of the scores of
+    /// [`Pipeline::predict_with_simulated_fraction`] (the observed part, then `fraction`
+    /// imagined) and of its prefix twin [`Pipeline::predict_prefix_only`] (the observed part
+    /// alone), and the class they favour together. Each is already a vote's mean, so this is
+    /// the mean over every member's two readings. The trajectory and activity are the
+    /// simulation's. Needs the A-SOM when `fraction` is above 0.
+    pub fn predict_simulated_with_prefix(&self, sequence: &Sequence, fraction: f32) -> Result<Prediction> {
+        let mut simulated = self.predict_with_simulated_fraction(sequence, fraction)?;
+        let twin = self.predict_prefix_only(sequence, fraction)?;
+        let scores: Vec<f32> = simulated.recognition.scores.iter().zip(&twin.recognition.scores).map(|(a, b)| (a + b) / 2.0).collect();
+        simulated.recognition = Recognition { class: crate::map::argmax(&scores), scores };
+        Ok(simulated)
+    }
+
+    /// (true label, predicted class) of every sequence read by
+    /// [`Pipeline::predict_simulated_with_prefix`].
+    pub fn decide_simulated_with_prefix(&self, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<(usize, usize)>> {
+        self.decide_each(sequences, |s| self.predict_simulated_with_prefix(s, fraction))
+    }
+
     /// (true label, predicted class) of every sequence with `fraction` of its end cut off and
     /// the rest classified by the prefix readouts ([`Pipeline::predict_prefix_only`]).
     pub fn decide_prefix_only(&self, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<(usize, usize)>> {

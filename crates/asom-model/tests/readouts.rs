@@ -89,6 +89,38 @@ fn fit_prefix(prefix: &[f32], architecture: asom_model::config::Architecture) ->
 }
 
 #[test]
+fn the_simulation_read_with_its_prefix_twin_decides_by_the_mean_of_their_scores() {
+    use asom_model::config::Architecture;
+    let (model, data) = fit_prefix(&[0.3, 0.6], Architecture::Asom);
+    let mut differed = false;
+    for s in &data.sequences {
+        for fraction in [0.0f32, 0.3, 0.5] {
+            let simulated = model.predict_with_simulated_fraction(&s.sequence, fraction).unwrap();
+            let twin = model.predict_prefix_only(&s.sequence, fraction).unwrap();
+            let together = model.predict_simulated_with_prefix(&s.sequence, fraction).unwrap();
+            let mean: Vec<f32> = simulated.recognition.scores.iter().zip(&twin.recognition.scores).map(|(a, b)| (a + b) / 2.0).collect();
+            assert_eq!(together.recognition.scores, mean, "{} at {fraction}", s.sequence.id);
+            assert_eq!(together.recognition.class, asom_model::map::argmax(&mean));
+            // The trajectory and the map's activity stay the simulation's.
+            assert_eq!((&together.trajectory, &together.activity), (&simulated.trajectory, &simulated.activity));
+            if fraction == 0.0 {
+                assert_eq!(together.recognition, simulated.recognition, "nothing cut off: both read the whole sequence");
+            } else {
+                differed |= together.recognition.scores != simulated.recognition.scores;
+            }
+        }
+    }
+    assert!(differed, "the prefix twin never moved a score");
+    let decisions = model.decide_simulated_with_prefix(&data.sequences, 0.5).unwrap();
+    for (s, &(label, class)) in data.sequences.iter().zip(&decisions) {
+        assert_eq!((label, class), (s.label, model.predict_simulated_with_prefix(&s.sequence, 0.5).unwrap().recognition.class));
+    }
+    // The SOM baseline cannot simulate.
+    let (baseline, _) = fit_prefix(&[0.3], Architecture::Som);
+    assert!(baseline.predict_simulated_with_prefix(&data.sequences[0].sequence, 0.3).is_err());
+}
+
+#[test]
 fn a_prefix_is_read_by_the_prefix_readout_nearest_its_cut_and_nothing_is_simulated() {
     use asom_model::config::Architecture;
     let (plain, data) = fit_prefix(&[], Architecture::Asom);
