@@ -61,7 +61,8 @@ pub struct EvalArgs {
     pub data: DataArgs,
     /// Write every test sequence's decision as JSON Lines (sequence index, id, truth,
     /// prediction per simulated percentage, the prefix twin's and the two averaged): what a
-    /// replay through the recognizer must match. With --continuous: every frame's answer and every segment found.
+    /// replay through the recognizer must match. With --continuous: every frame's answer and
+    /// every segment found.
     #[arg(long)]
     pub decisions: Option<PathBuf>,
     /// Score continuous test streams nobody cut into sequences (a file of streams, see
@@ -211,27 +212,20 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     for &percent in &args.simulated {
         anyhow::ensure!(percent <= 100, "--simulated {percent}: a percentage is at most 100");
         let fraction = percent as f32 / 100.0;
-        let decisions = asom_experiments::parallel::decide(&pipeline, &test.sequences, fraction)?;
         // With nothing cut off the prefix twin reads the whole sequence with the paper's
-        // readout: the decisions just made.
-        let prefix_decisions = if percent == 0 {
-            decisions.clone()
+        // readout, and so does the simulation: all three readings are the same decisions.
+        let [decisions, prefix_decisions, together_decisions] = if percent == 0 {
+            let decisions = asom_experiments::parallel::decide(&pipeline, &test.sequences, fraction)?;
+            [decisions.clone(), decisions.clone(), decisions]
         } else {
-            asom_experiments::parallel::decide_prefix_only(&pipeline, &test.sequences, fraction)?
+            asom_experiments::parallel::decide_simulated_and_twin(&pipeline, &test.sequences, fraction)?
         };
-        let prefix_only = Evaluation::from_decisions(pipeline.class_names(), &prefix_decisions, fraction);
-        // The two averaged: with nothing cut off both are the decisions just made.
-        let together_decisions = match (percent, pipeline.asom()) {
-            (0, _) => Some(decisions.clone()),
-            (_, Some(_)) => Some(asom_experiments::parallel::decide_simulated_with_prefix(&pipeline, &test.sequences, fraction)?),
-            (_, None) => None,
-        };
-        let together = together_decisions.as_ref().map(|d| Evaluation::from_decisions(pipeline.class_names(), d, fraction).accuracy);
+        let accuracy_of = |d: &[(usize, usize)]| Evaluation::from_decisions(pipeline.class_names(), d, fraction).accuracy;
         let simulation = simulation_quality(&pipeline, &training.sequences, &test.sequences, fraction)?;
         results.push(EvalEntry {
             evaluation: Evaluation::from_decisions(pipeline.class_names(), &decisions, fraction),
-            prefix_only_accuracy: prefix_only.accuracy,
-            simulated_with_prefix_accuracy: together,
+            prefix_only_accuracy: accuracy_of(&prefix_decisions),
+            simulated_with_prefix_accuracy: accuracy_of(&together_decisions),
             simulation_error_ratio: simulation.as_ref().map(|q| q.simulation_error_ratio),
             simulation_error_ratio_nearest: simulation.as_ref().and_then(|q| q.simulation_error_ratio_nearest),
             simulation,
@@ -246,7 +240,7 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             let prefix_only: serde_json::Map<String, serde_json::Value> =
                 per_sequence.iter().map(|(p, _, d, _)| (p.to_string(), d[index].1.into())).collect();
             let with_prefix: serde_json::Map<String, serde_json::Value> =
-                per_sequence.iter().filter_map(|(p, _, _, d)| Some((p.to_string(), d.as_ref()?[index].1.into()))).collect();
+                per_sequence.iter().map(|(p, _, _, d)| (p.to_string(), d[index].1.into())).collect();
             let line = serde_json::json!({
                 "index": index, "sequence": s.sequence.id, "label": s.label, "predicted": predicted, "prefix_only": prefix_only,
                 "simulated_with_prefix": with_prefix,
@@ -267,9 +261,7 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
         print!("simulated {percent:>3} %: accuracy {:6.2} % ({} of {})", 100.0 * e.accuracy, e.correct, e.sequences);
         if percent > 0.0 {
             print!("; that share cut off, the rest alone: {:6.2} %", 100.0 * entry.prefix_only_accuracy);
-            if let Some(a) = entry.simulated_with_prefix_accuracy {
-                print!("; both readings averaged: {:6.2} %", 100.0 * a);
-            }
+            print!("; both readings averaged: {:6.2} %", 100.0 * entry.simulated_with_prefix_accuracy);
         }
         println!();
         if let Some(q) = &entry.simulation {
@@ -300,8 +292,8 @@ struct EvalEntry {
     prefix_only_accuracy: f64,
     /// The scores of the simulation and of its prefix twin averaged
     /// (`Pipeline::predict_simulated_with_prefix`): what imagining adds to the observed part.
-    /// The accuracy itself with nothing simulated; null for the SOM baseline.
-    simulated_with_prefix_accuracy: Option<f64>,
+    /// The accuracy itself with nothing simulated.
+    simulated_with_prefix_accuracy: f64,
     /// Aligned posture error of the simulated continuation over holding the last posture's
     /// (A-SOM models, a share above 0).
     simulation_error_ratio: Option<f64>,

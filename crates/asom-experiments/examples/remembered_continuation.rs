@@ -72,10 +72,9 @@ fn main() {
             // The imagined trajectory's scores and the prefix twin's, averaged: does the
             // imagination add anything to what the observed part alone tells?
             let together = |c: &Continuation| {
-                let imagined = model.classify_trajectory(&trajectory(&model, c), c.observed, &c.frames[..c.observed]).scores;
-                let twin = model.classify_prefix(&observed_winners(&model, c), fraction, &c.frames[..c.observed]).scores;
-                let mean: Vec<f32> = imagined.iter().zip(&twin).map(|(a, b)| (a + b) / 2.0).collect();
-                asom_model::map::argmax(&mean)
+                let imagined = model.classify_trajectory(&trajectory(&model, c), c.observed, &c.frames[..c.observed]);
+                let twin = model.classify_prefix(&observed_winners(&model, c), fraction, &c.frames[..c.observed]);
+                asom_model::Recognition::mean_of(&imagined, &twin).class
             };
             let whole = |c: &Continuation| {
                 let winners = [observed_winners(&model, c), c.real_winners.clone()].concat();

@@ -37,22 +37,24 @@ pub fn decide(pipeline: &Pipeline, sequences: &[LabelledSequence], fraction: f32
     decide_each(sequences, |s| pipeline.decide(std::slice::from_ref(s), fraction))
 }
 
-/// The prefix twin of [`decide`]: `fraction` of each sequence cut off, the observed part
-/// classified by the prefix readouts (`Pipeline::decide_prefix_only`).
-pub fn decide_prefix_only(pipeline: &Pipeline, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<(usize, usize)>> {
-    decide_each(sequences, |s| pipeline.decide_prefix_only(std::slice::from_ref(s), fraction))
+/// [`decide`], its prefix twin (`Pipeline::decide_prefix_only`) and the two's scores
+/// averaged, in one pass that reads the simulation and the twin once each
+/// (`Pipeline::decide_simulated_and_twin`), spread over the cores as [`decide`].
+pub fn decide_simulated_and_twin(pipeline: &Pipeline, sequences: &[LabelledSequence], fraction: f32) -> Result<[Vec<(usize, usize)>; 3]> {
+    let each = decide_each(sequences, |s| pipeline.decide_simulated_and_twin(std::slice::from_ref(s), fraction))?;
+    let mut readings: [Vec<(usize, usize)>; 3] = Default::default();
+    for three in each {
+        for (reading, decision) in readings.iter_mut().zip(three) {
+            reading.push(decision);
+        }
+    }
+    Ok(readings)
 }
 
-/// The simulation's scores and its prefix twin's averaged
-/// (`Pipeline::decide_simulated_with_prefix`), spread over the cores as [`decide`].
-pub fn decide_simulated_with_prefix(pipeline: &Pipeline, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<(usize, usize)>> {
-    decide_each(sequences, |s| pipeline.decide_simulated_with_prefix(std::slice::from_ref(s), fraction))
-}
-
-fn decide_each(
+fn decide_each<D: Send>(
     sequences: &[LabelledSequence],
-    decide_one: impl Fn(&LabelledSequence) -> Result<Vec<(usize, usize)>, asom_model::ModelError> + Sync,
-) -> Result<Vec<(usize, usize)>> {
+    decide_one: impl Fn(&LabelledSequence) -> Result<Vec<D>, asom_model::ModelError> + Sync,
+) -> Result<Vec<D>> {
     let decisions = map(sequences, decide_one);
     let mut out = Vec::with_capacity(sequences.len());
     for (s, d) in sequences.iter().zip(decisions) {

@@ -76,6 +76,15 @@ pub struct Recognition {
     pub scores: Vec<f32>,
 }
 
+impl Recognition {
+    /// Two readings of one sequence taken together: the mean of their scores, and the class
+    /// it favours (the first on ties, as eq. 6).
+    pub fn mean_of(a: &Recognition, b: &Recognition) -> Recognition {
+        let scores: Vec<f32> = a.scores.iter().zip(&b.scores).map(|(x, y)| (x + y) / 2.0).collect();
+        Recognition { class: crate::map::argmax(&scores), scores }
+    }
+}
+
 /// A recognition from a partly observed sequence, with the trajectory it was made from.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Prediction {
@@ -1189,21 +1198,26 @@ impl Pipeline {
     /// What the simulation adds to the observed part: the mean of the scores of
     /// [`Pipeline::predict_with_simulated_fraction`] (the observed part, then `fraction`
     /// imagined) and of its prefix twin [`Pipeline::predict_prefix_only`] (the observed part
-    /// alone), and the class they favour together. Each is already a vote's mean, so this is
-    /// the mean over every member's two readings. The trajectory and activity are the
-    /// simulation's. Needs the A-SOM when `fraction` is above 0.
+    /// alone), and the class they favour together ([`Recognition::mean_of`]). Each is already
+    /// a vote's mean, so this is the mean over every member's two readings. The trajectory and
+    /// activity are the simulation's. Needs the A-SOM when `fraction` is above 0.
     pub fn predict_simulated_with_prefix(&self, sequence: &Sequence, fraction: f32) -> Result<Prediction> {
         let mut simulated = self.predict_with_simulated_fraction(sequence, fraction)?;
         let twin = self.predict_prefix_only(sequence, fraction)?;
-        let scores: Vec<f32> = simulated.recognition.scores.iter().zip(&twin.recognition.scores).map(|(a, b)| (a + b) / 2.0).collect();
-        simulated.recognition = Recognition { class: crate::map::argmax(&scores), scores };
+        simulated.recognition = Recognition::mean_of(&simulated.recognition, &twin.recognition);
         Ok(simulated)
     }
 
-    /// (true label, predicted class) of every sequence read by
-    /// [`Pipeline::predict_simulated_with_prefix`].
-    pub fn decide_simulated_with_prefix(&self, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<(usize, usize)>> {
-        self.decide_each(sequences, |s| self.predict_simulated_with_prefix(s, fraction))
+    /// Every sequence read three ways at `fraction`, the simulation and its twin once each:
+    /// (true label, predicted class) by [`Pipeline::decide`], by
+    /// [`Pipeline::decide_prefix_only`] and by [`Pipeline::predict_simulated_with_prefix`].
+    pub fn decide_simulated_and_twin(&self, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<[(usize, usize); 3]>> {
+        self.decide_each_reading(sequences, |s| {
+            let simulated = self.predict_with_simulated_fraction(s, fraction)?.recognition;
+            let twin = self.predict_prefix_only(s, fraction)?.recognition;
+            let together = Recognition::mean_of(&simulated, &twin);
+            Ok([simulated, twin, together])
+        })
     }
 
     /// (true label, predicted class) of every sequence with `fraction` of its end cut off and
@@ -1249,6 +1263,17 @@ impl Pipeline {
     }
 
     fn decide_each(&self, sequences: &[LabelledSequence], predict: impl Fn(&Sequence) -> Result<Prediction>) -> Result<Vec<(usize, usize)>> {
+        let decisions = self.decide_each_reading(sequences, |s| Ok([predict(s)?.recognition]))?;
+        Ok(decisions.into_iter().map(|[d]| d).collect())
+    }
+
+    /// (true label, predicted class) of every sequence under each of the `N` readings `read`
+    /// makes of it, after checking the label is one the model knows.
+    fn decide_each_reading<const N: usize>(
+        &self,
+        sequences: &[LabelledSequence],
+        read: impl Fn(&Sequence) -> Result<[Recognition; N]>,
+    ) -> Result<Vec<[(usize, usize); N]>> {
         let mut decisions = Vec::with_capacity(sequences.len());
         for s in sequences {
             if s.label >= self.class_names.len() {
@@ -1257,7 +1282,7 @@ impl Pipeline {
                     reason: format!("label {} but the model knows {} classes", s.label, self.class_names.len()),
                 });
             }
-            decisions.push((s.label, predict(&s.sequence)?.recognition.class));
+            decisions.push(read(&s.sequence)?.map(|r| (s.label, r.class)));
         }
         Ok(decisions)
     }

@@ -101,6 +101,7 @@ fn the_simulation_read_with_its_prefix_twin_decides_by_the_mean_of_their_scores(
             let mean: Vec<f32> = simulated.recognition.scores.iter().zip(&twin.recognition.scores).map(|(a, b)| (a + b) / 2.0).collect();
             assert_eq!(together.recognition.scores, mean, "{} at {fraction}", s.sequence.id);
             assert_eq!(together.recognition.class, asom_model::map::argmax(&mean));
+            assert_eq!(together.recognition, asom_model::Recognition::mean_of(&simulated.recognition, &twin.recognition));
             // The trajectory and the map's activity stay the simulation's.
             assert_eq!((&together.trajectory, &together.activity), (&simulated.trajectory, &simulated.activity));
             if fraction == 0.0 {
@@ -111,9 +112,12 @@ fn the_simulation_read_with_its_prefix_twin_decides_by_the_mean_of_their_scores(
         }
     }
     assert!(differed, "the prefix twin never moved a score");
-    let decisions = model.decide_simulated_with_prefix(&data.sequences, 0.5).unwrap();
-    for (s, &(label, class)) in data.sequences.iter().zip(&decisions) {
-        assert_eq!((label, class), (s.label, model.predict_simulated_with_prefix(&s.sequence, 0.5).unwrap().recognition.class));
+    // The three readings of one pass are those of the three calls alone.
+    let three = model.decide_simulated_and_twin(&data.sequences, 0.5).unwrap();
+    let (simulated, twin) = (model.decide(&data.sequences, 0.5).unwrap(), model.decide_prefix_only(&data.sequences, 0.5).unwrap());
+    for (i, s) in data.sequences.iter().enumerate() {
+        let together = (s.label, model.predict_simulated_with_prefix(&s.sequence, 0.5).unwrap().recognition.class);
+        assert_eq!(three[i], [simulated[i], twin[i], together], "{}", s.sequence.id);
     }
     // The SOM baseline cannot simulate.
     let (baseline, _) = fit_prefix(&[0.3], Architecture::Som);
