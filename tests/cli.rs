@@ -191,8 +191,18 @@ fn reproduce_writes_results_for_every_run() {
     assert!(md.contains("| synthetic |"), "{md}");
     // The prefix twin beside the simulation, for both architectures (the SOM on the same prefix).
     assert!(md.contains("| synthetic (prefix only, A-SOM) |") && md.contains("| synthetic (prefix only, SOM) |"), "{md}");
+    // And the two averaged, for the A-SOM: at 0 % nothing is cut off, so it is the whole
+    // sequence's decision.
+    assert!(md.contains("| synthetic (simulation and prefix averaged, A-SOM) |"), "{md}");
     for run in runs {
         assert_eq!(run["prefix_only"].as_array().unwrap().len(), 11, "{run}");
+        let averaged = run["simulated_with_prefix"].as_array().unwrap();
+        if run["architecture"] == "asom" {
+            assert_eq!(averaged.len(), 11, "{run}");
+            assert_eq!(averaged[0], run["test"][0], "{run}");
+        } else {
+            assert!(averaged.is_empty(), "{run}");
+        }
     }
     // The figures: Fig. 3 per protocol, a confusion matrix per architecture and protocol, and
     // from the refitted A-SOM Fig. 2 and the U-matrix.

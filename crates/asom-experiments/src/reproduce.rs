@@ -18,7 +18,7 @@ use std::time::Instant;
 use asom_data::protocol::{self, Split};
 use asom_model::config::{Architecture, SomConfig};
 use asom_model::metrics::Evaluation;
-use asom_model::{Dataset, PipelineConfig};
+use asom_model::{Dataset, LabelledSequence, Pipeline, PipelineConfig};
 use serde::{Deserialize, Serialize};
 use tracing::info;
 
@@ -120,6 +120,11 @@ pub struct JobResult {
     /// either architecture. Empty in checkpoints written before it existed.
     #[serde(default)]
     prefix_decisions: Decisions,
+    /// The A-SOM's decisions by the mean of the simulation's scores and its prefix twin's
+    /// (`Pipeline::predict_simulated_with_prefix`), at every percentage of Table 3. Empty for
+    /// the SOM baseline and in checkpoints written before it existed.
+    #[serde(default)]
+    averaged_decisions: Decisions,
     fit_seconds: f64,
 }
 
@@ -342,22 +347,47 @@ fn fit_and_score(job: &Job, run: &PlannedRun, data: &Dataset) -> Result<JobResul
         Protocol::CrossSubject => None,
     };
     if job.role == Role::Validation {
-        return Ok(JobResult { validation_accuracy, decisions: Vec::new(), prefix_decisions: Vec::new(), fit_seconds });
+        return Ok(JobResult { validation_accuracy, decisions: Vec::new(), prefix_decisions: Vec::new(), averaged_decisions: Vec::new(), fit_seconds });
     }
     let test = data.subset(&job.test);
-    let decisions = percents(run.architecture)
+    let (decisions, prefix_decisions, averaged_decisions) = match run.architecture {
+        Architecture::Asom => read_simulated_and_twin(&model, &test.sequences),
+        Architecture::Som => read_whole_and_prefix(&model, &test.sequences),
+    }
+    .map_err(ExperimentError::model(scoring()))?;
+    Ok(JobResult { validation_accuracy, decisions, prefix_decisions, averaged_decisions, fit_seconds })
+}
+
+/// The A-SOM's test decisions at every percentage of Table 3, each sequence read once per
+/// share: simulated, its prefix twin, and the two's scores averaged. With nothing cut off the
+/// twin reads the whole sequence with the paper's readout, so all three are the same.
+fn read_simulated_and_twin(model: &Pipeline, test: &[LabelledSequence]) -> asom_model::error::Result<(Decisions, Decisions, Decisions)> {
+    let (mut simulated, mut twin, mut averaged) = (Vec::new(), Vec::new(), Vec::new());
+    for &p in &SIMULATED_PERCENT {
+        let [s, t, a] = if p == 0 {
+            let whole = model.decide(test, 0.0)?;
+            [whole.clone(), whole.clone(), whole]
+        } else {
+            let three = model.decide_simulated_and_twin(test, p as f32 / 100.0)?;
+            [0, 1, 2].map(|k| three.iter().map(|d| d[k]).collect())
+        };
+        simulated.push(s);
+        twin.push(t);
+        averaged.push(a);
+    }
+    Ok((simulated, twin, averaged))
+}
+
+/// The SOM baseline's test decisions (it cannot simulate): its whole sequences, and its
+/// prefix twin (the SOM on the same prefix) at every percentage of Table 3, which with
+/// nothing cut off is the whole sequence.
+fn read_whole_and_prefix(model: &Pipeline, test: &[LabelledSequence]) -> asom_model::error::Result<(Decisions, Decisions, Decisions)> {
+    let whole = model.decide(test, 0.0)?;
+    let prefix = SIMULATED_PERCENT
         .iter()
-        .map(|&p| model.decide(&test.sequences, p as f32 / 100.0))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(ExperimentError::model(scoring()))?;
-    // With nothing cut off the prefix twin reads the whole sequence with the paper's readout:
-    // the 0 % decisions above.
-    let prefix_decisions = SIMULATED_PERCENT
-        .iter()
-        .map(|&p| if p == 0 { Ok(decisions[0].clone()) } else { model.decide_prefix_only(&test.sequences, p as f32 / 100.0) })
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(ExperimentError::model(scoring()))?;
-    Ok(JobResult { validation_accuracy, decisions, prefix_decisions, fit_seconds })
+        .map(|&p| if p == 0 { Ok(whole.clone()) } else { model.decide_prefix_only(test, p as f32 / 100.0) })
+        .collect::<asom_model::error::Result<Vec<_>>>()?;
+    Ok((vec![whole], prefix, Vec::new()))
 }
 
 /// The fold of a paper-protocol run with the best validation accuracy (the first of equals).
@@ -405,6 +435,12 @@ pub fn aggregate(plan: &Plan, runs: &[PlannedRun], jobs: &[Job], tests: &[Job], 
         };
         let test = evaluations(|p| &p.decisions, percents);
         let prefix_only = evaluations(|p| &p.prefix_decisions, &SIMULATED_PERCENT);
+        // Checkpoints written before the averaged reading existed hold none.
+        let averaged = if parts.iter().chain(refit.iter()).all(|p| !p.averaged_decisions.is_empty() || p.decisions.is_empty()) {
+            evaluations(|p| &p.averaged_decisions, &SIMULATED_PERCENT)
+        } else {
+            Vec::new()
+        };
         results.push(Run {
             dataset: data.name.clone(),
             protocol: run.protocol,
@@ -416,6 +452,7 @@ pub fn aggregate(plan: &Plan, runs: &[PlannedRun], jobs: &[Job], tests: &[Job], 
             chosen_fold: chosen,
             test,
             prefix_only,
+            simulated_with_prefix: averaged,
             fit_seconds,
         });
     }

@@ -67,6 +67,11 @@ pub struct Run {
     /// empty in results written before them).
     #[serde(default)]
     pub prefix_only: Vec<Evaluation>,
+    /// A-SOM test accuracy at the same shares by the mean of the simulation's scores and
+    /// its prefix twin's: what the imagined part adds to the observed one (empty for the SOM
+    /// baseline and in results written before it).
+    #[serde(default)]
+    pub simulated_with_prefix: Vec<Evaluation>,
     pub fit_seconds: f64,
 }
 
@@ -87,6 +92,11 @@ pub fn accuracies(runs: &[&Run], dataset: &str, architecture: &str, k: usize) ->
 /// The same for the prefix twin: percentage index `k` cut off, the rest classified alone.
 pub fn prefix_only_accuracies(runs: &[&Run], dataset: &str, architecture: &str, k: usize) -> Vec<f64> {
     accuracies_of(runs, dataset, architecture, |r| r.prefix_only.get(k))
+}
+
+/// The same for the simulation and its prefix twin averaged.
+pub fn simulated_with_prefix_accuracies(runs: &[&Run], dataset: &str, architecture: &str, k: usize) -> Vec<f64> {
+    accuracies_of(runs, dataset, architecture, |r| r.simulated_with_prefix.get(k))
 }
 
 fn accuracies_of(runs: &[&Run], dataset: &str, architecture: &str, pick: impl Fn(&Run) -> Option<&Evaluation>) -> Vec<f64> {
@@ -129,6 +139,7 @@ pub fn markdown(report: &Report) -> String {
     };
     let cell = |dataset: &str, protocol: Protocol, arch: &str, k: usize| cell_of(accuracies, dataset, protocol, arch, k);
     let prefix_cell = |dataset: &str, protocol: Protocol, arch: &str, k: usize| cell_of(prefix_only_accuracies, dataset, protocol, arch, k);
+    let averaged_cell = |dataset: &str, protocol: Protocol, k: usize| cell_of(simulated_with_prefix_accuracies, dataset, protocol, "asom", k);
     let show = |c: Option<(f64, f64, usize)>| c.map_or("-".to_string(), |(m, s, _)| format!("{m:.2} ± {s:.2}"));
     for protocol in protocols {
         let name = match protocol {
@@ -172,7 +183,8 @@ pub fn markdown(report: &Report) -> String {
                 out,
                 "\n## Table 3, {name}\n\nA-SOM test accuracy in % with the last p % of each test sequence internally simulated; a \"(paper)\" row below a dataset is the paper's own (MSR(1), MSR(2), Florence). \
                  \"Prefix only\" rows: the same share cut off instead, the observed part classified alone by readouts trained on training prefixes cut alike \
-                 (`som.prefix_readouts`; the whole-sequence readout where the config has none): the fair twin of internal simulation, and the SOM baseline on the same prefix.\n"
+                 (`som.prefix_readouts`; the whole-sequence readout where the config has none): the fair twin of internal simulation, and the SOM baseline on the same prefix. \
+                 \"Simulation and prefix averaged\": the A-SOM deciding by the mean of the simulation's scores and its twin's (`simulated_with_prefix_accuracy` of `asom eval`).\n"
             );
             let header: Vec<String> = SIMULATED_PERCENT.iter().map(|p| p.to_string()).collect();
             let _ = writeln!(out, "| dataset | {} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()));
@@ -183,11 +195,15 @@ pub fn markdown(report: &Report) -> String {
                     let paper: Vec<String> = row.iter().map(|v| format!("{v:.2}")).collect();
                     let _ = writeln!(out, "| {d} (paper) | {} |", paper.join(" | "));
                 }
-                for (arch, label) in [("asom", "A-SOM"), ("som", "SOM")] {
-                    let row: Vec<Option<(f64, f64, usize)>> = (0..SIMULATED_PERCENT.len()).map(|k| prefix_cell(d, protocol, arch, k)).collect();
+                let rows = [
+                    ("prefix only, A-SOM", (0..SIMULATED_PERCENT.len()).map(|k| prefix_cell(d, protocol, "asom", k)).collect::<Vec<_>>()),
+                    ("prefix only, SOM", (0..SIMULATED_PERCENT.len()).map(|k| prefix_cell(d, protocol, "som", k)).collect()),
+                    ("simulation and prefix averaged, A-SOM", (0..SIMULATED_PERCENT.len()).map(|k| averaged_cell(d, protocol, k)).collect()),
+                ];
+                for (label, row) in rows {
                     if row.iter().any(Option::is_some) {
                         let cells: Vec<String> = row.iter().map(|c| c.map_or("-".into(), |(m, _, _)| format!("{m:.2}"))).collect();
-                        let _ = writeln!(out, "| {d} (prefix only, {label}) | {} |", cells.join(" | "));
+                        let _ = writeln!(out, "| {d} ({label}) | {} |", cells.join(" | "));
                     }
                 }
             }
@@ -216,6 +232,7 @@ mod tests {
             chosen_fold: None,
             test: vec![Evaluation::from_decisions(&names, &decisions, 0.0)],
             prefix_only: Vec::new(),
+            simulated_with_prefix: Vec::new(),
             fit_seconds: 1.0,
         }
     }

@@ -565,6 +565,11 @@ pub enum InProgress {
     Simulate,
     /// The observed winners alone, classified by the prefix readout nearest their cut share.
     Prefix,
+    /// The mean of the two readings' scores, and the class they favour together (as
+    /// `asom eval --simulated`'s `simulated_with_prefix_accuracy`, docs/results.md runs 32-33):
+    /// what the imagined continuation adds to what the observed part alone tells.
+    #[serde(rename = "simulate-and-prefix")]
+    SimulateAndPrefix,
 }
 
 /// How a continuous stream's actions are told from the rest of it.

@@ -195,7 +195,7 @@ pub fn read_stream_cut_by_truth(model: &Pipeline, stream: &ContinuousStream, hor
                 // A frame the preprocessing refuses is left out, as `read_stream` leaves it.
                 let accepted = reader.push(frame).is_ok();
                 let prediction = if t + 1 < end {
-                    let prediction = if accepted { reader.predict(horizon) } else { None };
+                    let prediction = if accepted { in_progress(model.config().segment.in_progress, &reader, horizon) } else { None };
                     open = Some((reader, first, end));
                     prediction
                 } else {
@@ -540,10 +540,7 @@ impl<'m> ContinuousReader<'m> {
 
     /// An action in progress, as `segment.in_progress` says.
     fn predict_in_progress(&self, reader: &SequenceReader<'m>, horizon: usize) -> Option<Prediction> {
-        match self.config.in_progress {
-            InProgress::Simulate => reader.predict(horizon),
-            InProgress::Prefix => reader.predict_prefix(horizon),
-        }
+        in_progress(self.config.in_progress, reader, horizon)
     }
 
     /// The segment being read, if any.
@@ -614,6 +611,20 @@ impl<'m> ContinuousReader<'m> {
 
     fn activity_of(&self, p: &Prediction) -> Activity {
         judge(self.model, p)
+    }
+}
+
+/// The prediction of an action in progress read so far by `reader`, made as `how` says.
+fn in_progress(how: InProgress, reader: &SequenceReader<'_>, horizon: usize) -> Option<Prediction> {
+    match how {
+        InProgress::Simulate => reader.predict(horizon),
+        InProgress::Prefix => reader.predict_prefix(horizon),
+        InProgress::SimulateAndPrefix => {
+            let mut simulated = reader.predict(horizon)?;
+            let twin = reader.predict_prefix(horizon)?;
+            simulated.recognition = crate::Recognition::mean_of(&simulated.recognition, &twin.recognition);
+            Some(simulated)
+        }
     }
 }
 

@@ -179,3 +179,33 @@ fn a_live_readers_prefix_prediction_is_the_offline_one_on_the_same_frames() {
     }
     assert_eq!(reader.predict_prefix(frames).unwrap().recognition, with.recognise(s).unwrap());
 }
+
+#[test]
+fn an_action_in_progress_read_by_the_simulation_and_its_twin_averaged_is_the_mean_of_their_answers() {
+    use asom_model::config::Architecture;
+    use asom_synth::continuous::{stream, ContinuousConfig};
+    let (model, _) = fit_prefix(&[0.3, 0.6, 0.9], Architecture::Asom);
+    let with = |how: &str| model.with_segment_overrides(&format!("[segment]\nin_progress = \"{how}\"\n")).unwrap();
+    let (simulated, twin, averaged) = (with("simulate"), with("prefix"), with("simulate-and-prefix"));
+    let config = SynthConfig { subjects: 10, ..Default::default() };
+    let performer = stream(&config, &ContinuousConfig { actions_per_stream: 4, ..Default::default() }, &asom_synth::Subject::new(config.seed, 9), 0);
+    let horizon = model.mean_training_frames().round() as usize;
+    let mut readers = [simulated.continuous_reader(), twin.continuous_reader(), averaged.continuous_reader()];
+    let (mut inside, mut moved) = (0, false);
+    for frame in &performer.frames {
+        let steps: Vec<_> = readers.iter_mut().map(|r| r.push(frame).expect("a synthetic frame is valid")).collect();
+        // How an action in progress is read changes neither where segments are nor their finals.
+        assert!(steps.windows(2).all(|w| w[0] == w[1]));
+        let [(_, s), (_, t), (_, m)] = [0, 1, 2].map(|k| readers[k].current(horizon));
+        if let (Some(s), Some(t), Some(m)) = (s, t, m) {
+            assert_eq!(m.recognition, asom_model::Recognition::mean_of(&s.recognition, &t.recognition));
+            assert_eq!((&m.trajectory, &m.activity), (&s.trajectory, &s.activity), "the simulation's trajectory and activity");
+            inside += 1;
+            moved |= m.recognition.scores != s.recognition.scores && m.recognition.scores != t.recognition.scores;
+        }
+    }
+    assert!(inside > 20 && moved, "{inside} frames inside actions; the mean never differed from both readings");
+    // Cut by the truth, an action in progress is read the same way.
+    let cut = |m: &Pipeline| asom_model::segment::read_stream_cut_by_truth(m, &performer, horizon).answers;
+    assert_ne!(cut(&averaged), cut(&simulated));
+}

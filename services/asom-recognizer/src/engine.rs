@@ -1286,6 +1286,20 @@ pub(crate) mod tests {
         assert_ne!(answers, simulated, "the prefix readouts answered nothing differently");
     }
 
+    /// The simulation and its prefix twin averaged (`segment.in_progress =
+    /// "simulate-and-prefix"`): the engine gives the answers the offline reader does, and
+    /// they are neither the simulation's nor the twin's alone.
+    #[test]
+    fn with_the_simulation_and_its_twin_averaged_a_continuous_stream_gets_the_answers_asom_eval_gives_it() {
+        let (model, _) = small_model("", "prefix_readouts = [0.3, 0.6, 0.9]\n");
+        let with = |how: &str| model.with_segment_overrides(&format!("[segment]\nunknown_below = 0.05\nin_progress = \"{how}\"\n")).unwrap();
+        continuous_online_equals_offline(&with("simulate-and-prefix"));
+        // States, classes and confidences, live as offline.
+        let averaged = open_set_online_equals_offline(&with("simulate-and-prefix"));
+        assert_ne!(averaged, open_set_online_equals_offline(&with("simulate")), "the mean answered as the simulation alone");
+        assert_ne!(averaged, open_set_online_equals_offline(&with("prefix")), "the mean answered as the twin alone");
+    }
+
     /// The distance from rest over the joints furthest from it (`segment.rest_joints`): the
     /// engine finds the segments and gives the answers the offline reader does, and the
     /// setting changes them (else this would test nothing new).
