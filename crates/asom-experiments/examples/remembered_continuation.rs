@@ -29,18 +29,7 @@ use asom_model::Pipeline;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let which = args.get(1).map_or("msr2", String::as_str);
-    // `DATASET PERSON MODEL...` holds a training person out (validation-all);
-    // `DATASET test PEOPLE MODEL...` reads test people (MSR: `even`; Florence: one actor)
-    // with models trained on everyone else.
-    let (people, held, first_model) = if args.get(2).map(String::as_str) == Some("test") { ("test", args.get(3), 4) } else { ("validation-all", args.get(2), 3) };
-    let held_out: Vec<u32> = match held.map(String::as_str) {
-        Some("even") => vec![2, 4, 6, 8, 10],
-        Some(person) => vec![person.parse().expect("a person's number")],
-        None => panic!("the held-out person"),
-    };
-    let (data, folds, _) = common::setting(which, people);
-    assert!(folds.people.contains(&held_out), "{held_out:?} are not {people} people of {which}");
+    let common::HeldOut { which, held_out, data, folds, first_model, .. } = common::held_out(&args);
     let pick = |keep: &dyn Fn(u32) -> bool| data.subset(&(0..data.sequences.len()).filter(|&i| keep(data.sequences[i].subject)).collect::<Vec<_>>());
     let train = pick(&|s| (folds.train)(s) && !held_out.contains(&s));
     let val = pick(&|s| held_out.contains(&s));

@@ -46,17 +46,15 @@ fn mean(readings: &[&Recognition]) -> usize {
     asom_model::map::argmax(&scores)
 }
 
+/// The class favoured by `w` x the simulation's scores + (1 - w) x the twin's.
+fn weighted(simulated: &Recognition, twin: &Recognition, w: f32) -> usize {
+    let scores: Vec<f32> = simulated.scores.iter().zip(&twin.scores).map(|(s, t)| w * s + (1.0 - w) * t).collect();
+    asom_model::map::argmax(&scores)
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let which = args.get(1).map_or("msr2", String::as_str);
-    let (people, held, first_model) = if args.get(2).map(String::as_str) == Some("test") { ("test", args.get(3), 4) } else { ("validation-all", args.get(2), 3) };
-    let held_out: Vec<u32> = match held.map(String::as_str) {
-        Some("even") => vec![2, 4, 6, 8, 10],
-        Some(person) => vec![person.parse().expect("a person's number")],
-        None => panic!("the held-out person"),
-    };
-    let (data, folds, _) = common::setting(which, people);
-    assert!(folds.people.contains(&held_out), "{held_out:?} are not {people} people of {which}");
+    let common::HeldOut { which, held_out, data, folds, first_model, .. } = common::held_out(&args);
     let test: Vec<_> = data.sequences.iter().filter(|s| held_out.contains(&s.subject)).collect();
     let training = data.sequences.iter().filter(|s| (folds.train)(s.subject) && !held_out.contains(&s.subject)).count();
     eprintln!("{which}: {} sequences of {held_out:?} read; the models must have been trained on the other {training}", test.len());
@@ -87,6 +85,12 @@ fn main() {
                 share_right(&|i| mean(&[&ra[i].simulated, &ra[i].twin, &rb[i].simulated, &rb[i].twin])),
                 share_right(&|i| mean(&[&ra[i].simulated, &ra[i].twin, &rb[i].twin])),
             );
+            // The simulation's weight in the mean (0.5 above), as a config field would choose it.
+            let weighted: Vec<String> = [0.3f32, 0.4, 0.6, 0.7, 0.8]
+                .iter()
+                .map(|&w| format!("w{w} {:.2}", share_right(&|i| weighted(&ra[i].simulated, &ra[i].twin, w))))
+                .collect();
+            println!("{which} {held_out} {} {} {:.0} % ({} sequences): weighted {}", pair[0], pair[1], 100.0 * fraction, test.len(), weighted.join(", "));
         }
     }
 }

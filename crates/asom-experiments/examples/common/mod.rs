@@ -49,3 +49,33 @@ pub fn setting(which: &str, people: &str) -> (Dataset, Folds, PipelineConfig) {
         other => panic!("unknown data set {other}"),
     }
 }
+
+/// The people and models named on the command line of the examples that read held-out
+/// people with given models: `DATASET PERSON MODEL...` holds a training person out
+/// (validation-all); `DATASET test PEOPLE MODEL...` reads test people (MSR: `even`;
+/// Florence: one actor) with models trained on everyone else.
+// Each example compiles this module on its own, and not every one reads its arguments so.
+#[allow(dead_code)]
+pub struct HeldOut {
+    pub which: String,
+    pub held_out: Vec<u32>,
+    pub data: Dataset,
+    pub folds: Folds,
+    /// Where the model files begin among the arguments.
+    pub first_model: usize,
+}
+
+// Each example compiles this module on its own, and not every one reads its arguments so.
+#[allow(dead_code)]
+pub fn held_out(args: &[String]) -> HeldOut {
+    let which = args.get(1).map_or("msr2", String::as_str).to_string();
+    let (people, held, first_model) = if args.get(2).map(String::as_str) == Some("test") { ("test", args.get(3), 4) } else { ("validation-all", args.get(2), 3) };
+    let held_out: Vec<u32> = match held.map(String::as_str) {
+        Some("even") => vec![2, 4, 6, 8, 10],
+        Some(person) => vec![person.parse().expect("a person's number")],
+        None => panic!("the held-out person"),
+    };
+    let (data, folds, _) = setting(&which, people);
+    assert!(folds.people.contains(&held_out), "{held_out:?} are not {people} people of {which}");
+    HeldOut { which, held_out, data, folds, first_model }
+}
