@@ -194,6 +194,29 @@ fn reproduce_writes_results_for_every_run() {
     // And the two averaged, for the A-SOM: at 0 % nothing is cut off, so it is the whole
     // sequence's decision.
     assert!(md.contains("| synthetic (simulation and prefix averaged, A-SOM) |"), "{md}");
+    // Checkpoints written before the averaged reading existed resume: nothing is fitted
+    // again, every other figure is the same, and the averaged row is left out.
+    let older: Vec<String> = checkpoints
+        .lines()
+        .map(|l| {
+            let mut c: serde_json::Value = serde_json::from_str(l).unwrap();
+            c["result"].as_object_mut().unwrap().remove("averaged_decisions").expect("a checkpoint with averaged decisions");
+            c.to_string()
+        })
+        .collect();
+    std::fs::write(out.join("progress.jsonl"), older.join("\n") + "\n").unwrap();
+    let from_older = asom(&[
+        "reproduce", "--datasets", "synthetic", "--seeds", "1,2", "--folds", "2", "--protocols", "paper,cross-subject",
+        "--subjects", "3", "--repetitions", "2", "--config", &config, "--out-dir", out.to_str().unwrap(), "--resume", "-v", "--no-figures",
+    ]);
+    assert!(from_older.status.success(), "{}", stderr(&from_older));
+    assert!(stderr(&from_older).contains("resumed=20"), "{}", stderr(&from_older));
+    let older_results: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    for (old, new) in older_results["runs"].as_array().unwrap().iter().zip(runs) {
+        assert!(old["simulated_with_prefix"].as_array().unwrap().is_empty(), "{old}");
+        assert_eq!((&old["test"], &old["prefix_only"]), (&new["test"], &new["prefix_only"]));
+    }
+    assert!(!std::fs::read_to_string(out.join("results.md")).unwrap().contains("prefix averaged"));
     for run in runs {
         assert_eq!(run["prefix_only"].as_array().unwrap().len(), 11, "{run}");
         let averaged = run["simulated_with_prefix"].as_array().unwrap();

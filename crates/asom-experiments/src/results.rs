@@ -183,8 +183,12 @@ pub fn markdown(report: &Report) -> String {
                 out,
                 "\n## Table 3, {name}\n\nA-SOM test accuracy in % with the last p % of each test sequence internally simulated; a \"(paper)\" row below a dataset is the paper's own (MSR(1), MSR(2), Florence). \
                  \"Prefix only\" rows: the same share cut off instead, the observed part classified alone by readouts trained on training prefixes cut alike \
-                 (`som.prefix_readouts`; the whole-sequence readout where the config has none): the fair twin of internal simulation, and the SOM baseline on the same prefix. \
-                 \"Simulation and prefix averaged\": the A-SOM deciding by the mean of the simulation's scores and its twin's (`simulated_with_prefix_accuracy` of `asom eval`).\n"
+                 (`som.prefix_readouts`; the whole-sequence readout where the config has none): the fair twin of internal simulation, and the SOM baseline on the same prefix.{}\n",
+                if report.runs.iter().any(|r| r.protocol == protocol && !r.simulated_with_prefix.is_empty()) {
+                    " \"Simulation and prefix averaged\": the A-SOM deciding by the mean of the simulation's scores and its twin's (`simulated_with_prefix_accuracy` of `asom eval`)."
+                } else {
+                    ""
+                }
             );
             let header: Vec<String> = SIMULATED_PERCENT.iter().map(|p| p.to_string()).collect();
             let _ = writeln!(out, "| dataset | {} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()));
