@@ -232,6 +232,8 @@ fn reproduce_writes_results_for_every_run() {
     let figures = [
         "fig3-prediction-error-paper.png",
         "fig3-prediction-error-cross-subject.png",
+        "fig3-readings-synthetic-paper.png",
+        "fig3-readings-synthetic-cross-subject.png",
         "confusion-synthetic-asom-paper.png",
         "confusion-synthetic-som-cross-subject.png",
         "fig2-simulated-vs-original-synthetic.png",

@@ -11,7 +11,7 @@ use plotters::style::RGBColor;
 
 use crate::error::{ExperimentError, Result};
 use crate::plot::{self, Heatmap, MapPanel, Series};
-use crate::results::{accuracies, Run, PAPER_TABLE_3, SIMULATED_PERCENT};
+use crate::results::{accuracies, prefix_only_accuracies, simulated_with_prefix_accuracies, Run, PAPER_TABLE_3, SIMULATED_PERCENT};
 
 const PALETTE: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
@@ -62,6 +62,53 @@ pub fn prediction_error(protocol_name: &str, runs: &[&Run], out: &Path) -> Resul
         &path,
         &format!("Prediction error with the end internally simulated ({protocol_name} protocol, {seeds} seed{})", if seeds == 1 { "" } else { "s" }),
         "% of each test sequence simulated",
+        "error %",
+        &series,
+        false,
+    )?;
+    Ok(Some(path))
+}
+
+/// Fig. 3's companion (issue 18): Table 3's readings of one dataset as lines of prediction
+/// error against the share simulated or cut off: the A-SOM simulating, its prefix twin, the
+/// SOM on the same prefix, the simulation and its twin averaged, and the paper's. None when
+/// the runs hold no A-SOM of the dataset.
+pub fn readings_error(dataset: &str, protocol_name: &str, runs: &[&Run], out: &Path) -> Result<Option<PathBuf>> {
+    let line = |values_at: &dyn Fn(usize) -> Vec<f64>| -> Vec<(f64, f64)> {
+        SIMULATED_PERCENT
+            .iter()
+            .enumerate()
+            .filter_map(|(k, &p)| {
+                let values = values_at(k);
+                (!values.is_empty()).then(|| (p as f64, 100.0 - values.iter().sum::<f64>() / values.len() as f64))
+            })
+            .collect()
+    };
+    let simulated = line(&|k| accuracies(runs, dataset, "asom", k));
+    if simulated.is_empty() {
+        return Ok(None);
+    }
+    let mut series = vec![Series { name: "A-SOM, simulated", points: simulated, colour: PALETTE[0] }];
+    let others: [(&str, Vec<(f64, f64)>, RGBColor); 3] = [
+        ("A-SOM, prefix twin (cut off, not simulated)", line(&|k| prefix_only_accuracies(runs, dataset, "asom", k)), PALETTE[1]),
+        ("SOM on the same prefix", line(&|k| prefix_only_accuracies(runs, dataset, "som", k)), PALETTE[3]),
+        ("A-SOM, simulation and twin averaged", line(&|k| simulated_with_prefix_accuracies(runs, dataset, "asom", k)), PALETTE[2]),
+    ];
+    for (name, points, colour) in others {
+        if !points.is_empty() {
+            series.push(Series { name, points, colour });
+        }
+    }
+    if let Some((_, row)) = PAPER_TABLE_3.iter().find(|(n, _)| *n == dataset) {
+        let paper = SIMULATED_PERCENT.iter().zip(row).map(|(&p, &acc)| (p as f64, 100.0 - acc)).collect();
+        series.push(Series { name: "the paper's A-SOM", points: paper, colour: light(PALETTE[0]) });
+    }
+    let path = out.join(format!("fig3-readings-{dataset}-{protocol_name}.png"));
+    let seeds = runs.iter().filter(|r| r.dataset == dataset).map(|r| r.seed).collect::<std::collections::BTreeSet<_>>().len();
+    plot::lines(
+        &path,
+        &format!("{dataset}: simulating the end against cutting it off ({protocol_name} protocol, {seeds} seed{})", if seeds == 1 { "" } else { "s" }),
+        "% of each test sequence simulated or cut off",
         "error %",
         &series,
         false,

@@ -41,7 +41,7 @@ pub struct Series<'a> {
     pub colour: RGBColor,
 }
 
-/// Draws lines into a PNG: title, axis labels, legend; y on a log scale when `log_y`.
+/// Draws lines into a PNG: title, axis labels, legend (upper left: the lines here rise to the right); y on a log scale when `log_y`.
 pub fn lines(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series<'_>], log_y: bool) -> Result<()> {
     register_font(path)?;
     let draw = || -> std::result::Result<(), Box<dyn std::error::Error>> {
@@ -64,7 +64,7 @@ pub fn lines(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[S
                         .label(s.name)
                         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
                 }
-                chart.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 15)).draw()?;
+                chart.configure_series_labels().position(SeriesLabelPosition::UpperLeft).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 15)).draw()?;
             }};
         }
         if log_y {

@@ -493,6 +493,9 @@ fn draw_figures(plan: &Plan, jobs: &[Job], runs: &[PlannedRun], results: &[Run],
             written.push(p);
         }
         for (data, _) in &plan.datasets {
+            if let Some(p) = figures::readings_error(&data.name, name, &of_protocol, &plan.out_dir)? {
+                written.push(p);
+            }
             for &arch in &plan.architectures {
                 if let Some(p) = figures::confusion(&data.name, architecture_name(arch), name, &data.class_names, &of_protocol, &plan.out_dir)? {
                     written.push(p);
