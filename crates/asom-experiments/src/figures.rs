@@ -88,17 +88,14 @@ pub fn readings_error(dataset: &str, protocol_name: &str, runs: &[&Run], out: &P
     if simulated.is_empty() {
         return Ok(None);
     }
-    let mut series = vec![Series { name: "A-SOM, simulated", points: simulated, colour: PALETTE[0] }];
-    let others: [(&str, Vec<(f64, f64)>, RGBColor); 3] = [
-        ("A-SOM, prefix twin (cut off, not simulated)", line(&|k| prefix_only_accuracies(runs, dataset, "asom", k)), PALETTE[1]),
-        ("SOM on the same prefix", line(&|k| prefix_only_accuracies(runs, dataset, "som", k)), PALETTE[3]),
-        ("A-SOM, simulation and twin averaged", line(&|k| simulated_with_prefix_accuracies(runs, dataset, "asom", k)), PALETTE[2]),
+    let mut series = vec![
+        Series { name: "A-SOM, simulated", points: simulated, colour: PALETTE[0] },
+        Series { name: "A-SOM, prefix twin (cut off, not simulated)", points: line(&|k| prefix_only_accuracies(runs, dataset, "asom", k)), colour: PALETTE[1] },
+        Series { name: "SOM on the same prefix", points: line(&|k| prefix_only_accuracies(runs, dataset, "som", k)), colour: PALETTE[3] },
+        Series { name: "A-SOM, simulation and twin averaged", points: line(&|k| simulated_with_prefix_accuracies(runs, dataset, "asom", k)), colour: PALETTE[2] },
     ];
-    for (name, points, colour) in others {
-        if !points.is_empty() {
-            series.push(Series { name, points, colour });
-        }
-    }
+    // Runs without the SOM baseline, or from before the twin or the mean, lack those lines.
+    series.retain(|s| !s.points.is_empty());
     if let Some((_, row)) = PAPER_TABLE_3.iter().find(|(n, _)| *n == dataset) {
         let paper = SIMULATED_PERCENT.iter().zip(row).map(|(&p, &acc)| (p as f64, 100.0 - acc)).collect();
         series.push(Series { name: "the paper's A-SOM", points: paper, colour: light(PALETTE[0]) });
