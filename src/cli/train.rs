@@ -212,14 +212,7 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     for &percent in &args.simulated {
         anyhow::ensure!(percent <= 100, "--simulated {percent}: a percentage is at most 100");
         let fraction = percent as f32 / 100.0;
-        // With nothing cut off the prefix twin reads the whole sequence with the paper's
-        // readout, and so does the simulation: all three readings are the same decisions.
-        let [decisions, prefix_decisions, together_decisions] = if percent == 0 {
-            let decisions = asom_experiments::parallel::decide(&pipeline, &test.sequences, fraction)?;
-            [decisions.clone(), decisions.clone(), decisions]
-        } else {
-            asom_experiments::parallel::decide_simulated_and_twin(&pipeline, &test.sequences, fraction)?
-        };
+        let [decisions, prefix_decisions, together_decisions] = asom_experiments::parallel::decide_simulated_and_twin(&pipeline, &test.sequences, fraction)?;
         let accuracy_of = |d: &[(usize, usize)]| Evaluation::from_decisions(pipeline.class_names(), d, fraction).accuracy;
         let simulation = simulation_quality(&pipeline, &training.sequences, &test.sequences, fraction)?;
         results.push(EvalEntry {

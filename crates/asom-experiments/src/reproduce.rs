@@ -359,18 +359,12 @@ fn fit_and_score(job: &Job, run: &PlannedRun, data: &Dataset) -> Result<JobResul
 }
 
 /// The A-SOM's test decisions at every percentage of Table 3, each sequence read once per
-/// share: simulated, its prefix twin, and the two's scores averaged. With nothing cut off the
-/// twin reads the whole sequence with the paper's readout, so all three are the same.
+/// share: simulated, its prefix twin, and the two's scores averaged.
 fn read_simulated_and_twin(model: &Pipeline, test: &[LabelledSequence]) -> asom_model::error::Result<(Decisions, Decisions, Decisions)> {
     let (mut simulated, mut twin, mut averaged) = (Vec::new(), Vec::new(), Vec::new());
     for &p in &SIMULATED_PERCENT {
-        let [s, t, a] = if p == 0 {
-            let whole = model.decide(test, 0.0)?;
-            [whole.clone(), whole.clone(), whole]
-        } else {
-            let three = model.decide_simulated_and_twin(test, p as f32 / 100.0)?;
-            [0, 1, 2].map(|k| three.iter().map(|d| d[k]).collect())
-        };
+        let three = model.decide_simulated_and_twin(test, p as f32 / 100.0)?;
+        let [s, t, a] = [0, 1, 2].map(|k| three.iter().map(|d| d[k]).collect());
         simulated.push(s);
         twin.push(t);
         averaged.push(a);

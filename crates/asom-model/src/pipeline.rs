@@ -1211,7 +1211,12 @@ impl Pipeline {
     /// Every sequence read three ways at `fraction`, the simulation and its twin once each:
     /// (true label, predicted class) by [`Pipeline::decide`], by
     /// [`Pipeline::decide_prefix_only`] and by [`Pipeline::predict_simulated_with_prefix`].
+    /// With nothing cut off all three read the whole sequence with the paper's readout, so it
+    /// is read once.
     pub fn decide_simulated_and_twin(&self, sequences: &[LabelledSequence], fraction: f32) -> Result<Vec<[(usize, usize); 3]>> {
+        if fraction == 0.0 {
+            return Ok(self.decide(sequences, 0.0)?.into_iter().map(|d| [d; 3]).collect());
+        }
         self.decide_each_reading(sequences, |s| {
             let simulated = self.predict_with_simulated_fraction(s, fraction)?.recognition;
             let twin = self.predict_prefix_only(s, fraction)?.recognition;

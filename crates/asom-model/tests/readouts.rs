@@ -112,12 +112,15 @@ fn the_simulation_read_with_its_prefix_twin_decides_by_the_mean_of_their_scores(
         }
     }
     assert!(differed, "the prefix twin never moved a score");
-    // The three readings of one pass are those of the three calls alone.
-    let three = model.decide_simulated_and_twin(&data.sequences, 0.5).unwrap();
-    let (simulated, twin) = (model.decide(&data.sequences, 0.5).unwrap(), model.decide_prefix_only(&data.sequences, 0.5).unwrap());
-    for (i, s) in data.sequences.iter().enumerate() {
-        let together = (s.label, model.predict_simulated_with_prefix(&s.sequence, 0.5).unwrap().recognition.class);
-        assert_eq!(three[i], [simulated[i], twin[i], together], "{}", s.sequence.id);
+    // The three readings of one pass are those of the three calls alone, also with nothing
+    // cut off, where the pass reads each sequence once.
+    for fraction in [0.0f32, 0.5] {
+        let three = model.decide_simulated_and_twin(&data.sequences, fraction).unwrap();
+        let (simulated, twin) = (model.decide(&data.sequences, fraction).unwrap(), model.decide_prefix_only(&data.sequences, fraction).unwrap());
+        for (i, s) in data.sequences.iter().enumerate() {
+            let together = (s.label, model.predict_simulated_with_prefix(&s.sequence, fraction).unwrap().recognition.class);
+            assert_eq!(three[i], [simulated[i], twin[i], together], "{} at {fraction}", s.sequence.id);
+        }
     }
     // The SOM baseline cannot simulate.
     let (baseline, _) = fit_prefix(&[0.3], Architecture::Som);
