@@ -101,15 +101,7 @@ pub fn contrast_activity_from(z_min: f32, net_input: &[f32], sigma: f32, s_exp: 
 
 /// Eq. 6: the neuron with the largest activity (the first one on ties).
 pub fn argmax(values: &[f32]) -> usize {
-    let mut best = 0;
-    let mut best_value = f32::NEG_INFINITY;
-    for (i, &v) in values.iter().enumerate() {
-        if v > best_value {
-            best = i;
-            best_value = v;
-        }
-    }
-    best
+    first_best(values, f32::NEG_INFINITY, |v, best| v.simd_gt(best), |v, best| v > best).0
 }
 
 /// The index of the smallest value (the first one on ties): the nearest neuron.
@@ -121,15 +113,51 @@ pub fn argmin(values: &[f32]) -> usize {
 /// part's winner replaces an earlier part's only if its value is smaller: the argmin of the
 /// whole, whichever thread scanned which part.
 pub fn argmin_with_value(values: &[f32]) -> (usize, f32) {
-    let mut best = 0;
-    let mut best_value = f32::INFINITY;
-    for (i, &v) in values.iter().enumerate() {
-        if v < best_value {
-            best = i;
-            best_value = v;
+    first_best(values, f32::INFINITY, |v, best| v.simd_lt(best), |v, best| v < best)
+}
+
+/// The first value that `better` prefers to every earlier one, starting from `worst` (index 0
+/// and `worst` when none is), and its index: the scan `if better(v, best) { best = v }` from
+/// the first value to the last, eight lanes at a time (issue 21: the scalar scan's branch took
+/// a fifth of a first-layer training step). Each lane keeps its own first best; the lanes are
+/// then merged by value and, between equal values, by the smaller index, which is the scan's
+/// first best (NaN is never better, and -0 and +0 are equal, as in the scan).
+fn first_best(values: &[f32], worst: f32, better_lanes: impl Fn(f32x8, f32x8) -> f32x8, better: impl Fn(f32, f32) -> bool) -> (usize, f32) {
+    // Indices ride in f32 lanes, exact below 2^24.
+    if values.len() < 16 || values.len() >= 1 << 24 {
+        return first_best_from(values, 0, (0, worst), better);
+    }
+    let mut best = f32x8::splat(worst);
+    let mut best_at = f32x8::ZERO;
+    let mut at = f32x8::from([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
+    let mut groups = values.chunks_exact(8);
+    for group in &mut groups {
+        let v = lanes_from(group, 0);
+        let wins = better_lanes(v, best);
+        best = wins.select(v, best);
+        best_at = wins.select(at, best_at);
+        at += f32x8::splat(8.0);
+    }
+    let (lane_best, lane_at) = (best.to_array(), best_at.to_array());
+    let mut merged = (0, worst);
+    for (&v, &i) in lane_best.iter().zip(&lane_at) {
+        let i = i as usize;
+        if better(v, merged.1) || (v == merged.1 && i < merged.0) {
+            merged = (i, v);
         }
     }
-    (best, best_value)
+    let rest = groups.remainder();
+    first_best_from(rest, values.len() - rest.len(), merged, better)
+}
+
+/// The scan of [`first_best`] over `values` (numbered from `first`), from `best` on.
+fn first_best_from(values: &[f32], first: usize, mut best: (usize, f32), better: impl Fn(f32, f32) -> bool) -> (usize, f32) {
+    for (i, &v) in values.iter().enumerate() {
+        if better(v, best.1) {
+            best = (first + i, v);
+        }
+    }
+    best
 }
 
 /// Squared Euclidean distance of `x` to every row of a row-major weight matrix (eq. 2).
@@ -214,6 +242,13 @@ impl ByDimension {
     /// Whether this map keeps a copy (its rows are short).
     pub fn is_kept(&self) -> bool {
         !self.by_dim.is_empty()
+    }
+
+    /// The copy itself (`dim` x `neurons`, empty when none is kept), for a training loop that
+    /// moves its parts on several threads and writes the rows back at its end as
+    /// [`ByDimension::pull_towards`]'s loop does.
+    pub fn copy_mut(&mut self) -> &mut [f32] {
+        &mut self.by_dim
     }
 
     /// Eq. 7 on the copy alone ([`pull_towards_by_dim`]), for a training loop that writes the
@@ -493,6 +528,35 @@ mod tests {
         // (1,1) = 0, (0,0) = 0, (0,2) = 3: mean 1.
         assert_eq!(u, vec![0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0]);
         assert_eq!(u_matrix(Grid::new(1, 1), &[5.0], 1), vec![0.0]);
+    }
+
+    #[test]
+    fn the_eight_lane_argmin_and_argmax_are_the_first_best_of_a_plain_scan() {
+        fn scan(values: &[f32], worst: f32, better: impl Fn(f32, f32) -> bool) -> (usize, u32) {
+            let mut best = (0, worst);
+            for (i, &v) in values.iter().enumerate() {
+                if better(v, best.1) {
+                    best = (i, v);
+                }
+            }
+            (best.0, best.1.to_bits())
+        }
+        let mut rng = crate::rng::Rng::new(21);
+        // Few distinct values, so ties across lanes are common; zeros of both signs, NaN and
+        // the infinities among them.
+        let palette = [3.0, 1.0, 0.0, -0.0, f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 2.5, -1.0];
+        for len in (0..70).chain([900, 1225, 1601]) {
+            for round in 0..40 {
+                let values: Vec<f32> = (0..len)
+                    .map(|_| if round % 4 == 0 { rng.next_f32() } else { palette[rng.below(if round % 4 == 1 { 4 } else { palette.len() })] })
+                    .collect();
+                let (i, v) = argmin_with_value(&values);
+                assert_eq!((i, v.to_bits()), scan(&values, f32::INFINITY, |v, b| v < b), "argmin of {values:?}");
+                assert_eq!(argmax(&values), scan(&values, f32::NEG_INFINITY, |v, b| v > b).0, "argmax of {values:?}");
+            }
+        }
+        assert_eq!(argmin_with_value(&[f32::NAN; 20]), (0, f32::INFINITY));
+        assert_eq!(argmax(&[f32::NEG_INFINITY; 20]), 0);
     }
 
     #[test]

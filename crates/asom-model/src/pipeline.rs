@@ -353,7 +353,7 @@ impl PipelineConfig {
         let members = self.ensemble.members;
         let mut fitted = Vec::with_capacity(members);
         // Members share nothing, so a model is the same bits however they are spread: side by
-        // side, one per thread (a member's first layer runs on one thread, so a lone member
+        // side, one per thread (an A-SOM first layer runs on one thread, so a lone member
         // would leave the other cores idle in phase I); a member left over alone gets them all.
         for first in (0..members).step_by(threads.max(1)) {
             let group: Vec<usize> = (first..members.min(first + threads.max(1))).collect();
@@ -417,7 +417,7 @@ impl PipelineConfig {
         let dim = preprocessor.dim();
 
         // Phase I.
-        let first_layer = self.fit_first_layer(&encoded, dim, seed, progress);
+        let first_layer = self.fit_first_layer(&encoded, dim, seed, threads, progress);
         let trajectories: Vec<Vec<usize>> = encoded.iter().map(|frames| first_layer_winners(&first_layer, frames, 0)).collect();
         let k_max = self.ordered.k_max.unwrap_or_else(|| ordered::k_max(trajectories.iter().map(|t| t.as_slice())));
         let mut vectors: Vec<Vec<f32>> =
@@ -605,7 +605,7 @@ impl PipelineConfig {
         steps
     }
 
-    fn fit_first_layer(&self, encoded: &[Vec<Vec<f32>>], dim: usize, seed: u64, progress: &mut dyn FnMut(Progress)) -> FirstLayer {
+    fn fit_first_layer(&self, encoded: &[Vec<Vec<f32>>], dim: usize, seed: u64, threads: usize, progress: &mut dyn FnMut(Progress)) -> FirstLayer {
         let a = &self.asom;
         let mut init = Rng::derive(seed, STREAM_FIRST_LAYER_INIT);
         let mut order_rng = Rng::derive(seed, STREAM_FIRST_LAYER_ORDER);
@@ -641,14 +641,20 @@ impl PipelineConfig {
                 // The baseline's first layer: eq. 2's squared distance on frames, Table 1's A-SOM column.
                 let grid = Grid::new(a.rows, a.cols);
                 let mut som = Som::new(grid, dim, a.sigma, a.s_exp, SomDistance::SquaredEuclidean, &mut init).training();
+                // Every frame of every sequence, numbered for the epoch's steps.
+                let frames: Vec<&[f32]> = encoded.iter().flatten().map(Vec::as_slice).collect();
+                let firsts: Vec<usize> = encoded.iter().scan(0, |next, frames| Some(std::mem::replace(next, *next + frames.len()))).collect();
+                let mut steps = Vec::with_capacity(frames.len());
                 for epoch in 0..a.epochs {
                     order_rng.shuffle(&mut order);
+                    steps.clear();
                     for &i in &order {
-                        for x in &encoded[i] {
-                            som.train_step(x, rates.alpha.value(), rates.rho.value());
+                        for input in firsts[i]..firsts[i] + encoded[i].len() {
+                            steps.push(TrainingStep { input, alpha: rates.alpha.value(), rho: rates.rho.value() });
                             rates.tick(DecayEvery::Step);
                         }
                     }
+                    som.train_steps(&frames, &steps, threads);
                     rates.tick(DecayEvery::Epoch);
                     report(epoch);
                 }

@@ -8,6 +8,7 @@ use crate::map::{argmin, contrast_activity, pull_towards_each, squared_distance,
 use crate::rng::Rng;
 
 mod split;
+mod split_by_dim;
 
 /// A SOM's weights and the settings its activity depends on.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -156,7 +157,7 @@ impl Som {
 
     /// This map, ready for a loop of training steps ([`SomTraining`]).
     pub fn training(self) -> SomTraining {
-        SomTraining { som: self, scratch: SomScratch::default(), rates: Vec::new() }
+        SomTraining { som: self, scratch: SomScratch::default(), rates: Vec::new(), chooser: split::Chooser::default() }
     }
 
     /// Mean distance of each input to its nearest weight vector.
@@ -173,6 +174,8 @@ pub struct SomTraining {
     som: Som,
     scratch: SomScratch,
     rates: Vec<f32>,
+    /// One thread or two for [`SomTraining::train_steps`]' next chunk.
+    chooser: split::Chooser,
 }
 
 impl SomTraining {
@@ -187,6 +190,39 @@ impl SomTraining {
         som.grid.neighbourhood_into(winner, rho, &mut s.neighbourhood);
         som.by_dim.pull_towards(x, alpha, &s.neighbourhood.rows, &s.neighbourhood.cols, &mut self.rates);
         winner
+    }
+
+    /// [`SomTraining::train_step`] for every step, `inputs[step.input]` at the step's rates.
+    /// With `threads` >= 2 a map trained on its dimension-major copy may be split between
+    /// this thread and a second one ([`split_by_dim`]), chunk by chunk, whenever that is faster
+    /// on the machine as it is loaded now ([`split::Chooser`]); the same bits whichever runs.
+    pub fn train_steps<I: AsRef<[f32]> + Sync>(&mut self, inputs: &[I], steps: &[TrainingStep], threads: usize) {
+        let splittable = threads >= 2 && self.som.grid.rows >= 2 && self.som.by_dim.is_kept();
+        self.train_steps_in_chunks(inputs, steps, splittable.then_some(split_by_dim::CHUNK));
+    }
+
+    /// [`SomTraining::train_steps`] in chunks of `chunk` steps, each on one thread or split
+    /// between two as the chooser says; without a chunk size, on one thread throughout.
+    fn train_steps_in_chunks<I: AsRef<[f32]> + Sync>(&mut self, inputs: &[I], steps: &[TrainingStep], chunk: Option<usize>) {
+        let Some(size) = chunk else {
+            for step in steps {
+                self.train_step(inputs[step.input].as_ref(), step.alpha, step.rho);
+            }
+            return;
+        };
+        for part in steps.chunks(size.max(1)) {
+            let split = self.chooser.next_is_split();
+            let started = std::time::Instant::now();
+            if split {
+                let som = &mut self.som;
+                split_by_dim::train(som.by_dim.copy_mut(), som.grid, som.distance, inputs, part);
+            } else {
+                for step in part {
+                    self.train_step(inputs[step.input].as_ref(), step.alpha, step.rho);
+                }
+            }
+            self.chooser.record(split, started.elapsed().as_secs_f64() / part.len() as f64);
+        }
     }
 
     /// The trained map.

@@ -117,6 +117,12 @@ fn a_lone_readout_split_between_two_threads_is_the_same_model() {
         // 600 phase II steps: training chooses between one thread and the split every 256
         // (timing one chunk each way first), so the split runs at least one chunk.
         config.som.epochs = 25;
+        if config.architecture == Architecture::Som {
+            // Phase I chooses the same way every 2,048 steps, so the split of the first
+            // layer's rows runs at least one chunk too.
+            let frames: usize = data.sequences.iter().map(|s| s.sequence.frames.len()).sum();
+            config.asom.epochs = config.asom.epochs.max(3 * 2048 / frames + 1);
+        }
         assert!(config.som.simulated_readouts.is_empty() && config.som.prefix_readouts.is_empty(), "{name}: one readout");
         let alone = config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes");
         let mut epochs_heard = Vec::new();

@@ -84,10 +84,10 @@ pub(super) fn train_with_activity(som: &mut Som, inputs: &[Vec<f32>], steps: &[T
     std::thread::scope(|scope| {
         let meeting = &meeting;
         scope.spawn(move || {
-            let _leaving = Leaving(meeting);
+            let _leaving = Leaving(&meeting.abandoned);
             far_side(&mut far, &shape, inputs, steps, meeting);
         });
-        let _leaving = Leaving(meeting);
+        let _leaving = Leaving(&meeting.abandoned);
         let (mut own, mut activity) = (vec![0.0; near.net_input.len()], vec![0.0; shape.grid.neurons()]);
         for (t, step) in steps.iter().enumerate() {
             // Abandoned: the helper panicked, and the scope passes its panic on.
@@ -161,7 +161,7 @@ impl Part<'_> {
 
 /// The nearer of two parts' nearest neurons; on a tie the one numbered first, as
 /// [`crate::map::argmin`] over the whole map would choose.
-fn nearer(a: (usize, f32), b: (usize, f32)) -> usize {
+pub(super) fn nearer(a: (usize, f32), b: (usize, f32)) -> usize {
     if b.1 < a.1 || (b.1 == a.1 && b.0 < a.0) { b.0 } else { a.0 }
 }
 
@@ -204,7 +204,7 @@ fn far_side(far: &mut Part, shape: &Shape, inputs: &[Vec<f32>], steps: &[Trainin
 }
 
 /// The other thread left before the meeting (it panicked; the scope passes the panic on).
-struct Abandoned;
+pub(super) struct Abandoned;
 
 /// Where the two threads meet: each side's progress (3 t + stage for step t) and what it
 /// brings to the meeting. A side writes its slot before announcing its progress (release)
@@ -212,7 +212,7 @@ struct Abandoned;
 /// the other has passed the meeting that reads it.
 struct Meeting {
     progress: [AtomicUsize; 2],
-    /// Each side's nearest neuron: the net input's bits above, the neuron below.
+    /// Each side's nearest neuron ([`packed`]).
     nearest: [AtomicU64; 2],
     smallest: [AtomicU32; 2],
     far_activity: Mutex<Vec<f32>>,
@@ -236,31 +236,14 @@ impl Meeting {
 
     /// Waits until `side` has reached `stage`.
     fn wait(&self, side: usize, stage: usize) -> Result<(), Abandoned> {
-        let mut spins = 0;
-        loop {
-            if self.progress[side].load(Ordering::Acquire) >= stage {
-                return Ok(());
-            }
-            // A side that finished every step leaves too: only what it had not reached
-            // before leaving is abandoned (its progress is visible once its leaving is).
-            if self.abandoned.load(Ordering::Acquire) {
-                return if self.progress[side].load(Ordering::Acquire) >= stage { Ok(()) } else { Err(Abandoned) };
-            }
-            if spins < SPINS_BEFORE_YIELDING {
-                std::hint::spin_loop();
-                spins += 1;
-            } else {
-                std::thread::yield_now();
-            }
-        }
+        wait_until(&self.progress[side], &self.abandoned, stage)
     }
 
-    fn swap_nearest(&self, side: usize, stage: usize, (neuron, z): (usize, f32)) -> Result<(usize, f32), Abandoned> {
-        self.nearest[side].store((u64::from(z.to_bits()) << 32) | neuron as u64, Ordering::Relaxed);
+    fn swap_nearest(&self, side: usize, stage: usize, nearest: (usize, f32)) -> Result<(usize, f32), Abandoned> {
+        self.nearest[side].store(packed(nearest), Ordering::Relaxed);
         self.arrive(side, stage);
         self.wait(1 - side, stage)?;
-        let theirs = self.nearest[1 - side].load(Ordering::Relaxed);
-        Ok(((theirs & u64::from(u32::MAX)) as usize, f32::from_bits((theirs >> 32) as u32)))
+        Ok(unpacked(self.nearest[1 - side].load(Ordering::Relaxed)))
     }
 
     fn swap_smallest(&self, side: usize, stage: usize, z: f32) -> Result<f32, Abandoned> {
@@ -271,12 +254,43 @@ impl Meeting {
     }
 }
 
+/// A nearest neuron in one atomic word: the net input's bits above, the neuron below.
+pub(super) fn packed((neuron, z): (usize, f32)) -> u64 {
+    (u64::from(z.to_bits()) << 32) | neuron as u64
+}
+
+/// [`packed`]'s neuron and net input.
+pub(super) fn unpacked(word: u64) -> (usize, f32) {
+    ((word & u64::from(u32::MAX)) as usize, f32::from_bits((word >> 32) as u32))
+}
+
+/// Waits until `progress` has reached `stage`: spinning first, then yielding the core.
+pub(super) fn wait_until(progress: &AtomicUsize, abandoned: &AtomicBool, stage: usize) -> Result<(), Abandoned> {
+    let mut spins = 0;
+    loop {
+        if progress.load(Ordering::Acquire) >= stage {
+            return Ok(());
+        }
+        // A side that finished every step leaves too: only what it had not reached before
+        // leaving is abandoned (its progress is visible once its leaving is).
+        if abandoned.load(Ordering::Acquire) {
+            return if progress.load(Ordering::Acquire) >= stage { Ok(()) } else { Err(Abandoned) };
+        }
+        if spins < SPINS_BEFORE_YIELDING {
+            std::hint::spin_loop();
+            spins += 1;
+        } else {
+            std::thread::yield_now();
+        }
+    }
+}
+
 /// Tells the other side, however this side leaves (a panic included), to stop waiting.
-struct Leaving<'a>(&'a Meeting);
+pub(super) struct Leaving<'a>(pub(super) &'a AtomicBool);
 
 impl Drop for Leaving<'_> {
     fn drop(&mut self) {
-        self.0.abandoned.store(true, Ordering::Release);
+        self.0.store(true, Ordering::Release);
     }
 }
 
