@@ -10,7 +10,7 @@
 //! alpha at 0.01, where training spends nearly all its steps; then one epoch of the softmax
 //! readout (configs/recommended.toml's layers 4-5) at MSR(2)'s size; the last two rows are a whole
 //! phase II step on one thread and on two, the map split where that is faster (its ratio is
-//! still against one core's rate). Figures go to
+//! still against one core's rate), and the second row is the first layer's step on two. Figures go to
 //! docs/performance.md; rerun with `cargo bench -p asom-experiments --bench training`.
 
 use std::hint::black_box;
@@ -104,7 +104,20 @@ fn main() {
         black_box(first.train_step(&inputs[i % inputs.len()], alpha, rho));
     });
     let moved = moved_neurons(grid, 12, alpha, rho);
-    rows.push(Row { layer: "first-layer SOM 30 x 30, 12 values (SOM architecture, phase I)", multiply_adds: (900 * 12 + moved * 12) as f64, seconds });
+    let first_multiply_adds = (900 * 12 + moved * 12) as f64;
+    rows.push(Row { layer: "first-layer SOM 30 x 30, 12 values (SOM architecture, phase I)", multiply_adds: first_multiply_adds, seconds });
+    // The same steps as `asom train` runs them on two cores (`SomTraining::train_steps`:
+    // chunks of 2,048 steps, the rows split unless one thread was faster; 65,536 steps = 32
+    // chunks, one of them timed on one thread).
+    let steps: Vec<TrainingStep> = (0..65_536).map(|i| TrainingStep { input: i % inputs.len(), alpha, rho }).collect();
+    let seconds = (0..5)
+        .map(|_| {
+            let start = Instant::now();
+            first.train_steps(&inputs, &steps, 2);
+            start.elapsed().as_secs_f64() / steps.len() as f64
+        })
+        .fold(f64::INFINITY, f64::min);
+    rows.push(Row { layer: "first-layer SOM, two threads (the rows split where faster)", multiply_adds: first_multiply_adds, seconds });
 
     // Phase I of the A-SOM architecture: Table 1's A-SOM, trained briefly on synthetic actions
     // so that its fed-back activity is as sparse as a trained map's.
