@@ -25,9 +25,16 @@ pub(super) const CHUNK: usize = 256;
 /// Every this many chunks both ways are timed again: the machine's load changes.
 const TRY_AGAIN_EVERY: usize = 32;
 
-/// Chooses, chunk by chunk, between one thread and the split. Every [`TRY_AGAIN_EVERY`]
-/// chunks it times one chunk on one thread and the next one split, and keeps the faster until
-/// the next such pair. One thread goes first: a step costs less as training's radius shrinks,
+/// The longest wait between two timings, in chunks: each timing the split loses doubles the
+/// wait, up to this.
+const TRY_AGAIN_AT_MOST_EVERY: usize = 256;
+
+/// Chooses, chunk by chunk, between one thread and the split. It times one chunk on one
+/// thread and the next one split, and keeps the faster until the next such pair:
+/// [`TRY_AGAIN_EVERY`] chunks later if the split won, and otherwise twice as long as the last
+/// wait (up to [`TRY_AGAIN_AT_MOST_EVERY`]), since a timed split beside a busy core is the
+/// expensive part (each of its meetings waits for the scheduler to run the helper).
+/// One thread goes first: a step costs less as training's radius shrinks,
 /// so the later chunk of a pair looks cheaper, and it is the split's that must prove itself
 /// (at the start of the benchmark fold, a first chunk of 2,048 steps split took 125 us a
 /// step, the next on one thread 101).
@@ -39,20 +46,30 @@ pub(super) struct Chooser {
     /// Seconds per step of the last pair, [one thread, split].
     per_step: [f64; 2],
     chunks: usize,
+    /// The chunk that begins the next pair.
+    pair: usize,
+    /// Chunks from the last pair to the next (0 before the first pair).
+    wait: usize,
 }
 
 impl Chooser {
     pub(super) fn next_is_split(&self) -> bool {
-        match self.chunks % TRY_AGAIN_EVERY {
-            0 => false,
-            1 => true,
+        match self.chunks.checked_sub(self.pair) {
+            Some(0) => false,
+            Some(1) => true,
             _ => self.per_step[1] < self.per_step[0],
         }
     }
 
     pub(super) fn record(&mut self, split: bool, seconds_per_step: f64) {
-        if self.chunks % TRY_AGAIN_EVERY < 2 {
+        let in_pair = self.chunks.checked_sub(self.pair);
+        if let Some(k @ (0 | 1)) = in_pair {
             self.per_step[usize::from(split)] = seconds_per_step;
+            if k == 1 {
+                let split_won = self.per_step[1] < self.per_step[0];
+                self.wait = if split_won { TRY_AGAIN_EVERY } else { (2 * self.wait).clamp(TRY_AGAIN_EVERY, TRY_AGAIN_AT_MOST_EVERY) };
+                self.pair += self.wait;
+            }
         }
         self.chunks += 1;
     }
@@ -364,23 +381,37 @@ mod tests {
 
     #[test]
     fn the_chooser_times_both_ways_side_by_side_and_keeps_the_faster() {
-        for (split_cost, kept) in [(2.0, false), (0.5, true)] {
+        // Where each pair of timings begins: every TRY_AGAIN_EVERY chunks while the split
+        // wins; while it loses, after 1, 2, 4, ... times that, up to TRY_AGAIN_AT_MOST_EVERY.
+        let losing_pairs = vec![0, 32, 96, 224, 480, 736, 992];
+        let winning_pairs: Vec<usize> = (0..1000).step_by(TRY_AGAIN_EVERY).collect();
+        for (split_cost, kept, pairs) in [(2.0, false, losing_pairs), (0.5, true, winning_pairs)] {
             let mut chooser = Chooser::default();
-            let mut ways = Vec::new();
-            for _ in 0..2 * TRY_AGAIN_EVERY {
+            for k in 0..1000 {
                 let split = chooser.next_is_split();
-                chooser.record(split, if split { split_cost } else { 1.0 });
-                ways.push(split);
-            }
-            for (k, &split) in ways.iter().enumerate() {
-                let expected = match k % TRY_AGAIN_EVERY {
-                    0 => false,
-                    1 => true,
-                    _ => kept,
+                let expected = if pairs.contains(&k) {
+                    false
+                } else if k > 0 && pairs.contains(&(k - 1)) {
+                    true
+                } else {
+                    kept
                 };
                 assert_eq!(split, expected, "chunk {k}, the split costing {split_cost}");
+                chooser.record(split, if split { split_cost } else { 1.0 });
             }
         }
+        // A split that wins again after losing is timed every TRY_AGAIN_EVERY chunks again.
+        let mut chooser = Chooser::default();
+        let mut pairs = vec![0];
+        for k in 0..600 {
+            let split = chooser.next_is_split();
+            let cost = if k < 300 { 2.0 } else { 0.5 };
+            chooser.record(split, if split { cost } else { 1.0 });
+            if pairs.last() != Some(&chooser.pair) {
+                pairs.push(chooser.pair);
+            }
+        }
+        assert_eq!(pairs[..7], [0, 32, 96, 224, 480, 512, 544], "pairs begin at {pairs:?}");
     }
 
     #[test]
