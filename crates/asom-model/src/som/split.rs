@@ -312,11 +312,12 @@ impl Drop for Leaving<'_> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::rng::Rng;
 
-    fn steps(inputs: usize, count: usize, rows: usize, rng: &mut Rng) -> Vec<TrainingStep> {
+    /// `count` steps over `inputs` inputs, alpha and rho decaying as in training.
+    pub(in crate::som) fn steps(inputs: usize, count: usize, rows: usize, rng: &mut Rng) -> Vec<TrainingStep> {
         (0..count)
             .map(|t| TrainingStep {
                 input: (rng.next_f32() * inputs as f32) as usize % inputs,

@@ -131,17 +131,8 @@ impl Exchange {
 mod tests {
     use super::*;
     use crate::rng::Rng;
+    use crate::som::split::tests::steps;
     use crate::som::Som;
-
-    fn steps(inputs: usize, count: usize, rows: usize, rng: &mut Rng) -> Vec<TrainingStep> {
-        (0..count)
-            .map(|t| TrainingStep {
-                input: rng.below(inputs),
-                alpha: 0.1 * 0.99f32.powi(t as i32),
-                rho: (rows as f32 * 0.97f32.powi(t as i32)).max(1.0),
-            })
-            .collect()
-    }
 
     #[test]
     fn two_threads_train_the_first_layer_bits_of_one() {
