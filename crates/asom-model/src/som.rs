@@ -135,14 +135,9 @@ impl Som {
     /// [`Som::train_with_activity`] in chunks of `chunk` steps, each on one thread or split
     /// between two as the chooser says; without a chunk size, on one thread throughout.
     fn train_in_chunks(&mut self, inputs: &[Vec<f32>], steps: &[TrainingStep], chunk: Option<usize>, mut after: impl FnMut(usize, &mut [f32])) {
-        let size = chunk.unwrap_or(steps.len()).max(1);
         let mut scratch = SomScratch::default();
         let mut activity = vec![0.0; self.grid.neurons()];
-        let mut chooser = split::Chooser::default();
-        for (k, part) in steps.chunks(size).enumerate() {
-            let first = k * size;
-            let split = chunk.is_some() && chooser.next_is_split();
-            let started = std::time::Instant::now();
+        split::Chooser::default().run_in_chunks(steps, chunk, |first, part, split| {
             if split {
                 split::train_with_activity(self, inputs, part, |t, a| after(first + t, a));
             } else {
@@ -151,8 +146,7 @@ impl Som {
                     after(first + t, &mut activity);
                 }
             }
-            chooser.record(split, started.elapsed().as_secs_f64() / part.len() as f64);
-        }
+        });
     }
 
     /// This map, ready for a loop of training steps ([`SomTraining`]).
@@ -204,15 +198,9 @@ impl SomTraining {
     /// [`SomTraining::train_steps`] in chunks of `chunk` steps, each on one thread or split
     /// between two as the chooser says; without a chunk size, on one thread throughout.
     fn train_steps_in_chunks<I: AsRef<[f32]> + Sync>(&mut self, inputs: &[I], steps: &[TrainingStep], chunk: Option<usize>) {
-        let Some(size) = chunk else {
-            for step in steps {
-                self.train_step(inputs[step.input].as_ref(), step.alpha, step.rho);
-            }
-            return;
-        };
-        for part in steps.chunks(size.max(1)) {
-            let split = self.chooser.next_is_split();
-            let started = std::time::Instant::now();
+        // The chooser lives on from call to call (an epoch each), so it is taken out for this one.
+        let mut chooser = std::mem::take(&mut self.chooser);
+        chooser.run_in_chunks(steps, chunk, |_, part, split| {
             if split {
                 let som = &mut self.som;
                 split_by_dim::train(som.by_dim.copy_mut(), som.grid, som.distance, inputs, part);
@@ -221,8 +209,8 @@ impl SomTraining {
                     self.train_step(inputs[step.input].as_ref(), step.alpha, step.rho);
                 }
             }
-            self.chooser.record(split, started.elapsed().as_secs_f64() / part.len() as f64);
-        }
+        });
+        self.chooser = chooser;
     }
 
     /// The trained map.

@@ -33,10 +33,9 @@ const TRY_AGAIN_AT_MOST_EVERY: usize = 256;
 /// thread and the next one split, and keeps the faster until the next such pair:
 /// [`TRY_AGAIN_EVERY`] chunks later if the split won, and otherwise twice as long as the last
 /// wait (up to [`TRY_AGAIN_AT_MOST_EVERY`]), since a timed split beside a busy core is the
-/// expensive part (each of its meetings waits for the scheduler to run the helper).
-/// One thread goes first: a step costs less as training's radius shrinks,
-/// so the later chunk of a pair looks cheaper, and it is the split's that must prove itself
-/// (at the start of the benchmark fold, a first chunk of 2,048 steps split took 125 us a
+/// expensive part (each of its meetings waits for the scheduler to run the helper). One
+/// thread goes first: a step costs less as training's radius shrinks, so the later chunk of a
+/// pair looks cheaper, and it is the split's that must prove itself (at the start of the benchmark fold, a first chunk of 2,048 steps split took 125 us a
 /// step, the next on one thread 101).
 /// With the second core busy elsewhere the split waits on a thread the scheduler has not run
 /// (the benchmark fold beside a CPU hog: 37 s split, 19 s on one thread); idle, it is
@@ -72,6 +71,19 @@ impl Chooser {
             }
         }
         self.chunks += 1;
+    }
+
+    /// `steps` in chunks of `chunk` steps (without a chunk size, all of them as one chunk on
+    /// one thread): `run(the chunk's first step number, its steps, split or not)` for each, as
+    /// this chooser says, and each timed for it.
+    pub(super) fn run_in_chunks(&mut self, steps: &[TrainingStep], chunk: Option<usize>, mut run: impl FnMut(usize, &[TrainingStep], bool)) {
+        let size = chunk.unwrap_or(steps.len()).max(1);
+        for (k, part) in steps.chunks(size).enumerate() {
+            let split = chunk.is_some() && self.next_is_split();
+            let started = std::time::Instant::now();
+            run(k * size, part, split);
+            self.record(split, started.elapsed().as_secs_f64() / part.len() as f64);
+        }
     }
 }
 
