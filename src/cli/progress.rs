@@ -24,7 +24,7 @@ impl TrainingBars {
         let same_phase = matches!(self.bars.get(&p.member), Some((phase, _)) if *phase == p.phase);
         if !same_phase {
             if let Some((_, old)) = self.bars.remove(&p.member) {
-                old.finish_and_clear();
+                finish(&old);
             }
             let bar = self.group.add(ProgressBar::new(p.epochs as u64));
             bar.set_style(
@@ -49,7 +49,14 @@ impl TrainingBars {
 impl Drop for TrainingBars {
     fn drop(&mut self) {
         for (_, bar) in std::mem::take(&mut self.bars).into_values() {
-            bar.finish_and_clear();
+            finish(&bar);
         }
     }
+}
+
+/// Clears a phase's bar and says once, at info (`-v`), how long the phase took.
+fn finish(bar: &ProgressBar) {
+    bar.finish_and_clear();
+    let elapsed = bar.elapsed().as_secs_f64();
+    tracing::info!("{}: {} of {} epochs in {elapsed:.1} s", bar.prefix().trim(), bar.position(), bar.length().unwrap_or(0));
 }

@@ -16,6 +16,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
+use asom_model::asom::AsomTrainingStep;
 use asom_model::config::{PipelineConfig, SomDistance};
 use asom_model::map::{pull_towards_each, squared_distances, Grid};
 use asom_model::output::OutputLayer;
@@ -147,11 +148,23 @@ fn main() {
     }
     let k = entries as f64 / frames.len() as f64;
     println!("A-SOM: {k:.1} fed-back entries per training step");
-    rows.push(Row {
-        layer: "A-SOM 30 x 30, 12 native values + feedback (eqs. 2-8)",
-        multiply_adds: (900 * 12 + moved * 12) as f64 + 2.0 * k * 900.0,
-        seconds,
-    });
+    let asom_multiply_adds = (900 * 12 + moved * 12) as f64 + 2.0 * k * 900.0;
+    rows.push(Row { layer: "A-SOM 30 x 30, 12 native values + feedback (eqs. 2-8)", multiply_adds: asom_multiply_adds, seconds });
+    // The same steps as `asom train` runs them on two cores (`AsomTraining::train_steps`:
+    // chunks of 2,048 steps, the rows split unless one thread was faster; 65,536 steps = 32
+    // chunks, one of them timed on one thread), in sequences of 40 frames.
+    let steps: Vec<AsomTrainingStep> = (0..65_536)
+        .map(|i| AsomTrainingStep { input: i % frames.len(), alpha, rho, beta: 0.35, starts_sequence: i % 40 == 0, ends_sequence: i % 40 == 39 })
+        .collect();
+    let mut training = asom.clone().training();
+    let seconds = (0..5)
+        .map(|_| {
+            let start = Instant::now();
+            training.train_steps(&frames, &steps, 2);
+            start.elapsed().as_secs_f64() / steps.len() as f64
+        })
+        .fold(f64::INFINITY, f64::min);
+    rows.push(Row { layer: "A-SOM, two threads (the rows split where faster)", multiply_adds: asom_multiply_adds, seconds });
 
     // Phase II: the SOM layer, one pass over its weights per step.
     let grid = Grid::new(35, 35);

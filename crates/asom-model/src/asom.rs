@@ -16,6 +16,9 @@ use wide::f32x8;
 
 use crate::map::{argmax, contrast_activity, lanes_from, pull_towards_each, ByDimension, Grid, Neighbourhood};
 use crate::rng::Rng;
+use crate::two_threads::Chooser;
+
+mod split;
 
 /// The sparse total activity of the previous step: the external input x^e(t).
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -41,28 +44,52 @@ impl Feedback {
     /// Keeps the entries of `total` above `threshold` times its maximum (and above zero), at
     /// most `max_entries` of them (the largest; ties go to the lower index), in index order.
     fn set_from(&mut self, total: &[f32], threshold: f32, max_entries: usize) {
-        let cut = (threshold * largest_or_zero(total)).max(0.0);
         self.clear();
+        self.push_above(total, feedback_cut(threshold, largest_or_zero(total)), |i| i as u32);
+        self.keep_largest(max_entries);
+    }
+
+    /// Appends the entries of `values` above `cut`, in order, each numbered `index(its
+    /// position)`.
+    fn push_above(&mut self, values: &[f32], cut: f32, index: impl Fn(usize) -> u32) {
         // Eight entries compared at once, and only the set bits of the mask visited: an
         // activity is peaked, so most groups of eight have none (simulation calls this every
         // step of every map).
-        let mut chunks = total.chunks_exact(8);
+        let mut chunks = values.chunks_exact(8);
         for (c, chunk) in (&mut chunks).enumerate() {
             let mut above = lanes_from(chunk, 0).simd_gt(f32x8::splat(cut)).to_bitmask();
             while above != 0 {
                 let k = above.trailing_zeros() as usize;
-                self.indices.push((c * 8 + k) as u32);
+                self.indices.push(index(c * 8 + k));
                 self.values.push(chunk[k]);
                 above &= above - 1;
             }
         }
-        let whole = total.len() - chunks.remainder().len();
+        let whole = values.len() - chunks.remainder().len();
         for (i, &v) in chunks.remainder().iter().enumerate() {
             if v > cut {
-                self.indices.push((whole + i) as u32);
+                self.indices.push(index(whole + i));
                 self.values.push(v);
             }
         }
+    }
+
+    /// The entries of two parts of a map (each in index order) in index order: what
+    /// [`Feedback::push_above`] over the whole map would have kept.
+    fn merge_from(&mut self, a: &Feedback, b: &Feedback) {
+        self.clear();
+        let (mut i, mut j) = (0, 0);
+        while i < a.len() || j < b.len() {
+            let from_a = j == b.len() || (i < a.len() && a.indices[i] < b.indices[j]);
+            let (part, k) = if from_a { (a, &mut i) } else { (b, &mut j) };
+            self.indices.push(part.indices[*k]);
+            self.values.push(part.values[*k]);
+            *k += 1;
+        }
+    }
+
+    /// Keeps the `max_entries` largest entries (ties go to the lower index), in index order.
+    fn keep_largest(&mut self, max_entries: usize) {
         if self.indices.len() > max_entries {
             let mut ranked: Vec<(f32, u32)> = self.values.iter().copied().zip(self.indices.iter().copied()).collect();
             let by_value = |a: &(f32, u32), b: &(f32, u32)| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1));
@@ -76,6 +103,12 @@ impl Feedback {
             }
         }
     }
+}
+
+/// The value an activity's entry must exceed to be fed back: `threshold` times the activity's
+/// largest value, and above zero.
+fn feedback_cut(threshold: f32, largest: f32) -> f32 {
+    (threshold * largest).max(0.0)
 }
 
 /// The largest of `values` and 0 (`fold(0.0, f32::max)` over finite values), eight lanes at
@@ -107,6 +140,53 @@ fn accumulate_rows(out: &mut [f32], weights: &[f32], n: usize, feedback: &Feedba
         let c = v * scale;
         for (o, &w) in out.iter_mut().zip(row(q)) {
             *o += c * w;
+        }
+    }
+}
+
+/// Eq. 5 with r = 1, neuron by neuron: Y = (y^n + y^e) / 2.
+fn total_activity(native: &[f32], external: &[f32], total: &mut [f32]) {
+    for ((t, &yn), &ye) in total.iter_mut().zip(native).zip(external) {
+        *t = 0.5 * (yn + ye);
+    }
+}
+
+/// Eq. 8's y^n - y^e, neuron by neuron.
+fn difference_into(native: &[f32], external: &[f32], delta: &mut [f32]) {
+    for ((d, &yn), &ye) in delta.iter_mut().zip(native).zip(external) {
+        *d = yn - ye;
+    }
+}
+
+/// Eq. 8 on the neurons whose external weights are `weights` (input-major, `delta.len()`
+/// neurons per input): the row of every fed-back input q moves by `beta x^e_q scale delta`.
+/// `sq_norms`, when kept (the Euclidean variant), follows each weight it changes.
+fn learn_external_of(weights: &mut [f32], sq_norms: &mut [f32], feedback: &Feedback, delta: &[f32], beta: f32, scale: f32) {
+    let n = delta.len();
+    for (&q, &v) in feedback.indices.iter().zip(&feedback.values) {
+        let c = beta * v * scale;
+        let row = &mut weights[q as usize * n..(q as usize + 1) * n];
+        if sq_norms.is_empty() {
+            for (w, &d) in row.iter_mut().zip(delta) {
+                *w += c * d;
+            }
+        } else {
+            for ((w, &d), s) in row.iter_mut().zip(delta).zip(sq_norms.iter_mut()) {
+                let new = *w + c * d;
+                *s += new * new - *w * *w;
+                *w = new;
+            }
+        }
+    }
+}
+
+/// ||w^e_n||^2 of each neuron into `norms`, from input-major external weights with
+/// `norms.len()` neurons per input (summed over the inputs in order).
+fn squared_norms_into(weights: &[f32], norms: &mut [f32]) {
+    norms.fill(0.0);
+    for row in weights.chunks_exact(norms.len()) {
+        for (s, &w) in norms.iter_mut().zip(row) {
+            *s += w * w;
         }
     }
 }
@@ -243,13 +323,8 @@ impl Asom {
             self.external_sq_norms.clear();
             return;
         }
-        let n = self.grid.neurons();
-        let mut norms = vec![0.0f32; n];
-        for row in self.external_weights.chunks_exact(n) {
-            for (s, &w) in norms.iter_mut().zip(row) {
-                *s += w * w;
-            }
-        }
+        let mut norms = vec![0.0f32; self.grid.neurons()];
+        squared_norms_into(&self.external_weights, &mut norms);
         self.external_sq_norms = norms;
     }
 
@@ -290,21 +365,26 @@ impl Asom {
     /// Eq. 4 (Euclidean, as printed) or the original A-SOM's dot product with the normalised
     /// input (cosine): the external activity y^e from the previous total activity.
     fn external_activity(&self, state: &mut AsomState) {
-        let n = self.grid.neurons();
-        let scale = self.input_scale(&state.feedback);
-        let out = &mut state.external;
+        self.external_activity_of(&self.external_weights, &self.external_sq_norms, &state.feedback, &mut state.external);
+    }
+
+    /// [`Asom::external_activity`] for the neurons whose external weights are `weights`
+    /// (input-major, `out.len()` neurons per input) and, for the Euclidean variant, whose
+    /// squared norms are `sq_norms`: the whole map, or one thread's part of it.
+    fn external_activity_of(&self, weights: &[f32], sq_norms: &[f32], feedback: &Feedback, out: &mut [f32]) {
+        let n = out.len();
         match self.external {
             ExternalActivity::Cosine => {
                 out.fill(0.0);
-                accumulate_rows(out, &self.external_weights, n, &state.feedback, scale);
+                accumulate_rows(out, weights, n, feedback, self.input_scale(feedback));
             }
             ExternalActivity::Euclidean => {
                 // ||x - w||^2 = ||x||^2 - 2 x.w + ||w||^2, with ||w||^2 kept per neuron.
-                let x2: f32 = state.feedback.values.iter().map(|v| v * v).sum();
-                for (o, &s) in out.iter_mut().zip(&self.external_sq_norms) {
+                let x2: f32 = feedback.values.iter().map(|v| v * v).sum();
+                for (o, &s) in out.iter_mut().zip(sq_norms) {
                     *o = s + x2;
                 }
-                accumulate_rows(out, &self.external_weights, n, &state.feedback, -2.0);
+                accumulate_rows(out, weights, n, feedback, -2.0);
                 let inv = -1.0 / self.external_sigma;
                 for o in out.iter_mut() {
                     *o = (o.max(0.0) * inv).exp();
@@ -315,9 +395,7 @@ impl Asom {
 
     /// Eq. 5 with r = 1.
     fn combine(state: &mut AsomState) {
-        for ((t, &yn), &ye) in state.total.iter_mut().zip(&state.native).zip(&state.external) {
-            *t = 0.5 * (yn + ye);
-        }
+        total_activity(&state.native, &state.external, &mut state.total);
     }
 
     /// Eq. 6, and the total activity becomes the next step's external input.
@@ -406,27 +484,9 @@ impl Asom {
 
     /// Eq. 8: w^e_q += beta x^e_q (y^n - y^e) for every active input q.
     fn learn_external(&mut self, state: &mut AsomState, beta: f32) {
-        let n = self.grid.neurons();
-        for ((d, &yn), &ye) in state.delta.iter_mut().zip(&state.native).zip(&state.external) {
-            *d = yn - ye;
-        }
         let scale = self.input_scale(&state.feedback);
-        let track_norms = self.external == ExternalActivity::Euclidean;
-        for (&q, &v) in state.feedback.indices.iter().zip(&state.feedback.values) {
-            let c = beta * v * scale;
-            let row = &mut self.external_weights[q as usize * n..(q as usize + 1) * n];
-            if track_norms {
-                for ((w, &d), s) in row.iter_mut().zip(&state.delta).zip(self.external_sq_norms.iter_mut()) {
-                    let new = *w + c * d;
-                    *s += new * new - *w * *w;
-                    *w = new;
-                }
-            } else {
-                for (w, &d) in row.iter_mut().zip(&state.delta) {
-                    *w += c * d;
-                }
-            }
-        }
+        difference_into(&state.native, &state.external, &mut state.delta);
+        learn_external_of(&mut self.external_weights, &mut self.external_sq_norms, &state.feedback, &state.delta, beta, scale);
     }
 
     /// Called after each training sequence: recompute derived norms so rounding cannot drift.
@@ -434,6 +494,12 @@ impl Asom {
         if self.external == ExternalActivity::Euclidean {
             self.refresh_external_norms();
         }
+    }
+
+    /// This map, ready for a loop of training steps ([`AsomTraining`]).
+    pub fn training(self) -> AsomTraining {
+        let state = self.start();
+        AsomTraining { asom: self, state, chooser: Chooser::default(), split: None }
     }
 
     /// Runs a sequence: the observed frames with native input, then `simulate_steps` steps
@@ -460,6 +526,78 @@ impl Asom {
     /// Mean distance of each input to its best-matching native weight vector.
     pub fn quantization_error(&self, inputs: &[Vec<f32>]) -> f32 {
         crate::map::quantization_error(&self.native_weights, inputs)
+    }
+}
+
+/// One step of the A-SOM's training loop: which input, at which rates of eqs. 7 and 8, and
+/// where the training sequences begin and end.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AsomTrainingStep {
+    pub input: usize,
+    pub alpha: f32,
+    pub rho: f32,
+    pub beta: f32,
+    /// The first frame of a sequence: the fed-back activity is forgotten before it.
+    pub starts_sequence: bool,
+    /// The last frame of a sequence: [`Asom::end_of_sequence`] follows it.
+    pub ends_sequence: bool,
+}
+
+/// An A-SOM in a loop of training steps, which may run on two threads
+/// ([`AsomTraining::train_steps`]); the same bits as that many [`Asom::train_step`] calls.
+pub struct AsomTraining {
+    asom: Asom,
+    /// The fed-back activity and the last winner, carried from step to step and from call to
+    /// call: a call may end inside a sequence.
+    state: AsomState,
+    /// One thread or two for the next chunk of steps.
+    chooser: Chooser,
+    /// While the chooser splits: the map and the state, which `asom` and `state` then are not.
+    split: Option<split::Split>,
+}
+
+impl AsomTraining {
+    /// [`Asom::train_step`] for every step, `inputs[step.input]` at the step's rates, the
+    /// fed-back activity forgotten where a sequence starts and [`Asom::end_of_sequence`]
+    /// where one ends. With `threads` >= 2 a map whose native weights have a dimension-major
+    /// copy may be split between this thread and a second one ([`split`]), chunk by chunk,
+    /// whenever that is faster on the machine as it is loaded now ([`Chooser`]); the same
+    /// bits whichever runs.
+    pub fn train_steps<I: AsRef<[f32]> + Sync>(&mut self, inputs: &[I], steps: &[AsomTrainingStep], threads: usize) {
+        let splittable = threads >= 2 && self.asom.grid.rows >= 2 && self.asom.native_by_dim.is_kept();
+        self.train_steps_in_chunks(inputs, steps, splittable.then_some(split::CHUNK));
+    }
+
+    /// [`AsomTraining::train_steps`] in chunks of `chunk` steps, each on one thread or split
+    /// between two as the chooser says; without a chunk size, on one thread throughout.
+    fn train_steps_in_chunks<I: AsRef<[f32]> + Sync>(&mut self, inputs: &[I], steps: &[AsomTrainingStep], chunk: Option<usize>) {
+        let AsomTraining { asom, state, chooser, split } = self;
+        chooser.run_in_chunks(steps, chunk, |_, part, two| {
+            if two {
+                split.get_or_insert_with(|| split::Split::gather(asom, state)).train(asom, inputs, part);
+                return;
+            }
+            if let Some(parts) = split.take() {
+                parts.scatter(asom, state);
+            }
+            for step in part {
+                if step.starts_sequence {
+                    state.reset();
+                }
+                asom.train_step(state, inputs[step.input].as_ref(), step.alpha, step.rho, step.beta);
+                if step.ends_sequence {
+                    asom.end_of_sequence();
+                }
+            }
+        });
+    }
+
+    /// The trained map.
+    pub fn finish(mut self) -> Asom {
+        if let Some(parts) = self.split.take() {
+            parts.scatter(&mut self.asom, &mut self.state);
+        }
+        self.asom
     }
 }
 

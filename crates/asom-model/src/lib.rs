@@ -44,6 +44,7 @@ pub mod simulation_quality;
 pub mod som;
 pub mod softmax;
 pub mod tracking;
+mod two_threads;
 
 pub use config::PipelineConfig;
 pub use error::{ModelError, ModelFileError};

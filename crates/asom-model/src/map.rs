@@ -101,7 +101,12 @@ pub fn contrast_activity_from(z_min: f32, net_input: &[f32], sigma: f32, s_exp: 
 
 /// Eq. 6: the neuron with the largest activity (the first one on ties).
 pub fn argmax(values: &[f32]) -> usize {
-    first_best(values, f32::NEG_INFINITY, |v, best| v.simd_gt(best), |v, best| v > best).0
+    argmax_with_value(values).0
+}
+
+/// [`argmax`] and the value it found (minus infinity when no value is above it).
+pub fn argmax_with_value(values: &[f32]) -> (usize, f32) {
+    first_best(values, f32::NEG_INFINITY, |v, best| v.simd_gt(best), |v, best| v > best)
 }
 
 /// The index of the smallest value (the first one on ties): the nearest neuron.
@@ -249,6 +254,11 @@ impl ByDimension {
     /// [`ByDimension::pull_towards`]'s loop does.
     pub fn copy_mut(&mut self) -> &mut [f32] {
         &mut self.by_dim
+    }
+
+    /// The copy itself, read-only (see [`ByDimension::copy_mut`]).
+    pub fn copy(&self) -> &[f32] {
+        &self.by_dim
     }
 
     /// Eq. 7 on the copy alone ([`pull_towards_by_dim`]), for a training loop that writes the

@@ -12,7 +12,7 @@ use std::sync::{mpsc, Mutex};
 
 use serde::{Deserialize, Serialize};
 
-use crate::asom::{Asom, Trajectory};
+use crate::asom::{Asom, AsomTrainingStep, Trajectory};
 use crate::calibration::{Calibration, Evidence};
 use crate::config::{Architecture, Classifier, Embedding, EnsembleConfig, Mirror, OrderedConfig, PipelineConfig, SomDistance, SpectrumSteps, Summary};
 use crate::error::{ModelError, Result};
@@ -617,33 +617,35 @@ impl PipelineConfig {
             every: self.decay.every,
         };
         let mut report = |epoch: usize| progress(Progress { phase: Phase::FirstLayer, epoch: epoch + 1, epochs: a.epochs, member: 0, members: 1 });
+        // Every frame of every sequence, numbered for the epoch's steps.
+        let frames: Vec<&[f32]> = encoded.iter().flatten().map(Vec::as_slice).collect();
+        let firsts: Vec<usize> = encoded.iter().scan(0, |next, frames| Some(std::mem::replace(next, *next + frames.len()))).collect();
         match self.architecture {
             Architecture::Asom => {
-                let mut asom = Asom::new(a, dim, &mut init);
-                let mut state = asom.start();
+                let mut asom = Asom::new(a, dim, &mut init).training();
+                let mut steps = Vec::with_capacity(frames.len());
                 for epoch in 0..a.epochs {
                     order_rng.shuffle(&mut order);
+                    steps.clear();
                     for &i in &order {
-                        state.reset();
-                        for x in &encoded[i] {
+                        let (first, len) = (firsts[i], encoded[i].len());
+                        for input in first..first + len {
                             let beta = rates.beta.as_ref().map_or(0.0, |b| b.value());
-                            asom.train_step(&mut state, x, rates.alpha.value(), rates.rho.value(), beta);
+                            let (starts_sequence, ends_sequence) = (input == first, input + 1 == first + len);
+                            steps.push(AsomTrainingStep { input, alpha: rates.alpha.value(), rho: rates.rho.value(), beta, starts_sequence, ends_sequence });
                             rates.tick(DecayEvery::Step);
                         }
-                        asom.end_of_sequence();
                     }
+                    asom.train_steps(&frames, &steps, threads);
                     rates.tick(DecayEvery::Epoch);
                     report(epoch);
                 }
-                FirstLayer::Asom(asom)
+                FirstLayer::Asom(asom.finish())
             }
             Architecture::Som => {
                 // The baseline's first layer: eq. 2's squared distance on frames, Table 1's A-SOM column.
                 let grid = Grid::new(a.rows, a.cols);
                 let mut som = Som::new(grid, dim, a.sigma, a.s_exp, SomDistance::SquaredEuclidean, &mut init).training();
-                // Every frame of every sequence, numbered for the epoch's steps.
-                let frames: Vec<&[f32]> = encoded.iter().flatten().map(Vec::as_slice).collect();
-                let firsts: Vec<usize> = encoded.iter().scan(0, |next, frames| Some(std::mem::replace(next, *next + frames.len()))).collect();
                 let mut steps = Vec::with_capacity(frames.len());
                 for epoch in 0..a.epochs {
                     order_rng.shuffle(&mut order);

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::SomDistance;
 use crate::map::{argmin, contrast_activity, pull_towards_each, squared_distance, ByDimension, Grid, Neighbourhood};
 use crate::rng::Rng;
+use crate::two_threads::Chooser;
 
 mod split;
 mod split_by_dim;
@@ -125,7 +126,7 @@ impl Som {
     /// `inputs[step.input]`, then `after(step number, the activity)` on this thread (where the
     /// output layer learns from it). With `threads` >= 2 the map's grid rows may be split
     /// between this thread and a second one within each step ([`split`]), chunk by chunk,
-    /// whenever that is faster on the machine as it is loaded now ([`split::Chooser`]); the
+    /// whenever that is faster on the machine as it is loaded now ([`Chooser`]); the
     /// same bits whichever runs.
     pub fn train_with_activity(&mut self, inputs: &[Vec<f32>], steps: &[TrainingStep], threads: usize, after: impl FnMut(usize, &mut [f32])) {
         let splittable = threads >= 2 && self.grid.rows >= 2 && !self.by_dim.is_kept();
@@ -137,7 +138,7 @@ impl Som {
     fn train_in_chunks(&mut self, inputs: &[Vec<f32>], steps: &[TrainingStep], chunk: Option<usize>, mut after: impl FnMut(usize, &mut [f32])) {
         let mut scratch = SomScratch::default();
         let mut activity = vec![0.0; self.grid.neurons()];
-        split::Chooser::default().run_in_chunks(steps, chunk, |first, part, split| {
+        Chooser::default().run_in_chunks(steps, chunk, |first, part, split| {
             if split {
                 split::train_with_activity(self, inputs, part, |t, a| after(first + t, a));
             } else {
@@ -151,7 +152,7 @@ impl Som {
 
     /// This map, ready for a loop of training steps ([`SomTraining`]).
     pub fn training(self) -> SomTraining {
-        SomTraining { som: self, scratch: SomScratch::default(), rates: Vec::new(), chooser: split::Chooser::default() }
+        SomTraining { som: self, scratch: SomScratch::default(), rates: Vec::new(), chooser: Chooser::default() }
     }
 
     /// Mean distance of each input to its nearest weight vector.
@@ -169,7 +170,7 @@ pub struct SomTraining {
     scratch: SomScratch,
     rates: Vec<f32>,
     /// One thread or two for [`SomTraining::train_steps`]' next chunk.
-    chooser: split::Chooser,
+    chooser: Chooser,
 }
 
 impl SomTraining {
@@ -189,7 +190,7 @@ impl SomTraining {
     /// [`SomTraining::train_step`] for every step, `inputs[step.input]` at the step's rates.
     /// With `threads` >= 2 a map trained on its dimension-major copy may be split between
     /// this thread and a second one ([`split_by_dim`]), chunk by chunk, whenever that is faster
-    /// on the machine as it is loaded now ([`split::Chooser`]); the same bits whichever runs.
+    /// on the machine as it is loaded now ([`Chooser`]); the same bits whichever runs.
     pub fn train_steps<I: AsRef<[f32]> + Sync>(&mut self, inputs: &[I], steps: &[TrainingStep], threads: usize) {
         let splittable = threads >= 2 && self.som.grid.rows >= 2 && self.som.by_dim.is_kept();
         self.train_steps_in_chunks(inputs, steps, splittable.then_some(split_by_dim::CHUNK));

@@ -112,17 +112,19 @@ fn readouts_trained_side_by_side_are_the_same_model() {
 
 #[test]
 fn a_lone_readout_split_between_two_threads_is_the_same_model() {
-    let data = dataset(&SynthConfig { subjects: 3, repetitions: 1, ..Default::default() });
+    // Two repetitions: an epoch long enough for phase I's chooser to time it (below).
+    let data = dataset(&SynthConfig { subjects: 3, repetitions: 2, ..Default::default() });
     for (name, mut config) in configs().into_iter().filter(|(name, _)| ["som", "euclidean", "posture"].contains(name)) {
         // 600 phase II steps: training chooses between one thread and the split every 256
         // (timing one chunk each way first), so the split runs at least one chunk.
         config.som.epochs = 25;
-        if config.architecture == Architecture::Som {
-            // Phase I chooses the same way every 2,048 steps, so the split of the first
-            // layer's rows runs at least one chunk too.
-            let frames: usize = data.sequences.iter().map(|s| s.sequence.frames.len()).sum();
-            config.asom.epochs = config.asom.epochs.max(3 * 2048 / frames + 1);
-        }
+        // Phase I (the first-layer SOM, or an A-SOM on short postures) chooses the same way
+        // every 2,048 steps, timing an epoch's last chunk only if it has 1,024 steps or more,
+        // so with three epochs or more of that many frames the split of the first layer's
+        // rows runs at least one chunk too.
+        let frames: usize = data.sequences.iter().map(|s| s.sequence.frames.len()).sum();
+        assert!(frames >= 1024, "{name}: {frames} frames an epoch");
+        config.asom.epochs = config.asom.epochs.max(3 * 2048 / frames + 1);
         assert!(config.som.simulated_readouts.is_empty() && config.som.prefix_readouts.is_empty(), "{name}: one readout");
         let alone = config.fit(&data, 3, &mut |_| {}).expect("fits").to_bytes().expect("encodes");
         let mut epochs_heard = Vec::new();
