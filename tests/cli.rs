@@ -147,9 +147,10 @@ fn reproduce_writes_results_for_every_run() {
     let out = dir.path().join("rep");
     let o = asom(&[
         "reproduce", "--datasets", "synthetic", "--seeds", "1,2", "--folds", "2", "--protocols", "paper,cross-subject",
-        "--subjects", "3", "--repetitions", "2", "--config", &config, "--out-dir", out.to_str().unwrap(),
+        "--subjects", "3", "--repetitions", "2", "--config", &config, "--out-dir", out.to_str().unwrap(), "-v",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("fitting the figures' A-SOM again"), "the figures draw the model the tables fitted: {}", stderr(&o));
     let results: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     let runs = results["runs"].as_array().unwrap();
     // 2 protocols x 2 architectures x 2 seeds.
@@ -178,12 +179,19 @@ fn reproduce_writes_results_for_every_run() {
         assert_eq!(refit["result"]["validation_accuracy"], fold["result"]["validation_accuracy"], "{fold_key}");
         assert!(fold["result"]["decisions"].as_array().unwrap().is_empty() && !refit["result"]["decisions"].as_array().unwrap().is_empty());
     }
+    // The map figures drew the A-SOM kept from the tables' fit; resumed, they fit it again.
+    let map_figures = ["fig2-simulated-vs-original-synthetic.png", "fig2-imagined-postures-synthetic.png", "asom-umatrix-synthetic.png"];
+    let kept: Vec<Option<Vec<u8>>> = map_figures.iter().map(|f| std::fs::read(out.join(f)).ok()).collect();
     let again = asom(&[
         "reproduce", "--datasets", "synthetic", "--seeds", "1,2", "--folds", "2", "--protocols", "paper,cross-subject",
         "--subjects", "3", "--repetitions", "2", "--config", &config, "--out-dir", out.to_str().unwrap(), "--resume", "-v",
     ]);
     assert!(again.status.success(), "{}", stderr(&again));
     assert!(stderr(&again).contains("resumed=20"), "{}", stderr(&again));
+    assert!(stderr(&again).contains("fitting the figures' A-SOM again"), "{}", stderr(&again));
+    for (f, kept) in map_figures.iter().zip(&kept) {
+        assert!(std::fs::read(out.join(f)).ok() == *kept, "{f}: the kept model and the one fitted again draw the same picture");
+    }
     let resumed: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     assert_eq!(resumed["runs"], results["runs"]);
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();

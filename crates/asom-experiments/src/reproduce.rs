@@ -157,15 +157,16 @@ pub fn run(plan: &Plan, progress: &(dyn Fn(Event) + Sync)) -> Result<Outcome> {
     info!(runs = runs.len(), models = jobs.len() + paper_runs, resumed = jobs.len() - todo.len(), "reproduction planned");
     progress(Event::Planned { runs: runs.len(), models: todo.len() + paper_runs, resumed: jobs.len() - todo.len() });
     let validation_models = todo.len();
-    done.extend(fit_jobs(plan, &runs, &todo, &keys, &checkpoints, progress)?);
+    let kept = KeptModels::for_figures(plan, &runs);
+    done.extend(fit_jobs(plan, &runs, &todo, &keys, &checkpoints, &kept, progress)?);
     // The paper protocol's chosen folds, fitted again whole for the test.
     let tests = chosen_fold_jobs(&runs, &jobs, &keys, &done);
     let todo: Vec<&Job> = tests.iter().filter(|j| !done.contains_key(&keys.of(j))).collect();
     progress(Event::Planned { runs: runs.len(), models: validation_models + todo.len(), resumed: jobs.len() - validation_models });
-    done.extend(fit_jobs(plan, &runs, &todo, &keys, &checkpoints, progress)?);
+    done.extend(fit_jobs(plan, &runs, &todo, &keys, &checkpoints, &kept, progress)?);
 
     let results = aggregate(plan, &runs, &jobs, &tests, &keys, &done);
-    let figures = if plan.figures { figures(plan, &jobs, &runs, &results, progress) } else { Vec::new() };
+    let figures = if plan.figures { figures(plan, &jobs, &runs, &results, kept, progress) } else { Vec::new() };
     let report = Report {
         command: plan.command.clone(),
         folds: plan.folds,
@@ -304,20 +305,22 @@ impl Checkpoints {
 }
 
 /// Fits and scores the models not yet checkpointed, in parallel; each is checkpointed as
-/// soon as it is done.
+/// soon as it is done, and those the figures will draw are kept.
 pub fn fit_jobs(
     plan: &Plan,
     runs: &[PlannedRun],
     todo: &[&Job],
     keys: &JobKeys<'_>,
     checkpoints: &Checkpoints,
+    kept: &KeptModels,
     progress: &(dyn Fn(Event) + Sync),
 ) -> Result<Vec<(String, JobResult)>> {
     let finished = AtomicUsize::new(0);
     let fitted: Vec<Result<(String, JobResult)>> = parallel::map(todo, |job| {
         let run = &runs[job.run];
         let data = &plan.datasets[run.dataset].0;
-        let result = fit_and_score(job, run, data)?;
+        let (result, model) = fit_and_score(job, run, data)?;
+        kept.offer(job, model);
         let key = keys.of(job);
         checkpoints.append(&key, &result)?;
         let done = finished.fetch_add(1, Ordering::Relaxed) + 1;
@@ -333,7 +336,7 @@ pub fn fit_jobs(
 /// its decisions on the test sequences at every simulated percentage. Every fold model's test
 /// decisions are kept (cheap next to fitting), so a checkpoint holds all a run needs; only
 /// the model chosen on validation is reported.
-fn fit_and_score(job: &Job, run: &PlannedRun, data: &Dataset) -> Result<JobResult> {
+fn fit_and_score(job: &Job, run: &PlannedRun, data: &Dataset) -> Result<(JobResult, Pipeline)> {
     let fit_started = Instant::now();
     let config = match job.role {
         Role::Validation => PipelineConfig { som: SomConfig { simulated_readouts: Vec::new(), prefix_readouts: Vec::new(), ..job.config.som.clone() }, ..job.config.clone() },
@@ -347,7 +350,7 @@ fn fit_and_score(job: &Job, run: &PlannedRun, data: &Dataset) -> Result<JobResul
         Protocol::CrossSubject => None,
     };
     if job.role == Role::Validation {
-        return Ok(JobResult { validation_accuracy, decisions: Vec::new(), prefix_decisions: Vec::new(), averaged_decisions: Vec::new(), fit_seconds });
+        return Ok((JobResult { validation_accuracy, decisions: Vec::new(), prefix_decisions: Vec::new(), averaged_decisions: Vec::new(), fit_seconds }, model));
     }
     let test = data.subset(&job.test);
     let (decisions, prefix_decisions, averaged_decisions) = match run.architecture {
@@ -355,7 +358,54 @@ fn fit_and_score(job: &Job, run: &PlannedRun, data: &Dataset) -> Result<JobResul
         Architecture::Som => read_whole_and_prefix(&model, &test.sequences),
     }
     .map_err(ExperimentError::model(scoring()))?;
-    Ok(JobResult { validation_accuracy, decisions, prefix_decisions, averaged_decisions, fit_seconds })
+    Ok((JobResult { validation_accuracy, decisions, prefix_decisions, averaged_decisions, fit_seconds }, model))
+}
+
+/// The A-SOMs that the map figures draw (one per dataset: [`figure_run`]'s), kept as the
+/// tables' fits make them, so the figures need not fit them again: with every readout they
+/// were a sixth of a seed's fitting (151 of 806 CPU seconds in one seed of the paper
+/// protocol). A model fitted in an earlier, resumed run is not here, and is fitted again.
+pub struct KeptModels {
+    /// Each figure run, and the fold it draws where that is known before fitting (a
+    /// cross-subject run's first split; under the paper protocol, the fold validation chooses,
+    /// whose whole fit is the run's one scored model).
+    wanted: Vec<(usize, Option<usize>)>,
+    models: Mutex<HashMap<(usize, usize), Pipeline>>,
+}
+
+impl KeptModels {
+    /// Ready to keep the models the figures of `plan` will draw (none without figures).
+    pub fn for_figures(plan: &Plan, runs: &[PlannedRun]) -> Self {
+        let figure_runs = if plan.figures { (0..plan.datasets.len()).filter_map(|d| figure_run(plan, runs, d)).collect() } else { Vec::new() };
+        let wanted = figure_runs
+            .into_iter()
+            .map(|run| match runs[run].protocol {
+                Protocol::Paper => (run, None),
+                Protocol::CrossSubject => (run, Some(0)),
+            })
+            .collect();
+        KeptModels { wanted, models: Mutex::new(HashMap::new()) }
+    }
+
+    /// Keeps `model` if the figures draw it.
+    fn offer(&self, job: &Job, model: Pipeline) {
+        let drawn = |&(run, fold): &(usize, Option<usize>)| run == job.run && fold.is_none_or(|f| f == job.fold);
+        if job.role == Role::Scored && self.wanted.iter().any(drawn) {
+            self.models.lock().expect("no panics while keeping a model").insert((job.run, job.fold), model);
+        }
+    }
+
+    /// The model fitted for `job`'s run and fold, if it was kept.
+    fn take(&self, job: &Job) -> Option<Pipeline> {
+        self.models.lock().expect("no panics while keeping a model").remove(&(job.run, job.fold))
+    }
+}
+
+/// The run whose A-SOM the map figures of dataset `dataset` draw: the first protocol's
+/// (the paper's before cross-subject, as the tables list them) first seed.
+fn figure_run(plan: &Plan, runs: &[PlannedRun], dataset: usize) -> Option<usize> {
+    let first_protocol = plan.protocols.iter().copied().min_by_key(|p| *p as u8)?;
+    runs.iter().position(|r| r.dataset == dataset && r.protocol == first_protocol && r.architecture == Architecture::Asom && Some(&r.seed) == plan.seeds.first())
 }
 
 /// The A-SOM's test decisions at every percentage of Table 3, each sequence read once per
@@ -454,10 +504,10 @@ pub fn aggregate(plan: &Plan, runs: &[PlannedRun], jobs: &[Job], tests: &[Job], 
 }
 
 /// The figures, or none with a warning: the tables stand without the pictures (no font, say).
-fn figures(plan: &Plan, jobs: &[Job], runs: &[PlannedRun], results: &[Run], progress: &(dyn Fn(Event) + Sync)) -> Vec<PathBuf> {
+fn figures(plan: &Plan, jobs: &[Job], runs: &[PlannedRun], results: &[Run], kept: KeptModels, progress: &(dyn Fn(Event) + Sync)) -> Vec<PathBuf> {
     #[cfg(feature = "plots")]
     {
-        match draw_figures(plan, jobs, runs, results, progress) {
+        match draw_figures(plan, jobs, runs, results, kept, progress) {
             Ok(paths) => paths,
             Err(e) => {
                 tracing::warn!("no figures: {}", crate::error_chain(&e));
@@ -467,16 +517,17 @@ fn figures(plan: &Plan, jobs: &[Job], runs: &[PlannedRun], results: &[Run], prog
     }
     #[cfg(not(feature = "plots"))]
     {
-        let _ = (plan, jobs, runs, results, progress);
+        let _ = (plan, jobs, runs, results, kept, progress);
         tracing::warn!("no figures: built without the plots feature");
         Vec::new()
     }
 }
 
-/// Every figure, into the output folder. The A-SOM of Fig. 2 and the U-matrix is refitted:
-/// fitting is deterministic for a seed, so it is the very model the tables scored.
+/// Every figure, into the output folder. The A-SOM of Fig. 2 and the U-matrix is the model
+/// the tables scored: kept from their fit, or fitted again when that fit was resumed from a
+/// checkpoint (fitting is deterministic for a seed, so it is the same model).
 #[cfg(feature = "plots")]
-fn draw_figures(plan: &Plan, jobs: &[Job], runs: &[PlannedRun], results: &[Run], progress: &(dyn Fn(Event) + Sync)) -> Result<Vec<PathBuf>> {
+fn draw_figures(plan: &Plan, jobs: &[Job], runs: &[PlannedRun], results: &[Run], kept: KeptModels, progress: &(dyn Fn(Event) + Sync)) -> Result<Vec<PathBuf>> {
     use crate::figures;
     let mut written = Vec::new();
     let protocols = crate::results::protocols_of(results);
@@ -498,12 +549,9 @@ fn draw_figures(plan: &Plan, jobs: &[Job], runs: &[PlannedRun], results: &[Run],
         }
     }
     // One A-SOM per dataset: the first protocol's first seed, its chosen fold.
-    let Some(&first_protocol) = protocols.first() else { return Ok(written) };
     let picks: Vec<&Job> = (0..plan.datasets.len())
         .filter_map(|d| {
-            let run = runs.iter().position(|r| {
-                r.dataset == d && r.protocol == first_protocol && r.architecture == Architecture::Asom && Some(&r.seed) == plan.seeds.first()
-            })?;
+            let run = figure_run(plan, runs, d)?;
             let fold = results[run].chosen_fold.unwrap_or(0);
             jobs.iter().find(|j| j.run == run && j.fold == fold)
         })
@@ -511,7 +559,13 @@ fn draw_figures(plan: &Plan, jobs: &[Job], runs: &[PlannedRun], results: &[Run],
     progress(Event::FiguresPlanned { models: picks.len() });
     let drawn: Vec<Result<Vec<PathBuf>>> = parallel::map(&picks, |job| {
         let data = &plan.datasets[runs[job.run].dataset].0;
-        let model = job.config.fit(&data.subset(&job.split.train), job.seed, &mut |_| {}).map_err(ExperimentError::model(format!("refitting on {}", data.name)))?;
+        let model = match kept.take(job) {
+            Some(model) => model,
+            None => {
+                info!(dataset = %data.name, "fitting the figures' A-SOM again (its fit was resumed from a checkpoint)");
+                job.config.fit(&data.subset(&job.split.train), job.seed, &mut |_| {}).map_err(ExperimentError::model(format!("refitting on {}", data.name)))?
+            }
+        };
         let r = figures::map_figures(&model, &data.subset(&job.test), &plan.out_dir);
         progress(Event::FigureModelDrawn);
         r
