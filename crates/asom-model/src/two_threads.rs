@@ -17,7 +17,8 @@ const TRY_AGAIN_AT_MOST_EVERY: usize = 256;
 /// thread and the next one split, and keeps the faster until the next such pair:
 /// [`TRY_AGAIN_EVERY`] chunks later if the split won, and otherwise twice as long as the last
 /// wait (up to [`TRY_AGAIN_AT_MOST_EVERY`]), since a timed split beside a busy core is the
-/// expensive part (each of its meetings waits for the scheduler to run the helper). One
+/// expensive part (each of its meetings waits for the scheduler to run the helper). A kept
+/// split chunk slower per step than the pair's one-thread chunk starts a new pair at once. One
 /// thread goes first: a step costs less as training's radius shrinks, so the later chunk of a
 /// pair looks cheaper, and it is the split's that must prove itself (at the start of the benchmark fold, a first chunk of 2,048 steps split took 125 us a
 /// step, the next on one thread 101).
@@ -45,14 +46,20 @@ impl Chooser {
     }
 
     pub(crate) fn record(&mut self, split: bool, seconds_per_step: f64) {
-        let in_pair = self.chunks.checked_sub(self.pair);
-        if let Some(k @ (0 | 1)) = in_pair {
-            self.per_step[usize::from(split)] = seconds_per_step;
-            if k == 1 {
-                let split_won = self.per_step[1] < self.per_step[0];
-                self.wait = if split_won { TRY_AGAIN_EVERY } else { (2 * self.wait).clamp(TRY_AGAIN_EVERY, TRY_AGAIN_AT_MOST_EVERY) };
-                self.pair += self.wait;
+        match self.chunks.checked_sub(self.pair) {
+            Some(k @ (0 | 1)) => {
+                self.per_step[usize::from(split)] = seconds_per_step;
+                if k == 1 {
+                    let split_won = self.per_step[1] < self.per_step[0];
+                    self.wait = if split_won { TRY_AGAIN_EVERY } else { (2 * self.wait).clamp(TRY_AGAIN_EVERY, TRY_AGAIN_AT_MOST_EVERY) };
+                    self.pair += self.wait;
+                }
             }
+            // A kept split slower than the pair's one thread has lost (steps only get cheaper
+            // as the radius shrinks): beside a busy core one win by chance kept the split for
+            // 32 chunks at 2-10x the cost of one thread. Time both ways again at once.
+            _ if split && seconds_per_step > self.per_step[0] => self.pair = self.chunks + 1,
+            _ => {}
         }
         self.chunks += 1;
     }
@@ -162,6 +169,35 @@ mod tests {
             }
         }
         assert_eq!(pairs[..7], [0, 32, 96, 224, 480, 512, 544], "pairs begin at {pairs:?}");
+    }
+
+    #[test]
+    fn a_kept_split_slower_than_the_pairs_one_thread_is_timed_again_at_once() {
+        // The split wins the first pair (0.9 against 1.0), then its chunks cost `kept_cost`.
+        for (kept_cost, next_pair) in [(0.95, 32), (1.5, 3)] {
+            let mut chooser = Chooser::default();
+            for k in 0..3 {
+                let split = chooser.next_is_split();
+                assert_eq!(split, k > 0, "chunk {k}");
+                chooser.record(split, if k == 0 { 1.0 } else if k == 1 { 0.9 } else { kept_cost });
+            }
+            assert_eq!(chooser.pair, next_pair, "a kept split at {kept_cost} a step");
+        }
+        // The new pair: one thread first, then the split; losing it doubles the wait.
+        let mut chooser = Chooser::default();
+        let mut ways = Vec::new();
+        for k in 0..8 {
+            let split = chooser.next_is_split();
+            ways.push(split);
+            let cost = match k {
+                0 | 3 => 1.0,
+                1 => 0.9,
+                _ => 1.5,
+            };
+            chooser.record(split, if split { cost } else { 1.0 });
+        }
+        assert_eq!(ways, [false, true, true, false, true, false, false, false]);
+        assert_eq!(chooser.pair, 3 + 64, "the lost pair waits twice the shortest wait");
     }
 
     #[test]

@@ -250,6 +250,7 @@ impl Part {
         }
     }
 }
+
 /// The map's winner from two parts' best neurons: the larger activity, and on a tie the one
 /// numbered first, as [`crate::map::argmax`] over the whole map would choose.
 fn larger(a: (usize, f32), b: (usize, f32)) -> usize {
