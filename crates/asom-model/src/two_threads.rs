@@ -57,7 +57,7 @@ impl Chooser {
             }
             // A kept split slower than the pair's one thread has lost (steps only get cheaper
             // as the radius shrinks): beside a busy core one win by chance kept the split for
-            // 32 chunks at 2-10x the cost of one thread. Time both ways again at once.
+            // 32 chunks at up to 10x the cost of one thread. Time both ways again at once.
             _ if split && seconds_per_step > self.per_step[0] => self.pair = self.chunks + 1,
             _ => {}
         }
