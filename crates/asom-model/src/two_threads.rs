@@ -92,6 +92,18 @@ const SPINS_BEFORE_YIELDING: u32 = 1 << 14;
 /// The other thread left before the meeting (it panicked; the scope passes the panic on).
 pub(crate) struct Abandoned;
 
+/// The nearer of two parts' nearest neurons; on a tie the one numbered first, as
+/// [`crate::map::argmin`] over the whole map would choose.
+pub(crate) fn nearer(a: (usize, f32), b: (usize, f32)) -> usize {
+    if b.1 < a.1 || (b.1 == a.1 && b.0 < a.0) { b.0 } else { a.0 }
+}
+
+/// The larger of two parts' best activities (eq. 6's winner); on a tie the
+/// one numbered first, as [`crate::map::argmax`] over the whole map would choose.
+pub(crate) fn larger(a: (usize, f32), b: (usize, f32)) -> usize {
+    if b.1 > a.1 || (b.1 == a.1 && b.0 < a.0) { b.0 } else { a.0 }
+}
+
 /// A nearest neuron in one atomic word: the net input's bits above, the neuron below.
 pub(crate) fn packed((neuron, z): (usize, f32)) -> u64 {
     (u64::from(z.to_bits()) << 32) | neuron as u64

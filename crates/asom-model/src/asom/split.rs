@@ -19,7 +19,7 @@ use std::sync::Mutex;
 use super::{difference_into, feedback_cut, largest_or_zero, learn_external_of, squared_norms_into, total_activity, Asom, AsomState, AsomTrainingStep, Feedback};
 use crate::config::{Recurrence, TrainingWinner};
 use crate::map::{argmax_with_value, contrast_activity_from, pull_towards_by_dim, smallest, squared_distances_by_dim, Grid, Neighbourhood};
-use crate::two_threads::{packed, unpacked, wait_until, Abandoned, Leaving};
+use crate::two_threads::{larger, packed, unpacked, wait_until, Abandoned, Leaving};
 
 /// Steps per chunk between two choices of one thread or two: a step takes some 7-25
 /// microseconds, so a chunk lasts tens of milliseconds, against tens of microseconds to start
@@ -171,10 +171,6 @@ impl Part {
         }
     }
 
-    /// The whole map's number of this part's k-th neuron.
-    fn neuron(&self, grid: Grid, k: usize) -> usize {
-        self.rows[k / grid.cols] * grid.cols + k % grid.cols
-    }
 
     /// Every step on this part, meeting the other side twice a step.
     fn run<I: AsRef<[f32]>>(&mut self, side: usize, map: &Asom, inputs: &[I], steps: &[AsomTrainingStep], meeting: &Meeting) -> Result<(), Abandoned> {
@@ -202,7 +198,7 @@ impl Part {
             self.above.clear();
             let cut = feedback_cut(map.feedback_threshold, mine.1.max(their_largest));
             let (grid, rows) = (map.grid, &self.rows);
-            self.above.push_above(&self.total, cut, |k| (rows[k / grid.cols] * grid.cols + k % grid.cols) as u32);
+            self.above.push_above(&self.total, cut, |k| map_neuron(rows, grid, k) as u32);
             self.pending = true;
             if step.ends_sequence {
                 self.end_of_sequence();
@@ -226,7 +222,7 @@ impl Part {
             TrainingWinner::Total => &self.total,
         };
         let (k, value) = argmax_with_value(activity);
-        (self.neuron(map.grid, k), value)
+        (map_neuron(&self.rows, map.grid, k), value)
     }
 
     /// Eq. 7 on this part's rows around the map's winner, then eq. 8 on its neurons' columns.
@@ -251,10 +247,9 @@ impl Part {
     }
 }
 
-/// The map's winner from two parts' best neurons: the larger activity, and on a tie the one
-/// numbered first, as [`crate::map::argmax`] over the whole map would choose.
-fn larger(a: (usize, f32), b: (usize, f32)) -> usize {
-    if b.1 > a.1 || (b.1 == a.1 && b.0 < a.0) { b.0 } else { a.0 }
+/// The whole map's number of the k-th neuron of the part that holds grid rows `rows`.
+fn map_neuron(rows: &[usize], grid: Grid, k: usize) -> usize {
+    rows[k / grid.cols] * grid.cols + k % grid.cols
 }
 
 /// Where the two sides meet: each side's progress (2 t + 1 and 2 t + 2 after step t's two

@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, AtomicUsize, Ordering}
 use std::sync::Mutex;
 
 use super::{Som, TrainingStep};
-use crate::two_threads::{packed, unpacked, wait_until, Abandoned, Leaving};
+use crate::two_threads::{nearer, packed, unpacked, wait_until, Abandoned, Leaving};
 use crate::config::SomDistance;
 use crate::map::{argmin_with_value, contrast_activity_from, pull_towards_each, smallest, squared_distance, squared_distances, Grid, Neighbourhood};
 
@@ -118,12 +118,6 @@ impl Part<'_> {
     fn activity(&self, shape: &Shape, z_min: f32, out: &mut [f32]) {
         contrast_activity_from(z_min, &self.net_input, shape.sigma, shape.s_exp, out);
     }
-}
-
-/// The nearer of two parts' nearest neurons; on a tie the one numbered first, as
-/// [`crate::map::argmin`] over the whole map would choose.
-pub(super) fn nearer(a: (usize, f32), b: (usize, f32)) -> usize {
-    if b.1 < a.1 || (b.1 == a.1 && b.0 < a.0) { b.0 } else { a.0 }
 }
 
 /// The near part's share of step `t`: the whole map's activity in `activity`, the far

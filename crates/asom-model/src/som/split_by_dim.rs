@@ -10,8 +10,7 @@
 
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 
-use super::split::nearer;
-use crate::two_threads::{packed, unpacked, wait_until, Abandoned, Leaving};
+use crate::two_threads::{nearer, packed, unpacked, wait_until, Abandoned, Leaving};
 use super::TrainingStep;
 use crate::config::SomDistance;
 use crate::map::{argmin_with_value, pull_towards_by_dim, squared_distances_by_dim, Grid, Neighbourhood};
