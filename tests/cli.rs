@@ -182,6 +182,7 @@ fn reproduce_writes_results_for_every_run() {
     // The map figures drew the A-SOM kept from the tables' fit; resumed, they fit it again.
     let map_figures = ["fig2-simulated-vs-original-synthetic.png", "fig2-imagined-postures-synthetic.png", "asom-umatrix-synthetic.png"];
     let kept: Vec<Option<Vec<u8>>> = map_figures.iter().map(|f| std::fs::read(out.join(f)).ok()).collect();
+    assert!(kept.iter().all(Option::is_some), "every map figure drawn from the kept model: {map_figures:?} in {}", out.display());
     let again = asom(&[
         "reproduce", "--datasets", "synthetic", "--seeds", "1,2", "--folds", "2", "--protocols", "paper,cross-subject",
         "--subjects", "3", "--repetitions", "2", "--config", &config, "--out-dir", out.to_str().unwrap(), "--resume", "-v",
