@@ -109,18 +109,104 @@ async fn until(deadline: Option<Instant>) {
     }
 }
 
+/// What `asom record` has written and counted so far: its output, the finals, the payloads
+/// that did not decode, and every prediction's capture-to-consumer latency.
+struct PredictionLog {
+    out: Box<dyn Write + Send>,
+    finals_only: bool,
+    finals: u64,
+    bad: u64,
+    latencies_ms: Vec<f64>,
+}
+
+impl PredictionLog {
+    /// Latencies kept at most (80 MB), so that a recorder left running does not grow forever.
+    const LATENCIES_KEPT: usize = 10_000_000;
+
+    fn create(path: Option<&PathBuf>, finals_only: bool) -> Result<Self> {
+        let out: Box<dyn Write + Send> = match path {
+            Some(path) => Box::new(std::io::BufWriter::new(
+                std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
+            )),
+            None => Box::new(std::io::BufWriter::new(std::io::stdout())),
+        };
+        Ok(PredictionLog { out, finals_only, finals: 0, bad: 0, latencies_ms: Vec::new() })
+    }
+
+    /// One prediction sample: counted, timed, and written (finals flushed at once: they are
+    /// what a reader of the file waits for).
+    fn prediction(&mut self, sample: &Sample) -> Result<()> {
+        let p = match decode_sample::<Prediction>(sample) {
+            Ok(p) => p,
+            Err(e) => {
+                self.bad += 1;
+                warn!(bad = self.bad, "undecodable prediction: {e}");
+                return Ok(());
+            }
+        };
+        let is_final = p.kind.is_final();
+        if is_final {
+            self.finals += 1;
+        }
+        if self.latencies_ms.len() < Self::LATENCIES_KEPT {
+            self.latencies_ms.push(now_ns().saturating_sub(p.capture_time_ns) as f64 / 1e6);
+        }
+        if is_final || !self.finals_only {
+            let mut v = serde_json::to_value(&p)?;
+            v["consumer_time_ns"] = now_ns().into();
+            writeln!(self.out, "{}", serde_json::json!({ "prediction": v }))?;
+        }
+        if is_final {
+            self.out.flush()?;
+        }
+        Ok(())
+    }
+
+    fn trace(&mut self, sample: &Sample) -> Result<()> {
+        match decode_sample::<SimulatedTrace>(sample) {
+            Ok(t) => writeln!(self.out, "{}", serde_json::json!({ "trace": t }))?,
+            Err(e) => {
+                self.bad += 1;
+                warn!(bad = self.bad, "undecodable trace: {e}");
+            }
+        }
+        Ok(())
+    }
+
+    /// A recognizer came or went: written and flushed at once.
+    fn recognizer(&mut self, id: &str, alive: bool) -> Result<()> {
+        writeln!(self.out, "{}", serde_json::json!({ "recognizer": id, "alive": alive, "time_ns": now_ns() }))?;
+        Ok(self.out.flush()?)
+    }
+
+    /// Flushes the output and prints the summary line (the load benchmark reads it).
+    fn finish(mut self) -> Result<()> {
+        self.out.flush()?;
+        if self.bad > 0 {
+            eprintln!("record: {} payloads did not decode", self.bad);
+        }
+        let q = asom_experiments::measure::percentiles(&mut self.latencies_ms)
+            .unwrap_or(asom_experiments::measure::Percentiles::NAN);
+        eprintln!(
+            "{}",
+            serde_json::json!({
+                "record_summary": {
+                    "predictions": self.latencies_ms.len(), "finals": self.finals, "undecodable": self.bad,
+                    "latency_ms": q
+                }
+            })
+        );
+        Ok(())
+    }
+}
+
 pub fn record(args: &RecordArgs) -> Result<()> {
     let deadline = deadline(&args.stop)?;
     if let Some(path) = &args.frames.frames {
         return super::record_frames::record(&args.frames, path, &args.keys, &args.zenoh, deadline);
     }
     let keys = args.keys.keys()?;
-    let mut out: Box<dyn Write + Send> = match &args.out {
-        Some(path) => Box::new(std::io::BufWriter::new(
-            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
-        )),
-        None => Box::new(std::io::BufWriter::new(std::io::stdout())),
-    };
+    let mut log = PredictionLog::create(args.out.as_ref(), args.finals_only)?;
     let rt = runtime()?;
     rt.block_on(async {
         let session = zenoh::open(args.zenoh.config(Role::Client)?).await.map_err(|e| anyhow!("opening Zenoh: {e}"))?;
@@ -138,56 +224,21 @@ pub fn record(args: &RecordArgs) -> Result<()> {
             .map_err(|e| anyhow!("subscribing to traces: {e}"))?;
         let alive = asom_link::follow_recognizers(&session, &keys).await?;
         let mut recognizers = Recognizers::default();
-        let (mut finals, mut bad) = (0u64, 0u64);
-        let mut latencies_ms: Vec<f64> = Vec::new();
-        // One prediction sample: counted, timed, and written (finals flushed at once: they are
-        // what a reader of the file waits for).
-        let finals_only = args.finals_only;
-        let take = |sample: &Sample, out: &mut Box<dyn Write + Send>, finals: &mut u64, bad: &mut u64, latencies: &mut Vec<f64>| -> Result<()> {
-            match decode_sample::<Prediction>(sample) {
-                Ok(p) => {
-                    let is_final = p.kind.is_final();
-                    if is_final {
-                        *finals += 1;
-                    }
-                    if latencies.len() < 10_000_000 {
-                        latencies.push(now_ns().saturating_sub(p.capture_time_ns) as f64 / 1e6);
-                    }
-                    if is_final || !finals_only {
-                        let mut v = serde_json::to_value(&p)?;
-                        v["consumer_time_ns"] = now_ns().into();
-                        writeln!(out, "{}", serde_json::json!({ "prediction": v }))?;
-                    }
-                    if is_final {
-                        out.flush()?;
-                    }
-                }
-                Err(e) => {
-                    *bad += 1;
-                    warn!(bad = *bad, "undecodable prediction: {e}");
-                }
-            }
-            Ok(())
-        };
         loop {
             tokio::select! {
                 s = predictions.recv_async() => {
                     let Ok(sample) = s else { break };
-                    take(&sample, &mut out, &mut finals, &mut bad, &mut latencies_ms)?;
-                    if args.stop.finals.is_some_and(|n| finals >= n) { break; }
+                    log.prediction(&sample)?;
+                    if args.stop.finals.is_some_and(|n| log.finals >= n) { break; }
                 }
                 s = traces.recv_async() => {
                     let Ok(sample) = s else { break };
-                    match decode_sample::<SimulatedTrace>(&sample) {
-                        Ok(t) => writeln!(out, "{}", serde_json::json!({ "trace": t }))?,
-                        Err(e) => { bad += 1; warn!(bad, "undecodable trace: {e}"); }
-                    }
+                    log.trace(&sample)?;
                 }
                 s = alive.recv_async() => {
                     let Ok(sample) = s else { break };
                     let (id, up) = recognizers.update(&sample);
-                    writeln!(out, "{}", serde_json::json!({ "recognizer": id, "alive": up, "time_ns": now_ns() }))?;
-                    out.flush()?;
+                    log.recognizer(&id, up)?;
                     if args.stop.exit_with_recognizer && recognizers.all_gone() {
                         // Let predictions already on the way land.
                         let grace = tokio::time::sleep(Duration::from_millis(300));
@@ -196,7 +247,7 @@ pub fn record(args: &RecordArgs) -> Result<()> {
                             tokio::select! {
                                 s = predictions.recv_async() => {
                                     let Ok(sample) = s else { break };
-                                    take(&sample, &mut out, &mut finals, &mut bad, &mut latencies_ms)?;
+                                    log.prediction(&sample)?;
                                 }
                                 _ = &mut grace => break,
                             }
@@ -208,21 +259,7 @@ pub fn record(args: &RecordArgs) -> Result<()> {
                 _ = tokio::signal::ctrl_c() => break,
             }
         }
-        out.flush()?;
-        if bad > 0 {
-            eprintln!("record: {bad} payloads did not decode");
-        }
-        let q = asom_experiments::measure::percentiles(&mut latencies_ms).unwrap_or(asom_experiments::measure::Percentiles::NAN);
-        // One machine-readable line: the load benchmark reads it.
-        eprintln!(
-            "{}",
-            serde_json::json!({
-                "record_summary": {
-                    "predictions": latencies_ms.len(), "finals": finals, "undecodable": bad,
-                    "latency_ms": q
-                }
-            })
-        );
+        log.finish()?;
         session.close().await.map_err(|e| anyhow!("closing Zenoh: {e}"))?;
         Ok::<(), anyhow::Error>(())
     })

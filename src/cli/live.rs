@@ -88,26 +88,31 @@ pub fn run(plan: &LivePlan) -> Result<()> {
     if !ingest.success() {
         bail!("the ingest failed ({ingest}); see {}/ingest.log", plan.out_dir.display());
     }
+    stop_in_order(&mut children, &plan.out_dir)?;
+    if !plan.quiet {
+        println!("\nlive part done: every process exited cleanly");
+    }
+    Ok(())
+}
+
+/// After the marked ingest: wait for the continuous one, then stop the recognizer the way an
+/// operator would, and let the watch see its liveliness token go.
+fn stop_in_order(children: &mut Children, out_dir: &std::path::Path) -> Result<()> {
     let continuous = children.get("continuous ingest").context("the continuous ingest was started")?;
     match wait_for(continuous, Duration::from_secs(30)) {
         Some(status) if status.success() => {}
-        other => bail!("the continuous ingest failed ({other:?}); see {}/ingest-continuous.log", plan.out_dir.display()),
+        other => bail!("the continuous ingest failed ({other:?}); see {}/ingest-continuous.log", out_dir.display()),
     }
-    // The ingest is done: stop the recognizer the way an operator would, and let the watch
-    // see its liveliness token go.
     let recognizer = children.get("recognizer").context("the recognizer was started")?;
     terminate(recognizer);
     let status = wait_for(recognizer, Duration::from_secs(10)).context("the recognizer did not stop within 10 s of SIGTERM")?;
     if !status.success() {
-        bail!("the recognizer exited with {status}; see {}/recognizer.log", plan.out_dir.display());
+        bail!("the recognizer exited with {status}; see {}/recognizer.log", out_dir.display());
     }
     let watch = children.get("watch").context("the watch was started")?;
     let status = wait_for(watch, Duration::from_secs(10)).context("the watch did not exit after the recognizer left")?;
     if !status.success() {
         bail!("the watch exited with {status}");
-    }
-    if !plan.quiet {
-        println!("\nlive part done: every process exited cleanly");
     }
     Ok(())
 }

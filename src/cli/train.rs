@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use asom_model::config::{Architecture, SpectrumSteps, Summary};
+use asom_model::config::{Architecture, AugmentConfig, OrderedConfig, SpectrumSteps, Summary};
 use asom_model::metrics::Evaluation;
 use asom_model::simulation_quality::{Continuation, SimulationQuality};
 use asom_model::{Dataset, LabelledSequence, Pipeline, PipelineConfig};
@@ -207,48 +207,81 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     lose_and_fill(args, &pipeline, &mut test)?;
     // The training part is only the simulation-quality baseline's (its nearest prefixes).
     let (training, _) = training.in_layout_of(&pipeline)?;
-    let mut results = Vec::new();
-    let mut per_sequence = Vec::new();
-    for &percent in &args.simulated {
-        anyhow::ensure!(percent <= 100, "--simulated {percent}: a percentage is at most 100");
-        let fraction = percent as f32 / 100.0;
-        let [decisions, prefix_decisions, together_decisions] = asom_experiments::parallel::decide_simulated_and_twin(&pipeline, &test.sequences, fraction)?;
-        let accuracy_of = |d: &[(usize, usize)]| Evaluation::from_decisions(pipeline.class_names(), d, fraction).accuracy;
-        let simulation = simulation_quality(&pipeline, &training.sequences, &test.sequences, fraction)?;
-        results.push(EvalEntry {
-            evaluation: Evaluation::from_decisions(pipeline.class_names(), &decisions, fraction),
-            prefix_only_accuracy: accuracy_of(&prefix_decisions),
-            simulated_with_prefix_accuracy: accuracy_of(&together_decisions),
-            simulation_error_ratio: simulation.as_ref().map(|q| q.simulation_error_ratio),
-            simulation_error_ratio_nearest: simulation.as_ref().and_then(|q| q.simulation_error_ratio_nearest),
-            simulation,
-        });
-        per_sequence.push((percent, decisions, prefix_decisions, together_decisions));
-    }
+    let (results, per_share) = evaluate_shares(&pipeline, &args.simulated, &training.sequences, &test.sequences)?;
     if let Some(path) = &args.decisions {
-        let mut text = String::new();
-        for (index, s) in test.sequences.iter().enumerate() {
-            let predicted: serde_json::Map<String, serde_json::Value> =
-                per_sequence.iter().map(|(p, d, _, _)| (p.to_string(), d[index].1.into())).collect();
-            let prefix_only: serde_json::Map<String, serde_json::Value> =
-                per_sequence.iter().map(|(p, _, d, _)| (p.to_string(), d[index].1.into())).collect();
-            let with_prefix: serde_json::Map<String, serde_json::Value> =
-                per_sequence.iter().map(|(p, _, _, d)| (p.to_string(), d[index].1.into())).collect();
-            let line = serde_json::json!({
-                "index": index, "sequence": s.sequence.id, "label": s.label, "predicted": predicted, "prefix_only": prefix_only,
-                "simulated_with_prefix": with_prefix,
-            });
-            text.push_str(&line.to_string());
-            text.push('\n');
-        }
-        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+        write_decisions(path, &test.sequences, &per_share)?;
     }
     if args.json {
         return super::print_json(&results);
     }
     println!("{} test sequences from {}", test.sequences.len(), test.name);
-    let prefix_readouts = pipeline.prefix_readout_shares();
-    for entry in &results {
+    print_evaluation(&pipeline, &results);
+    if pipeline.calibration().is_some() {
+        let r = super::calibrate::marked_reliability(&pipeline, &test.sequences);
+        println!("START ... END partials and finals, as published: {}", super::continuous::confidence_line(&pipeline, &r));
+    }
+    Ok(())
+}
+
+/// One `--simulated` share's decisions, (true, predicted) per test sequence: the simulation,
+/// its prefix twin, and both readings averaged.
+struct ShareDecisions {
+    percent: u32,
+    simulated: Vec<(usize, usize)>,
+    prefix_only: Vec<(usize, usize)>,
+    together: Vec<(usize, usize)>,
+}
+
+/// Every `--simulated` share evaluated on the test sequences.
+fn evaluate_shares(
+    pipeline: &Pipeline,
+    percents: &[u32],
+    training: &[LabelledSequence],
+    test: &[LabelledSequence],
+) -> Result<(Vec<EvalEntry>, Vec<ShareDecisions>)> {
+    let mut results = Vec::new();
+    let mut per_share = Vec::new();
+    for &percent in percents {
+        anyhow::ensure!(percent <= 100, "--simulated {percent}: a percentage is at most 100");
+        let fraction = percent as f32 / 100.0;
+        let [simulated, prefix_only, together] = asom_experiments::parallel::decide_simulated_and_twin(pipeline, test, fraction)?;
+        let accuracy_of = |d: &[(usize, usize)]| Evaluation::from_decisions(pipeline.class_names(), d, fraction).accuracy;
+        let simulation = simulation_quality(pipeline, training, test, fraction)?;
+        results.push(EvalEntry {
+            evaluation: Evaluation::from_decisions(pipeline.class_names(), &simulated, fraction),
+            prefix_only_accuracy: accuracy_of(&prefix_only),
+            simulated_with_prefix_accuracy: accuracy_of(&together),
+            simulation_error_ratio: simulation.as_ref().map(|q| q.simulation_error_ratio),
+            simulation_error_ratio_nearest: simulation.as_ref().and_then(|q| q.simulation_error_ratio_nearest),
+            simulation,
+        });
+        per_share.push(ShareDecisions { percent, simulated, prefix_only, together });
+    }
+    Ok((results, per_share))
+}
+
+/// `--decisions`: one JSON line per test sequence, its predicted class at every share.
+fn write_decisions(path: &std::path::Path, test: &[LabelledSequence], per_share: &[ShareDecisions]) -> Result<()> {
+    let by_share = |index: usize, pick: fn(&ShareDecisions) -> &[(usize, usize)]| -> serde_json::Map<String, serde_json::Value> {
+        per_share.iter().map(|d| (d.percent.to_string(), pick(d)[index].1.into())).collect()
+    };
+    let mut text = String::new();
+    for (index, s) in test.iter().enumerate() {
+        let line = serde_json::json!({
+            "index": index, "sequence": s.sequence.id, "label": s.label,
+            "predicted": by_share(index, |d| &d.simulated),
+            "prefix_only": by_share(index, |d| &d.prefix_only),
+            "simulated_with_prefix": by_share(index, |d| &d.together),
+        });
+        text.push_str(&line.to_string());
+        text.push('\n');
+    }
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+/// The human-readable report of `asom eval`: a line per share, and what was imagined.
+fn print_evaluation(pipeline: &Pipeline, results: &[EvalEntry]) {
+    for entry in results {
         let e = &entry.evaluation;
         let percent = (e.simulated_fraction * 100.0).round();
         print!("simulated {percent:>3} %: accuracy {:6.2} % ({} of {})", 100.0 * e.accuracy, e.correct, e.sequences);
@@ -265,14 +298,9 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             );
         }
     }
-    if prefix_readouts.is_empty() && results.iter().any(|e| e.evaluation.simulated_fraction > 0.0) {
+    if pipeline.prefix_readout_shares().is_empty() && results.iter().any(|e| e.evaluation.simulated_fraction > 0.0) {
         println!("(the model has no prefix readouts, som.prefix_readouts: its whole-sequence readout read the prefixes)");
     }
-    if pipeline.calibration().is_some() {
-        let r = super::calibrate::marked_reliability(&pipeline, &test.sequences);
-        println!("START ... END partials and finals, as published: {}", super::continuous::confidence_line(&pipeline, &r));
-    }
-    Ok(())
 }
 
 /// One `--simulated` share's evaluation, with its prefix twin.
@@ -359,84 +387,96 @@ fn setting_name(value: &impl Serialize) -> String {
 pub fn info(args: &InfoArgs) -> Result<()> {
     let path = args.model.as_ref().or(args.model_flag.as_ref()).context("name the model file: asom info MODEL")?;
     let p = Pipeline::load(path).with_context(|| format!("loading {}", path.display()))?;
-    let layout = p.preprocessor().layout();
-    let grid = p.first_layer_grid();
-    let first_layer = match p.config().architecture {
-        Architecture::Asom => format!("A-SOM {} x {}, {} native dims", grid.rows, grid.cols, p.first_layer_dim()),
-        Architecture::Som => format!("SOM {} x {}, {} dims", grid.rows, grid.cols, p.first_layer_dim()),
-    };
-    let ordered = &p.config().ordered;
-    let has_spectrum = ordered.summary != Summary::Path;
-    let info = ModelInfo {
-        architecture: setting_name(&p.config().architecture),
-        layout: layout.name.clone(),
-        joints: layout.joint_count(),
-        selected_joints: p.preprocessor().selected_joints().iter().map(|&j| layout.joints[j].clone()).collect(),
-        classes: p.class_names().to_vec(),
-        first_layer,
-        k_max: p.k_max(),
-        embedding: setting_name(&ordered.embedding),
-        summary: setting_name(&ordered.summary),
-        spectrum_coefficients: if has_spectrum { ordered.spectrum_coefficients } else { 0 },
-        spectrum_steps: if has_spectrum { setting_name(&ordered.spectrum_steps) } else { String::new() },
-        readout_shares: p.readout_shares(),
-        prefix_readout_shares: p.prefix_readout_shares(),
-        confidence: if p.calibration().is_some() { "probability" } else { "margin" }.into(),
-        members: p.voters().len() + 1,
-        departure_frames: p.departure().map_or(0, |d| d.last_frame()),
-        augment_copies: p.config().augment.copies,
-        calibrated_on: p.calibration().map(|c| c.fitted_on()),
-        config_toml: p.config().to_toml(),
-    };
+    let info = ModelInfo::of(&p);
     if args.json {
         return super::print_json(&info);
     }
-    println!("architecture  {}", info.architecture);
-    println!("layout        {} ({} joints)", info.layout, info.joints);
-    println!("attention     {}", info.selected_joints.join(", "));
-    println!("classes       {}", info.classes.join(", "));
-    println!("first layer   {}", info.first_layer);
-    let path = format!("the path through K_max = {} activations placed by {}", info.k_max, info.embedding);
-    let of = match ordered.spectrum_steps {
-        SpectrumSteps::Frames => "the observed frames (simulated steps at their postures)".to_owned(),
-        SpectrumSteps::Placed => format!("every step placed by {}", info.embedding),
-    };
-    let spectrum = format!("a Fourier pyramid, {} coefficients per part, of {of}", info.spectrum_coefficients);
-    let summary = match ordered.summary {
-        Summary::Path => path,
-        Summary::Spectrum => spectrum,
-        Summary::PathAndSpectrum => format!("{path}, then {spectrum}"),
-    };
-    println!("layer 3       {summary}");
-    let shares: Vec<String> = info.readout_shares.iter().map(|s| format!("{:.0} %", s * 100.0)).collect();
-    println!("readouts      {} (trained with this share simulated)", shares.join(", "));
-    if !info.prefix_readout_shares.is_empty() {
-        let shares: Vec<String> = info.prefix_readout_shares.iter().map(|s| format!("{:.0} %", s * 100.0)).collect();
-        println!("prefix        {} (trained on prefixes with this share cut off)", shares.join(", "));
-    }
-    if info.members > 1 {
-        println!("ensemble      {} models vote, trained alike on consecutive seeds (each answer averages their scores)", info.members);
-    }
-    if info.departure_frames > 0 {
-        println!("departure     readings of 2 to {} frames are named by the direction of their first movement", info.departure_frames);
-    }
-    if info.augment_copies > 0 {
-        let a = p.config().augment;
-        println!(
-            "augment       trained on {} {} of each training sequence besides it (amplitude 1 ± {}, turned by up to {} degrees)",
-            info.augment_copies,
-            if info.augment_copies == 1 { "copy" } else { "copies" },
-            a.amplitude,
-            a.turn_degrees
-        );
-    }
-    match info.calibrated_on {
-        Some((answers, right)) => println!(
-            "confidence    probability of being right (calibrated on {answers} answers of validation streams, {:.1} % of them right)",
-            100.0 * right as f64 / answers.max(1) as f64
-        ),
-        None => println!("confidence    margin of the two best outputs (not calibrated: asom calibrate)"),
-    }
-    println!("\n{}", info.config_toml);
+    info.print(&p.config().ordered, &p.config().augment);
     Ok(())
+}
+
+impl ModelInfo {
+    fn of(p: &Pipeline) -> Self {
+        let layout = p.preprocessor().layout();
+        let grid = p.first_layer_grid();
+        let first_layer = match p.config().architecture {
+            Architecture::Asom => format!("A-SOM {} x {}, {} native dims", grid.rows, grid.cols, p.first_layer_dim()),
+            Architecture::Som => format!("SOM {} x {}, {} dims", grid.rows, grid.cols, p.first_layer_dim()),
+        };
+        let ordered = &p.config().ordered;
+        let has_spectrum = ordered.summary != Summary::Path;
+        ModelInfo {
+            architecture: setting_name(&p.config().architecture),
+            layout: layout.name.clone(),
+            joints: layout.joint_count(),
+            selected_joints: p.preprocessor().selected_joints().iter().map(|&j| layout.joints[j].clone()).collect(),
+            classes: p.class_names().to_vec(),
+            first_layer,
+            k_max: p.k_max(),
+            embedding: setting_name(&ordered.embedding),
+            summary: setting_name(&ordered.summary),
+            spectrum_coefficients: if has_spectrum { ordered.spectrum_coefficients } else { 0 },
+            spectrum_steps: if has_spectrum { setting_name(&ordered.spectrum_steps) } else { String::new() },
+            readout_shares: p.readout_shares(),
+            prefix_readout_shares: p.prefix_readout_shares(),
+            confidence: if p.calibration().is_some() { "probability" } else { "margin" }.into(),
+            members: p.voters().len() + 1,
+            departure_frames: p.departure().map_or(0, |d| d.last_frame()),
+            augment_copies: p.config().augment.copies,
+            calibrated_on: p.calibration().map(|c| c.fitted_on()),
+            config_toml: p.config().to_toml(),
+        }
+    }
+
+    /// The human-readable `asom info`: a line per layer and setting, then the config.
+    fn print(&self, ordered: &OrderedConfig, augment: &AugmentConfig) {
+        let info = self;
+        println!("architecture  {}", info.architecture);
+        println!("layout        {} ({} joints)", info.layout, info.joints);
+        println!("attention     {}", info.selected_joints.join(", "));
+        println!("classes       {}", info.classes.join(", "));
+        println!("first layer   {}", info.first_layer);
+        let path = format!("the path through K_max = {} activations placed by {}", info.k_max, info.embedding);
+        let of = match ordered.spectrum_steps {
+            SpectrumSteps::Frames => "the observed frames (simulated steps at their postures)".to_owned(),
+            SpectrumSteps::Placed => format!("every step placed by {}", info.embedding),
+        };
+        let spectrum = format!("a Fourier pyramid, {} coefficients per part, of {of}", info.spectrum_coefficients);
+        let summary = match ordered.summary {
+            Summary::Path => path,
+            Summary::Spectrum => spectrum,
+            Summary::PathAndSpectrum => format!("{path}, then {spectrum}"),
+        };
+        println!("layer 3       {summary}");
+        let shares: Vec<String> = info.readout_shares.iter().map(|s| format!("{:.0} %", s * 100.0)).collect();
+        println!("readouts      {} (trained with this share simulated)", shares.join(", "));
+        if !info.prefix_readout_shares.is_empty() {
+            let shares: Vec<String> = info.prefix_readout_shares.iter().map(|s| format!("{:.0} %", s * 100.0)).collect();
+            println!("prefix        {} (trained on prefixes with this share cut off)", shares.join(", "));
+        }
+        if info.members > 1 {
+            println!("ensemble      {} models vote, trained alike on consecutive seeds (each answer averages their scores)", info.members);
+        }
+        if info.departure_frames > 0 {
+            println!("departure     readings of 2 to {} frames are named by the direction of their first movement", info.departure_frames);
+        }
+        if info.augment_copies > 0 {
+            let a = augment;
+            println!(
+                "augment       trained on {} {} of each training sequence besides it (amplitude 1 ± {}, turned by up to {} degrees)",
+                info.augment_copies,
+                if info.augment_copies == 1 { "copy" } else { "copies" },
+                a.amplitude,
+                a.turn_degrees
+            );
+        }
+        match info.calibrated_on {
+            Some((answers, right)) => println!(
+                "confidence    probability of being right (calibrated on {answers} answers of validation streams, {:.1} % of them right)",
+                100.0 * right as f64 / answers.max(1) as f64
+            ),
+            None => println!("confidence    margin of the two best outputs (not calibrated: asom calibrate)"),
+        }
+        println!("\n{}", info.config_toml);
+    }
 }

@@ -128,25 +128,50 @@ pub fn markdown(report: &Report) -> String {
     let mut out = String::new();
     let mut datasets: Vec<&str> = report.runs.iter().map(|r| r.dataset.as_str()).collect();
     datasets.dedup();
-    let protocols = protocols_of(&report.runs);
-    let cell_of = |of: fn(&[&Run], &str, &str, usize) -> Vec<f64>, dataset: &str, protocol: Protocol, arch: &str, k: usize| -> Option<(f64, f64, usize)> {
-        let of_protocol: Vec<&Run> = report.runs.iter().filter(|r| r.protocol == protocol).collect();
+    let tables = Tables { report, datasets };
+    for protocol in protocols_of(&report.runs) {
+        let name = match protocol {
+            Protocol::Paper => format!("paper protocol (25 % stratified test set, best of {} folds on validation)", report.folds),
+            Protocol::CrossSubject => "cross-subject protocol (MSR: odd subjects train; Florence: leave one actor out)".to_string(),
+        };
+        tables.table_2(&mut out, protocol, &name);
+        if report.runs.iter().any(|r| r.protocol == protocol && (r.architecture == "asom" || !r.prefix_only.is_empty())) {
+            tables.table_3(&mut out, protocol, &name);
+        }
+        out.push('\n');
+    }
+    let _ = writeln!(out, "Wall time {:.0} s. Command: `{}`", report.wall_seconds, report.command);
+    out
+}
+
+/// A cell of a table: mean and sample std over the seeds, and how many seeds.
+type Cell = Option<(f64, f64, usize)>;
+
+/// The runs of a report, table by table.
+struct Tables<'a> {
+    report: &'a Report,
+    datasets: Vec<&'a str>,
+}
+
+impl Tables<'_> {
+    /// One cell: the accuracies `of` picks from the runs of `protocol`, over the seeds.
+    fn cell_of(&self, of: fn(&[&Run], &str, &str, usize) -> Vec<f64>, dataset: &str, protocol: Protocol, arch: &str, k: usize) -> Cell {
+        let of_protocol: Vec<&Run> = self.report.runs.iter().filter(|r| r.protocol == protocol).collect();
         let values = of(&of_protocol, dataset, arch, k);
         (!values.is_empty()).then(|| {
             let (m, s) = mean_std(&values);
             (m, s, values.len())
         })
-    };
-    let cell = |dataset: &str, protocol: Protocol, arch: &str, k: usize| cell_of(accuracies, dataset, protocol, arch, k);
-    let prefix_cell = |dataset: &str, protocol: Protocol, arch: &str, k: usize| cell_of(prefix_only_accuracies, dataset, protocol, arch, k);
-    let averaged_cell = |dataset: &str, protocol: Protocol, k: usize| cell_of(simulated_with_prefix_accuracies, dataset, protocol, "asom", k);
-    let show = |c: Option<(f64, f64, usize)>| c.map_or("-".to_string(), |(m, s, _)| format!("{m:.2} ± {s:.2}"));
-    for protocol in protocols {
-        let name = match protocol {
-            Protocol::Paper => format!("paper protocol (25 % stratified test set, best of {} folds on validation)", report.folds),
-            Protocol::CrossSubject => "cross-subject protocol (MSR: odd subjects train; Florence: leave one actor out)".to_string(),
-        };
-        let seeds = report.runs.iter().filter(|r| r.protocol == protocol).map(|r| r.seed).collect::<std::collections::BTreeSet<_>>();
+    }
+
+    fn cell(&self, dataset: &str, protocol: Protocol, arch: &str, k: usize) -> Cell {
+        self.cell_of(accuracies, dataset, protocol, arch, k)
+    }
+
+    /// Table 2: the whole sequences, ours beside the paper's (and the literature's across people).
+    fn table_2(&self, out: &mut String, protocol: Protocol, name: &str) {
+        let show = |c: Cell| c.map_or("-".to_string(), |(m, s, _)| format!("{m:.2} ± {s:.2}"));
+        let seeds = self.report.runs.iter().filter(|r| r.protocol == protocol).map(|r| r.seed).collect::<std::collections::BTreeSet<_>>();
         let beside = match protocol {
             Protocol::Paper => "the paper's single figures beside",
             Protocol::CrossSubject => "the paper's figures (from its own protocol: for scale only) beside",
@@ -156,7 +181,7 @@ pub fn markdown(report: &Report) -> String {
         let literature_header = if cross_subject { " best skeleton-only, cross-subject (literature) |" } else { "" };
         let _ = writeln!(out, "| dataset | SOM (ours) | SOM (paper) | A-SOM (ours) | A-SOM (paper) |{literature_header}\n|---|---|---|---|---|{}", if cross_subject { "---|" } else { "" });
         let mut sources = Vec::new();
-        for d in &datasets {
+        for d in &self.datasets {
             let paper = PAPER_TABLE_2.iter().find(|(n, ..)| n == d);
             let literature = match LITERATURE_CROSS_SUBJECT.iter().find(|(n, ..)| n == d) {
                 _ if !cross_subject => String::new(),
@@ -169,53 +194,53 @@ pub fn markdown(report: &Report) -> String {
             let _ = writeln!(
                 out,
                 "| {d} | {} | {} | {} | {} |{literature}",
-                show(cell(d, protocol, "som", 0)),
+                show(self.cell(d, protocol, "som", 0)),
                 paper.map_or("-".into(), |p| format!("{:.2}", p.1)),
-                show(cell(d, protocol, "asom", 0)),
+                show(self.cell(d, protocol, "asom", 0)),
                 paper.map_or("-".into(), |p| format!("{:.2}", p.2)),
             );
         }
         if !sources.is_empty() {
             let _ = writeln!(out, "\nLiterature: {}.", sources.join("; "));
         }
-        if report.runs.iter().any(|r| r.protocol == protocol && (r.architecture == "asom" || !r.prefix_only.is_empty())) {
-            let _ = writeln!(
-                out,
-                "\n## Table 3, {name}\n\nA-SOM test accuracy in % with the last p % of each test sequence internally simulated; a \"(paper)\" row below a dataset is the paper's own (MSR(1), MSR(2), Florence). \
-                 \"Prefix only\" rows: the same share cut off instead, the observed part classified alone by readouts trained on training prefixes cut alike \
-                 (`som.prefix_readouts`; the whole-sequence readout where the config has none): the fair twin of internal simulation, and the SOM baseline on the same prefix.{}\n",
-                if report.runs.iter().any(|r| r.protocol == protocol && !r.simulated_with_prefix.is_empty()) {
-                    " \"Simulation and prefix averaged\": the A-SOM deciding by the mean of the simulation's scores and its twin's (`simulated_with_prefix_accuracy` of `asom eval`)."
-                } else {
-                    ""
-                }
-            );
-            let header: Vec<String> = SIMULATED_PERCENT.iter().map(|p| p.to_string()).collect();
-            let _ = writeln!(out, "| dataset | {} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()));
-            for d in &datasets {
-                let ours: Vec<String> = (0..SIMULATED_PERCENT.len()).map(|k| cell(d, protocol, "asom", k).map_or("-".into(), |(m, _, _)| format!("{m:.2}"))).collect();
-                let _ = writeln!(out, "| {d} (ours) | {} |", ours.join(" | "));
-                if let Some((_, row)) = PAPER_TABLE_3.iter().find(|(n, _)| n == d) {
-                    let paper: Vec<String> = row.iter().map(|v| format!("{v:.2}")).collect();
-                    let _ = writeln!(out, "| {d} (paper) | {} |", paper.join(" | "));
-                }
-                let rows = [
-                    ("prefix only, A-SOM", (0..SIMULATED_PERCENT.len()).map(|k| prefix_cell(d, protocol, "asom", k)).collect::<Vec<_>>()),
-                    ("prefix only, SOM", (0..SIMULATED_PERCENT.len()).map(|k| prefix_cell(d, protocol, "som", k)).collect()),
-                    ("simulation and prefix averaged, A-SOM", (0..SIMULATED_PERCENT.len()).map(|k| averaged_cell(d, protocol, k)).collect()),
-                ];
-                for (label, row) in rows {
-                    if row.iter().any(Option::is_some) {
-                        let cells: Vec<String> = row.iter().map(|c| c.map_or("-".into(), |(m, _, _)| format!("{m:.2}"))).collect();
-                        let _ = writeln!(out, "| {d} ({label}) | {} |", cells.join(" | "));
-                    }
+    }
+
+    /// Table 3: every simulated share, with the prefix twins and both readings averaged.
+    fn table_3(&self, out: &mut String, protocol: Protocol, name: &str) {
+        let _ = writeln!(
+            out,
+            "\n## Table 3, {name}\n\nA-SOM test accuracy in % with the last p % of each test sequence internally simulated; a \"(paper)\" row below a dataset is the paper's own (MSR(1), MSR(2), Florence). \
+             \"Prefix only\" rows: the same share cut off instead, the observed part classified alone by readouts trained on training prefixes cut alike \
+             (`som.prefix_readouts`; the whole-sequence readout where the config has none): the fair twin of internal simulation, and the SOM baseline on the same prefix.{}\n",
+            if self.report.runs.iter().any(|r| r.protocol == protocol && !r.simulated_with_prefix.is_empty()) {
+                " \"Simulation and prefix averaged\": the A-SOM deciding by the mean of the simulation's scores and its twin's (`simulated_with_prefix_accuracy` of `asom eval`)."
+            } else {
+                ""
+            }
+        );
+        let shares = 0..SIMULATED_PERCENT.len();
+        let header: Vec<String> = SIMULATED_PERCENT.iter().map(|p| p.to_string()).collect();
+        let _ = writeln!(out, "| dataset | {} |\n|---|{}", header.join(" | "), "---|".repeat(header.len()));
+        for d in &self.datasets {
+            let ours: Vec<String> = shares.clone().map(|k| self.cell(d, protocol, "asom", k).map_or("-".into(), |(m, _, _)| format!("{m:.2}"))).collect();
+            let _ = writeln!(out, "| {d} (ours) | {} |", ours.join(" | "));
+            if let Some((_, row)) = PAPER_TABLE_3.iter().find(|(n, _)| n == d) {
+                let paper: Vec<String> = row.iter().map(|v| format!("{v:.2}")).collect();
+                let _ = writeln!(out, "| {d} (paper) | {} |", paper.join(" | "));
+            }
+            let rows: [(&str, Vec<Cell>); 3] = [
+                ("prefix only, A-SOM", shares.clone().map(|k| self.cell_of(prefix_only_accuracies, d, protocol, "asom", k)).collect()),
+                ("prefix only, SOM", shares.clone().map(|k| self.cell_of(prefix_only_accuracies, d, protocol, "som", k)).collect()),
+                ("simulation and prefix averaged, A-SOM", shares.clone().map(|k| self.cell_of(simulated_with_prefix_accuracies, d, protocol, "asom", k)).collect()),
+            ];
+            for (label, row) in rows {
+                if row.iter().any(Option::is_some) {
+                    let cells: Vec<String> = row.iter().map(|c| c.map_or("-".into(), |(m, _, _)| format!("{m:.2}"))).collect();
+                    let _ = writeln!(out, "| {d} ({label}) | {} |", cells.join(" | "));
                 }
             }
         }
-        out.push('\n');
     }
-    let _ = writeln!(out, "Wall time {:.0} s. Command: `{}`", report.wall_seconds, report.command);
-    out
 }
 
 #[cfg(test)]

@@ -863,72 +863,13 @@ impl PipelineConfig {
         toml::to_string_pretty(&value).expect("a TOML value always serialises")
     }
 
-    /// Checks every value's range; `fit` calls this before it touches data.
+    /// Checks every value's range, section by section; `fit` calls this before it touches data.
     pub fn validate(&self) -> Result<()> {
-        let p = &self.preprocess;
-        positive("preprocess.scale_units", p.scale_units)?;
-        positive("preprocess.dynamics_gain", p.dynamics_gain)?;
-        if !(1..=100).contains(&p.smoothing_frames) {
-            return Err(invalid_config("preprocess.smoothing_frames", "must be within 1..=100"));
-        }
-        if p.attention == Attention::TopK && p.attention_joints == 0 {
-            return Err(invalid_config("preprocess.attention_joints", "must be at least 1"));
-        }
-        let a = &self.asom;
-        grid("asom.rows/cols", a.rows, a.cols)?;
-        if a.rows * a.cols > 6400 {
-            // The external weights grow with the square of the map: 6400 neurons is 164 MB.
-            return Err(invalid_config("asom.rows/cols", "the A-SOM can have at most 6400 neurons"));
-        }
-        positive("asom.sigma", a.sigma)?;
-        positive("asom.s_exp", a.s_exp)?;
-        positive("asom.external_sigma", a.external_sigma)?;
-        a.alpha.validate("asom.alpha", Some(1.0))?;
-        a.rho.validate("asom.rho", None)?;
-        a.beta.validate("asom.beta", Some(2.0))?;
-        if a.epochs == 0 {
-            return Err(invalid_config("asom.epochs", "must be at least 1"));
-        }
-        if !(0.0..1.0).contains(&a.feedback_threshold) {
-            return Err(invalid_config("asom.feedback_threshold", "must be within [0, 1)"));
-        }
-        if a.feedback_max_entries == 0 {
-            return Err(invalid_config("asom.feedback_max_entries", "must be at least 1"));
-        }
-        if let Some(k) = self.ordered.k_max {
-            if !(2..=10_000).contains(&k) {
-                return Err(invalid_config("ordered.k_max", format!("{k} must be within 2..=10000")));
-            }
-        }
-        if self.ordered.summary != Summary::Path && !(1..=crate::ordered::MAX_SPECTRUM_COEFFICIENTS).contains(&self.ordered.spectrum_coefficients) {
-            return Err(invalid_config(
-                "ordered.spectrum_coefficients",
-                format!("{} must be within 1..={}", self.ordered.spectrum_coefficients, crate::ordered::MAX_SPECTRUM_COEFFICIENTS),
-            ));
-        }
-        if self.ordered.embedding == Embedding::Posture && self.ordered.summary != Summary::Spectrum && self.ordered.k_max.is_none() {
-            // A learned K_max (often 100+) times the frame dimension would make SOM-layer
-            // inputs of thousands of numbers for no measured gain.
-            return Err(invalid_config("ordered.k_max", "must be set when ordered.embedding = \"posture\" places a path (e.g. 20)"));
-        }
-        let s = &self.som;
-        grid("som.rows/cols", s.rows, s.cols)?;
-        positive("som.sigma", s.sigma)?;
-        positive("som.s_exp", s.s_exp)?;
-        s.alpha.validate("som.alpha", Some(1.0))?;
-        s.rho.validate("som.rho", None)?;
-        if s.epochs == 0 {
-            return Err(invalid_config("som.epochs", "must be at least 1"));
-        }
-        if s.simulated_training.len() > 20 {
-            return Err(invalid_config("som.simulated_training", "at most 20 shares"));
-        }
-        if let Some(bad) = s.simulated_training.iter().find(|f| !(f.is_finite() && **f > 0.0 && **f < 1.0)) {
-            return Err(invalid_config("som.simulated_training", format!("{bad} must be within (0, 1)")));
-        }
-        readout_shares("som.simulated_readouts", &s.simulated_readouts)?;
-        readout_shares("som.prefix_readouts", &s.prefix_readouts)?;
-        positive("output.gamma", self.output.gamma)?;
+        self.preprocess.validate()?;
+        self.asom.validate()?;
+        self.ordered.validate()?;
+        self.som.validate()?;
+        self.output.validate()?;
         if !(1..=MAX_ENSEMBLE_MEMBERS).contains(&self.ensemble.members) {
             return Err(invalid_config("ensemble.members", format!("{} must be within 1..={MAX_ENSEMBLE_MEMBERS}", self.ensemble.members)));
         }
@@ -936,28 +877,123 @@ impl PipelineConfig {
         if frames == 1 || frames > MAX_DEPARTURE_FRAMES {
             return Err(invalid_config("departure.frames", format!("{frames} must be 0 (off) or within 2..={MAX_DEPARTURE_FRAMES}: a first frame has no departure")));
         }
-        let g = &self.augment;
-        if g.copies > MAX_AUGMENT_COPIES {
-            return Err(invalid_config("augment.copies", format!("{} must be at most {MAX_AUGMENT_COPIES}", g.copies)));
-        }
-        if !(g.amplitude.is_finite() && (0.0..1.0).contains(&g.amplitude)) {
-            return Err(invalid_config("augment.amplitude", format!("{} must be within [0, 1): a copy keeps the direction of each movement", g.amplitude)));
-        }
-        if !(g.turn_degrees.is_finite() && (0.0..=180.0).contains(&g.turn_degrees)) {
-            return Err(invalid_config("augment.turn_degrees", format!("{} must be within [0, 180]", g.turn_degrees)));
-        }
-        let o = &self.output;
-        if !(1..=100_000).contains(&o.softmax_epochs) {
-            return Err(invalid_config("output.softmax_epochs", format!("{} must be within 1..=100000", o.softmax_epochs)));
-        }
-        positive("output.softmax_rate", o.softmax_rate)?;
-        if !(o.softmax_l2.is_finite() && o.softmax_l2 >= 0.0) {
-            return Err(invalid_config("output.softmax_l2", format!("{} must be a finite number, at least 0", o.softmax_l2)));
-        }
-        if !(o.softmax_clip.is_finite() && o.softmax_clip >= 0.0) {
-            return Err(invalid_config("output.softmax_clip", format!("{} must be a finite number, at least 0 (0: unbounded)", o.softmax_clip)));
-        }
+        self.augment.validate()?;
         self.segment.validate()
+    }
+}
+
+impl PreprocessConfig {
+    fn validate(&self) -> Result<()> {
+        positive("preprocess.scale_units", self.scale_units)?;
+        positive("preprocess.dynamics_gain", self.dynamics_gain)?;
+        if !(1..=100).contains(&self.smoothing_frames) {
+            return Err(invalid_config("preprocess.smoothing_frames", "must be within 1..=100"));
+        }
+        if self.attention == Attention::TopK && self.attention_joints == 0 {
+            return Err(invalid_config("preprocess.attention_joints", "must be at least 1"));
+        }
+        Ok(())
+    }
+}
+
+impl AsomConfig {
+    fn validate(&self) -> Result<()> {
+        grid("asom.rows/cols", self.rows, self.cols)?;
+        if self.rows * self.cols > 6400 {
+            // The external weights grow with the square of the map: 6400 neurons is 164 MB.
+            return Err(invalid_config("asom.rows/cols", "the A-SOM can have at most 6400 neurons"));
+        }
+        positive("asom.sigma", self.sigma)?;
+        positive("asom.s_exp", self.s_exp)?;
+        positive("asom.external_sigma", self.external_sigma)?;
+        self.alpha.validate("asom.alpha", Some(1.0))?;
+        self.rho.validate("asom.rho", None)?;
+        self.beta.validate("asom.beta", Some(2.0))?;
+        if self.epochs == 0 {
+            return Err(invalid_config("asom.epochs", "must be at least 1"));
+        }
+        if !(0.0..1.0).contains(&self.feedback_threshold) {
+            return Err(invalid_config("asom.feedback_threshold", "must be within [0, 1)"));
+        }
+        if self.feedback_max_entries == 0 {
+            return Err(invalid_config("asom.feedback_max_entries", "must be at least 1"));
+        }
+        Ok(())
+    }
+}
+
+impl OrderedConfig {
+    fn validate(&self) -> Result<()> {
+        if let Some(k) = self.k_max {
+            if !(2..=10_000).contains(&k) {
+                return Err(invalid_config("ordered.k_max", format!("{k} must be within 2..=10000")));
+            }
+        }
+        if self.summary != Summary::Path && !(1..=crate::ordered::MAX_SPECTRUM_COEFFICIENTS).contains(&self.spectrum_coefficients) {
+            return Err(invalid_config(
+                "ordered.spectrum_coefficients",
+                format!("{} must be within 1..={}", self.spectrum_coefficients, crate::ordered::MAX_SPECTRUM_COEFFICIENTS),
+            ));
+        }
+        if self.embedding == Embedding::Posture && self.summary != Summary::Spectrum && self.k_max.is_none() {
+            // A learned K_max (often 100+) times the frame dimension would make SOM-layer
+            // inputs of thousands of numbers for no measured gain.
+            return Err(invalid_config("ordered.k_max", "must be set when ordered.embedding = \"posture\" places a path (e.g. 20)"));
+        }
+        Ok(())
+    }
+}
+
+impl SomConfig {
+    fn validate(&self) -> Result<()> {
+        grid("som.rows/cols", self.rows, self.cols)?;
+        positive("som.sigma", self.sigma)?;
+        positive("som.s_exp", self.s_exp)?;
+        self.alpha.validate("som.alpha", Some(1.0))?;
+        self.rho.validate("som.rho", None)?;
+        if self.epochs == 0 {
+            return Err(invalid_config("som.epochs", "must be at least 1"));
+        }
+        if self.simulated_training.len() > 20 {
+            return Err(invalid_config("som.simulated_training", "at most 20 shares"));
+        }
+        if let Some(bad) = self.simulated_training.iter().find(|f| !(f.is_finite() && **f > 0.0 && **f < 1.0)) {
+            return Err(invalid_config("som.simulated_training", format!("{bad} must be within (0, 1)")));
+        }
+        readout_shares("som.simulated_readouts", &self.simulated_readouts)?;
+        readout_shares("som.prefix_readouts", &self.prefix_readouts)
+    }
+}
+
+impl OutputConfig {
+    fn validate(&self) -> Result<()> {
+        positive("output.gamma", self.gamma)?;
+        if !(1..=100_000).contains(&self.softmax_epochs) {
+            return Err(invalid_config("output.softmax_epochs", format!("{} must be within 1..=100000", self.softmax_epochs)));
+        }
+        positive("output.softmax_rate", self.softmax_rate)?;
+        if !(self.softmax_l2.is_finite() && self.softmax_l2 >= 0.0) {
+            return Err(invalid_config("output.softmax_l2", format!("{} must be a finite number, at least 0", self.softmax_l2)));
+        }
+        if !(self.softmax_clip.is_finite() && self.softmax_clip >= 0.0) {
+            return Err(invalid_config("output.softmax_clip", format!("{} must be a finite number, at least 0 (0: unbounded)", self.softmax_clip)));
+        }
+        Ok(())
+    }
+}
+
+impl AugmentConfig {
+    fn validate(&self) -> Result<()> {
+        if self.copies > MAX_AUGMENT_COPIES {
+            return Err(invalid_config("augment.copies", format!("{} must be at most {MAX_AUGMENT_COPIES}", self.copies)));
+        }
+        if !(self.amplitude.is_finite() && (0.0..1.0).contains(&self.amplitude)) {
+            return Err(invalid_config("augment.amplitude", format!("{} must be within [0, 1): a copy keeps the direction of each movement", self.amplitude)));
+        }
+        if !(self.turn_degrees.is_finite() && (0.0..=180.0).contains(&self.turn_degrees)) {
+            return Err(invalid_config("augment.turn_degrees", format!("{} must be within [0, 180]", self.turn_degrees)));
+        }
+        Ok(())
     }
 }
 
