@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use asom_model::config::{Architecture, AugmentConfig, OrderedConfig, SpectrumSteps, Summary};
+use asom_model::config::{Architecture, SpectrumSteps, Summary};
 use asom_model::metrics::Evaluation;
 use asom_model::simulation_quality::{Continuation, SimulationQuality};
 use asom_model::{Dataset, LabelledSequence, Pipeline, PipelineConfig};
@@ -391,7 +391,7 @@ pub fn info(args: &InfoArgs) -> Result<()> {
     if args.json {
         return super::print_json(&info);
     }
-    info.print(&p.config().ordered, &p.config().augment);
+    info.print(p.config());
     Ok(())
 }
 
@@ -429,54 +429,53 @@ impl ModelInfo {
     }
 
     /// The human-readable `asom info`: a line per layer and setting, then the config.
-    fn print(&self, ordered: &OrderedConfig, augment: &AugmentConfig) {
-        let info = self;
-        println!("architecture  {}", info.architecture);
-        println!("layout        {} ({} joints)", info.layout, info.joints);
-        println!("attention     {}", info.selected_joints.join(", "));
-        println!("classes       {}", info.classes.join(", "));
-        println!("first layer   {}", info.first_layer);
-        let path = format!("the path through K_max = {} activations placed by {}", info.k_max, info.embedding);
-        let of = match ordered.spectrum_steps {
+    fn print(&self, config: &PipelineConfig) {
+        println!("architecture  {}", self.architecture);
+        println!("layout        {} ({} joints)", self.layout, self.joints);
+        println!("attention     {}", self.selected_joints.join(", "));
+        println!("classes       {}", self.classes.join(", "));
+        println!("first layer   {}", self.first_layer);
+        let path = format!("the path through K_max = {} activations placed by {}", self.k_max, self.embedding);
+        let of = match config.ordered.spectrum_steps {
             SpectrumSteps::Frames => "the observed frames (simulated steps at their postures)".to_owned(),
-            SpectrumSteps::Placed => format!("every step placed by {}", info.embedding),
+            SpectrumSteps::Placed => format!("every step placed by {}", self.embedding),
         };
-        let spectrum = format!("a Fourier pyramid, {} coefficients per part, of {of}", info.spectrum_coefficients);
-        let summary = match ordered.summary {
+        let spectrum = format!("a Fourier pyramid, {} coefficients per part, of {of}", self.spectrum_coefficients);
+        let summary = match config.ordered.summary {
             Summary::Path => path,
             Summary::Spectrum => spectrum,
             Summary::PathAndSpectrum => format!("{path}, then {spectrum}"),
         };
         println!("layer 3       {summary}");
-        let shares: Vec<String> = info.readout_shares.iter().map(|s| format!("{:.0} %", s * 100.0)).collect();
+        let shares: Vec<String> = self.readout_shares.iter().map(|s| format!("{:.0} %", s * 100.0)).collect();
         println!("readouts      {} (trained with this share simulated)", shares.join(", "));
-        if !info.prefix_readout_shares.is_empty() {
-            let shares: Vec<String> = info.prefix_readout_shares.iter().map(|s| format!("{:.0} %", s * 100.0)).collect();
+        if !self.prefix_readout_shares.is_empty() {
+            let shares: Vec<String> = self.prefix_readout_shares.iter().map(|s| format!("{:.0} %", s * 100.0)).collect();
             println!("prefix        {} (trained on prefixes with this share cut off)", shares.join(", "));
         }
-        if info.members > 1 {
-            println!("ensemble      {} models vote, trained alike on consecutive seeds (each answer averages their scores)", info.members);
+        if self.members > 1 {
+            println!("ensemble      {} models vote, trained alike on consecutive seeds (each answer averages their scores)", self.members);
         }
-        if info.departure_frames > 0 {
-            println!("departure     readings of 2 to {} frames are named by the direction of their first movement", info.departure_frames);
+        if self.departure_frames > 0 {
+            println!("departure     readings of 2 to {} frames are named by the direction of their first movement", self.departure_frames);
         }
-        if info.augment_copies > 0 {
-            let a = augment;
+        if self.augment_copies > 0 {
+            let a = &config.augment;
             println!(
                 "augment       trained on {} {} of each training sequence besides it (amplitude 1 ± {}, turned by up to {} degrees)",
-                info.augment_copies,
-                if info.augment_copies == 1 { "copy" } else { "copies" },
+                self.augment_copies,
+                if self.augment_copies == 1 { "copy" } else { "copies" },
                 a.amplitude,
                 a.turn_degrees
             );
         }
-        match info.calibrated_on {
+        match self.calibrated_on {
             Some((answers, right)) => println!(
                 "confidence    probability of being right (calibrated on {answers} answers of validation streams, {:.1} % of them right)",
                 100.0 * right as f64 / answers.max(1) as f64
             ),
             None => println!("confidence    margin of the two best outputs (not calibrated: asom calibrate)"),
         }
-        println!("\n{}", info.config_toml);
+        println!("\n{}", self.config_toml);
     }
 }

@@ -171,7 +171,6 @@ impl Part {
         }
     }
 
-
     /// Every step on this part, meeting the other side twice a step.
     fn run<I: AsRef<[f32]>>(&mut self, side: usize, map: &Asom, inputs: &[I], steps: &[AsomTrainingStep], meeting: &Meeting) -> Result<(), Abandoned> {
         for (t, step) in steps.iter().enumerate() {
