@@ -13,7 +13,8 @@ MSR(2) validation people are the odd subjects (each held out of the other four; 
 are the test people); Florence's are actors 1-7 (each held out of the other six; 8-10 test).
 
 A setting is NAME=EDITS, EDITS being `section:key = value` lines separated by `;`: the key is
-replaced where the base config sets it, or else added at the top of its section. NAME= with no
+replaced where that section of the base config sets it, or else added at the top of the
+section. NAME= with no
 edits is the base config itself.
 
   ASOM_DATA_DIR=../shared/data scripts/validation-sweep.py msr2 configs/recommended.toml \
@@ -44,15 +45,21 @@ def with_edits(text, edits):
         key = line.split("=")[0].strip()
         if not sep or not key or "=" not in line:
             sys.exit(f"an edit is section:key = value, not {edit!r}")
-        # The key where it is set (in any section: the shipped configs set each key once).
-        pattern = re.compile(r"^%s\s*=.*$" % re.escape(key), flags=re.M)
-        if pattern.search(text):
-            text = pattern.sub(line.strip(), text, count=1)
-            continue
         header = re.compile(r"^\[%s\]\n" % re.escape(section), flags=re.M)
         if not header.search(text):
             text += f"\n[{section}]\n"
-        text = header.sub(lambda m: m.group(0) + line.strip() + "\n", text, count=1)
+        # The section runs from its header to the next one: a key of the same name in another
+        # section (`epochs` in [asom] and [som]) is not this one.
+        start = header.search(text).end()
+        following = re.compile(r"^\[", flags=re.M).search(text, start)
+        end = following.start() if following else len(text)
+        body = text[start:end]
+        pattern = re.compile(r"^%s\s*=.*$" % re.escape(key), flags=re.M)
+        if pattern.search(body):
+            body = pattern.sub(line.strip(), body, count=1)
+        else:
+            body = line.strip() + "\n" + body
+        text = text[:start] + body + text[end:]
     return text
 
 
